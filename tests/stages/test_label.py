@@ -69,5 +69,5 @@ def test_ssd_on_real_photographs(tmp_path: Path) -> None:
 def test_missing_image_is_an_input_error(tmp_path: Path) -> None:
     run = write_world(tmp_path / "run", rooms=("KT",), keyframes=1,
                       image_paths=[str(tmp_path / "absent0.jpeg"), str(tmp_path / "absent1.jpeg")])
-    with pytest.raises(InputError, match="cannot read keyframe image"):
+    with pytest.raises(InputError, match="cannot read frame image"):
         label_stage.run(_conf(), run)

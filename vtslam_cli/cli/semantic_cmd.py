@@ -104,15 +104,16 @@ def label_command(
         print_json({
             "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
             "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
-            "labels": str(result.labels_path), "embeddings": str(result.embeddings_path), "skipped": result.skipped,
+            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path), "skipped": result.skipped,
         })
         return
     table = Table(title=f"{result.labels_path}" + (" (up to date)" if result.skipped else ""))
-    for column in ("nodes", "with objects", "classes seen", "room types", "detector / text encoder"):
+    for column in ("nodes", "with objects", "classes seen", "room types", "detector / text encoder", "frames"):
         table.add_column(column)
     table.add_row(
         str(result.nodes), str(result.labelled_nodes), ", ".join(result.classes) or "—",
         ", ".join(f"{k} {v}" for k, v in result.room_types.items()), f"{result.detector} / {result.text_encoder}",
+        result.frames,
     )
     console.print(table)
 

@@ -2,7 +2,9 @@
 
 Reads the graph of a run folder (``nodes.parquet`` …), writes ``labels.parquet`` and
 ``label_embeddings.npz`` (by default next to the graph). No image stitching: the detector sees each
-keyframe as recorded.
+frame as recorded. With ``label.frames: segments`` it sees every ``frame_stride``-th frame of each
+node's segments (``segments.parquet`` of the run the graph was built from) besides the keyframes; a
+graph that was not built from that run's segments (an aligned map) is labelled from its keyframes.
 """
 
 from __future__ import annotations
@@ -17,24 +19,27 @@ import numpy as np
 from vtslam_cli.core.graph import Graph
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantic import (
+    FrameSource,
     LabelConfig,
     NodeObjects,
     aggregate_node,
     build_vocabulary,
     describe,
+    node_frames,
     node_presence,
     room_affinity,
 )
-from vtslam_cli.errors import InputError
+from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
-from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES
+from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS
+from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
-__all__ = ["LabelOutputs", "check_config", "keyframe_image_paths", "run"]
+__all__ = ["LabelOutputs", "check_config", "frame_image_paths", "keyframe_image_paths", "labelled_frames", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,6 +54,7 @@ class LabelOutputs:
     room_types: dict[str, int]  # nodes per inferred room type
     detector: str
     text_encoder: str
+    frames: str  # the FrameSource the detector saw (segments falls back to keyframes, see the module docstring)
     skipped: bool
 
 
@@ -58,17 +64,24 @@ def _frames_manifest(graph_dir: Path) -> Manifest | None:
 
 
 def keyframe_image_paths(graph: Graph, graph_dir: Path) -> list[list[str | None]]:
-    """Absolute image path of every keyframe of every node (None where unknown).
+    """Absolute image path of every keyframe of every node (None where unknown)."""
+    return frame_image_paths(graph, graph_dir, [tuple(f) for f in graph.keyframes])
 
-    ``keyframe_images`` entries that are absolute paths are used as they are; names are resolved
-    through the run's frames table (frame index → ``image_path``).
+
+def frame_image_paths(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]]
+                      ) -> list[list[str | None]]:
+    """Absolute image path of every listed frame of every node (None where unknown).
+
+    A keyframe whose ``keyframe_images`` entry is an absolute path uses it as it is; other frames are
+    resolved through the run's frames table (frame index → ``image_path``).
     """
     by_frame: dict[int, str | None] | None = None
     out: list[list[str | None]] = []
-    for frames, images in zip(graph.keyframes, graph.keyframe_images, strict=True):
+    for frames, keyframes, images in zip(frames_per_node, graph.keyframes, graph.keyframe_images, strict=True):
+        named = {int(f): images[i] for i, f in enumerate(keyframes) if i < len(images)}
         row: list[str | None] = []
-        for i, frame in enumerate(frames):
-            name = images[i] if i < len(images) else ""
+        for frame in frames:
+            name = named.get(int(frame), "")
             if name and Path(name).is_absolute():
                 row.append(name)
                 continue
@@ -82,9 +95,39 @@ def keyframe_image_paths(graph: Graph, graph_dir: Path) -> list[list[str | None]
     return out
 
 
-def _groundtruth_detections(graph: Graph, graph_dir: Path, images: list[list[str | None]],
-                            progress: ProgressFn) -> list[list[list[tuple[str, float]]]]:
-    """Per node, per keyframe: the simulator's visible objects with confidence 1."""
+def _uses_segments(conf: LabelConfig, graph_dir: Path, nodes_manifest: Manifest) -> bool:
+    return (conf.frames is FrameSource.SEGMENTS and SEGMENTS.name in nodes_manifest.inputs
+            and SEGMENTS.path(graph_dir).exists())
+
+
+def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_manifest: Manifest
+                    ) -> tuple[list[tuple[int, ...]], FrameSource, Manifest | None]:
+    """The frames the detector sees at each node, the source they came from, and the segments' manifest.
+
+    ``segments`` needs the ``segments.parquet`` the graph was built from (its checksum among the
+    nodes' inputs); without it the keyframes are used.
+    """
+    keyframes = [tuple(int(f) for f in kf) for kf in graph.keyframes]
+    if not _uses_segments(conf, graph_dir, nodes_manifest):
+        return keyframes, FrameSource.KEYFRAMES, None
+    path = SEGMENTS.path(graph_dir)
+    segments, manifest = read_segments(graph_dir)
+    check_lineage({NODES.name: nodes_manifest, SEGMENTS.name: manifest})
+    out = []
+    for node, (kf, segs) in enumerate(zip(keyframes, graph.segments, strict=True)):
+        bad = [s for s in segs if not 0 <= s < len(segments)]
+        if bad:
+            raise ArtefactError(f"{NODES.path(graph_dir)}: node row {node} lists segments {bad} that "
+                                f"{path} (with {len(segments)} segments) lacks")
+        ranges = [(int(segments.start[s]), int(segments.end[s])) for s in segs]
+        out.append(node_frames(kf, ranges, conf.frame_stride))
+    return out, FrameSource.SEGMENTS, manifest
+
+
+def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]],
+                            images: list[list[str | None]], progress: ProgressFn
+                            ) -> list[list[list[tuple[str, float]]]]:
+    """Per node, per listed frame: the simulator's visible objects with confidence 1."""
     flat = [p for row in images for p in row]
     visible = sidecar_visible_objects(flat)
     frames_objects: list[list[str]] | None = None
@@ -94,9 +137,9 @@ def _groundtruth_detections(graph: Graph, graph_dir: Path, images: list[list[str
     out: list[list[list[tuple[str, float]]]] = []
     k = 0
     missing = 0
-    for node_frames in graph.keyframes:
+    for frames in frames_per_node:
         node_dets = []
-        for frame in node_frames:
+        for frame in frames:
             objects = visible[k]
             if objects is None and frames_objects is not None and 0 <= int(frame) < len(frames_objects):
                 objects = frames_objects[int(frame)]
@@ -110,7 +153,7 @@ def _groundtruth_detections(graph: Graph, graph_dir: Path, images: list[list[str
     if flat and missing == len(flat):
         raise InputError(
             "detector groundtruth needs the simulator's visible objects (groundtruth/frames.parquet next to "
-            "std_cam/, or visible_objects in the run's frames table); this graph's keyframes have none"
+            "std_cam/, or visible_objects in the run's frames table); this graph's frames have none"
         )
     return out
 
@@ -128,11 +171,11 @@ def _image_detections(conf: LabelConfig, images: list[list[str | None]],
         node_dets = []
         for path in row:
             if path is None:
-                raise InputError("a keyframe has no image path (the dataset has no images); use "
+                raise InputError("a frame has no image path (the dataset has no images); use "
                                  "--detector groundtruth on simulated data")
             image = cv2.imread(path, cv2.IMREAD_COLOR)
             if image is None:
-                raise InputError(f"cannot read keyframe image {path}")
+                raise InputError(f"cannot read frame image {path}")
             node_dets.append([(d.label, d.confidence) for d in detector.detect(image)])
             done += 1
             progress(done, total, Path(path).name)
@@ -153,6 +196,8 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
     manifests = {NODES.name: nodes_manifest}
     if frames_manifest is not None:
         manifests[FRAMES.name] = frames_manifest
+    if _uses_segments(conf, graph_dir, nodes_manifest):
+        manifests[SEGMENTS.name] = read_manifest(SEGMENTS.path(graph_dir), SEGMENTS.name, SEGMENTS.schema_version)
     check_lineage(manifests)
     inputs = {name: m.sha256 for name, m in manifests.items()}
     check_config(conf)
@@ -163,7 +208,8 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
     return config, inputs, nodes_manifest
 
 
-def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str, skipped: bool) -> LabelOutputs:
+def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str, frames: str,
+             skipped: bool) -> LabelOutputs:
     classes = sorted({o for lab in labels for o in lab.objects.objects})
     room_types = collections.Counter(lab.room_type or "unknown" for lab in labels)
     return LabelOutputs(
@@ -175,6 +221,7 @@ def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str
         room_types=dict(sorted(room_types.items())),
         detector=detector,
         text_encoder=encoder,
+        frames=frames,
         skipped=skipped,
     )
 
@@ -200,12 +247,15 @@ def run(
         labels, labels_manifest = read_labels(out_dir, nodes_manifest)
         if is_fresh(LABEL_EMBEDDINGS.path(out_dir), config, {**inputs, LABELS.name: labels_manifest.sha256}):
             extra = labels_manifest.extra
-            return _summary(labels, out_dir, str(extra.get("detector")), str(extra.get("text_encoder")), True)
+            return _summary(labels, out_dir, str(extra.get("detector")), str(extra.get("text_encoder")),
+                            str(extra.get("frames", FrameSource.KEYFRAMES.value)), True)
     graph = read_graph(graph_dir)
-    images = keyframe_image_paths(graph, graph_dir)
+    frames_per_node, source, _ = labelled_frames(conf, graph, graph_dir, nodes_manifest)
+    images = frame_image_paths(graph, graph_dir, frames_per_node)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.GROUNDTRUTH:
-        detections, detector_name = _groundtruth_detections(graph, graph_dir, images, progress), spec.kind.value
+        detections = _groundtruth_detections(graph, graph_dir, frames_per_node, images, progress)
+        detector_name = spec.kind.value
     else:
         detections, detector_name = _image_detections(conf, images, progress)
     if encoder is None:
@@ -239,6 +289,7 @@ def run(
         support=node_presence(node_objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True),
     )
     extra = {"detector": detector_name, "text_encoder": encoder.name, "embedding_dim": int(encoder.dim),
-             "pose_frame": graph.pose_frame.value, "nodes": graph.num_nodes}
+             "pose_frame": graph.pose_frame.value, "nodes": graph.num_nodes, "frames": source.value,
+             "frames_labelled": sum(len(f) for f in frames_per_node)}
     write_labels(out_dir, labels, embeddings, config=config, inputs=inputs, extra=extra)
-    return _summary(labels, out_dir, detector_name, encoder.name, False)
+    return _summary(labels, out_dir, detector_name, encoder.name, source.value, False)

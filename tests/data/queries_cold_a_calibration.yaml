@@ -1,0 +1,31 @@
+# Calibration queries for rendered COLD part-A maps: query.min_score is fitted on these, never on
+# queries_cold_a.yaml. Same format and categories; other phrasings, other objects, other absent places.
+queries:
+  - {text: "I am hungry, where is the kitchen", lang: en, expect: KT}
+  - {text: "tengo hambre, ¿dónde está la cocina?", lang: es, expect: KT}
+  - {text: "where is the microwave", lang: en, expect: KT}
+  - {text: "¿dónde está el microondas?", lang: es, expect: KT}
+  - {text: "where is the bathroom", lang: en, expect: TL}
+  - {text: "¿dónde están los servicios?", lang: es, expect: TL}
+  - {text: "I want to work at my computer", lang: en, expect: [1PO, 2PO, LO, CNR]}
+  - {text: "quiero trabajar en el portátil", lang: es, expect: [1PO, 2PO, LO, CNR]}
+  - {text: "take me to my colleague's office", lang: en, expect: [1PO, 2PO, LO]}
+  - {text: "llévame al despacho de mi compañero", lang: es, expect: [1PO, 2PO, LO]}
+  - {text: "where do we have the meeting", lang: en, expect: CNR}
+  - {text: "¿dónde es la reunión?", lang: es, expect: CNR}
+  - {text: "the staircase please", lang: en, expect: ST}
+  - {text: "quiero bajar por la escalera", lang: es, expect: ST}
+  - {text: "bring me to the hallway", lang: en, expect: CR}
+  - {text: "llévame al vestíbulo", lang: es, expect: CR}
+  - {text: "the copy room", lang: en, expect: PA}
+  - {text: "quiero hacer una fotocopia", lang: es, expect: PA}
+  - {text: "take me to the attic", lang: en, expect: none}
+  - {text: "llévame al sótano", lang: es, expect: none}
+  - {text: "go to the living room", lang: en, expect: none}
+  - {text: "ve al salón de casa", lang: es, expect: none}
+  - {text: "where is the horse", lang: en, expect: none}
+  - {text: "¿dónde está la bicicleta?", lang: es, expect: none}
+  - {text: "take me to the sauna", lang: en, expect: none}
+  - {text: "llévame a la playa", lang: es, expect: none}
+  - {text: "go to the chapel", lang: en, expect: none}
+  - {text: "ve a la peluquería", lang: es, expect: none}
