@@ -65,6 +65,21 @@ class TestHelpers:
         assert segment_revisits(xy, ["A"] * 60 + ["B"] * 60, seg) == set()  # another room is no revisit
         assert segment_revisits(xy[:60], ["A"] * 60, np.zeros(60, dtype=np.int64)) == set()
 
+    def test_same_facing_revisits_need_the_heading(self) -> None:
+        # out along x and back the other way: a revisit, but facing away; turning round first faces the same way
+        x = np.concatenate([np.linspace(0, 6, 60), np.linspace(6, 0, 60)])
+        xy = np.column_stack([x, np.zeros_like(x)])
+        seg = np.repeat([0, 1], 60)
+        back = np.concatenate([np.zeros(60), np.full(60, np.pi)])
+        assert segment_revisits(xy, ["A"] * 120, seg, gt_theta=back, max_dtheta_rad=np.pi / 4) == set()
+        assert segment_revisits(xy, ["A"] * 120, seg, gt_theta=back) == {(1, 0)}  # default: any heading
+        reversing = np.zeros(120)  # drives back in reverse, still facing +x; -π and π are one heading
+        assert segment_revisits(xy, ["A"] * 120, seg, gt_theta=reversing, max_dtheta_rad=0.1) == {(1, 0)}
+        wrapped = np.concatenate([np.full(60, -np.pi + 0.01), np.full(60, np.pi - 0.01)])
+        assert segment_revisits(xy, ["A"] * 120, seg, gt_theta=wrapped, max_dtheta_rad=0.1) == {(1, 0)}
+        with pytest.raises(ShapeError, match="gt_theta"):
+            segment_revisits(xy, ["A"] * 120, seg, gt_theta=np.zeros(3))
+
 
 def line_graph(poses: np.ndarray, gt_xy: np.ndarray, rooms: list[str], frame: PoseFrame) -> Graph:
     k = len(poses)
@@ -109,6 +124,12 @@ class TestOnABuild:
         assert ev.lc_f1 is not None and 0 < ev.lc_f1 <= 1
         assert ev.doorways_traversed > 0 and ev.doorway_coverage is not None
         assert ev.ate_raw_m == pytest.approx(0.0, abs=1e-9)
+        assert ev.revisit_segments_same_facing is not None and ev.lc_recall_ceiling is not None
+        assert 0 < ev.revisit_segments_same_facing <= ev.revisit_segments
+        assert ev.lc_recall_ceiling == pytest.approx(ev.revisit_segments_same_facing / ev.revisit_segments)
+        strict = evaluate_map(result.graph, result.decisions, *args, same_facing_dtheta_rad=0.0)
+        assert strict.revisit_segments_same_facing is not None
+        assert strict.revisit_segments_same_facing <= ev.revisit_segments_same_facing
         # relabel one accepted closure to a node of another room: precision and false merges must react
         decisions = list(result.decisions)
         i = next(i for i, d in enumerate(decisions) if d.accepted)

@@ -9,6 +9,12 @@ segment revisits an earlier segment when any of their frames do. A loop closure 
 node n is correct when a segment of n that is older than s is revisited by s; recall is over the
 segments that revisit some older segment.
 
+Recall ceiling of visual confirmation: a camera confirms a revisit only when it sees the place
+again, so a revisiting segment counts as *same-facing* when one of its revisit frame pairs also
+differs in ground-truth heading by at most ``same_facing_dtheta_rad`` (45°). The share of
+revisiting segments that are same-facing bounds the recall any appearance-confirmed loop closure
+can reach on the recording.
+
 Node ATE compares each node's position (the mean of its segments' representative poses) with the
 mean ground truth of the same frames, after an SE(2) Umeyama fit (rotation and translation, no
 scale) of the estimate onto ground truth; the raw figure uses the same nodes placed by raw
@@ -67,6 +73,8 @@ class MapEvaluation:
     map_bytes: int
     pose_frame: str
     revisit_truth: str = "computed"  # where the loop-closure truth came from
+    revisit_segments_same_facing: int | None = None  # revisiting segments with a same-facing revisit pair
+    lc_recall_ceiling: float | None = None  # their share of the revisiting segments (visual-recall bound)
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
@@ -125,12 +133,17 @@ def room_visits(room: Sequence[str | None]) -> np.ndarray:
 
 def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segment: np.ndarray,
                      radius_m: float = 1.5, min_path_m: float = 3.0,
-                     max_points: int = 20000) -> set[tuple[int, int]]:
+                     max_points: int = 20000, *, gt_theta: np.ndarray | None = None,
+                     max_dtheta_rad: float = math.pi) -> set[tuple[int, int]]:
     """Pairs (s, s′) with s′ < s where some frame of s revisits some frame of s′ (see module docstring).
 
     Frames are subsampled evenly to at most ``max_points`` to bound the cost on long recordings.
+    With ``gt_theta`` (N,) ground-truth headings (rad), only frame pairs whose headings differ by at
+    most ``max_dtheta_rad`` count (same-facing revisits).
     """
     gt_xy = np.asarray(gt_xy, float)
+    if gt_theta is not None and np.shape(gt_theta) != (len(gt_xy),):
+        raise ShapeError(f"gt_theta must be ({len(gt_xy)},), got {np.shape(gt_theta)}")
     n = len(gt_xy)
     stride = max(1, math.ceil(n / max_points))
     idx = np.arange(0, n, stride)
@@ -147,6 +160,10 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     fa, fb = ok[pairs[:, 0]], ok[pairs[:, 1]]
     room_arr = np.array([r if r is not None else "" for r in room], dtype=object)
     keep = (room_arr[fa] == room_arr[fb]) & (np.abs(arc[fb] - arc[fa]) >= min_path_m)
+    if gt_theta is not None:
+        theta = np.asarray(gt_theta, float)
+        dtheta = np.abs(np.remainder(theta[fa] - theta[fb] + np.pi, 2 * np.pi) - np.pi)  # in [0, π], NaN unknown
+        keep &= dtheta <= max_dtheta_rad
     sa, sb = frame_segment[fa[keep]], frame_segment[fb[keep]]
     lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
     return {(int(h), int(lo_)) for h, lo_ in zip(hi, lo, strict=True) if h != lo_}
@@ -207,6 +224,7 @@ def evaluate_map(
     revisit_radius_m: float = 1.5,
     revisit_min_path_m: float = 3.0,
     doorway_radius_m: float = 1.0,
+    same_facing_dtheta_rad: float = math.pi / 4,
 ) -> MapEvaluation:
     """Score a map built from one recording against that recording's ground truth.
 
@@ -221,6 +239,7 @@ def evaluate_map(
         map_bytes: size of the graph artefacts on disk.
         frame_revisits: (N,) per frame the earlier frames it revisits (``revisits.parquet``); computed
             from the ground-truth poses and rooms when None.
+        same_facing_dtheta_rad: heading difference (rad) under which a revisit pair is same-facing.
     """
     n = len(trajectory.frame)
     if len(room) not in (0, n):
@@ -259,6 +278,13 @@ def evaluate_map(
     else:
         revisits = set()
     revisiting = {s for s, _ in revisits}
+    same_facing = ceiling = None
+    gt_theta = trajectory.gt[:, 2]
+    if have_gt and labelled and np.isfinite(gt_theta).any():
+        facing = segment_revisits(gt_xy_frames, room, frame_segment, revisit_radius_m, revisit_min_path_m,
+                                  gt_theta=gt_theta, max_dtheta_rad=same_facing_dtheta_rad)
+        same_facing = len({s for s, t in facing if (s, t) in revisits})
+        ceiling = _ratio(same_facing, len(revisiting))
     accepted = [d for d in decisions if d.accepted]
     tp = 0
     false_merges = 0
@@ -330,6 +356,7 @@ def evaluate_map(
         ate_raw_m=ate_raw, ate_opt_m=ate_opt, edges_through_walls=walls, map_bytes=int(map_bytes),
         pose_frame=graph.pose_frame.value,
         revisit_truth="revisits.parquet" if frame_revisits is not None else "computed",
+        revisit_segments_same_facing=same_facing, lc_recall_ceiling=ceiling,
     )
 
 
