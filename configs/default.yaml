@@ -236,17 +236,19 @@ label:
   # a query for a room type the map lacks gets less credit at look-alike rooms).
   room_sharpness: 1.0
   # Vocabulary (data, not code, applied to every language through the embedding): room types with their
-  # English name, other names (also) and the COCO classes they hold. A node's room-type affinity is the
+  # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
+  # which a node must show one to be that room at all (requires). A node's room-type affinity is the
   # weighted Jaccard index between its objects and each list. The lists follow the built-in simulator's
   # rooms (core/office.py ROOM_OBJECTS); edit them for your building. A layer replaces the whole list.
   rooms:
     - {name: corridor, also: [hallway, hall, passage], objects: [potted plant, bench, clock]}
     - {name: kitchen, also: [kitchenette, coffee kitchen, break room],
-       objects: [refrigerator, microwave, oven, sink, toaster, cup, bottle]}
+       objects: [refrigerator, microwave, oven, sink, toaster, cup, bottle],
+       requires: [refrigerator, microwave, oven, toaster]}
     - {name: toilet, also: [bathroom, restroom, washroom, lavatory, WC], objects: [toilet, sink]}
     - {name: office, also: [study, workplace, desk], objects: [chair, laptop, tv, keyboard, mouse, book]}
     - {name: conference room, also: [meeting room, boardroom, seminar room],
-       objects: [chair, dining table, tv, laptop, bottle]}
+       objects: [chair, dining table, tv, laptop, bottle], requires: [dining table]}
     - {name: printer area, also: [printer, copy room, photocopier], objects: [book, clock, potted plant]}
     - {name: stairs, also: [staircase, stairway, steps], objects: [potted plant]}
     - {name: lab, also: [laboratory, workshop], objects: [chair, laptop, tv, keyboard, mouse, bottle]}

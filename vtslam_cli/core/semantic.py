@@ -92,11 +92,17 @@ class QueryMethod(str, enum.Enum):
 
 @dataclasses.dataclass(frozen=True)
 class RoomType:
-    """A kind of room: its English name, other names for it, and the COCO classes it holds."""
+    """A kind of room: its English name, other names for it, and the COCO classes it holds.
+
+    ``requires`` lists classes of which a node must show at least one to fit the room at all (a
+    meeting room has a table): without it a room whose list is a subset of another's (chairs and a
+    laptop) would claim every node of the other kind.
+    """
 
     name: str
     also: tuple[str, ...] = ()
     objects: tuple[str, ...] = ()
+    requires: tuple[str, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -161,6 +167,9 @@ class LabelConfig:
             stray = sorted(set(room.objects) - known)
             if stray:
                 raise ConfigError(f"label.rooms {room.name!r} lists objects that are not COCO classes: {stray}")
+            stray = sorted(set(room.requires) - set(room.objects))
+            if stray:
+                raise ConfigError(f"label.rooms {room.name!r} requires objects it does not list: {stray}")
         stray = sorted({o.object for o in object_names} - known)
         if stray:
             raise ConfigError(f"label.object_names lists objects that are not COCO classes: {stray}")
@@ -296,13 +305,14 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
     The fit of a room type is the weighted Jaccard index between the node's objects (weights in
     [0, 1]) and the room's list, divided by the best fit of that node: a node is fully "present" as
     its best-fitting room type and partly as similar ones, the ratio raised to ``sharpness`` (higher:
-    less credit to look-alike rooms). A node where no object of any room was seen fits ``empty_room``
-    (e.g. a corridor) only.
+    less credit to look-alike rooms). A room with ``requires`` fits only a node that shows one of
+    them. A node that fits no room (no object of any room seen) fits ``empty_room`` (e.g. a corridor)
+    only.
     """
     affinity = np.zeros(len(rooms), dtype=np.float64)
     total = sum(weights.values())
     for i, room in enumerate(rooms):
-        if not room.objects:
+        if not room.objects or (room.requires and not any(weights.get(o, 0.0) > 0 for o in room.requires)):
             continue
         inside = sum(weights.get(o, 0.0) for o in room.objects)
         outside = total - inside
