@@ -21,7 +21,7 @@ def test_label_twice_skips(labelled: Path, capsys: pytest.CaptureFixture[str]) -
     second = run_cli(capsys, ["label", labelled, "--detector", "groundtruth", "--json"])
     payload = json.loads(second.out)
     assert second.code == 0 and payload["skipped"] is True and payload["nodes"] == 18
-    assert "kitchen" in payload["room_types"]
+    assert "kitchen" in payload["room_types"] and payload["frames"] == "keyframes"  # the world has no segments
     table = run_cli(capsys, ["label", labelled, "--detector", "groundtruth", "--overwrite"])
     assert table.code == 0 and "labels.parquet" in table.out
 

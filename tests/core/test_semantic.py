@@ -15,6 +15,7 @@ from vtslam_cli.core.semantic import (
     aggregate_node,
     build_vocabulary,
     describe,
+    node_frames,
     node_presence,
     rank_nodes,
     room_affinity,
@@ -74,11 +75,44 @@ class TestRoomAffinity:
         sharp = room_affinity({"sink": 1.0, "toilet": 1.0}, ROOMS, "", 3.0)
         assert sharp[2] == soft[2] == 1.0 and sharp[1] < soft[1]
 
+    def test_required_object_gates_the_room(self) -> None:
+        """A node with chairs and a laptop is an office, not a meeting room without its table."""
+        rooms = (RoomType("office", (), ("chair", "laptop", "tv", "keyboard", "mouse", "book")),
+                 RoomType("meeting room", (), ("chair", "dining table", "tv", "laptop"), ("dining table",)))
+        seen = {"chair": 1.0, "laptop": 1.0}
+        assert room_affinity(seen, (*rooms[:1], dataclasses.replace(rooms[1], requires=())))[1] == 1.0
+        np.testing.assert_array_equal(room_affinity(seen, rooms), [1.0, 0.0])
+        assert room_affinity({**seen, "dining table": 0.2}, rooms)[1] == 1.0
+        np.testing.assert_array_equal(room_affinity({"dining table": 0.0}, rooms[1:], "meeting room"), [1.0])
+
     @settings(max_examples=40, deadline=None)
     @given(st.dictionaries(st.sampled_from(COCO_CLASSES), st.floats(0.01, 1.0), max_size=6))
     def test_range(self, weights: dict) -> None:
         aff = room_affinity(weights, ROOMS, "corridor")
         assert np.all((aff >= 0) & (aff <= 1)) and aff.max() == 1.0
+
+
+class TestNodeFrames:
+    def test_segments_with_stride_and_keyframes(self) -> None:
+        assert node_frames((5, 7), [(0, 6)], 3) == (0, 3, 5, 6, 7)
+        assert node_frames((12,), [(10, 13), (0, 1)], 1) == (0, 1, 10, 11, 12, 13)
+        assert node_frames((4, 2), [], 2) == (2, 4)
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.tuples(st.integers(0, 50), st.integers(0, 20)), max_size=4),
+           st.lists(st.integers(0, 80), max_size=5), st.integers(1, 6))
+    def test_covers_keyframes_and_segment_starts(self, ranges: list, keyframes: list, stride: int) -> None:
+        ranges = [(start, start + length) for start, length in ranges]
+        frames = node_frames(keyframes, ranges, stride)
+        assert list(frames) == sorted(set(frames)) and set(keyframes) <= set(frames)
+        inside = set(keyframes) | {f for a, b in ranges for f in range(a, b + 1)}
+        assert {a for a, _ in ranges} <= set(frames) <= inside
+        assert set(node_frames(keyframes, ranges, 1)) == inside
+
+    @pytest.mark.parametrize("ranges, stride", [([(3, 2)], 1), ([(-1, 2)], 1), ([(0, 2)], 0)])
+    def test_bad_input(self, ranges: list, stride: int) -> None:
+        with pytest.raises(ShapeError):
+            node_frames((), ranges, stride)
 
 
 class TestDescribe:
@@ -185,6 +219,9 @@ class TestConfigs:
         {"rooms": [{"name": "x"}], "empty_room": "corridor"},
         {"min_confidence": 1.5, "rooms": ()},
         {"object_names": [{"object": "unicorn", "names": ["u"]}], "rooms": ()},
+        {"rooms": [{"name": "x", "objects": ["chair"], "requires": ["dining table"]}], "empty_room": "x"},
+        {"frames": "panorama", "rooms": ()},
+        {"frame_stride": 0, "rooms": ()},
     ])
     def test_bad_label_config(self, kwargs: dict) -> None:
         with pytest.raises(ConfigError):

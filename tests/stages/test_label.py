@@ -4,11 +4,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.semantic_maps import write_world
-from vtslam_cli.core.semantic import LabelConfig
-from vtslam_cli.errors import InputError
+from tests.semantic_maps import make_world_graph, write_world
+from vtslam_cli.core.segment import Segments
+from vtslam_cli.core.semantic import FrameSource, LabelConfig
+from vtslam_cli.errors import ArtefactError, InputError
+from vtslam_cli.io.artefacts import read_manifest, write_table
 from vtslam_cli.io.config import load_config, section
+from vtslam_cli.io.graph_store import write_graph
 from vtslam_cli.io.labels_store import read_labels
+from vtslam_cli.io.schemas import FRAMES, SEGMENTS
+from vtslam_cli.io.segments_table import segments_table
 from vtslam_cli.stages import label as label_stage
 
 
@@ -71,3 +76,54 @@ def test_missing_image_is_an_input_error(tmp_path: Path) -> None:
                       image_paths=[str(tmp_path / "absent0.jpeg"), str(tmp_path / "absent1.jpeg")])
     with pytest.raises(InputError, match="cannot read frame image"):
         label_stage.run(_conf(), run)
+
+
+def _world_with_segments(run_dir: Path, frames_per_node: int = 4) -> tuple[Path, list[list[str]]]:
+    """The synthetic world rebuilt as build-graph would leave it: one segment of ``frames_per_node``
+    frames per node, of which only the first is a keyframe, and segments.parquet among the graph's inputs."""
+    run = write_world(run_dir, keyframes=frames_per_node)
+    graph, visible = make_world_graph(keyframes=frames_per_node)
+    k = graph.num_nodes
+    start = np.arange(k, dtype=np.int64) * frames_per_node
+    segments = Segments(start, start + frames_per_node - 1, start.copy(), tuple(np.array([s]) for s in start))
+    seg_manifest = write_table(SEGMENTS.path(run), segments_table(segments), artefact=SEGMENTS.name,
+                               schema_version=SEGMENTS.schema_version, stage="segment", config={}, inputs={})
+    frames_manifest = read_manifest(FRAMES.path(run), FRAMES.name, FRAMES.schema_version)
+    graph = dataclasses.replace(graph, keyframes=tuple((int(s),) for s in start),
+                                keyframe_images=tuple((f"t{int(s)}.jpeg",) for s in start))
+    write_graph(run, graph, stage="build-graph", config={"seed": 0},
+                inputs={FRAMES.name: frames_manifest.sha256, SEGMENTS.name: seg_manifest.sha256})
+    return run, visible
+
+
+def test_segment_frames_are_labelled_with_a_stride(tmp_path: Path) -> None:
+    run, visible = _world_with_segments(tmp_path / "run")
+    conf = _conf(detector="groundtruth", frame_stride=2)
+    result = label_stage.run(conf, run)
+    assert result.frames == FrameSource.SEGMENTS.value
+    labels, manifest = read_labels(run)
+    assert manifest.extra["frames_labelled"] == 2 * len(labels)
+    for row, lab in enumerate(labels):
+        seen = {o for f in (4 * row, 4 * row + 2) for o in visible[f]}
+        assert lab.objects.num_keyframes == 2 and set(lab.objects.objects) == seen, row
+    assert label_stage.run(conf, run).skipped
+    every = label_stage.run(dataclasses.replace(conf, frame_stride=1), run)
+    assert not every.skipped and read_labels(run)[1].extra["frames_labelled"] == 4 * len(labels)
+    only_keyframes = label_stage.run(dataclasses.replace(conf, frames=FrameSource.KEYFRAMES), run)
+    assert only_keyframes.frames == "keyframes"
+    assert all(lab.objects.num_keyframes == 1 for lab in read_labels(run)[0])
+
+
+def test_graph_without_segments_is_labelled_from_keyframes(tmp_path: Path) -> None:
+    result = label_stage.run(_conf(detector="groundtruth"), write_world(tmp_path / "run"))
+    assert result.frames == "keyframes"
+
+
+def test_segments_changed_after_the_graph_are_refused(tmp_path: Path) -> None:
+    run, _ = _world_with_segments(tmp_path / "run")
+    segments = Segments(np.array([0]), np.array([71]), np.array([0]), (np.array([0]),))
+    write_table(SEGMENTS.path(run), segments_table(segments), artefact=SEGMENTS.name,
+                schema_version=SEGMENTS.schema_version, stage="segment", config={}, inputs={})
+    with pytest.raises(ArtefactError, match="segments"):
+        label_stage.run(_conf(detector="groundtruth"), run)
+    assert not (run / "labels.parquet").exists()

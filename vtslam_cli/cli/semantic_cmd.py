@@ -104,7 +104,8 @@ def label_command(
         print_json({
             "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
             "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
-            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path), "skipped": result.skipped,
+            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path),
+            "skipped": result.skipped,
         })
         return
     table = Table(title=f"{result.labels_path}" + (" (up to date)" if result.skipped else ""))

@@ -161,7 +161,11 @@ class LabelConfig:
         object.__setattr__(self, "rooms", rooms)
         object.__setattr__(self, "object_names", object_names)
         object.__setattr__(self, "text_encoder", TextEncoderName(self.text_encoder))
-        object.__setattr__(self, "frames", FrameSource(self.frames))
+        try:
+            object.__setattr__(self, "frames", FrameSource(self.frames))
+        except ValueError:
+            raise ConfigError(f"label.frames must be one of {[f.value for f in FrameSource]}, got "
+                              f"{self.frames!r}") from None
         known = set(COCO_CLASSES)
         for room in rooms:
             stray = sorted(set(room.objects) - known)
