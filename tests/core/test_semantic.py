@@ -15,8 +15,10 @@ from vtslam_cli.core.semantic import (
     aggregate_node,
     build_vocabulary,
     describe,
+    frame_room_affinity,
     node_frames,
     node_presence,
+    presence_from_detections,
     rank_nodes,
     room_affinity,
     score_queries,
@@ -90,6 +92,38 @@ class TestRoomAffinity:
     def test_range(self, weights: dict) -> None:
         aff = room_affinity(weights, ROOMS, "corridor")
         assert np.all((aff >= 0) & (aff <= 1)) and aff.max() == 1.0
+
+
+class TestFrameRoomAffinity:
+    def test_a_corridor_glimpsing_a_toilet_stays_a_corridor(self) -> None:
+        """The node-level fit calls it a toilet as much as a corridor; three frames in four say corridor."""
+        frames = [[("potted plant", 1.0)], [("bench", 0.9)], [("bench", 1.0), ("potted plant", 0.8)],
+                  [("toilet", 1.0), ("sink", 0.7)]]
+        aff = frame_room_affinity(frames, ROOMS, "corridor")
+        assert aff[0] == pytest.approx(0.75) and aff[2] == pytest.approx(0.25) and aff[0] > aff[2]
+        node = room_affinity({"potted plant": 1, "bench": 1, "toilet": 1, "sink": 1}, ROOMS, "corridor")
+        assert node[2] == node[0] == 1.0
+
+    def test_empty_and_filtered_frames(self) -> None:
+        frames = [[], [("refrigerator", 0.2)], [("dog", 1.0)]]
+        np.testing.assert_array_equal(frame_room_affinity(frames, ROOMS, "corridor", min_confidence=0.5), [1, 0, 0])
+        assert frame_room_affinity(frames, ROOMS, "corridor")[1] == 1.0
+        np.testing.assert_array_equal(frame_room_affinity(frames, ROOMS, "corridor", classes={"dog"}), [1, 0, 0])
+
+    def test_required_object_counts_for_the_node_not_each_frame(self) -> None:
+        rooms = (RoomType("office", (), ("chair", "laptop", "tv", "keyboard", "mouse", "book")),
+                 RoomType("meeting room", (), ("chair", "dining table", "tv", "laptop"), ("dining table",)))
+        meeting = [[("chair", 1.0), ("laptop", 1.0)], [("dining table", 1.0), ("chair", 1.0)]]
+        assert frame_room_affinity(meeting, rooms)[1] == 1.0
+        assert frame_room_affinity(meeting[:1], rooms)[1] == 0.0
+
+    @settings(max_examples=30, deadline=None)
+    @given(st.lists(st.lists(st.tuples(st.sampled_from(COCO_CLASSES[55:]), st.floats(0.0, 1.0)), max_size=4),
+                    max_size=6))
+    def test_range_and_order_free(self, frames: list) -> None:
+        aff = frame_room_affinity(frames, ROOMS, "corridor")
+        assert aff.shape == (3,) and np.all((aff >= 0) & (aff <= 1)) and aff.max() > 0
+        np.testing.assert_allclose(frame_room_affinity(frames[::-1], ROOMS, "corridor"), aff)
 
 
 class TestNodeFrames:
@@ -232,6 +266,21 @@ class TestConfigs:
             QueryConfig(temperature=0)
         with pytest.raises(ConfigError):
             QueryConfig(top_k=0)
+
+
+def test_presence_from_detections_is_the_label_stage_presence() -> None:
+    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5)
+    vocabulary = build_vocabulary(ROOMS)
+    detections = [[[("toilet", 1.0)], [("sink", 0.8)], [], []], [[("bench", 1.0)]] * 3 + [[("toilet", 0.9)]]]
+    nodes = presence_from_detections([7, 9], detections, conf, vocabulary)
+    assert [n.node for n in nodes.objects] == [7, 9] and nodes.presence.shape == (2, len(vocabulary.keys))
+    toilet = vocabulary.keys.index("object:toilet")
+    assert nodes.presence[0, toilet] == pytest.approx(0.5) and nodes.presence[1, toilet] == pytest.approx(0.45)
+    assert nodes.support[1, toilet] == pytest.approx(0.225)
+    np.testing.assert_allclose(nodes.presence[:, :3], nodes.room_affinity)
+    assert nodes.room_affinity[1, 0] == pytest.approx(0.75)
+    with pytest.raises(ShapeError):
+        presence_from_detections([1], detections, conf, vocabulary)
 
 
 def test_node_objects_weights() -> None:

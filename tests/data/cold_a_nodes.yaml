@@ -1,95 +1,231 @@
-# Nodes of rendered COLD part-A maps as `vtslam label --set label.detector=groundtruth` sees them (default
-# label config: frames: segments, frame_stride: 2), for the query regression test (tests/core/test_semantic_cold.py).
-# Made from /tmp/vtslam-eval/runs/<map>/ (frames + descriptors of the rendered recordings) with
-# `vtslam segment R && vtslam build-graph R --set graph.poses=gt && vtslam label R --set label.detector=groundtruth`:
-# per node its majority ground-truth category, the number of frames labelled and, per class, in how many of
-# them the simulator saw it (the groundtruth detector's confidence is 1).
+# Nodes of rendered COLD part-A maps as `vtslam label --set label.detector=groundtruth` sees them (label
+# config default: frames: segments, frame_stride: 2), for the query regression test
+# tests/core/test_semantic_cold.py. Made from /tmp/vtslam-eval/runs/<recording>/ (frames and descriptors of the
+# rendered recordings) with `vtslam segment R && vtslam build-graph R [--set graph.poses=gt] && vtslam label R
+# --set label.detector=groundtruth`; maps whose nodes came out the same with both poses are listed once.
+# Per node: its majority ground-truth category and its labelled frames as runs [count, "objects|seen"] of
+# identical consecutive frames (the groundtruth detector's confidence is 1).
 maps:
-  freiburg_seq1_cloudy:
-    - {category: CR, frames: 62, seen: {"book": 58, "potted plant": 10, "clock": 7}}
-    - {category: PA, frames: 21, seen: {"book": 18, "clock": 16, "potted plant": 15}}
-    - {category: PA, frames: 37, seen: {"bench": 12, "book": 9}}
-    - {category: CR, frames: 110, seen: {"bench": 56, "potted plant": 40, "clock": 13, "laptop": 7}}
-    - {category: 2PO, frames: 42, seen: {"chair": 37, "laptop": 36, "tv": 1}}
-    - {category: 2PO, frames: 46, seen: {"tv": 37, "keyboard": 5}}
-    - {category: CR, frames: 29, seen: {"clock": 7}}
-    - {category: CR, frames: 52, seen: {"clock": 23, "potted plant": 18}}
-    - {category: CR, frames: 30, seen: {"potted plant": 28}}
-    - {category: ST, frames: 28, seen: {"potted plant": 21, "toilet": 9}}
-    - {category: ST, frames: 20, seen: {"toilet": 20, "sink": 1}}
-    - {category: TL, frames: 18, seen: {"toilet": 15, "sink": 1}}
-    - {category: TL, frames: 79, seen: {"toilet": 20, "potted plant": 7, "sink": 6}}
-    - {category: ST, frames: 48, seen: {"potted plant": 20}}
-    - {category: CR, frames: 22, seen: {"potted plant": 5}}
-    - {category: CR, frames: 112, seen: {"bench": 60, "potted plant": 46, "tv": 33, "clock": 13}}
-  freiburg_seq1_sunny:
-    - {category: CR, frames: 62, seen: {"book": 58, "potted plant": 10, "clock": 7}}
-    - {category: PA, frames: 23, seen: {"book": 20, "clock": 18, "potted plant": 17}}
-    - {category: PA, frames: 37, seen: {"bench": 12, "book": 9}}
-    - {category: CR, frames: 111, seen: {"bench": 56, "potted plant": 41, "clock": 12, "laptop": 8}}
-    - {category: CR, frames: 11, seen: {"laptop": 11, "chair": 10}}
-    - {category: 2PO, frames: 32, seen: {"chair": 28, "laptop": 26, "tv": 1}}
-    - {category: 2PO, frames: 44, seen: {"tv": 35, "keyboard": 5}}
-    - {category: CR, frames: 29, seen: {"clock": 7}}
-    - {category: CR, frames: 83, seen: {"potted plant": 47, "clock": 24}}
-    - {category: ST, frames: 26, seen: {"potted plant": 20, "toilet": 8}}
-    - {category: ST, frames: 21, seen: {"toilet": 21, "sink": 1}}
-    - {category: TL, frames: 18, seen: {"toilet": 15, "sink": 1}}
-    - {category: TL, frames: 79, seen: {"toilet": 19, "potted plant": 7, "sink": 6}}
-    - {category: ST, frames: 46, seen: {"potted plant": 19}}
-    - {category: CR, frames: 23, seen: {"potted plant": 6}}
-    - {category: CR, frames: 111, seen: {"bench": 60, "potted plant": 45, "tv": 32, "clock": 13}}
-  freiburg_seq1_night:
-    - {category: CR, frames: 60, seen: {"book": 56, "potted plant": 9, "clock": 6}}
-    - {category: PA, frames: 23, seen: {"book": 20, "clock": 17, "potted plant": 16}}
-    - {category: PA, frames: 38, seen: {"bench": 11, "book": 10}}
-    - {category: CR, frames: 113, seen: {"bench": 57, "potted plant": 41, "clock": 12, "laptop": 8}}
-    - {category: 2PO, frames: 52, seen: {"chair": 37, "laptop": 35, "tv": 11, "keyboard": 5}}
-    - {category: 2PO, frames: 31, seen: {"tv": 24, "keyboard": 1}}
-    - {category: CR, frames: 31, seen: {"clock": 7}}
-    - {category: CR, frames: 54, seen: {"clock": 23, "potted plant": 19}}
-    - {category: CR, frames: 30, seen: {"potted plant": 28}}
-    - {category: ST, frames: 25, seen: {"potted plant": 19, "toilet": 8}}
-    - {category: ST, frames: 21, seen: {"toilet": 21, "sink": 1}}
-    - {category: TL, frames: 19, seen: {"toilet": 16, "sink": 1}}
-    - {category: TL, frames: 79, seen: {"toilet": 19, "potted plant": 7, "sink": 6}}
-    - {category: ST, frames: 45, seen: {"potted plant": 18}}
-    - {category: CR, frames: 24, seen: {"potted plant": 6}}
-    - {category: CR, frames: 111, seen: {"bench": 60, "potted plant": 45, "tv": 32, "clock": 13}}
-  freiburg_seq2_cloudy:
-    - {category: CR, frames: 64, seen: {"potted plant": 14, "book": 7}}
-    - {category: PA, frames: 27, seen: {"book": 24, "potted plant": 21, "keyboard": 4, "laptop": 4, "tv": 4, "clock": 1}}
-    - {category: PA, frames: 38, seen: {"potted plant": 10, "bench": 2, "book": 2, "clock": 2}}
-    - {category: PA, frames: 33, seen: {"potted plant": 33, "bench": 14}}
-    - {category: CR, frames: 34, seen: {"bench": 29, "potted plant": 29, "tv": 12, "clock": 9, "chair": 7, "book": 6, "laptop": 6}}
-    - {category: LO, frames: 61, seen: {"book": 44, "chair": 30, "potted plant": 23, "tv": 9, "laptop": 5}}
-    - {category: LO, frames: 30, seen: {"potted plant": 30, "bench": 3}}
-    - {category: CR, frames: 18, seen: {"potted plant": 15, "clock": 8}}
-    - {category: CR, frames: 108, seen: {"bench": 50, "clock": 32, "chair": 6, "laptop": 5, "potted plant": 4, "tv": 1}}
-    - {category: 2PO, frames: 53, seen: {"laptop": 49, "chair": 47, "tv": 14, "keyboard": 13}}
-    - {category: 2PO, frames: 46, seen: {"tv": 17, "clock": 8}}
-    - {category: CR, frames: 34, seen: {"bench": 8, "clock": 3, "tv": 1}}
-    - {category: CR, frames: 13, seen: {"tv": 9, "mouse": 5, "bench": 4}}
-    - {category: 2PO, frames: 34, seen: {"tv": 18, "laptop": 13, "keyboard": 10, "bench": 8, "chair": 7, "mouse": 1}}
-    - {category: 1PO, frames: 22, seen: {"laptop": 14, "keyboard": 12, "bench": 2}}
-    - {category: 1PO, frames: 41, seen: {"laptop": 21, "chair": 18, "keyboard": 15, "mouse": 13, "tv": 5}}
-    - {category: 2PO, frames: 29, seen: {"keyboard": 22, "laptop": 22, "mouse": 22, "chair": 19, "tv": 1}}
-    - {category: CR, frames: 31, seen: {"bench": 7, "keyboard": 3, "tv": 3}}
-    - {category: CR, frames: 77, seen: {"bench": 18, "potted plant": 6}}
-    - {category: ST, frames: 26, seen: {"potted plant": 26}}
-    - {category: TL, frames: 70, seen: {"toilet": 40, "sink": 6, "potted plant": 1}}
-    - {category: TL, frames: 36, seen: {"potted plant": 8}}
-    - {category: ST, frames: 32, seen: {"potted plant": 2}}
-    - {category: CR, frames: 29, seen: {"bench": 8}}
-    - {category: CR, frames: 137, seen: {"potted plant": 75, "bench": 70, "clock": 53, "microwave": 21, "laptop": 12, "keyboard": 7, "chair": 4}}
-  saarbruecken_seq1_cloudy:
-    - {category: CR, frames: 69, seen: {"bench": 46, "potted plant": 20, "clock": 11}}
-    - {category: CR, frames: 39, seen: {"bench": 15, "clock": 4}}
-    - {category: CR, frames: 13, seen: {"clock": 10}}
-    - {category: CR, frames: 94, seen: {"potted plant": 39, "toilet": 23, "clock": 10, "chair": 4, "mouse": 4, "laptop": 2, "keyboard": 1}}
-    - {category: 2PO, frames: 28, seen: {"chair": 28, "mouse": 28, "keyboard": 21, "laptop": 7, "tv": 2}}
-    - {category: 2PO, frames: 45, seen: {"chair": 20, "mouse": 20, "tv": 7, "keyboard": 4, "laptop": 2}}
-    - {category: CR, frames: 30, seen: {"potted plant": 12, "clock": 5}}
-    - {category: PA, frames: 74, seen: {"clock": 32, "potted plant": 7, "book": 3}}
-    - {category: PA, frames: 54, seen: {"laptop": 23, "chair": 10, "clock": 8}}
-    - {category: CR, frames: 75, seen: {"bench": 37, "clock": 23, "potted plant": 5, "toilet": 3}}
+  freiburg_seq1_cloudy_gt:
+    - {category: CR, frames: [[51, "book"], [1, ""], [3, "potted plant"], [7, "book|clock|potted plant"]]}
+    - {category: PA, frames: [[15, "book|clock|potted plant"], [1, "book|clock"], [2, "book"], [3, ""]]}
+    - {category: PA, frames: [[5, ""], [9, "book"], [11, ""], [12, "bench"]]}
+    - {category: CR, frames: [[41, "bench"], [15, "bench|potted plant"], [25, "potted plant"], [6, ""], [13, "clock"], [3, ""], [7, "laptop"]]}
+    - {category: 2PO, frames: [[1, "laptop"], [35, "chair|laptop"], [2, "chair"], [3, ""], [1, "tv"]]}
+    - {category: 2PO, frames: [[2, "tv"], [1, "keyboard|tv"], [4, "tv"], [4, "keyboard|tv"], [26, "tv"], [9, ""]]}
+    - {category: CR, frames: [[22, ""], [7, "clock"]]}
+    - {category: CR, frames: [[23, "clock"], [10, ""], [3, "potted plant"], [1, ""], [15, "potted plant"]]}
+    - {category: CR, frames: [[21, "potted plant"], [2, ""], [7, "potted plant"]]}
+    - {category: ST, frames: [[19, "potted plant"], [2, "potted plant|toilet"], [7, "toilet"]]}
+    - {category: ST, frames: [[19, "toilet"], [1, "sink|toilet"]]}
+    - {category: TL, frames: [[1, "sink|toilet"], [6, "toilet"], [3, ""], [8, "toilet"]]}
+    - {category: TL, frames: [[9, "toilet"], [13, ""], [6, "sink"], [11, ""], [11, "toilet"], [22, ""], [7, "potted plant"]]}
+    - {category: ST, frames: [[12, "potted plant"], [28, ""], [8, "potted plant"]]}
+    - {category: CR, frames: [[5, "potted plant"], [17, ""]]}
+    - {category: CR, frames: [[1, ""], [9, "clock"], [3, ""], [4, "clock"], [5, ""], [1, "tv"], [3, "potted plant|tv"], [2, "potted plant"], [23, "potted plant|tv"], [6, "bench|potted plant|tv"], [12, "bench|potted plant"], [42, "bench"], [1, ""]]}
+  freiburg_seq1_night_gt:
+    - {category: CR, frames: [[50, "book"], [1, ""], [3, "potted plant"], [6, "book|clock|potted plant"]]}
+    - {category: PA, frames: [[16, "book|clock|potted plant"], [1, "book|clock"], [3, "book"], [3, ""]]}
+    - {category: PA, frames: [[5, ""], [10, "book"], [12, ""], [11, "bench"]]}
+    - {category: CR, frames: [[43, "bench"], [14, "bench|potted plant"], [27, "potted plant"], [6, ""], [12, "clock"], [3, ""], [8, "laptop"]]}
+    - {category: 2PO, frames: [[1, "laptop"], [34, "chair|laptop"], [3, "chair"], [3, ""], [2, "tv"], [1, "keyboard|tv"], [4, "tv"], [4, "keyboard|tv"]]}
+    - {category: 2PO, frames: [[1, "keyboard|tv"], [23, "tv"], [7, ""]]}
+    - {category: CR, frames: [[24, ""], [7, "clock"]]}
+    - {category: CR, frames: [[23, "clock"], [11, ""], [3, "potted plant"], [1, ""], [16, "potted plant"]]}
+    - {category: CR, frames: [[22, "potted plant"], [2, ""], [6, "potted plant"]]}
+    - {category: ST, frames: [[17, "potted plant"], [2, "potted plant|toilet"], [6, "toilet"]]}
+    - {category: ST, frames: [[20, "toilet"], [1, "sink|toilet"]]}
+    - {category: TL, frames: [[1, "sink|toilet"], [7, "toilet"], [3, ""], [8, "toilet"]]}
+    - {category: TL, frames: [[9, "toilet"], [14, ""], [6, "sink"], [11, ""], [10, "toilet"], [22, ""], [7, "potted plant"]]}
+    - {category: ST, frames: [[12, "potted plant"], [27, ""], [6, "potted plant"]]}
+    - {category: CR, frames: [[6, "potted plant"], [18, ""]]}
+    - {category: CR, frames: [[1, ""], [9, "clock"], [3, ""], [4, "clock"], [5, ""], [1, "tv"], [3, "potted plant|tv"], [2, "potted plant"], [22, "potted plant|tv"], [6, "bench|potted plant|tv"], [12, "bench|potted plant"], [42, "bench"], [1, ""]]}
+  freiburg_seq1_sunny_gt:
+    - {category: CR, frames: [[51, "book"], [1, ""], [3, "potted plant"], [7, "book|clock|potted plant"]]}
+    - {category: PA, frames: [[17, "book|clock|potted plant"], [1, "book|clock"], [2, "book"], [3, ""]]}
+    - {category: PA, frames: [[5, ""], [9, "book"], [11, ""], [12, "bench"]]}
+    - {category: CR, frames: [[42, "bench"], [14, "bench|potted plant"], [27, "potted plant"], [5, ""], [12, "clock"], [3, ""], [8, "laptop"]]}
+    - {category: CR, frames: [[1, "laptop"], [10, "chair|laptop"]]}
+    - {category: 2PO, frames: [[26, "chair|laptop"], [2, "chair"], [3, ""], [1, "tv"]]}
+    - {category: 2PO, frames: [[2, "tv"], [1, "keyboard|tv"], [4, "tv"], [4, "keyboard|tv"], [24, "tv"], [9, ""]]}
+    - {category: CR, frames: [[22, ""], [7, "clock"]]}
+    - {category: CR, frames: [[24, "clock"], [9, ""], [1, "potted plant"], [1, ""], [40, "potted plant"], [2, ""], [6, "potted plant"]]}
+    - {category: ST, frames: [[18, "potted plant"], [2, "potted plant|toilet"], [6, "toilet"]]}
+    - {category: ST, frames: [[20, "toilet"], [1, "sink|toilet"]]}
+    - {category: TL, frames: [[1, "sink|toilet"], [6, "toilet"], [3, ""], [8, "toilet"]]}
+    - {category: TL, frames: [[9, "toilet"], [13, ""], [6, "sink"], [12, ""], [10, "toilet"], [22, ""], [7, "potted plant"]]}
+    - {category: ST, frames: [[12, "potted plant"], [27, ""], [7, "potted plant"]]}
+    - {category: CR, frames: [[6, "potted plant"], [17, ""]]}
+    - {category: CR, frames: [[1, ""], [9, "clock"], [3, ""], [4, "clock"], [5, ""], [1, "tv"], [3, "potted plant|tv"], [2, "potted plant"], [22, "potted plant|tv"], [6, "bench|potted plant|tv"], [12, "bench|potted plant"], [42, "bench"], [1, ""]]}
+  freiburg_seq2_cloudy_gt:
+    - {category: CR, frames: [[7, "potted plant"], [50, ""], [7, "book|potted plant"]]}
+    - {category: PA, frames: [[21, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [1, "book|clock"]]}
+    - {category: PA, frames: [[2, "book|clock"], [26, ""], [5, "potted plant"], [2, "bench|potted plant"], [3, "potted plant"]]}
+    - {category: PA, frames: [[7, "potted plant"], [4, "bench|potted plant"], [12, "potted plant"], [10, "bench|potted plant"]]}
+    - {category: CR, frames: [[4, "bench|potted plant"], [5, "bench|potted plant|tv"], [9, "bench|potted plant"], [9, "bench|clock|potted plant"], [1, "bench|chair|potted plant|tv"], [1, "bench|book|chair|laptop|potted plant|tv"], [5, "book|chair|laptop|tv"]]}
+    - {category: LO, frames: [[1, "book|chair|laptop|tv"], [2, "book|chair|tv"], [8, "book|chair"], [7, "book|chair|potted plant"], [4, "book|potted plant"], [12, "book"], [10, "book|chair"], [2, "chair|laptop"], [1, "laptop"], [1, "laptop|tv"], [1, "tv"], [4, "potted plant|tv"], [8, "potted plant"]]}
+    - {category: LO, frames: [[2, "potted plant"], [3, "bench|potted plant"], [25, "potted plant"]]}
+    - {category: CR, frames: [[7, "potted plant"], [3, ""], [8, "clock|potted plant"]]}
+    - {category: CR, frames: [[4, "clock|potted plant"], [28, "clock"], [16, ""], [50, "bench"], [4, ""], [1, "chair"], [4, "chair|laptop"], [1, "chair|laptop|tv"]]}
+    - {category: 2PO, frames: [[11, "chair|laptop|tv"], [1, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|laptop"], [27, "chair|laptop"], [1, "laptop"], [1, "keyboard|laptop"], [2, "keyboard"], [1, "keyboard|tv"], [1, "tv"]]}
+    - {category: 2PO, frames: [[2, "tv"], [29, ""], [7, "tv"], [8, "clock|tv"]]}
+    - {category: CR, frames: [[1, "clock|tv"], [2, "clock"], [23, ""], [8, "bench"]]}
+    - {category: CR, frames: [[4, "bench"], [2, "tv"], [5, "mouse|tv"], [2, "tv"]]}
+    - {category: 2PO, frames: [[3, "tv"], [1, "mouse|tv"], [14, "tv"], [3, ""], [3, "laptop"], [2, "keyboard|laptop"], [7, "bench|chair|keyboard|laptop"], [1, "bench|keyboard|laptop"]]}
+    - {category: 1PO, frames: [[2, "bench|keyboard|laptop"], [10, "keyboard|laptop"], [2, "laptop"], [8, ""]]}
+    - {category: 1PO, frames: [[8, ""], [4, "tv"], [1, "mouse|tv"], [2, "mouse"], [1, "laptop"], [1, "keyboard|laptop"], [1, "keyboard|laptop|mouse"], [1, "chair|keyboard|laptop"], [5, "chair|laptop"], [3, "chair"], [2, ""], [3, "keyboard|laptop"], [9, "chair|keyboard|laptop|mouse"]]}
+    - {category: 2PO, frames: [[19, "chair|keyboard|laptop|mouse"], [3, "keyboard|laptop|mouse"], [6, ""], [1, "tv"]]}
+    - {category: CR, frames: [[3, "tv"], [3, ""], [3, "keyboard"], [15, ""], [7, "bench"]]}
+    - {category: CR, frames: [[18, "bench"], [53, ""], [6, "potted plant"]]}
+    - {category: ST, frames: [[26, "potted plant"]]}
+    - {category: TL, frames: [[1, "potted plant"], [4, ""], [26, "toilet"], [4, ""], [14, "toilet"], [8, ""], [6, "sink"], [7, ""]]}
+    - {category: TL, frames: [[28, ""], [8, "potted plant"]]}
+    - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
+    - {category: CR, frames: [[21, ""], [8, "bench"]]}
+    - {category: CR, frames: [[17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [42, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
+  freiburg_seq2_cloudy_odom:
+    - {category: CR, frames: [[7, "potted plant"], [50, ""], [7, "book|potted plant"]]}
+    - {category: PA, frames: [[21, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [1, "book|clock"]]}
+    - {category: PA, frames: [[2, "book|clock"], [26, ""], [5, "potted plant"], [2, "bench|potted plant"], [3, "potted plant"]]}
+    - {category: PA, frames: [[7, "potted plant"], [4, "bench|potted plant"], [12, "potted plant"], [10, "bench|potted plant"]]}
+    - {category: CR, frames: [[4, "bench|potted plant"], [5, "bench|potted plant|tv"], [9, "bench|potted plant"], [9, "bench|clock|potted plant"], [1, "bench|chair|potted plant|tv"], [1, "bench|book|chair|laptop|potted plant|tv"], [5, "book|chair|laptop|tv"], [4, "clock|potted plant"], [28, "clock"], [16, ""], [50, "bench"], [4, ""], [1, "chair"], [4, "chair|laptop"], [1, "chair|laptop|tv"]]}
+    - {category: LO, frames: [[1, "book|chair|laptop|tv"], [2, "book|chair|tv"], [8, "book|chair"], [7, "book|chair|potted plant"], [4, "book|potted plant"], [12, "book"], [10, "book|chair"], [2, "chair|laptop"], [1, "laptop"], [1, "laptop|tv"], [1, "tv"], [4, "potted plant|tv"], [8, "potted plant"]]}
+    - {category: LO, frames: [[2, "potted plant"], [3, "bench|potted plant"], [25, "potted plant"]]}
+    - {category: CR, frames: [[7, "potted plant"], [3, ""], [8, "clock|potted plant"]]}
+    - {category: 2PO, frames: [[11, "chair|laptop|tv"], [1, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|laptop"], [27, "chair|laptop"], [1, "laptop"], [1, "keyboard|laptop"], [2, "keyboard"], [1, "keyboard|tv"], [1, "tv"]]}
+    - {category: 2PO, frames: [[2, "tv"], [29, ""], [7, "tv"], [8, "clock|tv"]]}
+    - {category: CR, frames: [[1, "clock|tv"], [2, "clock"], [23, ""], [8, "bench"]]}
+    - {category: CR, frames: [[4, "bench"], [2, "tv"], [5, "mouse|tv"], [2, "tv"]]}
+    - {category: 2PO, frames: [[3, "tv"], [1, "mouse|tv"], [14, "tv"], [3, ""], [3, "laptop"], [2, "keyboard|laptop"], [7, "bench|chair|keyboard|laptop"], [1, "bench|keyboard|laptop"]]}
+    - {category: 1PO, frames: [[2, "bench|keyboard|laptop"], [10, "keyboard|laptop"], [2, "laptop"], [8, ""]]}
+    - {category: 1PO, frames: [[8, ""], [4, "tv"], [1, "mouse|tv"], [2, "mouse"], [1, "laptop"], [1, "keyboard|laptop"], [1, "keyboard|laptop|mouse"], [1, "chair|keyboard|laptop"], [5, "chair|laptop"], [3, "chair"], [2, ""], [3, "keyboard|laptop"], [9, "chair|keyboard|laptop|mouse"]]}
+    - {category: 2PO, frames: [[19, "chair|keyboard|laptop|mouse"], [3, "keyboard|laptop|mouse"], [6, ""], [1, "tv"]]}
+    - {category: CR, frames: [[3, "tv"], [3, ""], [3, "keyboard"], [15, ""], [7, "bench"]]}
+    - {category: CR, frames: [[18, "bench"], [53, ""], [6, "potted plant"]]}
+    - {category: ST, frames: [[26, "potted plant"]]}
+    - {category: TL, frames: [[1, "potted plant"], [4, ""], [26, "toilet"], [4, ""], [14, "toilet"], [8, ""], [6, "sink"], [7, ""]]}
+    - {category: TL, frames: [[28, ""], [8, "potted plant"]]}
+    - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
+    - {category: CR, frames: [[21, ""], [8, "bench"]]}
+    - {category: CR, frames: [[17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [42, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
+  saarbruecken_seq1_cloudy_gt:
+    - {category: CR, frames: [[13, "bench|potted plant"], [28, "bench"], [3, ""], [7, "potted plant"], [7, ""], [6, "clock"], [5, "bench|clock"]]}
+    - {category: CR, frames: [[4, "bench|clock"], [11, "bench"], [24, ""]]}
+    - {category: CR, frames: [[3, ""], [10, "clock"]]}
+    - {category: CR, frames: [[9, "clock"], [1, "clock|toilet"], [22, "toilet"], [16, ""], [19, "potted plant"], [2, "laptop|potted plant"], [18, "potted plant"], [3, ""], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
+    - {category: 2PO, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [5, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [6, "chair|laptop|mouse"]]}
+    - {category: 2PO, frames: [[2, "chair|laptop|mouse"], [18, "chair|mouse"], [4, ""], [3, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [11, ""]]}
+    - {category: CR, frames: [[1, "potted plant"], [13, ""], [11, "potted plant"], [5, "clock"]]}
+    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [19, "clock"], [3, ""], [3, "book"], [32, ""]]}
+    - {category: PA, frames: [[8, ""], [4, "chair"], [6, "chair|laptop"], [17, "laptop"], [11, ""], [8, "clock"]]}
+    - {category: CR, frames: [[12, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [19, "bench"], [14, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+  saarbruecken_seq1_night_gt:
+    - {category: CR, frames: [[13, "bench|potted plant"], [28, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
+    - {category: CR, frames: [[4, "bench|clock"], [11, "bench"], [26, ""], [10, "clock"]]}
+    - {category: CR, frames: [[9, "clock"], [1, "clock|toilet"], [21, "toilet"], [17, ""], [19, "potted plant"], [1, "laptop|potted plant"], [18, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
+    - {category: 2PO, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [4, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [8, "chair|laptop|mouse"], [16, "chair|mouse"], [4, ""], [4, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
+    - {category: CR, frames: [[1, ""], [1, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
+    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [20, "clock"], [3, ""], [3, "book"], [30, ""]]}
+    - {category: PA, frames: [[9, ""], [3, "chair"], [6, "chair|laptop"], [7, "laptop"]]}
+    - {category: CR, frames: [[10, "laptop"], [10, ""], [10, "clock"]]}
+    - {category: CR, frames: [[11, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [20, "bench"], [14, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+  saarbruecken_seq1_night_odom:
+    - {category: CR, frames: [[13, "bench|potted plant"], [28, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
+    - {category: CR, frames: [[4, "bench|clock"], [11, "bench"], [26, ""], [10, "clock"], [1, ""], [1, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
+    - {category: CR, frames: [[9, "clock"], [1, "clock|toilet"], [21, "toilet"], [17, ""], [19, "potted plant"], [1, "laptop|potted plant"], [18, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
+    - {category: 2PO, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [4, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [8, "chair|laptop|mouse"], [16, "chair|mouse"], [4, ""], [4, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
+    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [20, "clock"], [3, ""], [3, "book"], [30, ""]]}
+    - {category: PA, frames: [[9, ""], [3, "chair"], [6, "chair|laptop"], [7, "laptop"]]}
+    - {category: CR, frames: [[10, "laptop"], [10, ""], [10, "clock"]]}
+    - {category: CR, frames: [[11, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [20, "bench"], [14, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+  saarbruecken_seq1_sunny_gt:
+    - {category: CR, frames: [[13, "bench|potted plant"], [26, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"], [12, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [19, "bench"], [13, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+    - {category: CR, frames: [[4, "bench|clock"], [12, "bench"], [23, ""]]}
+    - {category: CR, frames: [[3, ""], [8, "clock"]]}
+    - {category: CR, frames: [[10, "clock"], [1, "clock|toilet"], [20, "toilet"], [17, ""], [18, "potted plant"], [1, "laptop|potted plant"], [17, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
+    - {category: 2PO, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [5, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [6, "chair|laptop|mouse"]]}
+    - {category: 2PO, frames: [[2, "chair|laptop|mouse"], [18, "chair|mouse"], [4, ""], [3, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
+    - {category: CR, frames: [[2, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
+    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [19, "clock"], [3, ""], [3, "book"], [30, ""]]}
+    - {category: PA, frames: [[4, ""], [1, "potted plant"], [4, ""], [3, "chair"], [6, "chair|laptop"], [18, "laptop"], [10, ""], [8, "clock"]]}
+  saarbruecken_seq1_sunny_odom:
+    - {category: CR, frames: [[13, "bench|potted plant"], [26, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
+    - {category: CR, frames: [[4, "bench|clock"], [12, "bench"], [23, ""]]}
+    - {category: CR, frames: [[3, ""], [8, "clock"]]}
+    - {category: CR, frames: [[10, "clock"], [1, "clock|toilet"], [20, "toilet"], [17, ""], [18, "potted plant"], [1, "laptop|potted plant"], [17, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
+    - {category: CR, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [5, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [6, "chair|laptop|mouse"], [4, ""], [1, "potted plant"], [4, ""], [3, "chair"], [6, "chair|laptop"], [18, "laptop"], [10, ""], [8, "clock"]]}
+    - {category: 2PO, frames: [[2, "chair|laptop|mouse"], [18, "chair|mouse"], [4, ""], [3, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
+    - {category: CR, frames: [[2, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
+    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [19, "clock"], [3, ""], [3, "book"], [30, ""]]}
+    - {category: CR, frames: [[12, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [19, "bench"], [13, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+  saarbruecken_seq2_cloudy_gt:
+    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [12, "bench"], [1, "bench|tv"], [9, "tv"], [1, "chair|tv"], [27, "potted plant"], [8, "bench"], [6, "bench|clock"]]}
+    - {category: TR, frames: [[14, "chair|tv"], [10, "chair"], [9, "chair|tv"], [24, "tv"], [2, "mouse"], [24, ""]]}
+    - {category: TR, frames: [[10, ""], [20, "tv"]]}
+    - {category: TR, frames: [[6, "tv"], [19, ""], [35, "chair"], [12, ""], [9, "chair"], [12, ""]]}
+    - {category: TR, frames: [[28, ""], [11, "tv"], [1, ""], [3, "tv"], [4, ""], [17, "tv"], [13, ""]]}
+    - {category: CR, frames: [[7, ""], [30, "bench"], [4, "bench|clock"], [1, "bench"], [3, ""], [4, "potted plant"], [3, ""]]}
+    - {category: CR, frames: [[10, ""], [3, "clock"], [2, "bench|clock"], [6, "bench"]]}
+    - {category: CR, frames: [[6, "bench"], [6, ""], [3, "potted plant"]]}
+    - {category: CR, frames: [[38, "potted plant"]]}
+    - {category: CR, frames: [[11, ""]]}
+    - {category: CR, frames: [[10, ""], [5, "tv"], [4, "keyboard|tv"]]}
+    - {category: RL, frames: [[1, "keyboard|tv"], [4, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|tv"], [15, "keyboard|tv"], [2, "bottle|tv"], [1, "bottle"], [3, "bottle|laptop"], [4, "laptop|tv"]]}
+    - {category: 1PO, frames: [[4, "laptop|tv"], [11, "keyboard|laptop|tv"], [12, "chair|keyboard|laptop|tv"], [7, "chair|keyboard|tv"], [2, "chair|keyboard"], [7, "chair"], [12, ""]]}
+    - {category: 1PO, frames: [[23, ""], [8, "laptop"]]}
+    - {category: RL, frames: [[1, "laptop"], [12, "chair|laptop"], [2, "chair|keyboard"], [6, "chair|keyboard|tv"], [12, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [12, "laptop"]]}
+    - {category: RL, frames: [[1, "laptop"], [11, ""], [2, "bench"]]}
+    - {category: CR, frames: [[20, "bench"], [1, "bench|potted plant"], [3, "bench"], [4, ""]]}
+    - {category: CR, frames: [[64, ""], [3, "chair"], [1, "chair|tv"], [3, "chair|laptop|tv"]]}
+    - {category: 2PO, frames: [[10, "chair|laptop|tv"], [1, "chair|laptop"], [10, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [2, "keyboard"]]}
+    - {category: CR, frames: [[1, "keyboard"], [10, ""], [6, "clock"], [24, ""]]}
+    - {category: CR, frames: [[36, ""], [1, "chair"], [2, "chair|tv"]]}
+    - {category: CNR, frames: [[2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"], [12, "bottle|chair|dining table|laptop"], [3, "bottle|chair|dining table"], [6, "dining table"]]}
+    - {category: CNR, frames: [[3, "dining table"], [23, ""], [5, "dining table"]]}
+    - {category: CNR, frames: [[6, "dining table"], [7, "chair|dining table"], [1, "chair"], [4, "chair|laptop"], [2, "chair|laptop|tv"], [3, "chair|dining table|laptop|tv"], [1, "bottle|chair|dining table|laptop|tv"]]}
+    - {category: CNR, frames: [[1, "bottle|chair|dining table|laptop|tv"], [8, "chair|dining table|tv"], [18, "dining table|tv"], [5, "dining table"], [5, "bottle"], [1, ""], [2, "dining table"], [11, "chair|dining table|laptop"], [2, "chair|dining table"], [11, "dining table"], [4, ""]]}
+    - {category: CNR, frames: [[17, ""], [5, "dining table"], [3, "dining table|tv"]]}
+    - {category: CNR, frames: [[27, "dining table|tv"], [3, "tv"], [3, ""]]}
+    - {category: CNR, frames: [[16, ""], [3, "tv"], [4, "dining table|tv"], [7, "dining table"], [21, ""]]}
+    - {category: CR, frames: [[16, ""]]}
+    - {category: CR, frames: [[34, ""], [4, "book|clock"]]}
+    - {category: PA, frames: [[13, "book|clock|potted plant"], [23, "book"], [24, ""]]}
+    - {category: PA, frames: [[15, ""], [2, "chair"], [8, "chair|tv"]]}
+    - {category: CR, frames: [[15, "chair|tv"], [15, ""]]}
+    - {category: CR, frames: [[11, ""], [3, "sink"], [5, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
+    - {category: TL, frames: [[20, "toilet"], [16, ""]]}
+    - {category: CR, frames: [[36, ""], [4, "potted plant"], [3, "bench|potted plant"], [1, "potted plant"]]}
+  saarbruecken_seq2_cloudy_odom:
+    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [12, "bench"], [1, "bench|tv"], [9, "tv"], [1, "chair|tv"]]}
+    - {category: TR, frames: [[14, "chair|tv"], [10, "chair"], [9, "chair|tv"], [24, "tv"], [2, "mouse"], [24, ""]]}
+    - {category: TR, frames: [[10, ""], [20, "tv"]]}
+    - {category: TR, frames: [[6, "tv"], [19, ""], [35, "chair"], [12, ""], [9, "chair"], [12, ""], [38, "potted plant"], [1, "keyboard|tv"], [4, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|tv"], [15, "keyboard|tv"], [2, "bottle|tv"], [1, "bottle"], [3, "bottle|laptop"], [4, "laptop|tv"]]}
+    - {category: TR, frames: [[28, ""], [11, "tv"], [1, ""], [3, "tv"], [4, ""], [17, "tv"], [13, ""]]}
+    - {category: CR, frames: [[7, ""], [30, "bench"], [4, "bench|clock"], [1, "bench"], [3, ""], [4, "potted plant"], [3, ""]]}
+    - {category: CR, frames: [[10, ""], [3, "clock"], [2, "bench|clock"], [6, "bench"]]}
+    - {category: CR, frames: [[6, "bench"], [6, ""], [3, "potted plant"]]}
+    - {category: CR, frames: [[11, ""]]}
+    - {category: CR, frames: [[10, ""], [5, "tv"], [4, "keyboard|tv"]]}
+    - {category: 1PO, frames: [[4, "laptop|tv"], [11, "keyboard|laptop|tv"], [12, "chair|keyboard|laptop|tv"], [7, "chair|keyboard|tv"], [2, "chair|keyboard"], [7, "chair"], [12, ""]]}
+    - {category: 1PO, frames: [[23, ""], [8, "laptop"]]}
+    - {category: RL, frames: [[1, "laptop"], [12, "chair|laptop"], [2, "chair|keyboard"], [6, "chair|keyboard|tv"], [12, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [12, "laptop"], [27, "dining table|tv"], [3, "tv"], [3, ""]]}
+    - {category: RL, frames: [[1, "laptop"], [11, ""], [2, "bench"]]}
+    - {category: CR, frames: [[20, "bench"], [1, "bench|potted plant"], [3, "bench"], [4, ""]]}
+    - {category: CR, frames: [[64, ""], [3, "chair"], [1, "chair|tv"], [3, "chair|laptop|tv"], [36, ""], [1, "chair"], [2, "chair|tv"]]}
+    - {category: 2PO, frames: [[10, "chair|laptop|tv"], [1, "chair|laptop"], [10, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [2, "keyboard"]]}
+    - {category: CR, frames: [[1, "keyboard"], [10, ""], [6, "clock"], [24, ""]]}
+    - {category: CNR, frames: [[2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"], [12, "bottle|chair|dining table|laptop"], [3, "bottle|chair|dining table"], [6, "dining table"]]}
+    - {category: CNR, frames: [[3, "dining table"], [23, ""], [5, "dining table"]]}
+    - {category: CNR, frames: [[6, "dining table"], [7, "chair|dining table"], [1, "chair"], [4, "chair|laptop"], [2, "chair|laptop|tv"], [3, "chair|dining table|laptop|tv"], [1, "bottle|chair|dining table|laptop|tv"]]}
+    - {category: CNR, frames: [[1, "bottle|chair|dining table|laptop|tv"], [8, "chair|dining table|tv"], [18, "dining table|tv"], [5, "dining table"], [5, "bottle"], [1, ""], [2, "dining table"], [11, "chair|dining table|laptop"], [2, "chair|dining table"], [11, "dining table"], [4, ""]]}
+    - {category: CNR, frames: [[17, ""], [5, "dining table"], [3, "dining table|tv"]]}
+    - {category: CNR, frames: [[16, ""], [3, "tv"], [4, "dining table|tv"], [7, "dining table"], [21, ""]]}
+    - {category: CR, frames: [[16, ""]]}
+    - {category: CR, frames: [[34, ""], [4, "book|clock"]]}
+    - {category: PA, frames: [[13, "book|clock|potted plant"], [23, "book"], [24, ""]]}
+    - {category: PA, frames: [[15, ""], [2, "chair"], [8, "chair|tv"]]}
+    - {category: CR, frames: [[15, "chair|tv"], [15, ""]]}
+    - {category: CR, frames: [[11, ""], [3, "sink"], [5, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
+    - {category: TL, frames: [[20, "toilet"], [16, ""]]}
+    - {category: CR, frames: [[36, ""], [4, "potted plant"], [3, "bench|potted plant"], [1, "potted plant"]]}
+    - {category: CR, frames: [[27, "potted plant"], [8, "bench"], [6, "bench|clock"]]}

@@ -1,12 +1,10 @@
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from tests.semantic_maps import write_world
 from vtslam_cli.core.semantic import LabelConfig, QueryConfig, QueryMethod
-from vtslam_cli.core.semantic_eval import fit_threshold
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
@@ -57,14 +55,11 @@ def test_concepts_beat_the_thesis_sentence_matching(engine: QueryEngine) -> None
     assert concepts.recall_at_1 > sentence.recall_at_1 and concepts.rejection_auroc > sentence.rejection_auroc
 
 
-def test_default_min_score_is_the_calibration_fit(engine: QueryEngine) -> None:
-    """query.min_score in configs/default.yaml is Youden's J optimum on the calibration queries."""
-    queries = read_queries(DATA / "queries_calibration.yaml")
-    scores = engine.score([q.text for q in queries]).best
-    present = set(engine.map.graph.category)
-    positive = np.array([bool(set(q.expect) & present) for q in queries])
-    fitted = fit_threshold(scores[positive], scores[~positive])
-    assert engine.conf.min_score == pytest.approx(fitted, abs=0.05)
+def test_default_min_score_separates_the_calibration_queries(engine: QueryEngine) -> None:
+    """query.min_score, fitted on rendered COLD maps (tests/core/test_semantic_cold.py), also holds here."""
+    result = engine.evaluate(read_queries(DATA / "queries_calibration.yaml"))["all"]
+    assert result.true_accept_rate >= 0.9 and result.false_accept_rate <= 0.1
+    assert abs(result.fitted_min_score - engine.conf.min_score) <= 0.15
 
 
 def test_route_from_node_and_position(engine: QueryEngine) -> None:

@@ -11,8 +11,10 @@ room types. A query reaches the map through a multilingual sentence embedding on
    hold and generic references such as ``"a place"``); a softmax at ``temperature`` over these cosines
    gives the probability ``p(c | query)`` of each concept, and the background absorbs what the map's
    vocabulary cannot explain;
-2. a node's *presence* of each concept is its room-type affinity (room concepts, 1 for the room type it
-   fits best) or the detector's best confidence (object concepts), in [0, 1];
+2. a node's *presence* of each concept is its room-type affinity (room concepts: the mean over its
+   frames of each frame's affinity, 1 for the room type a frame fits best, see
+   :func:`frame_room_affinity`) or the detector's best confidence scaled by the share of its frames
+   that saw the object (object concepts, full from ``object_share`` of the frames on), in [0, 1];
 3. the score of a node is ``sum_c p(c | query) * presence(node, c)`` — the probability that what the
    query asks for is at that node. The best score is also the rejection statistic: below
    ``min_score`` no place in the map matches. The threshold is fitted from labelled queries
@@ -26,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -38,6 +40,7 @@ __all__ = [
     "FrameSource",
     "LabelConfig",
     "NodeObjects",
+    "NodePresence",
     "ObjectNames",
     "QueryConfig",
     "QueryMethod",
@@ -48,8 +51,10 @@ __all__ = [
     "aggregate_node",
     "build_vocabulary",
     "describe",
+    "frame_room_affinity",
     "node_frames",
     "node_presence",
+    "presence_from_detections",
     "rank_nodes",
     "room_affinity",
     "score_queries",
@@ -148,6 +153,7 @@ class LabelConfig:
     min_confidence: float = 0.5
     nms_iou: float = 0.45
     min_keyframes: int = 1
+    object_share: float = 0.25
     text_encoder: TextEncoderName = TextEncoderName.USE
     max_sentence_objects: int = 6
     empty_room: str = "corridor"
@@ -188,6 +194,8 @@ class LabelConfig:
             raise ConfigError(f"label.room_sharpness must be positive, got {self.room_sharpness}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
+        if not 0.0 <= self.object_share <= 1.0:
+            raise ConfigError(f"label.object_share must be in [0, 1], got {self.object_share}")
         if self.frame_stride < 1:
             raise ConfigError(f"label.frame_stride must be at least 1, got {self.frame_stride}")
 
@@ -228,12 +236,21 @@ class NodeObjects:
     num_keyframes: int
     best_keyframe: int  # position (in the node's keyframe list) of the keyframe with most classes; -1 if none
 
-    def weights(self, *, by_frequency: bool = False) -> dict[str, float]:
-        """Presence of each class in [0, 1]: its best confidence (times the share of keyframes that saw it)."""
-        if not by_frequency:
-            return dict(zip(self.objects, self.best_confidence, strict=True))
+    def weights(self, *, by_frequency: bool = False, object_share: float = 0.0) -> dict[str, float]:
+        """Presence of each class in [0, 1]: its best confidence, times the share of frames that saw it.
+
+        ``by_frequency``: times the share itself; else with ``object_share`` > 0: times
+        ``min(1, share / object_share)`` (an object seen in that share of the frames is fully present,
+        one glimpsed through a doorway in a few frames partly); else the best confidence alone.
+        """
         n = max(self.num_keyframes, 1)
-        return {o: c * s / n for o, c, s in zip(self.objects, self.best_confidence, self.keyframes_seen, strict=True)}
+        if by_frequency:
+            return {o: c * s / n for o, c, s in zip(self.objects, self.best_confidence, self.keyframes_seen,
+                                                     strict=True)}
+        if object_share > 0:
+            return {o: c * min(1.0, s / n / object_share)
+                    for o, c, s in zip(self.objects, self.best_confidence, self.keyframes_seen, strict=True)}
+        return dict(zip(self.objects, self.best_confidence, strict=True))
 
 
 def node_frames(keyframes: Sequence[int], segment_ranges: Sequence[tuple[int, int]], stride: int = 1
@@ -329,6 +346,43 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
     return affinity
 
 
+def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms: Sequence[RoomType],
+                        empty_room: str = "", sharpness: float = 1.0, *, min_confidence: float = 0.0,
+                        classes: Collection[str] | None = None) -> np.ndarray:
+    """How well (R,) a node fits each room type: the mean over its frames of each frame's :func:`room_affinity`.
+
+    ``detections`` are the node's per-frame ``[(class, confidence), …]``; a frame's weights are the
+    best confidence of each class (at least ``min_confidence``, in ``classes`` when given). A room's
+    ``requires`` applies to the node (one of them seen in any frame), not to each frame: a meeting
+    room's frames that miss its table still look like the meeting room. Frames that fit no room
+    (nothing of any room seen) do not count. A node is then as much a room type as the
+    share of its frames that look like one — the way its ground-truth category is the majority of its
+    frames — so a corridor node that glimpses a toilet through a door in a few frames is mostly a
+    corridor, while the node-level affinity would call it a toilet. No fitting frame: ``empty_room``.
+    """
+    frames: list[dict[str, float]] = []
+    for frame in detections:
+        weights: dict[str, float] = {}
+        for name, conf in frame:
+            conf = float(conf)
+            if np.isfinite(conf) and conf >= min_confidence and (classes is None or name in classes):
+                weights[name] = max(weights.get(name, 0.0), min(conf, 1.0))
+        frames.append(weights)
+    seen = {name for weights in frames for name, w in weights.items() if w > 0}
+    per_frame = tuple(dataclasses.replace(room, requires=(), objects=room.objects if not room.requires
+                                          or seen & set(room.requires) else ()) for room in rooms)
+    total = np.zeros(len(rooms), dtype=np.float64)
+    fitting = 0
+    for weights in frames:
+        affinity = room_affinity(weights, per_frame, "", sharpness)
+        if affinity.max(initial=0.0) > 0:
+            total += affinity
+            fitting += 1
+    if fitting:
+        return total / fitting
+    return room_affinity({}, rooms, empty_room, sharpness)
+
+
 def _article(word: str) -> str:
     return "an" if word[:1].lower() in "aeiou" else "a"
 
@@ -389,23 +443,60 @@ def build_vocabulary(
 
 
 def node_presence(nodes: Sequence[NodeObjects], vocabulary: Vocabulary, empty_room: str = "",
-                  sharpness: float = 1.0, *, by_frequency: bool = False) -> np.ndarray:
-    """Presence (K, C) in [0, 1] of each concept at each node: room affinity, then object confidence.
+                  sharpness: float = 1.0, *, by_frequency: bool = False, object_share: float = 0.0,
+                  room_presence: np.ndarray | None = None) -> np.ndarray:
+    """Presence (K, C) in [0, 1] of each concept at each node: room affinity, then object weight.
 
-    With ``by_frequency`` an object's weight is also scaled by the share of the node's keyframes that
-    saw it — the *support* used to break ties between nodes that saw the same classes (a room that
-    shows an object in every keyframe beats a corridor that glimpsed it once).
+    Room columns are ``room_presence`` (K, R) when given (e.g. :func:`frame_room_affinity` of each
+    node), else the :func:`room_affinity` of the node's object weights. Object columns are
+    :meth:`NodeObjects.weights` (``by_frequency``, ``object_share``); ``by_frequency`` gives the
+    *support* used to break ties between nodes that saw the same classes (a room that shows an object
+    in every frame beats a corridor that glimpsed it once).
     """
     presence = np.zeros((len(nodes), len(vocabulary.keys)), dtype=np.float32)
+    if room_presence is not None:
+        room_presence = np.asarray(room_presence, dtype=np.float64)
+        if room_presence.shape != (len(nodes), vocabulary.num_rooms):
+            raise ShapeError(f"room_presence must be ({len(nodes)}, {vocabulary.num_rooms}), got "
+                             f"{room_presence.shape}")
     column = {key: i for i, key in enumerate(vocabulary.keys)}
     for row, node in enumerate(nodes):
-        weights = node.weights(by_frequency=by_frequency)
-        presence[row, : vocabulary.num_rooms] = room_affinity(weights, vocabulary.rooms, empty_room, sharpness)
+        weights = node.weights(by_frequency=by_frequency, object_share=object_share)
+        presence[row, : vocabulary.num_rooms] = (room_affinity(weights, vocabulary.rooms, empty_room, sharpness)
+                                                 if room_presence is None else room_presence[row])
         for name, weight in weights.items():
             col = column.get(f"object:{name}")
             if col is not None:
                 presence[row, col] = weight
     return presence
+
+
+@dataclasses.dataclass(frozen=True)
+class NodePresence:
+    """What ``vtslam label`` keeps of K nodes' detections: objects, room fit, presence and support."""
+
+    objects: tuple[NodeObjects, ...]  # (K,)
+    room_affinity: np.ndarray  # (K, R) float64 in [0, 1], :func:`frame_room_affinity` of each node
+    presence: np.ndarray  # (K, C) float32 :func:`node_presence` with ``object_share``
+    support: np.ndarray  # (K, C) float32 :func:`node_presence` ``by_frequency`` (the tie-breaker)
+
+
+def presence_from_detections(node_ids: Sequence[int], detections: Sequence[Sequence[Sequence[tuple[str, float]]]],
+                             conf: LabelConfig, vocabulary: Vocabulary) -> NodePresence:
+    """Aggregate each node's per-frame detections and derive the presence of every concept (the label stage)."""
+    if len(node_ids) != len(detections):
+        raise ShapeError(f"{len(node_ids)} node ids but detections for {len(detections)} nodes")
+    objects = tuple(aggregate_node(n, d, min_confidence=conf.min_confidence, min_keyframes=conf.min_keyframes)
+                    for n, d in zip(node_ids, detections, strict=True))
+    affinity = np.zeros((len(objects), len(conf.rooms)), dtype=np.float64)
+    for row, (node, dets) in enumerate(zip(objects, detections, strict=True)):
+        affinity[row] = frame_room_affinity(dets, conf.rooms, conf.empty_room, conf.room_sharpness,
+                                            min_confidence=conf.min_confidence, classes=set(node.objects))
+    presence = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness,
+                             object_share=conf.object_share, room_presence=affinity)
+    support = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
+                            room_presence=affinity)
+    return NodePresence(objects, affinity, presence, support)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,13 +21,10 @@ from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantic import (
     FrameSource,
     LabelConfig,
-    NodeObjects,
-    aggregate_node,
     build_vocabulary,
     describe,
     node_frames,
-    node_presence,
-    room_affinity,
+    presence_from_detections,
 )
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
@@ -264,12 +261,10 @@ def run(
         raise InputError(f"text encoder {encoder.name!r} given, the config asks for {conf.text_encoder.value!r}")
     vocabulary = build_vocabulary(conf.rooms, conf.object_names)
     room_names = [r.name for r in conf.rooms]
+    nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary)
     labels: list[NodeLabel] = []
-    node_objects: list[NodeObjects] = []
-    for row, node in enumerate(graph.node_id.tolist()):
-        objects = aggregate_node(node, detections[row], min_confidence=conf.min_confidence,
-                                 min_keyframes=conf.min_keyframes)
-        affinity = room_affinity(objects.weights(), conf.rooms, conf.empty_room, conf.room_sharpness)
+    for row, objects in enumerate(nodes.objects):
+        affinity = nodes.room_affinity[row]
         room_type = room_names[int(np.argmax(affinity))] if affinity.sum() > 0 else None
         score = float(affinity.max() / affinity.sum()) if room_type else float("nan")
         image_row = images[row]
@@ -277,7 +272,6 @@ def run(
             (p for p in image_row if p), None)
         labels.append(NodeLabel(objects, room_type, score,
                                 describe(objects.objects, room_type, conf.max_sentence_objects), image))
-        node_objects.append(objects)
     sentence_emb = encoder.encode([lab.sentence for lab in labels])
     phrase_emb = encoder.encode(list(vocabulary.phrases))
     embeddings = LabelEmbeddings(
@@ -285,8 +279,8 @@ def run(
         sentence=sentence_emb.reshape(len(labels), -1) if labels else np.zeros((0, encoder.dim), np.float32),
         phrase=phrase_emb,
         vocabulary=vocabulary,
-        presence=node_presence(node_objects, vocabulary, conf.empty_room, conf.room_sharpness),
-        support=node_presence(node_objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True),
+        presence=nodes.presence,
+        support=nodes.support,
     )
     extra = {"detector": detector_name, "text_encoder": encoder.name, "embedding_dim": int(encoder.dim),
              "pose_frame": graph.pose_frame.value, "nodes": graph.num_nodes, "frames": source.value,
