@@ -41,9 +41,11 @@ class TestWindowLambda2:
         fast, stats = sg.window_lambda2(desc, 12, mapping, 0.1, chunk_frames=97, workers=2)
         ref = sg.window_lambda2_reference(desc, 12, mapping, 0.1)
         np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
-        assert np.nanmax(np.abs(fast - ref)) < 1e-9
+        # half_cosine's windows are nearly complete graphs (clustered spectra): one Lanczos start missed the
+        # top eigenvalue there by 1e-3 with a small residual; the second start catches it
+        assert np.nanmax(np.abs(fast - ref)) < sg.LAMBDA2_TOLERANCE
         assert stats.windows == 300 - 11 and stats.certified + stats.dense == stats.windows
-        assert stats.certified > 0.8 * stats.windows  # structured data: the certificate covers most
+        assert stats.certified > 0.8 * stats.windows  # structured data: Lanczos settles most
 
     def test_unstructured_windows_fall_back_and_stay_exact(self) -> None:
         rng = np.random.default_rng(0)
@@ -51,7 +53,7 @@ class TestWindowLambda2:
         desc /= np.linalg.norm(desc, axis=1, keepdims=True)
         fast, stats = sg.window_lambda2(desc, 20)
         assert stats.dense > 0
-        assert np.nanmax(np.abs(fast - sg.window_lambda2_reference(desc, 20))) < 1e-9
+        assert np.nanmax(np.abs(fast - sg.window_lambda2_reference(desc, 20))) < sg.LAMBDA2_TOLERANCE
 
     def test_warm_up_is_nan_and_short_sequences(self) -> None:
         desc, _ = rooms_sequence(2, 40)
@@ -63,7 +65,7 @@ class TestWindowLambda2:
     def test_identical_frames_reach_the_maximum(self) -> None:
         desc = np.tile(np.array([[0.6, 0.8]], np.float32), (25, 1))
         lam, _ = sg.window_lambda2(desc, 10)
-        np.testing.assert_allclose(lam[9:], sg.lambda2_max(10), atol=1e-9)
+        np.testing.assert_allclose(lam[9:], sg.lambda2_max(10), atol=sg.LAMBDA2_TOLERANCE)
 
     def test_two_orthogonal_places_give_a_low_lambda2(self) -> None:
         desc = np.zeros((20, 2), np.float32)
@@ -78,7 +80,7 @@ class TestWindowLambda2:
         lam, _ = sg.window_lambda2(desc, 15, sg.SimilarityMapping.GAUSSIAN, 0.05)
         np.testing.assert_array_equal(desc, before)
         finite = lam[np.isfinite(lam)]
-        assert finite.min() >= -1e-12 and finite.max() <= sg.lambda2_max(15) + 1e-9
+        assert finite.min() >= 0.0 and finite.max() <= sg.lambda2_max(15)
 
     @pytest.mark.parametrize("bad", [np.zeros(5), np.zeros((4, 0)), np.zeros((4, 3), dtype=np.int64)])
     def test_bad_shapes(self, bad: np.ndarray) -> None:
@@ -105,7 +107,7 @@ class TestWindowLambda2:
         values = np.array([online.push(x) for x in desc])
         np.testing.assert_array_equal(np.isnan(batch), np.isnan(values))
         if np.isfinite(values).any():
-            assert np.nanmax(np.abs(batch - values)) < 1e-9
+            assert np.nanmax(np.abs(batch - values)) < sg.LAMBDA2_TOLERANCE
 
 
 class TestValleyDetector:
@@ -205,7 +207,7 @@ class TestSegments:
         np.testing.assert_array_equal(segs.representative, batch.segments.representative)
         for a, b in zip(segs.keyframes, batch.segments.keyframes, strict=True):
             np.testing.assert_array_equal(a, b)
-        assert np.nanmax(np.abs(np.array(online.lambda2) - batch.lambda2)) < 1e-9
+        assert np.nanmax(np.abs(np.array(online.lambda2) - batch.lambda2)) < sg.LAMBDA2_TOLERANCE
 
 
 class TestConfig:

@@ -8,12 +8,17 @@ mark place changes. Frames before the window first fills (t < n−1) have no λ2
 explicit.
 
 The batch path computes λ2 for every frame without a Python loop per frame: the affinity band of all
-frames comes from blocked matrix products; the largest eigenvalue of D^−½ A D^−½ is 1 with the known
-eigenvector D^½1 (deflated), so λ2 = 1 − μ2 with μ2 the top of the rest, which a few Lanczos steps
-bound from below and a Cholesky factorisation of (μ + ε)I − D^−½AD^−½ + 2vvᵀ certifies from above: the
-result is within ε of the exact value, and any window that the certificate does not cover is solved
-by a dense symmetric eigensolver. :func:`window_lambda2_reference` is the thesis's per-frame loop
-(``numpy.linalg.eig`` on each window), kept for tests and the benchmark.
+frames comes from blocked float32 matrix products (each frame against its n−1 predecessors); the largest
+eigenvalue of D^−½ A D^−½ is 1 with the known eigenvector D^½1 (deflated), so λ2 = 1 − μ2 with μ2 the
+top of the rest. Seven float32 Lanczos steps from two different starts bound μ2 from below; a window is
+accepted when one run's Ritz value has a residual bound under 5e-6 (an eigenvalue lies that close) and
+both runs agree within 1e-6 (the same, top, eigenvalue: a start nearly orthogonal to the Fiedler vector
+converges to a lower one). Any other window gets a float64 Cholesky factorisation of
+(μ + ε)I − D^−½AD^−½ + 2vvᵀ that certifies μ2 ≤ μ + ε from above, and failing that the dense symmetric
+eigensolver. λ2 is within ``LAMBDA2_TOLERANCE`` (1e-5) of the dense float64 eigensolver (tested on every
+window of simulated and rendered sequences; measured errors are below 2e-6).
+:func:`window_lambda2_reference` is the thesis's per-frame loop (``numpy.linalg.eig`` on each window),
+kept for tests and the benchmark.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import collections
 import concurrent.futures
 import dataclasses
 import enum
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -55,18 +61,31 @@ __all__ = [
 
 #: Affinities are kept at or above this so that every degree is positive.
 AFFINITY_FLOOR = 1e-12
-#: Lanczos steps per window before the certificate (at most n−1).
-_LANCZOS_STEPS = 12
-#: Bisection steps refining the Laguerre bracket of the top Ritz value.
+#: λ2 of every window is within this of NumPy's ``eigvalsh`` on the float64 window (absolute; λ2 ≤ n/(n−1)).
+LAMBDA2_TOLERANCE = 1e-5
+#: Lanczos steps per window (at most n−1).
+_LANCZOS_STEPS = 7
+#: Bisection steps refining the Laguerre bracket of the top Ritz value (where it is still wide).
 _BISECTIONS = 30
-#: A Lanczos residual below this ends the recurrence (the Krylov space is invariant).
-_BREAKDOWN = 1e-9
-#: Width of the certified interval for μ2 (λ2 is reported at its middle).
-_CERTIFY_EPS = 4e-10
+#: A Lanczos residual below this ends the recurrence (the Krylov space is invariant to float32 precision).
+_BREAKDOWN = 1e-6
+#: Windows with λ2 below this (two places joined by floor affinities only) are solved densely in float64:
+#: there λ2 is ~1e-12 and float32 rounding would scramble the order of such values (the valley minimum).
+_DENSE_BELOW = 1e-6
+#: A Ritz value whose residual bound is below this lies that close to an eigenvalue of S A S.
+_RESIDUAL_BOUND = 5e-6
+#: Windows whose two Lanczos runs agree on μ2 within this are accepted; the others go to the certificate.
+_AGREEMENT = 1e-6
+#: A Cholesky factorisation certifies that μ2 (the top of S A S on v⊥) lies at most this above its lower bound.
+_CERTIFY_EPS = 5e-6
 #: Windows per vectorised block (sized for the CPU cache).
 _BLOCK = 512
+#: Windows per certificate block (its float64 matrices stay in the L2 cache).
+_CERTIFY_BLOCK = 64
+#: Cosines closer than this to 0 are recomputed in float64 for the clipped mapping (float32 errs by ~3e-7).
+_KINK = 1e-4
 #: Frames per matrix product of the affinity band.
-_GRAM_BLOCK = 32
+_GRAM_BLOCK = 8
 #: Diagonal entry standing in for Lanczos steps after a breakdown (below the spectrum of S A S, in [−1, 1]).
 _INERT = -4.0
 
@@ -182,7 +201,8 @@ def window_lambda2_reference(
 
 @dataclasses.dataclass(frozen=True)
 class Lambda2Stats:
-    """How the batch λ2 was obtained: windows certified by Lanczos + Cholesky, and those solved densely."""
+    """How the batch λ2 was obtained: windows settled by Lanczos (with a Cholesky certificate where its own
+    checks did not suffice), and those solved densely."""
 
     windows: int
     certified: int
@@ -193,29 +213,45 @@ def _affinity_rows(x: np.ndarray, n: int, mapping: SimilarityMapping, kernel_wid
     """Affinity of every frame of ``x`` with its n−1 predecessors and successors inside ``x``.
 
     Returns R (F, 2n−1) float64 with R[f, n−1+k] = a(f, f+k) for |k| < n (0 at k = 0 and outside ``x``).
+    The products run in float32 (a cosine of unit vectors loses about 3e-7 at D = 2688), small blocks of
+    frames against their n−1 predecessors, so that little of each product falls outside the band.
     """
     f_count = len(x)
     width = 2 * n - 1
+    x32 = np.asarray(x, dtype=np.float32)  # (F, D); a view when the descriptors are float32 already
     rows = np.zeros((f_count + n, width))  # n spare rows below keep the strided reads in bounds
     past = rows[:f_count, :n - 1]  # past[f, n−1−k] = a(f, f−k), k = 1 … n−1
+    head = min(n - 1, f_count)  # frames with fewer than n−1 predecessors inside x
+    for f in range(1, head):
+        past[f, n - 1 - f:] = x32[:f] @ x32[f]
     block = _GRAM_BLOCK
-    for b in range(0, f_count, block):
-        e = min(b + block, f_count)
-        lo = b - n + 1
-        if lo >= 0:
-            xs = np.asarray(x[lo:e], dtype=np.float64)
-            g = xs[n - 1:] @ xs.T  # (e−b, e−lo); g[r, c] = x_{b+r}·x_{lo+c}, lag n−1+r−c
-            diag = as_strided(g, shape=(e - b, n - 1), strides=(g.strides[0] + g.strides[1], g.strides[1]),
-                              writeable=False)
-            past[b:e] = diag
-        else:
-            for f in range(b, e):
-                k = min(n - 1, f)
-                if k:
-                    past[f, n - 1 - k:] = np.asarray(x[f - k:f], np.float64) @ np.asarray(x[f], np.float64)
-    valid = np.arange(n - 1)[None, :] >= (n - 1 - np.arange(f_count))[:, None]  # partner index ≥ 0
+    full = (f_count - head) // block
+    g = np.empty((full + 1, block + n - 1, block), dtype=np.float32)  # g[i, c, r] = x_{lo+c}·x_{b+r}
+    for i in range(full):
+        b = head + i * block
+        np.matmul(x32[b - n + 1:b + block], x32[b:b + block].T, out=g[i])
+    # past[b+r, j] = a(b+r, b+r−(n−1−j)) = g[i, r + j, r]
+    s0, s1, s2 = g.strides
+    past[head:head + full * block] = as_strided(g, shape=(full, block, n - 1), strides=(s0, s1 + s2, s1),
+                                                writeable=False).reshape(full * block, n - 1)
+    b = head + full * block
+    if b < f_count:
+        last = x32[b - n + 1:] @ x32[b:].T  # (f_count − b + n − 1, f_count − b)
+        past[b:] = as_strided(last, shape=(f_count - b, n - 1),
+                              strides=(last.strides[0] + last.strides[1], last.strides[0]), writeable=False)
+    if mapping is SimilarityMapping.CLIPPED_COSINE:
+        # near its kink at 0 the float32 rounding decides between a tiny affinity and the floor, which sets λ2
+        # of a window that spans two places: those few products are redone in float64
+        f_idx, j_idx = np.nonzero(np.abs(past) < _KINK)
+        keep = j_idx >= n - 1 - f_idx  # the partner exists
+        f_idx, j_idx = f_idx[keep], j_idx[keep]
+        if f_idx.size:
+            partner = f_idx - (n - 1 - j_idx)
+            past[f_idx, j_idx] = np.einsum("ij,ij->i", np.asarray(x[f_idx], np.float64),
+                                           np.asarray(x[partner], np.float64))
     np.copyto(past, affinity(past, mapping, kernel_width))
-    past[~valid] = 0.0
+    for f in range(head):
+        past[f, :n - 1 - f] = 0.0  # no partner before the first frame
     item = rows.itemsize
     flat = rows.reshape(-1)
     # a(f, f+k) = past[f+k, n−1−k]: flat (f+k)(2n−1) + n−1−k = f(2n−1) + k(2n−2) + n−1
@@ -236,54 +272,62 @@ def _windows(rows: np.ndarray, first: int, count: int, n: int) -> np.ndarray:
                       writeable=False)
 
 
-def _start_vector(n: int) -> np.ndarray:
-    """Lanczos start: a ramp (old frames against new ones, the typical Fiedler vector) plus even parts."""
+@functools.cache
+def _start_vectors(n: int) -> np.ndarray:
+    """Two Lanczos starts (2, n): a ramp (old frames against new ones, the typical Fiedler vector) plus even
+    parts, and a fixed pseudo-random vector that no structure of the window can be orthogonal to by design.
+    """
     i = np.arange(n, dtype=np.float64)
     r = (i - (n - 1) / 2.0) / n
-    return r + 0.3 * (r * r - np.mean(r * r)) + 0.05 * np.sin(2.3 * i + 0.7)
+    ramp = r + 0.3 * (r * r - np.mean(r * r)) + 0.05 * np.sin(2.3 * i + 0.7)
+    return np.stack([ramp, np.random.default_rng(n).standard_normal(n)])
 
 
-def _lanczos(a: np.ndarray, s: np.ndarray, v: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lanczos on M = S A S restricted to v⊥, P windows at once; returns alpha, beta (P, steps).
+def _lanczos(m: np.ndarray, v: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lanczos on M = S A S (P, n, n) float32 restricted to v⊥ from both starts; returns alpha, beta (P, 2, steps).
 
     The three-term recurrence with v projected out at every step (M maps v to itself with eigenvalue 1,
     so rounding would otherwise let it grow). A window whose Krylov space becomes invariant (beta
     vanishes, at the latest after n−1 steps) keeps its exact leading block; its later entries are inert.
     """
-    p_count, n, _ = a.shape
-    q = np.broadcast_to(_start_vector(n), (p_count, n)).copy()
-    q -= v * np.einsum("pi,pi->p", v, q)[:, None]
-    q /= np.sqrt(np.einsum("pi,pi->p", q, q))[:, None]
+    p_count, n, _ = m.shape
+    starts = _start_vectors(n).astype(np.float32)
+    q = np.broadcast_to(starts, (p_count, len(starts), n)).copy()  # (P, 2, n) float32
+    v = v[:, None, :]  # (P, 1, n)
+    q -= v * np.einsum("psi,psi->ps", v, q)[:, :, None]
+    q /= np.sqrt(np.einsum("psi,psi->ps", q, q))[:, :, None]
     q_prev = np.zeros_like(q)
-    alpha = np.empty((p_count, steps))
-    beta = np.empty((p_count, steps))
-    b = np.zeros((p_count, 1))
-    alive = np.ones((p_count, 1), dtype=bool)
+    alpha = np.empty((steps, p_count, len(starts)), dtype=np.float32)
+    beta = np.empty_like(alpha)
+    b = np.zeros((p_count, len(starts), 1), dtype=np.float32)
+    w = np.empty_like(q)
     for j in range(steps):
-        w = np.matmul(a, (s * q)[:, :, None])[:, :, 0]
-        w *= s
-        al = np.einsum("pi,pi->p", w, q)[:, None]
+        for k in range(len(starts)):  # one row vector times M each: NumPy's fastest small batched product
+            np.matmul(q[:, k:k + 1], m, out=w[:, k:k + 1])  # M is symmetric
+        al = np.einsum("psi,psi->ps", w, q, out=alpha[j])[:, :, None]
         w -= al * q
         w -= b * q_prev
-        w -= v * np.einsum("pi,pi->p", v, w)[:, None]
-        b = np.sqrt(np.einsum("pi,pi->p", w, w))[:, None]
-        alpha[:, j] = np.where(alive, al, _INERT)[:, 0]
-        alive &= b > _BREAKDOWN
-        b = np.where(alive, b, 0.0)
-        beta[:, j] = b[:, 0]
+        w -= v * np.einsum("psi,psi->ps", v, w)[:, :, None]
+        b = np.sqrt(np.einsum("psi,psi->ps", w, w, out=beta[j]), out=beta[j])[:, :, None]
         q_prev = q
-        q = w / np.where(alive, b, 1.0)
+        q = w / np.maximum(b, _BREAKDOWN)  # past a breakdown q is meaningless; its entries are replaced below
+        w = np.empty_like(q)
+    alpha = np.moveaxis(alpha, 0, -1).astype(np.float64)  # (P, 2, steps)
+    beta = np.moveaxis(beta, 0, -1).astype(np.float64)
+    broken = np.cumsum(beta <= _BREAKDOWN, axis=-1) > 0  # the residual vanished at or before this step
+    beta[broken] = 0.0
+    alpha[..., 1:][broken[..., :-1]] = _INERT
     return alpha, beta
 
 
 def _top_tridiagonal(alpha: np.ndarray, beta: np.ndarray, iterations: int = 40) -> np.ndarray:
-    """A lower bound, tight to rounding once converged, of the largest eigenvalue of each tridiagonal.
+    """A lower bound, within 1e-8 once converged, of the largest eigenvalue of each tridiagonal.
 
     ``alpha`` (P, k) is the diagonal, ``beta[:, :k−1]`` the off-diagonal. Laguerre's method from a
     Gershgorin upper bound decreases monotonically onto the largest root of det(xI − T) (each window
     until its step vanishes); at the last iterate x, λmax ≥ x − min(k / Σ 1/(x − λi), √(k / Σ 1/(x − λi)²)),
-    a bracket then halved by bisection on the signs of the pivots, which unlike the bound does not mind
-    ghost copies of the top root.
+    a bracket then halved by bisection on the signs of the pivots where it is wider than 1e-8, which
+    unlike the bound does not mind ghost copies of the top root.
     """
     k = alpha.shape[1]
     diag = np.ascontiguousarray(alpha.T)  # (k, P)
@@ -291,8 +335,8 @@ def _top_tridiagonal(alpha: np.ndarray, beta: np.ndarray, iterations: int = 40) 
     radius = np.zeros_like(diag)
     radius[:-1] += off
     radius[1:] += off
-    x = np.max(diag + radius, axis=0)
-    x += 1e-9 * (1.0 + np.abs(x))
+    x = np.minimum(np.max(diag + radius, axis=0), 1.0)  # Ritz values of S A S lie in [−1, 1]
+    x += 1e-6 * (1.0 + np.abs(x))  # above rounding of the float32 recurrence
     b2 = off * off
     with np.errstate(all="ignore"):  # a non-positive pivot ends that window's iteration; masked below
         active = np.arange(len(x))
@@ -300,7 +344,7 @@ def _top_tridiagonal(alpha: np.ndarray, beta: np.ndarray, iterations: int = 40) 
             xa = x[active]
             g, h, positive = _pivot_sums(xa, diag[:, active], b2[:, active])
             step = k / (g + np.sqrt(np.maximum((k - 1) * (k * h - g * g), 0.0)))
-            moving = positive & np.isfinite(step) & (step > 1e-15 * (1.0 + np.abs(xa)))
+            moving = positive & np.isfinite(step) & (step > 1e-10)
             x[active] = np.where(moving, xa - step, xa)
             active = active[moving]
             if not active.size:
@@ -308,7 +352,7 @@ def _top_tridiagonal(alpha: np.ndarray, beta: np.ndarray, iterations: int = 40) 
         g, h, positive = _pivot_sums(x, diag, b2)
         gap = np.where(positive & (g > 0) & (h > 0), np.minimum(k / g, np.sqrt(k / h)), 0.0)
     low, high = x - gap, x.copy()
-    wide = np.flatnonzero(gap > 1e-14 * (1.0 + np.abs(x)))
+    wide = np.flatnonzero(gap > 1e-8)
     if wide.size:
         lo, hi = low[wide], high[wide]
         for _ in range(_BISECTIONS):
@@ -354,15 +398,95 @@ def _above_spectrum(x: np.ndarray, diag: np.ndarray, b2: np.ndarray) -> np.ndarr
     return positive
 
 
+def _ritz_residual(x: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """Residual bound β_k |u_k| of the top Ritz value x (P,) of each tridiagonal (u its unit eigenvector).
+
+    Some eigenvalue of M lies within this (plus rounding) of x, even once the float32 recurrence has lost
+    orthogonality (Paige); it overestimates when T has a ghost copy of its top root, which only sends the
+    window to the certificate. The eigenvector of T at its root x follows from the pivots p_i of xI − T:
+    u_{i+1}/u_i = p_i/β_i, so with w_k = 1, w_i = w_{i+1} β_i/p_i and u_k² = 1/Σ w_i² (an overflow means
+    u_k ≈ 0: a converged window, residual 0).
+    """
+    k = alpha.shape[1]
+    diag = alpha.T  # (k, P)
+    off = np.abs(beta[:, :k - 1]).T  # (k−1, P)
+    with np.errstate(all="ignore"):
+        pivots = [x - diag[0]]
+        for i in range(1, k - 1):
+            pivots.append((x - diag[i]) - off[i - 1] * off[i - 1] / pivots[-1])
+        w = np.ones_like(x)
+        total = np.ones_like(x)
+        for i in range(k - 2, -1, -1):
+            w = w * off[i] / pivots[i]
+            total += w * w
+        residual = np.abs(beta[:, -1]) / np.sqrt(total)
+    return np.where(np.isnan(residual), np.inf, residual)
+
+
+def _lambda2_windows(windows: np.ndarray, windows32: np.ndarray, degrees: np.ndarray) -> tuple[np.ndarray, int]:
+    """λ2 of P windows (P, n, n) float64 (any strides); returns the values and how many needed the dense solver.
+
+    ``windows32`` are the same windows in float32 and ``degrees`` (P, n) float64 their row sums.
+
+    Per cache-sized block the normalised matrices S A S are formed once in float32 and a few Lanczos steps
+    from two starts run on them; the top Ritz values then come from all tridiagonals at once. A window
+    whose runs have not converged to the same value goes to a float64 Cholesky certificate that μ2 lies
+    within ``_CERTIFY_EPS`` above the larger one, and failing that to the dense float64 eigensolver.
+    """
+    p_count, n, _ = windows.shape
+    steps = min(_LANCZOS_STEPS, n - 1)
+    alpha = np.empty((p_count, 2, steps))
+    beta = np.empty((p_count, 2, steps))
+    m = np.empty((min(_BLOCK, p_count), n, n), dtype=np.float32)
+    for b in range(0, p_count, _BLOCK):
+        e = min(b + _BLOCK, p_count)
+        d = degrees[b:e]
+        s = (1.0 / np.sqrt(d)).astype(np.float32)
+        mb = m[:e - b]
+        np.multiply(windows32[b:e], s[:, :, None], out=mb)
+        mb *= s[:, None, :]
+        v = np.sqrt(d / d.sum(axis=1, keepdims=True)).astype(np.float32)  # unit top eigenvector of S A S
+        alpha[b:e], beta[b:e] = _lanczos(mb, v, steps)
+    mu2, accepted = _settle(alpha, beta, _RESIDUAL_BOUND, _AGREEMENT)
+    lam2 = 1.0 - mu2
+    accepted &= lam2 >= _DENSE_BELOW
+    unsure = np.flatnonzero(~accepted)
+    dense = 0
+    for b in range(0, unsure.size, _CERTIFY_BLOCK):
+        idx = unsure[b:b + _CERTIFY_BLOCK]
+        a = np.asarray(windows[idx], dtype=np.float64)  # (U, n, n)
+        bad = idx[~(_certify(a, degrees[idx], 1.0 - lam2[idx]) & (lam2[idx] >= _DENSE_BELOW))]
+        if bad.size:
+            lam2[bad] = [window_matrix_lambda2(np.asarray(windows[i], dtype=np.float64)) for i in bad]
+            dense += bad.size
+    return np.clip(lam2, 0.0, lambda2_max(n)), dense
+
+
+def _settle(alpha: np.ndarray, beta: np.ndarray, residual_bound: float, agreement: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """μ2 estimate (P,) from the tridiagonals (P, 2, k) of both starts, and whether it is accepted.
+
+    Accepted: one run's Ritz value is within ``residual_bound`` of an eigenvalue (converged) and the other
+    agrees within ``agreement`` (the same, top, eigenvalue rather than a lower one a start was blind to).
+    """
+    p_count, starts, k = alpha.shape
+    alpha, beta = alpha.reshape(p_count * starts, k), beta.reshape(p_count * starts, k)
+    ritz = _top_tridiagonal(alpha, beta)  # (2P,) each ≤ μ2 up to rounding
+    residual = _ritz_residual(ritz, alpha, beta).reshape(p_count, starts)
+    ritz = ritz.reshape(p_count, starts)
+    mu2 = ritz.max(axis=1)
+    return mu2, (residual.min(axis=1) <= residual_bound) & (mu2 - ritz.min(axis=1) <= agreement)
+
+
 def _certify(a: np.ndarray, d: np.ndarray, low: np.ndarray) -> np.ndarray:
-    """Which windows satisfy μ2 < low + ε: (low + ε) D − A + 2 u uᵀ ≻ 0 with u = d / √Σd.
+    """Which windows satisfy μ2 < low + ε: (low + ε) D − A + 2 u uᵀ ≻ 0 with u = d / √Σd (float64).
 
     By congruence with D^½ this is (low + ε) I − S A S + 2 v vᵀ ≻ 0: every eigenvalue of S A S but the
     known top one (1, eigenvector v) lies below low + ε.
     """
     n = a.shape[1]
     u = d / np.sqrt(d.sum(axis=1, keepdims=True))
-    c = np.einsum("pi,pj->pij", u, 2.0 * u)
+    c = np.multiply(u[:, :, None], 2.0 * u[:, None, :])  # (P, n, n) float64
     c -= a
     idx = np.arange(n)
     c[:, idx, idx] += (low + _CERTIFY_EPS)[:, None] * d
@@ -381,44 +505,31 @@ def _positive_definite(c: np.ndarray) -> np.ndarray:
         return np.concatenate([_positive_definite(c[:half]), _positive_definite(c[half:])])
 
 
-def _lambda2_windows(windows: np.ndarray) -> tuple[np.ndarray, int]:
-    """λ2 of P windows (P, n, n) (any strides); returns the values and how many needed the dense solver.
-
-    The Lanczos steps and the certificates run on cache-sized contiguous blocks; the tridiagonal step on
-    all windows at once.
-    """
-    p_count, n, _ = windows.shape
-    ones = np.ones((n, 1))
-    d = np.empty((p_count, n))
-    steps = min(_LANCZOS_STEPS, n - 1)
-    alpha = np.empty((p_count, steps))
-    beta = np.empty((p_count, steps))
-    for b in range(0, p_count, _BLOCK):
-        e = min(b + _BLOCK, p_count)
-        a = np.ascontiguousarray(windows[b:e])
-        d[b:e] = np.matmul(a, ones)[:, :, 0]  # degrees
-        s = 1.0 / np.sqrt(d[b:e])
-        v = np.sqrt(d[b:e] / d[b:e].sum(axis=1, keepdims=True))  # unit top eigenvector of S A S
-        alpha[b:e], beta[b:e] = _lanczos(a, s, v, steps)
-    low = _top_tridiagonal(alpha, beta)  # μ2 ≥ low
-    mu2 = low + 0.5 * _CERTIFY_EPS
-    dense = 0
-    for b in range(0, p_count, _BLOCK):
-        e = min(b + _BLOCK, p_count)
-        a = np.ascontiguousarray(windows[b:e])
-        bad = np.flatnonzero(~_certify(a, d[b:e], low[b:e]))
-        if bad.size:
-            s = 1.0 / np.sqrt(d[b + bad])
-            mu2[b + bad] = np.linalg.eigvalsh(s[:, :, None] * a[bad] * s[:, None, :])[:, -2]
-            dense += bad.size
-    return 1.0 - mu2, dense
-
-
 def _chunk_lambda2(x_chunk: np.ndarray, n: int, mapping: SimilarityMapping, kernel_width: float
                    ) -> tuple[np.ndarray, int]:
     """λ2 of every full window that ends inside the rows ``x_chunk[n−1:]`` (the first n−1 rows are history)."""
     rows = _affinity_rows(x_chunk, n, mapping, kernel_width)
-    return _lambda2_windows(_windows(rows, 0, len(x_chunk) - n + 1, n))
+    count = len(x_chunk) - n + 1
+    return _lambda2_windows(_windows(rows, 0, count, n), _windows(rows.astype(np.float32), 0, count, n),
+                            _degrees(rows, count, n))
+
+
+def _degrees(rows: np.ndarray, count: int, n: int) -> np.ndarray:
+    """Row sums (count, n) float64 of the windows of :func:`_windows` (first = 0), from prefix sums of the band.
+
+    Row i of window p is rows[p + i, n−1−i : 2n−1−i], so its sum is C[p+i, 2n−1−i] − C[p+i, n−1−i] with C
+    the prefix sums of each band row.
+    """
+    width = 2 * n - 1
+    prefix = np.zeros((len(rows), width + 1))
+    np.cumsum(rows, axis=1, out=prefix[:, 1:])
+    item = prefix.itemsize
+    flat = prefix.reshape(-1)
+    stride = (width + 1) * item
+    # C[p + i, c − i] sits at flat (p + i)(2n) + c − i = p(2n) + i(2n − 1) + c
+    upper = as_strided(flat[2 * n - 1:], shape=(count, n), strides=(stride, stride - item), writeable=False)
+    lower = as_strided(flat[n - 1:], shape=(count, n), strides=(stride, stride - item), writeable=False)
+    return upper - lower
 
 
 def window_lambda2(
@@ -431,7 +542,10 @@ def window_lambda2(
     workers: int = 1,
     progress: ProgressFn = no_progress,
 ) -> tuple[np.ndarray, Lambda2Stats]:
-    """λ2 of the window ending at every frame, vectorised; within 2e-10 of the dense eigensolver.
+    """λ2 of the window ending at every frame, vectorised; within ``LAMBDA2_TOLERANCE`` of the dense eigensolver.
+
+    See the module docstring for how each window is settled (Lanczos from two starts, a Cholesky
+    certificate, or the dense solver).
 
     Args:
         desc: (N, D) descriptors, L2-normalised (any float dtype; a memory map works: rows are read by chunk).
@@ -453,10 +567,15 @@ def window_lambda2(
     if n_frames < window:
         progress(n_frames, n_frames)
         return out, Lambda2Stats(0, 0, 0)
-    starts = list(range(window - 1, n_frames, max(1, chunk_frames)))
+    windows = n_frames - window + 1
+    chunks = -(-windows // max(1, chunk_frames))
+    if workers > 1 and windows >= 2 * _BLOCK * workers:  # equal chunks, as many as threads or a multiple
+        chunks = -(-chunks // workers) * workers
+    size = -(-windows // chunks)
+    starts = list(range(window - 1, n_frames, size))
 
     def job(start: int) -> tuple[int, np.ndarray, int]:
-        end = min(start + chunk_frames, n_frames)
+        end = min(start + size, n_frames)
         values, dense = _chunk_lambda2(desc[start - window + 1:end], window, mapping, kernel_width)
         return start, values, dense
 
@@ -470,7 +589,6 @@ def window_lambda2(
             dense_total += dense
             done += len(values)
             progress(done, n_frames)
-    windows = n_frames - window + 1
     return out, Lambda2Stats(windows, windows - dense_total, dense_total)
 
 
