@@ -101,6 +101,21 @@ graph:
   solver: window
   # Segments (most recent first) a window update may move; a map this small is optimised whole.
   window_segments: 60
+  # What a new place is compared on for a loop closure: segments (keyframes of the places whose visits
+  # lie within the gate) or frames (evidence frames of the older segments nearby, same-facing pairs
+  # only, sequence similarity; the previous place too once the robot left it).
+  evidence: segments
+  # Frame evidence with ground-truth poses: two frames are compared when at most this far apart (m).
+  evidence_gate_m: 1.5
+  # Frame evidence: each segment offers one frame per this much travel (m), plus its keyframes.
+  evidence_spacing_m: 0.3
+  # Frame evidence: largest heading difference (rad) between two compared frames.
+  evidence_max_dtheta_rad: 0.8
+  # Sequence similarity: frames compared along the diagonal around a pair (odd count), and their step (frames).
+  sequence_frames: 11
+  sequence_stride_frames: 2
+  # Frame evidence: visual confirmation needs at least this sequence similarity (mean cosine).
+  frame_min_similarity: 0.75
 
 train:
   # Backbone giving pooled features: efficientnet-lite0 (1280-d) or torchscript:PATH.

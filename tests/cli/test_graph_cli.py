@@ -40,7 +40,7 @@ def test_evaluate_map_json_and_table(built: Path, capsys: pytest.CaptureFixture[
     payload = json.loads(result.out)
     for key in ("rooms_covered", "node_purity", "nodes_per_room_instance", "doorway_coverage", "lc_precision",
                 "lc_recall", "lc_f1", "false_merge_rate", "ate_raw_m", "ate_opt_m", "edges_through_walls",
-                "map_bytes", "lc_recall_ceiling", "revisit_segments_same_facing"):
+                "map_bytes", "same_facing_share", "revisit_segments_same_facing"):
         assert key in payload
     assert payload["map_bytes"] > 0 and payload["lc_precision"] >= 0.9
     table = run_cli(capsys, ["evaluate", "map", built])

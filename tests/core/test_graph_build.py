@@ -7,6 +7,7 @@ from tests.graph_world import World, make_world
 from vtslam_cli.core.graph import DecisionKind, EdgeKind, PoseFrame
 from vtslam_cli.core.graph_build import (
     BuildResult,
+    Evidence,
     GraphConfig,
     GraphInputs,
     build_graph,
@@ -244,3 +245,56 @@ class TestChecks:
             GraphConfig(gate_chi2=0.0)
         with pytest.raises(ShapeError, match="rewire_max_detour"):
             GraphConfig(rewire_max_detour=0.9)
+        with pytest.raises(ShapeError, match="sequence_frames"):
+            GraphConfig(sequence_frames=4)
+        with pytest.raises(ShapeError, match="evidence_gate_m"):
+            GraphConfig(evidence_gate_m=0.0)
+
+
+def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
+    """Ground-truth walk along a 6 m corridor, one segment per pass: +1 faces +x, -1 faces -x.
+
+    A frame's descriptor depends on where it is and which way it faces (a forward camera): the
+    two travel directions look unalike, the same spot seen the same way looks alike.
+    """
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(2, 13, 32))  # (direction, 0.5 m cell, D)
+    poses, desc, bounds = [], [], []
+    for direction in passes:
+        x = np.linspace(0.0, 6.0, 61) if direction > 0 else np.linspace(6.0, 0.0, 61)
+        theta = 0.0 if direction > 0 else np.pi
+        bounds.append(len(poses))
+        for xi in x:
+            poses.append((xi, 0.0, theta))
+            desc.append(codes[int(direction < 0), round(xi * 2)] + 0.1 * rng.normal(size=32))
+    d = np.asarray(desc, dtype=np.float32)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    start = np.array(bounds, dtype=np.int64)
+    end = np.append(start[1:] - 1, len(poses) - 1)
+    p = np.asarray(poses)
+    return GraphInputs(poses=p, pose_frame=PoseFrame.GT, descriptors=d, seg_start=start, seg_end=end,
+                       seg_representative=(start + end) // 2,
+                       seg_keyframes=tuple(np.array([a, (a + b) // 2, b]) for a, b in zip(start, end, strict=True)),
+                       gt=p)
+
+
+class TestFrameEvidence:
+    def test_same_facing_revisit_closes_opposite_does_not(self) -> None:
+        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0)
+        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        kinds = [d.kind for d in result.decisions]
+        assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.LOOP], [d.reason for d in result.decisions]
+        assert result.decisions[2].node == 0 and result.graph.num_nodes == 2
+        assert "same-facing" in result.decisions[1].reason
+
+    def test_previous_place_once_left(self) -> None:
+        # a second pass the same way round revisits the previous place (6 m of travel between the frames)
+        result = build_graph(corridor_walk([1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        assert result.decisions[1].kind is DecisionKind.LOOP and result.decisions[1].node == 0
+
+    def test_segments_never_compare_the_previous_place(self) -> None:
+        gt = corridor_walk([1, 1])
+        assert build_graph(gt, GraphConfig()).loop_closures == 0  # the default compares segments
+        odo = dataclasses.replace(gt, pose_frame=PoseFrame.ODOMETRY)
+        frames = build_graph(odo, GraphConfig(evidence=Evidence.FRAMES))
+        assert frames.loop_closures == 1 and frames.decisions[1].node == 0

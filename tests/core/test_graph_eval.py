@@ -124,9 +124,9 @@ class TestOnABuild:
         assert ev.lc_f1 is not None and 0 < ev.lc_f1 <= 1
         assert ev.doorways_traversed > 0 and ev.doorway_coverage is not None
         assert ev.ate_raw_m == pytest.approx(0.0, abs=1e-9)
-        assert ev.revisit_segments_same_facing is not None and ev.lc_recall_ceiling is not None
+        assert ev.revisit_segments_same_facing is not None and ev.same_facing_share is not None
         assert 0 < ev.revisit_segments_same_facing <= ev.revisit_segments
-        assert ev.lc_recall_ceiling == pytest.approx(ev.revisit_segments_same_facing / ev.revisit_segments)
+        assert ev.same_facing_share == pytest.approx(ev.revisit_segments_same_facing / ev.revisit_segments)
         strict = evaluate_map(result.graph, result.decisions, *args, same_facing_dtheta_rad=0.0)
         assert strict.revisit_segments_same_facing is not None
         assert strict.revisit_segments_same_facing <= ev.revisit_segments_same_facing

@@ -219,8 +219,8 @@ def evaluate_map_command(
                                  f"{result.revisit_segments} revisiting segments"),
         ("loop-closure precision / recall / F1",
          f"{_fmt(result.lc_precision)} / {_fmt(result.lc_recall)} / {_fmt(result.lc_f1)}"),
-        ("recall ceiling (same-facing revisits)",
-         f"{_fmt(result.lc_recall_ceiling)} ({result.revisit_segments_same_facing} of {result.revisit_segments})"),
+        ("same-facing revisiting segments",
+         f"{_fmt(result.same_facing_share)} ({result.revisit_segments_same_facing} of {result.revisit_segments})"),
         ("false-merge rate", _fmt(result.false_merge_rate)),
         ("node ATE raw → optimised (SE(2)-aligned)", f"{_fmt(result.ate_raw_m, 2, ' m')} → "
                                                      f"{_fmt(result.ate_opt_m, 2, ' m')}"),

@@ -12,6 +12,15 @@ is linked to the previous one. The "passing close" rule links the current place 
 the trajectory passes within ``passing_close_m`` of; rewiring splits an edge that a new place lies
 close to. Every decision is logged with the numbers it was taken on.
 
+What places are compared on (``evidence``): the keyframes of the places whose visits lie within the
+gate (``segments``), or frame-level evidence (``frames``): frames every ``evidence_spacing_m`` of
+travel of the new segment against those of every older segment nearby, previous place included,
+only pairs facing the same way (a camera sees a place again only so), scored by a SeqSLAM-style
+sequence similarity. On rendered COLD frames close same-facing revisits with ground-truth poses
+that segments miss, but with odometry a gate wide enough for the drift lets frames of look-alike
+places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
+they find fewer closures than segments: ``segments`` is the default.
+
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
 """
@@ -35,6 +44,7 @@ from vtslam_cli.errors import ShapeError
 
 __all__ = [
     "BuildResult",
+    "Evidence",
     "GraphConfig",
     "GraphInputs",
     "PoseSource",
@@ -42,6 +52,13 @@ __all__ = [
     "combined_score",
     "visual_similarity",
 ]
+
+
+class Evidence(str, enum.Enum):
+    """What a new place is compared on for a loop closure."""
+
+    FRAMES = "frames"  # evidence frames of every older segment nearby, same-facing, sequence similarity
+    SEGMENTS = "segments"  # keyframes of the places whose visits lie within the gate
 
 
 class PoseSource(str, enum.Enum):
@@ -80,6 +97,13 @@ class GraphConfig:
     gt_sigma_rad: float = 0.02
     solver: Solver = Solver.WINDOW
     window_segments: int = 60
+    evidence: Evidence = Evidence.SEGMENTS
+    evidence_gate_m: float = 1.5
+    evidence_spacing_m: float = 0.3
+    evidence_max_dtheta_rad: float = 0.8
+    sequence_frames: int = 11
+    sequence_stride_frames: int = 2
+    frame_min_similarity: float = 0.75
 
     def __post_init__(self) -> None:
         positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
@@ -91,6 +115,13 @@ class GraphConfig:
                      "min_revisit_path_m"):
             if getattr(self, name) < 0:
                 raise ShapeError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
+        if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
+            raise ShapeError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
+                             f"(0, π], got {self.evidence_gate_m}, {self.evidence_spacing_m}, "
+                             f"{self.evidence_max_dtheta_rad}")
+        if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
+            raise ShapeError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
+                             f"{self.sequence_frames}, {self.sequence_stride_frames}")
         if self.window_segments < 2:
             raise ShapeError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
@@ -213,11 +244,15 @@ class _Builder:
         self.raw = np.asarray(inputs.poses, dtype=np.float64)
         self.desc = np.asarray(inputs.descriptors, dtype=np.float32)
         self.gt_mode = inputs.pose_frame is PoseFrame.GT
+        self.frame_evidence = config.evidence is Evidence.FRAMES
         self.rep = np.asarray(inputs.seg_representative, dtype=np.int64)
         self.keyframes = [np.asarray(k, dtype=np.int64) for k in inputs.seg_keyframes]
         self.dr = None if self.gt_mode else DeadReckoning.from_odometry(self.raw, MotionNoise(config.odometry_alpha))
         step = np.linalg.norm(np.diff(self.raw[:, :2], axis=0), axis=1)
         self.path_m = np.concatenate([[0.0], np.cumsum(step)])  # (N,) distance travelled up to each frame
+        self.evidence = [self._evidence_frames(k) for k in range(len(self.rep))]  # (S,) int64 frame arrays
+        self.extent_m = np.array([float(np.linalg.norm(relative(self.raw[self.rep[k]], self.raw[ev])[:, :2],
+                                                       axis=1).max()) for k, ev in enumerate(self.evidence)])
         s = len(self.rep)
         self.pg = PoseGraph(kernel=config.robust_kernel, kernel_k=config.robust_k, solver=config.solver)
         self.var_pose = np.zeros((s, 3))  # current estimate of each added segment variable
@@ -240,6 +275,30 @@ class _Builder:
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)
         self.edge_row: dict[tuple[int, int], int] = {}
         self.n_edges = 0
+
+    def _evidence_frames(self, seg: int) -> np.ndarray:
+        """Frames of ``seg`` compared at frame level: one per ``evidence_spacing_m`` of travel, and the keyframes."""
+        frames = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
+        bins = np.floor((self.path_m[frames] - self.path_m[frames[0]]) / self.conf.evidence_spacing_m)
+        _, first = np.unique(bins, return_index=True)
+        return np.union1d(frames[first], self.keyframes[seg])
+
+    def sequence_similarity(self, query: np.ndarray, other: np.ndarray) -> np.ndarray:
+        """SeqSLAM-style similarity (Q, E): mean cosine of the frames around each pair, stepped together.
+
+        Frames ``query[i] + k·stride`` and ``other[j] + k·stride`` are compared for the
+        ``sequence_frames`` offsets k centred on 0 (clipped to the recording), so a pair scores high
+        only when the views before and after it agree as well.
+        """
+        conf = self.conf
+        half = conf.sequence_frames // 2
+        n = len(self.desc)
+        total = np.zeros((len(query), len(other)))
+        for k in range(-half, half + 1):
+            qa = np.clip(query + k * conf.sequence_stride_frames, 0, n - 1)
+            ob = np.clip(other + k * conf.sequence_stride_frames, 0, n - 1)
+            total += self.desc[qa] @ self.desc[ob].T
+        return total / (2 * half + 1)
 
     # -- geometry ---------------------------------------------------------------------------------
     def rel_cov(self, a: int, b: int) -> np.ndarray:
@@ -467,6 +526,70 @@ class _Builder:
         out.sort(key=lambda row: (row[0], row[1]))
         return out
 
+    def frame_candidates(self, seg: int) -> list[tuple[float, int, int, float, float, float, int, int]]:
+        """Candidates from frame-level evidence, one row per node, in the rows of :meth:`score`.
+
+        Every evidence frame of the new segment is compared with the evidence frames of older
+        segments nearby: a pair counts when the robot travelled ``min_revisit_path_m`` between the
+        two frames (the previous place too, when the robot left it and came back), the frames'
+        positions pass the gate (Mahalanobis under the segments' gate covariance;
+        ``evidence_gate_m`` with ground-truth poses) and their headings differ by at most
+        ``evidence_max_dtheta_rad`` (a camera sees a place again only facing the same way). Each
+        node keeps its pair of highest sequence similarity.
+        """
+        conf = self.conf
+        query = self.evidence[seg]
+        q_pose = self.frame_in_map(seg, query)  # (Q, 3)
+        if self.gt_mode:
+            radius = conf.evidence_gate_m
+        else:
+            own = float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max())
+            radius = min(conf.max_gate_radius_m,
+                         math.sqrt(conf.gate_chi2 * (own + self.max_var_xy + conf.place_sigma_m**2)))
+        tree, indexed = self.tree()
+        reach = radius + self.extent_m[seg] + float(self.extent_m[:seg].max(initial=0.0))
+        rows = np.unique(indexed[np.asarray(tree.query_ball_point(self.var_pose[seg, :2], reach), dtype=np.int64)])
+        rows = rows[(rows < seg) & (self.var_node[rows] >= 0)]
+        if not len(rows):
+            return []
+        other = np.concatenate([self.evidence[t] for t in rows])  # (E,)
+        other_row = np.concatenate([np.full(len(self.evidence[t]), i) for i, t in enumerate(rows)])
+        o_pose = np.vstack([self.frame_in_map(int(t), self.evidence[t]) for t in rows])  # (E, 3)
+        e = o_pose[None, :, :2] - q_pose[:, None, :2]  # (Q, E, 2)
+        dist = np.hypot(e[..., 0], e[..., 1])
+        dtheta = np.abs(wrap_angle(q_pose[:, None, 2] - o_pose[None, :, 2]))
+        away = self.path_m[query][:, None] - self.path_m[other][None, :]
+        ok = (away >= conf.min_revisit_path_m) & (dtheta <= conf.evidence_max_dtheta_rad)
+        if self.gt_mode:
+            maha = np.full(dist.shape, np.nan)
+            ok &= dist <= conf.evidence_gate_m
+        else:
+            cov = self.gate_covariance(seg, rows)[other_row]  # (E, 2, 2)
+            det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+            d2 = (cov[None, :, 1, 1] * e[..., 0] ** 2 - 2 * cov[None, :, 0, 1] * e[..., 0] * e[..., 1]
+                  + cov[None, :, 0, 0] * e[..., 1] ** 2) / det[None]
+            ok &= d2 <= conf.gate_chi2
+            maha = np.sqrt(np.maximum(d2, 0.0))
+        qi, ei = np.nonzero(ok)
+        if not len(qi):
+            return []
+        cols = np.unique(ei)
+        sims = np.full(dist.shape, -np.inf)
+        sims[:, cols] = self.sequence_similarity(query, other[cols])
+        sim = sims[qi, ei]
+        nodes = self.var_node[rows[other_row[ei]]]
+        order = np.lexsort((-sim, nodes))  # per node, the most similar pair first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = nodes[order][1:] != nodes[order][:-1]
+        out = []
+        for i in order[first].tolist():
+            q, o = int(qi[i]), int(ei[i])
+            score = float(combined_score(dist[q, o], sim[i], dtheta[q, o], conf.position_scale_m))
+            out.append((score, int(nodes[i]), int(rows[other_row[o]]), float(maha[q, o]), float(dist[q, o]),
+                        float(sim[i]), int(query[q]), int(other[o])))
+        out.sort(key=lambda row: (row[0], row[1]))
+        return out
+
     def step(self, seg: int) -> None:
         conf = self.conf
         self.add_variable(seg)
@@ -479,18 +602,24 @@ class _Builder:
             self.passing_close(seg)
             return
         prev_node = int(self.var_node[seg - 1])
-        found = self.candidates(seg, exclude={prev_node})
-        scored = self.score(seg, query, found)
+        if self.frame_evidence:
+            scored = self.frame_candidates(seg)
+            min_similarity = conf.frame_min_similarity
+        else:
+            scored = self.score(seg, query, self.candidates(seg, exclude={prev_node}))
+            min_similarity = conf.min_similarity
         if not scored:
             node = self.new_node(seg)
             self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
             self.rewire(node, conf.rewire_distance_m)
-            gate = f"{conf.fusion_distance_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
+            gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
+            gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
+            what = "no same-facing frame" if self.frame_evidence else "no place"
             self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
-                                           DecisionKind.NEW, f"no place within the gate ({gate}); new place"))
+                                           DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
             self.passing_close(seg)
             return
-        passing = [row for row in scored if row[5] >= conf.min_similarity]
+        passing = [row for row in scored if row[5] >= min_similarity]
         chosen = passing[0] if passing else max(scored, key=lambda row: row[5])
         _, best, var, maha, dist, sim, frame_new, frame_old = chosen
         near = {best} | {v for v, _ in self.neighbours(best)}
@@ -508,7 +637,7 @@ class _Builder:
         )
         if not passing:
             reason = (f"no candidate looks alike: best similarity {sim:.3f} (node {best}) < "
-                      f"{conf.min_similarity:.3f}")
+                      f"{min_similarity:.3f}")
         elif rivals and margin < conf.min_margin:
             rival = max(rivals, key=lambda row: row[5])[1]
             reason = (f"ambiguous: similarity {sim:.3f} to node {best} is only {margin:.3f} above node {rival} "
@@ -520,7 +649,7 @@ class _Builder:
         else:
             over = (f"margin {margin:.3f} >= {conf.min_margin:.3f} over node {max(rivals, key=lambda r: r[5])[1]}"
                     if rivals else "no rival")
-            why = (f"loop closed with node {best}: similarity {sim:.3f} >= {conf.min_similarity:.3f}, {over}, "
+            why = (f"loop closed with node {best}: similarity {sim:.3f} >= {min_similarity:.3f}, {over}, "
                    f"distance {dist:.2f} m")
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
@@ -564,7 +693,10 @@ class _Builder:
         conf = self.conf
         member = next(m for m in self.node_members[node]
                       if self.inp.seg_start[m] <= frame_old <= self.inp.seg_end[m])
-        rel = self.loop_measurement(seg, member, frame_new, frame_old)
+        if self.gt_mode and self.frame_evidence:  # the frame gate placed the pair; ground truth says where
+            rel = relative(self.raw[self.rep[member]], self.raw[self.rep[seg]])
+        else:
+            rel = self.loop_measurement(seg, member, frame_new, frame_old)
         cov = (np.diag([conf.loop_sigma_m**2, conf.loop_sigma_m**2, conf.loop_sigma_rad**2])
                + self.rel_cov(min(self.rep[member], frame_old), max(self.rep[member], frame_old))
                + self.rel_cov(min(self.rep[seg], frame_new), max(self.rep[seg], frame_new)))

@@ -9,11 +9,11 @@ segment revisits an earlier segment when any of their frames do. A loop closure 
 node n is correct when a segment of n that is older than s is revisited by s; recall is over the
 segments that revisit some older segment.
 
-Recall ceiling of visual confirmation: a camera confirms a revisit only when it sees the place
-again, so a revisiting segment counts as *same-facing* when one of its revisit frame pairs also
-differs in ground-truth heading by at most ``same_facing_dtheta_rad`` (45°). The share of
-revisiting segments that are same-facing bounds the recall any appearance-confirmed loop closure
-can reach on the recording.
+Same-facing revisits: a camera confirms a revisit only when it sees the place again, so a
+revisiting segment counts as *same-facing* when one of its revisit frame pairs also differs in
+ground-truth heading by at most ``same_facing_dtheta_rad`` (45°). Their share of the revisiting
+segments is what appearance confirmation of the revisit pairs themselves can recall (a match
+between same-facing views farther apart than the revisit radius can still close a segment).
 
 Node ATE compares each node's position (the mean of its segments' representative poses) with the
 mean ground truth of the same frames, after an SE(2) Umeyama fit (rotation and translation, no
@@ -74,7 +74,7 @@ class MapEvaluation:
     pose_frame: str
     revisit_truth: str = "computed"  # where the loop-closure truth came from
     revisit_segments_same_facing: int | None = None  # revisiting segments with a same-facing revisit pair
-    lc_recall_ceiling: float | None = None  # their share of the revisiting segments (visual-recall bound)
+    same_facing_share: float | None = None  # their share of the revisiting segments
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
@@ -278,13 +278,13 @@ def evaluate_map(
     else:
         revisits = set()
     revisiting = {s for s, _ in revisits}
-    same_facing = ceiling = None
+    same_facing = share = None
     gt_theta = trajectory.gt[:, 2]
     if have_gt and labelled and np.isfinite(gt_theta).any():
         facing = segment_revisits(gt_xy_frames, room, frame_segment, revisit_radius_m, revisit_min_path_m,
                                   gt_theta=gt_theta, max_dtheta_rad=same_facing_dtheta_rad)
         same_facing = len({s for s, t in facing if (s, t) in revisits})
-        ceiling = _ratio(same_facing, len(revisiting))
+        share = _ratio(same_facing, len(revisiting))
     accepted = [d for d in decisions if d.accepted]
     tp = 0
     false_merges = 0
@@ -356,7 +356,7 @@ def evaluate_map(
         ate_raw_m=ate_raw, ate_opt_m=ate_opt, edges_through_walls=walls, map_bytes=int(map_bytes),
         pose_frame=graph.pose_frame.value,
         revisit_truth="revisits.parquet" if frame_revisits is not None else "computed",
-        revisit_segments_same_facing=same_facing, lc_recall_ceiling=ceiling,
+        revisit_segments_same_facing=same_facing, same_facing_share=share,
     )
 
 
