@@ -82,6 +82,28 @@ class TestWindowLambda2:
         finite = lam[np.isfinite(lam)]
         assert finite.min() >= 0.0 and finite.max() <= sg.lambda2_max(15)
 
+    def test_rendered_office_within_tolerance_and_same_valleys(self, request: pytest.FixtureRequest) -> None:
+        """Default encoder descriptors of the rendered office: every window within the tolerance of the dense
+        float64 solver, and the default detector finds the same valleys in both series."""
+        try:
+            run = request.getfixturevalue("sim_office_run")
+        except pytest.FixtureLookupError:
+            pytest.skip("fixture sim_office_run (frames + descriptors of sim_office) is not available")
+        from vtslam_cli.io.config import load_config, section
+        from vtslam_cli.io.descriptors import read_descriptors
+
+        conf = section(load_config(), "segment", sg.SegmentConfig)
+        desc = read_descriptors(run).descriptors
+        n = conf.window
+        fast, _ = sg.window_lambda2(desc, n, conf.similarity, conf.kernel_width, workers=2)
+        exact = np.full(len(desc), np.nan)
+        exact[n - 1:] = [sg.window_matrix_lambda2(sg._window_affinity(desc[t - n + 1:t + 1], conf.similarity,
+                                                                        conf.kernel_width))
+                         for t in range(n - 1, len(desc))]
+        assert np.nanmax(np.abs(fast - exact)) < sg.LAMBDA2_TOLERANCE
+        np.testing.assert_array_equal(sg.detect_valleys(fast, n, conf.gamma, conf.delta),
+                                      sg.detect_valleys(exact, n, conf.gamma, conf.delta))
+
     @pytest.mark.parametrize("bad", [np.zeros(5), np.zeros((4, 0)), np.zeros((4, 3), dtype=np.int64)])
     def test_bad_shapes(self, bad: np.ndarray) -> None:
         with pytest.raises(ShapeError):
