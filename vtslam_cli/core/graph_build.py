@@ -250,7 +250,8 @@ class _Builder:
         self.dr = None if self.gt_mode else DeadReckoning.from_odometry(self.raw, MotionNoise(config.odometry_alpha))
         step = np.linalg.norm(np.diff(self.raw[:, :2], axis=0), axis=1)
         self.path_m = np.concatenate([[0.0], np.cumsum(step)])  # (N,) distance travelled up to each frame
-        self.evidence = [self._evidence_frames(k) for k in range(len(self.rep))]  # (S,) int64 frame arrays
+        # frame evidence only: (S,) int64 frame arrays, and how far (m) each reaches from its representative
+        self.evidence = [self._evidence_frames(k) for k in range(len(self.rep))] if self.frame_evidence else []
         self.extent_m = np.array([float(np.linalg.norm(relative(self.raw[self.rep[k]], self.raw[ev])[:, :2],
                                                        axis=1).max()) for k, ev in enumerate(self.evidence)])
         s = len(self.rep)
