@@ -253,6 +253,10 @@ label:
   # Exponent on a node's room-type fit relative to its best fit (1: look-alike rooms keep their ratio; higher:
   # a query for a room type the map lacks gets less credit at look-alike rooms).
   room_sharpness: 1.0
+  # Exponent on how completely a labelled frame shows a room type (its weighted Jaccard index, 0–1), times its
+  # fit relative to the best: 0 counts a frame that shows a lone clock as fully corridor and fully printer
+  # area; higher gives frames that show a room only partly less weight than frames that show most of it.
+  room_completeness: 0.1
   # Vocabulary (data, not code, applied to every language through the embedding): room types with their
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
@@ -296,7 +300,7 @@ query:
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
   # rendered COLD part-A maps (tests/core/test_semantic_cold.py); `vtslam evaluate query` reports the fit for
   # your data.
-  min_score: 0.75
+  min_score: 0.64
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05
