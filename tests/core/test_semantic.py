@@ -110,6 +110,17 @@ class TestFrameRoomAffinity:
         assert frame_room_affinity(frames, ROOMS, "corridor")[1] == 1.0
         np.testing.assert_array_equal(frame_room_affinity(frames, ROOMS, "corridor", classes={"dog"}), [1, 0, 0])
 
+    def test_completeness_weighs_partial_frames_less(self) -> None:
+        """A lone clock fits corridor and printer area alike, and either only by a third of its objects."""
+        rooms = (RoomType("corridor", (), ("potted plant", "bench", "clock")),
+                 RoomType("printer area", (), ("book", "clock", "potted plant")))
+        lone = [[("clock", 1.0)]]
+        full = [[("book", 1.0), ("clock", 1.0), ("potted plant", 1.0)]]
+        np.testing.assert_allclose(frame_room_affinity(lone, rooms), [1.0, 1.0])
+        np.testing.assert_allclose(frame_room_affinity(full, rooms), [0.5, 1.0])
+        np.testing.assert_allclose(frame_room_affinity(lone, rooms, completeness=0.5), [3 ** -0.5] * 2)
+        np.testing.assert_allclose(frame_room_affinity(full, rooms, completeness=0.5), [0.5 ** 1.5, 1.0])
+
     def test_required_object_counts_for_the_node_not_each_frame(self) -> None:
         rooms = (RoomType("office", (), ("chair", "laptop", "tv", "keyboard", "mouse", "book")),
                  RoomType("meeting room", (), ("chair", "dining table", "tv", "laptop"), ("dining table",)))
@@ -256,6 +267,8 @@ class TestConfigs:
         {"rooms": [{"name": "x", "objects": ["chair"], "requires": ["dining table"]}], "empty_room": "x"},
         {"frames": "panorama", "rooms": ()},
         {"frame_stride": 0, "rooms": ()},
+        {"room_completeness": -1.0, "rooms": ()},
+        {"object_share": 1.5, "rooms": ()},
     ])
     def test_bad_label_config(self, kwargs: dict) -> None:
         with pytest.raises(ConfigError):
@@ -269,7 +282,7 @@ class TestConfigs:
 
 
 def test_presence_from_detections_is_the_label_stage_presence() -> None:
-    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5)
+    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5, room_completeness=0.0)
     vocabulary = build_vocabulary(ROOMS)
     detections = [[[("toilet", 1.0)], [("sink", 0.8)], [], []], [[("bench", 1.0)]] * 3 + [[("toilet", 0.9)]]]
     nodes = presence_from_detections([7, 9], detections, conf, vocabulary)

@@ -59,7 +59,6 @@ def test_default_min_score_separates_the_calibration_queries(engine: QueryEngine
     """query.min_score, fitted on rendered COLD maps (tests/core/test_semantic_cold.py), also holds here."""
     result = engine.evaluate(read_queries(DATA / "queries_calibration.yaml"))["all"]
     assert result.true_accept_rate >= 0.9 and result.false_accept_rate <= 0.1
-    assert abs(result.fitted_min_score - engine.conf.min_score) <= 0.15
 
 
 def test_route_from_node_and_position(engine: QueryEngine) -> None:

@@ -158,6 +158,7 @@ class LabelConfig:
     max_sentence_objects: int = 6
     empty_room: str = "corridor"
     room_sharpness: float = 1.0
+    room_completeness: float = 0.1
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
@@ -192,6 +193,8 @@ class LabelConfig:
             raise ConfigError(f"label.min_confidence must be in [0, 1], got {self.min_confidence}")
         if self.room_sharpness <= 0:
             raise ConfigError(f"label.room_sharpness must be positive, got {self.room_sharpness}")
+        if self.room_completeness < 0:
+            raise ConfigError(f"label.room_completeness must be at least 0, got {self.room_completeness}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
         if not 0.0 <= self.object_share <= 1.0:
@@ -320,15 +323,17 @@ def aggregate_node(
 
 
 def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty_room: str = "",
-                  sharpness: float = 1.0) -> np.ndarray:
-    """How well (R,) a node fits each room type, in [0, 1], 1 for its best fit(s); all 0 when unknown.
+                  sharpness: float = 1.0, completeness: float = 0.0) -> np.ndarray:
+    """How well (R,) a node fits each room type, in [0, 1]: 1 for its best fit(s) (completeness 0); 0 if unknown.
 
     The fit of a room type is the weighted Jaccard index between the node's objects (weights in
     [0, 1]) and the room's list, divided by the best fit of that node: a node is fully "present" as
     its best-fitting room type and partly as similar ones, the ratio raised to ``sharpness`` (higher:
     less credit to look-alike rooms). A room with ``requires`` fits only a node that shows one of
-    them. A node that fits no room (no object of any room seen) fits ``empty_room`` (e.g. a corridor)
-    only.
+    them. With ``completeness`` > 0 the ratio is also multiplied by the Jaccard index itself raised
+    to it: what shows a room only partly (a clock alone, shared by corridor and printer area) is less
+    that room than what shows most of its objects. A node that fits no room (no object of any room
+    seen) fits ``empty_room`` (e.g. a corridor) only.
     """
     affinity = np.zeros(len(rooms), dtype=np.float64)
     total = sum(weights.values())
@@ -339,7 +344,7 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
         outside = total - inside
         affinity[i] = inside / (len(room.objects) + outside)
     if affinity.max(initial=0.0) > 0:
-        return (affinity / affinity.max()) ** sharpness
+        return (affinity / affinity.max()) ** sharpness * affinity**completeness
     names = [r.name for r in rooms]
     if empty_room in names:
         affinity[names.index(empty_room)] = 1.0
@@ -347,8 +352,8 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
 
 
 def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms: Sequence[RoomType],
-                        empty_room: str = "", sharpness: float = 1.0, *, min_confidence: float = 0.0,
-                        classes: Collection[str] | None = None) -> np.ndarray:
+                        empty_room: str = "", sharpness: float = 1.0, *, completeness: float = 0.0,
+                        min_confidence: float = 0.0, classes: Collection[str] | None = None) -> np.ndarray:
     """How well (R,) a node fits each room type: the mean over its frames of each frame's :func:`room_affinity`.
 
     ``detections`` are the node's per-frame ``[(class, confidence), …]``; a frame's weights are the
@@ -374,7 +379,7 @@ def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms
     total = np.zeros(len(rooms), dtype=np.float64)
     fitting = 0
     for weights in frames:
-        affinity = room_affinity(weights, per_frame, "", sharpness)
+        affinity = room_affinity(weights, per_frame, "", sharpness, completeness)
         if affinity.max(initial=0.0) > 0:
             total += affinity
             fitting += 1
@@ -491,7 +496,8 @@ def presence_from_detections(node_ids: Sequence[int], detections: Sequence[Seque
     affinity = np.zeros((len(objects), len(conf.rooms)), dtype=np.float64)
     for row, (node, dets) in enumerate(zip(objects, detections, strict=True)):
         affinity[row] = frame_room_affinity(dets, conf.rooms, conf.empty_room, conf.room_sharpness,
-                                            min_confidence=conf.min_confidence, classes=set(node.objects))
+                                            completeness=conf.room_completeness, min_confidence=conf.min_confidence,
+                                            classes=set(node.objects))
     presence = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness,
                              object_share=conf.object_share, room_presence=affinity)
     support = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
