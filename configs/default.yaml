@@ -5,7 +5,9 @@
 embed:
   # Image encoder: efficientnet-lite0-spp (EfficientNet-Lite0 block 12, spatial pyramid 1+2x2+3x3, 2688-d),
   # efficientnet-lite0 (its 1280-d average-pooled head), opencv-ssd-mobilenet (1280-d, no torch),
-  # torchscript:PATH (any TorchScript image → vector module) or trained:DIR (a vtslam train model folder).
+  # torchscript:PATH (any TorchScript image → vector module) or trained:DIR (a vtslam train model folder);
+  # colour-logchroma (no network: 256-d histogram of ln R/G, ln B/G on a 60-px thumbnail; segments rooms
+  # better than the CNN under every lighting, but Corridor VPR R@1 only 0.63).
   encoder: efficientnet-lite0-spp
   # Short side (px) images are resized to, aspect ratio kept (trained: models use their own input size).
   short_side_px: 256
