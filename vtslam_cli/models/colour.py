@@ -9,9 +9,9 @@ square-rooted (Hellinger), so the cosine of two descriptors is the Bhattacharyya
 two colour distributions.
 
 Measured on rendered part-A COLD (see the segment issue's report): with the default segment
-settings it segments rooms better than the EfficientNet descriptors (boundary F1 0.53 against 0.37
-over 11 sequences) and nearly as well at night as by day; it does not describe layout or texture,
-so it is no place-recognition descriptor.
+settings it segments rooms better than the EfficientNet descriptors (mean boundary F1 0.52 over 11
+sequences against 0.37 over the 10 embedded ones) and as well at night as by day; it does not
+describe layout or texture, so it is no place-recognition descriptor (Corridor R@1 0.63).
 """
 
 from __future__ import annotations
