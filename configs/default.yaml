@@ -302,7 +302,7 @@ query:
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
   # rendered COLD part-A maps (tests/core/test_semantic_cold.py); `vtslam evaluate query` reports the fit for
   # your data.
-  min_score: 0.64
+  min_score: 0.74
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05

@@ -4,7 +4,7 @@
 # counts as a "none" query for that map (e.g. the kitchen on a map without one). Held out: neither the
 # vocabulary nor query.min_score was fitted on these (see queries_cold_a_calibration.yaml).
 # The object lists cannot tell a one-person from a two-person or a large office, so offices are asked for
-# as offices.
+# as offices; a room with a computer is any office, meeting room, terminal room or lab.
 queries:
   # kitchen
   - {text: "go to the kitchen", lang: en, expect: KT}
@@ -21,8 +21,13 @@ queries:
   - {text: "ve a la oficina", lang: es, expect: [1PO, 2PO, LO]}
   - {text: "take me to my desk", lang: en, expect: [1PO, 2PO, LO]}
   - {text: "llévame a mi escritorio", lang: es, expect: [1PO, 2PO, LO]}
-  - {text: "find a room with a computer", lang: en, expect: [1PO, 2PO, LO, CNR]}
-  - {text: "busca una sala con un ordenador", lang: es, expect: [1PO, 2PO, LO, CNR]}
+  - {text: "find a room with a computer", lang: en, expect: [1PO, 2PO, LO, CNR, TR, RL, LAB]}
+  - {text: "busca una sala con un ordenador", lang: es, expect: [1PO, 2PO, LO, CNR, TR, RL, LAB]}
+  # terminal room and robotics lab (Saarbrücken part A, sequence 2)
+  - {text: "take me to the terminal room", lang: en, expect: TR}
+  - {text: "llévame a la sala de terminales", lang: es, expect: TR}
+  - {text: "go to the robotics lab", lang: en, expect: RL}
+  - {text: "ve al laboratorio de robótica", lang: es, expect: RL}
   # meeting room
   - {text: "take me to the meeting room", lang: en, expect: CNR}
   - {text: "llévame a la sala de reuniones", lang: es, expect: CNR}

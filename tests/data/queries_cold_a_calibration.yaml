@@ -7,8 +7,12 @@ queries:
   - {text: "¿dónde está el microondas?", lang: es, expect: KT}
   - {text: "where is the bathroom", lang: en, expect: TL}
   - {text: "¿dónde están los servicios?", lang: es, expect: TL}
-  - {text: "I want to work at my computer", lang: en, expect: [1PO, 2PO, LO, CNR]}
-  - {text: "quiero trabajar en el portátil", lang: es, expect: [1PO, 2PO, LO, CNR]}
+  - {text: "I want to work at my computer", lang: en, expect: [1PO, 2PO, LO, CNR, TR, RL, LAB]}
+  - {text: "quiero trabajar en el portátil", lang: es, expect: [1PO, 2PO, LO, CNR, TR, RL, LAB]}
+  - {text: "where are the terminals", lang: en, expect: TR}
+  - {text: "¿dónde están los terminales?", lang: es, expect: TR}
+  - {text: "I want to see the robots", lang: en, expect: RL}
+  - {text: "quiero ver los robots", lang: es, expect: RL}
   - {text: "take me to my colleague's office", lang: en, expect: [1PO, 2PO, LO]}
   - {text: "llévame al despacho de mi compañero", lang: es, expect: [1PO, 2PO, LO]}
   - {text: "where do we have the meeting", lang: en, expect: CNR}
