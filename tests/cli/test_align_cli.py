@@ -1,4 +1,5 @@
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,7 +41,33 @@ def test_align_table_and_incremental(runs, tmp_path, capsys):
     assert "fused (2 recordings)" in result.out and "inliers" in result.out
     more = run_cli(capsys, ["align", tmp_path / "ab", runs[2], "-o", tmp_path / "abc", "--json"])
     assert more.code == 0, more.err
-    assert [r["sequence"] for r in json.loads(more.out)["recordings"]] == ["a", "b", "c"]
+    payload = json.loads(more.out)
+    assert [r["sequence"] for r in payload["recordings"]] == ["a", "b", "c"]
+    assert [e["mode"] for e in payload["incremental"]] == ["expanded"] and payload["warnings"] == []
+    once = run_cli(capsys, ["align", *runs, "-o", tmp_path / "a-b-c", "--json"])
+    assert json.loads(once.out)["nodes"] == payload["nodes"]
+    assert (read_graph(tmp_path / "a-b-c").pose == read_graph(tmp_path / "abc").pose).all()
+    table = run_cli(capsys, ["align", tmp_path / "ab", runs[2], "-o", tmp_path / "abc"])
+    assert table.code == 0 and "re-aligned" in table.out and "warning" not in table.out
+    again = run_cli(capsys, ["align", tmp_path / "ab", runs[2], "-o", tmp_path / "abc", "--json"])
+    assert json.loads(again.out)["skipped"] is True
+
+
+def test_incremental_fallback_warns(runs, tmp_path, capsys):
+    """--no-expand, or a source that is gone: the aligned map is one input and the summary says so."""
+    root = tmp_path / "copies"
+    copies = [Path(shutil.copytree(r, root / r.name)) for r in runs]
+    assert run_cli(capsys, ["align", copies[0], copies[1], "-o", tmp_path / "ab"]).code == 0
+    forced = run_cli(capsys, ["align", tmp_path / "ab", copies[2], "-o", tmp_path / "abc", "--no-expand"])
+    assert forced.code == 0, forced.err
+    assert "warning:" in forced.out and "expansion turned off" in forced.out
+    shutil.rmtree(copies[1])
+    gone = run_cli(capsys, ["align", tmp_path / "ab", copies[2], "-o", tmp_path / "abc2", "--json"])
+    assert gone.code == 0, gone.err
+    payload = json.loads(gone.out)
+    assert [e["mode"] for e in payload["incremental"]] == ["fallback"]
+    assert len(payload["warnings"]) == 1 and "missing" in payload["warnings"][0]
+    assert [r["sequence"] for r in payload["recordings"]] == ["a", "b", "c"]
 
 
 def test_assume_same_frame(runs, tmp_path, capsys):

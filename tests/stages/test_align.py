@@ -1,7 +1,9 @@
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
@@ -13,6 +15,7 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.schemas import SEGMENTS
 from vtslam_cli.stages import align as align_stage
+from vtslam_cli.stages.align import Incremental
 
 
 def _three_runs(root: Path, per_frame: bool) -> list[Path]:
@@ -76,12 +79,54 @@ def test_a_changed_config_or_input_reruns(tmp_path):
     assert align_stage.run(AlignConfig(), [a, b], out).skipped
 
 
+def _same_map(a: Path, b: Path) -> None:
+    """Two fused folders hold the same map: graph, descriptors and per-frame tables, value for value."""
+    ga, gb = read_graph(a), read_graph(b)
+    for field in ("node_id", "pose", "cov", "gt_xy", "edge_u", "edge_v", "edge_length_m", "descriptors",
+                  "descriptor_node", "descriptor_frame"):
+        np.testing.assert_array_equal(getattr(ga, field), getattr(gb, field), err_msg=field)
+    for field in ("keyframes", "keyframe_images", "segments", "room", "edge_kind", "sequence"):
+        assert getattr(ga, field) == getattr(gb, field), field
+    for name in ("frames", "segments", "decisions", "trajectory"):
+        if (a / f"{name}.parquet").is_file() or (b / f"{name}.parquet").is_file():
+            ta, tb = (pq.read_table(d / f"{name}.parquet") for d in (a, b))
+            assert ta.schema == tb.schema and repr(ta.to_pylist()) == repr(tb.to_pylist()), name  # NaN == NaN
+
+
 @pytest.mark.parametrize("kind", ["graphs", "per-frame"])
-def test_incremental_through_the_artefact(runs, runs_per_frame, tmp_path, kind):
+def test_incremental_is_all_at_once_when_the_sources_are_unchanged(runs, runs_per_frame, tmp_path, kind):
     runs = runs if kind == "graphs" else runs_per_frame
     once = align_stage.run(AlignConfig(), runs, tmp_path / "abc")
     align_stage.run(AlignConfig(), runs[:2], tmp_path / "ab")
     then = align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c")
+    assert [e.mode for e in then.expansions] == [Incremental.EXPANDED] and not then.warnings
+    assert then.expansions[0].sources == tuple(str(r.resolve()) for r in runs[:2])
+    assert then.recordings == once.recordings and then.inputs == once.inputs
+    _same_map(tmp_path / "abc", tmp_path / "ab+c")
+    extra = read_graph_manifest(tmp_path / "ab+c").extra
+    assert extra["incremental"] == "expanded" and extra["aligned_from"] == [str(r.resolve()) for r in runs]
+    # The aligned map's sources come first whatever its place among the inputs.
+    align_stage.run(AlignConfig(), [runs[2], tmp_path / "ab"], tmp_path / "c+ab")
+    _same_map(tmp_path / "abc", tmp_path / "c+ab")
+    assert align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c").skipped
+    # Nested: a map aligned from an aligned map (kept whole) expands through both levels.
+    align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "(ab)c", expand=False)
+    dirs, expansions = align_stage.expand_inputs([(tmp_path / "(ab)c").resolve()])
+    assert dirs == [r.resolve() for r in runs] and expansions[0].mode is Incremental.EXPANDED
+    # A recording reached through two maps is refused, as one given twice.
+    align_stage.run(AlignConfig(), [runs[0], runs[2]], tmp_path / "ac")
+    with pytest.raises(InputError, match="more than one input"):
+        align_stage.run(AlignConfig(), [tmp_path / "ab+c", tmp_path / "ac"], tmp_path / "twice")
+
+
+@pytest.mark.parametrize("kind", ["graphs", "per-frame"])
+def test_incremental_fallback_is_close_to_all_at_once(runs, runs_per_frame, tmp_path, kind):
+    runs = runs if kind == "graphs" else runs_per_frame
+    once = align_stage.run(AlignConfig(), runs, tmp_path / "abc")
+    align_stage.run(AlignConfig(), runs[:2], tmp_path / "ab")
+    then = align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c", expand=False)
+    assert [e.mode for e in then.expansions] == [Incremental.FALLBACK] and "turned off" in then.warnings[0]
+    assert read_graph_manifest(tmp_path / "ab+c").extra["incremental"] == "fallback"
     assert then.recordings == once.recordings
     assert abs(then.nodes - once.nodes) <= 0.05 * once.nodes
     a, b = read_graph(tmp_path / "abc"), read_graph(tmp_path / "ab+c")
@@ -197,3 +242,43 @@ def test_per_frame_artefacts_are_combined(tmp_path):
 def test_alignment_view_refuses_a_single_recording(runs):
     with pytest.raises(InputError, match="not the output of vtslam align"):
         align_stage.alignment_view(runs[0])
+
+
+@pytest.mark.parametrize("change", ["deleted", "rebuilt"])
+def test_a_missing_or_changed_source_falls_back_with_a_warning(tmp_path, change):
+    runs = _three_runs(tmp_path / "runs", per_frame=True)
+    once = align_stage.run(AlignConfig(), runs, tmp_path / "abc")
+    align_stage.run(AlignConfig(), runs[:2], tmp_path / "ab")
+    expanded = align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c")
+    assert expanded.expansions[0].mode is Incremental.EXPANDED
+    if change == "deleted":
+        shutil.rmtree(runs[1])
+    else:  # the same recording's graph built again, differently: the map no longer describes it
+        world = make_world()
+        rec = make_recording(world, snake_route(world, "cols") + loop_route(world, 1), seed=7, sequence="b",
+                             drift_m=0.1, world_from_frame=(1.0, 5.0, -3.0))
+        write_recording(runs[1], rec.graph, per_frame=True)
+    then = align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c")
+    assert not then.skipped, "the expanded result must not be reused once a source changed"
+    assert [e.mode for e in then.expansions] == [Incremental.FALLBACK]
+    assert len(then.warnings) == 1 and ("missing" if change == "deleted" else "changed") in then.warnings[0]
+    assert str(runs[1].resolve()) in then.warnings[0]
+    extra = read_graph_manifest(tmp_path / "ab+c").extra
+    assert extra["incremental"] == "fallback" and extra["aligned_from"] == [str((tmp_path / "ab").resolve()),
+                                                                              str(runs[2].resolve())]
+    assert [r.run_dir for r in then.recordings] == [r.run_dir for r in once.recordings]
+    assert abs(then.nodes - once.nodes) <= 0.1 * once.nodes
+    again = align_stage.run(AlignConfig(), [tmp_path / "ab", runs[2]], tmp_path / "ab+c")
+    assert again.skipped and again.warnings == then.warnings
+
+
+def test_independent_of_the_order_of_the_recordings(runs_per_frame, tmp_path):
+    """a, b, c and c, b, a give one map up to the gauge (the first input sets the frame)."""
+    forward = align_stage.run(AlignConfig(), runs_per_frame, tmp_path / "abc")
+    backward = align_stage.run(AlignConfig(), runs_per_frame[::-1], tmp_path / "cba")
+    assert abs(forward.nodes - backward.nodes) <= 0.05 * forward.nodes
+    f, b = read_graph(tmp_path / "abc"), read_graph(tmp_path / "cba")
+    xy_f = apply_se2(fit_se2(f.pose[:, :2], f.gt_xy), f.pose[:, :2])
+    xy_b = apply_se2(fit_se2(b.pose[:, :2], b.gt_xy), b.pose[:, :2])
+    dist = np.linalg.norm(xy_f[:, None] - xy_b[None], axis=2)
+    assert np.median(dist.min(axis=1)) < 0.2 and np.median(dist.min(axis=0)) < 0.2

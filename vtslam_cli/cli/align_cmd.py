@@ -27,18 +27,26 @@ from vtslam_cli.cli.app import (
 @app.command("align")
 def align_command(
     graphs: Annotated[list[Path], typer.Argument(help="Run folders holding graphs (build-graph or align "
-                                                      "output) of one environment; the first sets the frame.")],
+                                                      "output) of one environment; the first sets the frame (an "
+                                                      "aligned map's recordings come first and keep its frame).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write the fused graph into.")],
     assume_same_frame: Annotated[bool, typer.Option(
         "--assume-same-frame", help="Skip registration: the graphs' pose frames already agree (e.g. ground-truth "
                                     "poses of one lab).")] = False,
+    no_expand: Annotated[bool, typer.Option(
+        "--no-expand", help="Align an input that is an aligned map as one graph, instead of re-aligning from its "
+                            "recordings (the default whenever they are unchanged).")] = False,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Register the recordings onto the first (descriptor matches, SE(2) RANSAC), fuse matching places, keep every
-    recording's edges, re-route, and optimise all of them jointly in GTSAM. The output is an ordinary graph."""
+    recording's edges, re-route, and optimise all of them jointly in GTSAM. The output is an ordinary graph.
+
+    Adding a recording to an aligned map re-aligns from the map's recordings when they are unchanged, so the
+    result is the one of aligning all at once; otherwise (or with --no-expand) the map is one input, with a
+    warning."""
     from vtslam_cli.core.align import AlignConfig
     from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.io.config import section
@@ -54,8 +62,8 @@ def align_command(
                 bar.append(stack.enter_context(progress_bar("align", enabled=not as_json)))
             bar[0](done, total, note)
 
-        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, overwrite=overwrite,
-                                 progress=progress)
+        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
+                                 overwrite=overwrite, progress=progress)
     figure = out / ALIGN_PNG
     if not result.skipped or not figure.is_file():
         view = align_stage.alignment_view(out)
@@ -72,6 +80,8 @@ def align_command(
             "recordings": [dataclasses.asdict(r) for r in result.recordings],
             "figure": str(figure),
             "skipped": result.skipped,
+            "incremental": [{**dataclasses.asdict(e), "mode": e.mode.value} for e in result.expansions],
+            "warnings": list(result.warnings),
         })
         return
     table = Table(title=f"align → {out}" + (" (up to date)" if result.skipped else ""))
@@ -95,4 +105,9 @@ def align_command(
         f"{result.fused_nodes} places seen by two or more, {result.merged_input_nodes} input nodes merged, "
         f"{result.rerouted_edges} edges re-routed"
     )
+    for expansion in result.expansions:
+        if expansion.mode is align_stage.Incremental.EXPANDED:
+            console.print(f"re-aligned {expansion.map_dir} from its {len(expansion.sources)} unchanged sources")
+    for line in result.warnings:
+        console.print(f"[yellow]warning:[/yellow] {line}", highlight=False)
     console.print(f"wrote {figure}")

@@ -22,11 +22,21 @@ each recording's own frame), ``segments.parquet`` (segment ids offset per record
 frame; each frame follows its node's correction by the joint optimisation) and
 ``decisions.parquet`` (every input's decisions on the fused nodes, plus one accepted ``loop``
 decision per input node that alignment fused into a place of an earlier input).
+
+Incremental alignment: an input that is itself an aligned map is replaced by the run folders it
+was aligned from (``extra.aligned_from``, recursively) when they are all still there and unchanged
+(their artefacts' checksums equal those the aligned map's manifest recorded), so ``align F(A, B) C``
+is ``align A B C``, exactly. Expanded maps come first, in the order given, each contributing its
+sources in their order; the other inputs follow in the order given. When a source is missing or
+changed (or with ``expand=False``), the aligned map enters whole, as one input (the fallback):
+``extra.incremental`` says which happened, ``extra.expanded_from`` what replaced what, and
+:attr:`AlignOutputs.warnings` why a map was not expanded.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -61,7 +71,18 @@ from vtslam_cli.io.graph_store import (
 )
 from vtslam_cli.io.schemas import DECISIONS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS, TRAJECTORY
 
-__all__ = ["AlignOutputs", "AlignmentView", "InputSummary", "RecordingInfo", "alignment_view", "recordings_of", "run"]
+__all__ = [
+    "AlignOutputs",
+    "AlignmentView",
+    "Expansion",
+    "Incremental",
+    "InputSummary",
+    "RecordingInfo",
+    "alignment_view",
+    "expand_inputs",
+    "recordings_of",
+    "run",
+]
 
 STAGE = "align"
 
@@ -94,6 +115,23 @@ class InputSummary:
     estimated: bool
 
 
+class Incremental(str, enum.Enum):
+    """How an aligned map given as input entered the alignment."""
+
+    EXPANDED = "expanded"  # replaced by its (unchanged) sources: the result is the all-at-once one
+    FALLBACK = "fallback"  # aligned whole, as one input (a source is missing or changed, or expansion is off)
+
+
+@dataclasses.dataclass(frozen=True)
+class Expansion:
+    """One aligned map among the inputs and what was aligned in its place."""
+
+    map_dir: str
+    mode: Incremental
+    sources: tuple[str, ...]  # the run folders aligned in its place (itself for the fallback)
+    reasons: tuple[str, ...]  # why it (or an aligned map among its sources) was not expanded
+
+
 @dataclasses.dataclass(frozen=True)
 class AlignOutputs:
     """Where the fused graph went and what it holds."""
@@ -108,6 +146,12 @@ class AlignOutputs:
     merged_input_nodes: int
     rerouted_edges: int
     skipped: bool
+    expansions: tuple[Expansion, ...] = ()  # one per aligned map given as input
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """One line per aligned map that was not (wholly) expanded, saying why."""
+        return tuple(f"{e.map_dir}: {reason}" for e in self.expansions for reason in e.reasons)
 
 
 def _config_dict(conf: AlignConfig, graph_dirs: Sequence[Path], assume_same_frame: bool) -> dict[str, Any]:
@@ -139,6 +183,82 @@ def recordings_of(run_dir: Path, manifest: Manifest, graph: Graph) -> list[Recor
     count = int(frames.extra.get("frames", 0)) if frames is not None else 0
     count = max(count, max(used, default=-1) + 1)
     return [RecordingInfo(str(run_dir.resolve()), graph.sequence, 0, count)]
+
+
+def _checksums(run_dir: Path, index: int) -> tuple[dict[str, str], set[str]]:
+    """The artefact checksums ``run_dir`` contributes as input ``index``, and the per-frame artefacts it lacks."""
+    out = {f"{NODES.name}[{index}]": read_graph_manifest(run_dir).sha256}
+    for spec in (EDGES, NODE_DESCRIPTORS):
+        out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
+    missing: set[str] = set()
+    for spec in PER_FRAME:
+        try:
+            out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
+        except ArtefactError:
+            missing.add(spec.name)
+    return out, missing
+
+
+def _is_aligned(manifest: Manifest) -> bool:
+    return manifest.extra.get("pose_frame") == PoseFrame.ALIGNED.value and "aligned_from" in manifest.extra
+
+
+def _sources(map_dir: Path, manifest: Manifest, visiting: tuple[Path, ...]) -> tuple[list[Path], list[str]]:
+    """The run folders an aligned map was made from, recursively, when all are unchanged; else [map_dir] and why.
+
+    A source is unchanged when every checksum the map's manifest recorded for it (graph and per-frame
+    artefacts) is the current one and it has gained no artefact the alignment would have read.
+    """
+    sources = [Path(s) for s in manifest.extra["aligned_from"]]
+    whole = "aligned whole, as one input"
+    for i, source in enumerate(sources):
+        recorded = {k: v for k, v in manifest.inputs.items() if k.endswith(f"[{i}]")}
+        if not source.is_dir():
+            return [map_dir], [f"its source {source} is missing ({whole})"]
+        try:
+            current, _ = _checksums(source, i)
+        except ArtefactError:
+            return [map_dir], [f"its source {source} no longer holds a readable graph ({whole})"]
+        if current != recorded:
+            return [map_dir], [f"its source {source} changed since the map was aligned ({whole})"]
+        if source in visiting:
+            return [map_dir], [f"its source {source} is one of its own sources ({whole})"]
+    out: list[Path] = []
+    reasons: list[str] = []
+    for source in sources:
+        source_manifest = read_graph_manifest(source)
+        if _is_aligned(source_manifest):
+            inner, why = _sources(source, source_manifest, (*visiting, source))
+            out.extend(inner)
+            reasons.extend(f"{source}: {w}" for w in why)
+        else:
+            out.append(source)
+    return out, reasons
+
+
+def expand_inputs(graph_dirs: Sequence[Path], expand: bool = True) -> tuple[list[Path], tuple[Expansion, ...]]:
+    """The run folders to align for ``graph_dirs`` (resolved paths), and what replaced each aligned map.
+
+    With ``expand``, an aligned map whose sources are all unchanged is replaced by them (recursively),
+    so that the result is the all-at-once alignment; otherwise it stays one input. Aligned maps come
+    first (in the order given; an existing map keeps its frame), then the other inputs as given.
+    """
+    first: list[Path] = []
+    rest: list[Path] = []
+    expansions: list[Expansion] = []
+    for d in graph_dirs:
+        manifest = read_graph_manifest(d)
+        if not _is_aligned(manifest):
+            rest.append(d)
+            continue
+        if expand:
+            sources, reasons = _sources(d, manifest, (d,))
+        else:
+            sources, reasons = [d], ["expansion turned off: aligned whole, as one input"]
+        mode = Incremental.FALLBACK if sources == [d] else Incremental.EXPANDED
+        first.extend(sources)
+        expansions.append(Expansion(str(d), mode, tuple(str(p) for p in sources), tuple(reasons)))
+    return first + rest, tuple(expansions)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -201,9 +321,13 @@ def _outputs_from_manifest(out_dir: Path, manifest: Manifest, paths: GraphPaths,
         for r, s, o, n in zip(extra["recordings"], extra["recording_sequences"], extra["frame_offsets"],
                               extra["frame_counts"], strict=True)
     )
+    expansions = tuple(
+        Expansion(str(e["map_dir"]), Incremental(e["mode"]), tuple(e["sources"]), tuple(e["reasons"]))
+        for e in extra.get("expanded_from", [])
+    )
     return AlignOutputs(paths, per_frame, inputs, recordings, int(extra["nodes"]), int(extra["edges"]),
                         int(extra["fused_nodes"]), int(extra["merged_input_nodes"]), int(extra["rerouted_edges"]),
-                        skipped=True)
+                        skipped=True, expansions=expansions)
 
 
 def _absolute_images(graph: Graph, frames: pa.Table | None) -> Graph:
@@ -290,8 +414,8 @@ def _chain(item: _Input, segments: pa.Table) -> OdometryChain | None:
                    strict=True))
     visits = sorted((int(seg), int(node)) for node, segs in zip(item.graph.node_id.tolist(), item.graph.segments,
                                                                 strict=True) for seg in segs)
-    recording_start = np.array([r.frame_offset for r in item.recordings], dtype=np.int64)
-    local_start = recording_start - item.frame_offset  # the input's own frame numbering
+    # item.recordings carry the input's own frame numbering, as its segments table does.
+    local_start = np.array([r.frame_offset for r in item.recordings], dtype=np.int64)
     node, odom, pose, start = [], [], [], []
     last_recording = -1
     for seg, node_id in visits:
@@ -417,14 +541,17 @@ def run(
     out_dir: Path,
     *,
     assume_same_frame: bool = False,
+    expand: bool = True,
     overwrite: bool = False,
     progress: ProgressFn | None = None,
 ) -> AlignOutputs:
     """Fuse the graphs of ``graph_dirs`` (run folders, two or more) into ``out_dir``.
 
-    Skips when ``out_dir`` already holds the fusion of these inputs under this configuration.
-    Raises :class:`InputError` for fewer than two inputs, a repeated recording or an output folder
-    that is also an input, and :class:`NoMatchError` when a recording cannot be registered.
+    An aligned map among the inputs is replaced by its unchanged sources (see :func:`expand_inputs`;
+    ``expand=False`` keeps it whole). Skips when ``out_dir`` already holds the fusion of these inputs
+    (the expanded ones) under this configuration. Raises :class:`InputError` for fewer than two
+    inputs, a repeated recording or an output folder that is also an input (or a source of one), and
+    :class:`NoMatchError` when a recording cannot be registered.
     """
     progress = progress or no_progress
     dirs = [Path(d).resolve() for d in graph_dirs]
@@ -439,19 +566,23 @@ def run(
     for d in dirs:
         if not d.is_dir():
             raise InputError(f"{d}: not a run folder")
+    dirs, expansions = expand_inputs(dirs, expand)
+    repeated = sorted({str(d) for d in dirs if dirs.count(d) > 1})
+    if repeated:
+        raise InputError(f"recording {repeated[0]} is in more than one input graph")
+    if out_dir.resolve() in dirs:
+        raise InputError(f"output folder {out_dir} is a source of an input map; choose another -o")
     manifests = [read_graph_manifest(d) for d in dirs]
     inputs: dict[str, str] = {}
     present = {spec.name: True for spec in PER_FRAME}
-    for i, (d, m) in enumerate(zip(dirs, manifests, strict=True)):
-        inputs[f"{NODES.name}[{i}]"] = m.sha256
-        for spec in (EDGES, NODE_DESCRIPTORS):
-            inputs[f"{spec.name}[{i}]"] = read_manifest(spec.path(d), spec.name, spec.schema_version).sha256
-        for spec in PER_FRAME:
-            try:
-                inputs[f"{spec.name}[{i}]"] = read_manifest(spec.path(d), spec.name, spec.schema_version).sha256
-            except ArtefactError:
-                present[spec.name] = False
+    for i, d in enumerate(dirs):
+        checksums, missing = _checksums(d, i)
+        inputs.update(checksums)
+        for name in missing:
+            present[name] = False
     config = _config_dict(conf, dirs, assume_same_frame)
+    if expansions:
+        config["expanded_from"] = {e.map_dir: list(e.sources) for e in expansions}
     per_frame_paths = tuple(spec.path(out_dir) for spec in PER_FRAME if present[spec.name])
     if not overwrite and graph_is_fresh(out_dir, config, inputs, with_decisions=present[DECISIONS.name],
                                         with_trajectory=present[TRAJECTORY.name]) and all(
@@ -522,6 +653,10 @@ def run(
         "merged_input_nodes": result.merged_input_nodes,
         "rerouted_edges": result.rerouted_edges,
     }
+    if expansions:
+        extra["incremental"] = (Incremental.FALLBACK if any(e.mode is Incremental.FALLBACK for e in expansions)
+                                else Incremental.EXPANDED).value
+        extra["expanded_from"] = [{**dataclasses.asdict(e), "mode": e.mode.value} for e in expansions]
     frames_out = None
     if present[FRAMES.name]:
         frames_out, shifts = _frames_table(items, [t for t in frames_tables if t is not None])
@@ -543,7 +678,7 @@ def run(
                     inputs=linked, extra=common)
     return AlignOutputs(paths, per_frame_paths, summaries, tuple(recordings), result.graph.num_nodes,
                         result.graph.num_edges, result.fused_nodes, result.merged_input_nodes, result.rerouted_edges,
-                        skipped=False)
+                        skipped=False, expansions=expansions)
 
 
 @dataclasses.dataclass(frozen=True)
