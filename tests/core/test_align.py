@@ -442,3 +442,27 @@ def test_appearance_factors_pull_a_bent_map_onto_the_other(world):
     with_views = align_graphs(graphs, AlignConfig(), chains=chains)
     assert with_views.fused_nodes > without.fused_nodes
     assert _ate_m(with_views.graph) < _ate_m(without.graph)
+
+
+class TestDescriptorGroups:
+    """A fused input's keyframes are matched per recording, as if its recordings were aligned separately."""
+
+    def test_each_recording_of_a_fused_input_keeps_its_matches(self, three):
+        graphs = _graphs(three)
+        first = align_graphs(graphs[:2], AlignConfig())
+        groups = (first.graph.descriptor_frame >= 100_000).astype(np.int64)  # b's frames are offset by 100,000
+        assert 0 < groups.sum() < len(groups)
+        pooled = align_graphs([first.graph, graphs[2]], AlignConfig())
+        grouped = align_graphs([first.graph, graphs[2]], AlignConfig(), descriptor_groups=[groups, None])
+        separate = align_graphs(graphs, AlignConfig())
+        # Mutual matches over the pooled views keep one recording's per view; per recording, both count.
+        assert grouped.registrations[1].matches > pooled.registrations[1].matches
+        assert grouped.registrations[1].matches == separate.registrations[2].matches
+        assert abs(grouped.graph.num_nodes - separate.graph.num_nodes) <= 0.05 * separate.graph.num_nodes
+
+    def test_groups_are_checked(self, three):
+        graphs = _graphs(three[:2])
+        with pytest.raises(ShapeError, match="descriptor_groups needs one entry"):
+            align_graphs(graphs, AlignConfig(), descriptor_groups=[None])
+        with pytest.raises(ShapeError, match=r"descriptor_groups\[0\]"):
+            align_graphs(graphs, AlignConfig(), descriptor_groups=[np.zeros(3, np.int64), None])

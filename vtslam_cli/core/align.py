@@ -416,6 +416,47 @@ def _pair_match(desc_a: np.ndarray, owner_a: np.ndarray, n_a: int, desc_b: np.nd
     return _PairMatch(node_sim, pairs, best_val[rows])
 
 
+def _grouped_pair_match(desc_a: np.ndarray, owner_a: np.ndarray, n_a: int, group_a: np.ndarray | None,
+                        desc_b: np.ndarray, owner_b: np.ndarray, n_b: int, group_b: np.ndarray | None) -> _PairMatch:
+    """:func:`_pair_match`, with mutual keyframe matches taken per pair of groups (recordings) when given.
+
+    An input that fuses several recordings holds several views of each place; mutual nearest
+    neighbours over all of them would keep one recording's match per view and drop the others', so
+    each recording inside it is matched on its own, as when the recordings are aligned separately.
+    """
+    full = _pair_match(desc_a, owner_a, n_a, desc_b, owner_b, n_b)
+    labels_a = np.zeros(len(desc_a), np.int64) if group_a is None else np.asarray(group_a, np.int64)
+    labels_b = np.zeros(len(desc_b), np.int64) if group_b is None else np.asarray(group_b, np.int64)
+    if len(np.unique(labels_a)) <= 1 and len(np.unique(labels_b)) <= 1:
+        return full
+    pairs = []
+    for ga in np.unique(labels_a):
+        rows_a = np.flatnonzero(labels_a == ga)
+        for gb in np.unique(labels_b):
+            rows_b = np.flatnonzero(labels_b == gb)
+            sub = _pair_match(desc_a[rows_a], owner_a[rows_a], n_a, desc_b[rows_b], owner_b[rows_b], n_b)
+            pairs.append(np.column_stack([rows_a[sub.pairs[:, 0]], rows_b[sub.pairs[:, 1]]]))
+    merged = np.concatenate(pairs, axis=0).reshape(-1, 2).astype(np.int64)
+    cosine = np.einsum("pd,pd->p", np.asarray(desc_a, np.float32)[merged[:, 0]],
+                       np.asarray(desc_b, np.float32)[merged[:, 1]]).astype(np.float32)
+    return _PairMatch(full.node_sim, merged, cosine)
+
+
+def _within_match(desc: np.ndarray, owner: np.ndarray, n: int, group: np.ndarray) -> _PairMatch:
+    """Mutual keyframe matches between the recordings (groups) of one fused input, for appearance factors."""
+    labels = np.asarray(group, np.int64)
+    pairs = []
+    for ga in np.unique(labels):
+        for gb in np.unique(labels[labels > ga]):
+            rows_a, rows_b = np.flatnonzero(labels == ga), np.flatnonzero(labels == gb)
+            sub = _pair_match(desc[rows_a], owner[rows_a], n, desc[rows_b], owner[rows_b], n)
+            pairs.append(np.column_stack([rows_a[sub.pairs[:, 0]], rows_b[sub.pairs[:, 1]]]))
+    merged = np.concatenate(pairs, axis=0).reshape(-1, 2).astype(np.int64) if pairs else np.zeros((0, 2), np.int64)
+    d = np.asarray(desc, np.float32)
+    cosine = np.einsum("pd,pd->p", d[merged[:, 0]], d[merged[:, 1]]).astype(np.float32)
+    return _PairMatch(np.full((n, n), -1.0, np.float32), merged, cosine)
+
+
 def register_matches(ref_xy: np.ndarray, new_xy: np.ndarray, config: AlignConfig,
                      rng: np.random.Generator) -> Registration:
     """The SE(2) taking the new map's frame into the reference's from putative matches (P, 2) ↔ (P, 2).
@@ -810,6 +851,8 @@ def _appearance_factors(
                     best[key] = (sv, ia, ib)
             for (na, nb), (_, ia, ib) in sorted(best.items()):
                 va, vb = variables[a].nearest(na, kf_pose[a][ia]), variables[b].nearest(nb, kf_pose[b][ib])
+                if a == b and va == vb:  # two recordings of one input whose views share a variable
+                    continue
                 # Predicted va → vb when both cameras stood at one pose: (va → camera) ∘ (vb → camera)⁻¹.
                 to_cam_a = relative(variables[a].own_pose[va], kf_pose[a][ia])
                 to_cam_b = relative(variables[b].own_pose[vb], kf_pose[b][ib])
@@ -865,6 +908,7 @@ def align_graphs(
     assume_same_frame: bool = False,
     keyframe_pose: Sequence[np.ndarray | None] | None = None,
     chains: Sequence[OdometryChain | None] | None = None,
+    descriptor_groups: Sequence[np.ndarray | None] | None = None,
     progress: ProgressFn | None = None,
 ) -> AlignResult:
     """Fuse ``graphs`` (two or more maps of one environment) into one map in the frame of ``graphs[0]``.
@@ -873,7 +917,9 @@ def align_graphs(
     recording). ``keyframe_pose[k]`` (M_k, 3), when given, is the camera pose of each of graph k's
     descriptor rows in its pose frame; registration matches keyframes there and appearance factors
     tie the views, otherwise both use their node's pose. ``chains[k]``, when given, lets the joint optimisation work
-    from graph k's raw odometry (see :class:`OdometryChain`). Raises :class:`NoMatchError` when a
+    from graph k's raw odometry (see :class:`OdometryChain`). ``descriptor_groups[k]`` (M_k,) int,
+    when given, labels each descriptor row of graph k with the recording it comes from (an input that
+    is itself a fused map): keyframe matches are then mutual per recording. Raises :class:`NoMatchError` when a
     recording cannot be registered and :class:`ShapeError` on inputs whose descriptors, keyframe
     positions or chains disagree with their graphs.
     """
@@ -908,9 +954,20 @@ def align_graphs(
         raise ShapeError(f"chains needs one entry per graph ({len(graphs)}), got {len(chains)}")
 
     # Every pair of inputs compared once: place similarity and mutual keyframe matches.
-    matches = {(j, k): _pair_match(graphs[j].descriptors, desc_owner[j], graphs[j].num_nodes,
-                                   graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes)
+    if descriptor_groups is not None and len(descriptor_groups) != len(graphs):
+        raise ShapeError(f"descriptor_groups needs one entry per graph ({len(graphs)}), got {len(descriptor_groups)}")
+    groups: list[np.ndarray | None] = []
+    for k, g in enumerate(graphs):
+        given_groups = None if descriptor_groups is None else descriptor_groups[k]
+        if given_groups is not None and np.shape(given_groups) != (len(g.descriptors),):
+            raise ShapeError(f"descriptor_groups[{k}] must be ({len(g.descriptors)},), got {np.shape(given_groups)}")
+        groups.append(given_groups)
+    matches = {(j, k): _grouped_pair_match(graphs[j].descriptors, desc_owner[j], graphs[j].num_nodes, groups[j],
+                                           graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes, groups[k])
                for k in range(len(graphs)) for j in range(k)}
+    # An input fusing several recordings keeps the appearance ties between them (key (k, k); appearance only).
+    within = {(k, k): _within_match(graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes, groups[k])
+              for k in range(len(graphs)) if groups[k] is not None and len(np.unique(groups[k])) > 1}
 
     # 1. Registration of every input onto the keyframes of the inputs before it.
     identity = Registration(np.zeros(3), 0, 0, float("nan"), estimated=False)
@@ -943,7 +1000,7 @@ def align_graphs(
     init = np.concatenate([v.init for v in variables], axis=0)  # (V, 3)
     own_factors = [dataclasses.replace(f, i=f.i + int(offsets[k]), j=f.j + int(offsets[k]))
                    for k, v in enumerate(variables) for f in v.factors]
-    own_factors += _appearance_factors(matches, desc_owner, kf_pose, variables, offsets, config)
+    own_factors += _appearance_factors({**matches, **within}, desc_owner, kf_pose, variables, offsets, config)
     head_of = [int(offsets[k]) + v.head for k, v in enumerate(variables)]  # (K_k,) variable of each node
     node_pose = [v.node_pose(init[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
     pair_sim = {key: m.node_sim for key, m in matches.items()}

@@ -406,6 +406,14 @@ def _keyframe_pose(item: _Input) -> np.ndarray:
     return out
 
 
+def _descriptor_groups(item: _Input) -> np.ndarray | None:
+    """The recording (index within the input) of each descriptor row (M,), for inputs of several recordings."""
+    if len(item.recordings) < 2:
+        return None
+    start = np.array([r.frame_offset for r in item.recordings], dtype=np.int64)  # the input's own numbering
+    return np.searchsorted(start, item.graph.descriptor_frame, side="right").astype(np.int64) - 1
+
+
 def _chain(item: _Input, segments: pa.Table) -> OdometryChain | None:
     """The input's visits (segments) in time order with raw odometry and its estimate at each representative."""
     traj = read_trajectory(item.run_dir)
@@ -632,8 +640,9 @@ def run(
     keyframe_pose = [_keyframe_pose(item) if present[TRAJECTORY.name] else None for item in items]
     chains = [_chain(item, table) if present[TRAJECTORY.name] and table is not None else None
               for item, table in zip(items, segments_tables, strict=True)]
+    groups = [_descriptor_groups(item) for item in items]
     result = align_graphs(shifted, conf, assume_same_frame=assume_same_frame, keyframe_pose=keyframe_pose,
-                          chains=chains, progress=progress)
+                          chains=chains, descriptor_groups=groups, progress=progress)
     summaries = _summaries(dirs, graphs, result)
     fused_of = _fused_id_maps(items, result)
     extra: dict[str, Any] = {
