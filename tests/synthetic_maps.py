@@ -199,8 +199,8 @@ def write_recording(run_dir: Path, graph: Graph, *, traj_to_map: tuple[float, fl
         decisions = [
             Decision(segment=s, node=int(graph.node_id[row]), candidates=(), best_candidate=-1,
                      mahalanobis=float("nan"), visual_similarity=float("nan"), margin=float("nan"), accepted=False,
-                     kind=DecisionKind.FIRST if row == 0 else DecisionKind.NEW, reason="synthetic")
-            for row, (s, *_) in enumerate(seg)
+                     kind=DecisionKind.FIRST if row == 0 else DecisionKind.NEW, reason="synthetic", frame_new=rep)
+            for row, (s, _, _, rep, _) in enumerate(seg)
         ]
         trajectory = Trajectory(np.arange(n), pose, pose, gt, graph.node_id[frame_node])
     write_graph(run_dir, graph, stage="build-graph", config={"source": graph.sequence}, inputs={}, extra=extra,

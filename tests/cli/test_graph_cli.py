@@ -6,6 +6,7 @@ import pytest
 
 from tests.graph_world import make_world, write_run
 from tests.helpers import run_cli
+from vtslam_cli.io.graph_store import read_decisions
 from vtslam_cli.io.schemas import NODES, SEGMENTS
 
 
@@ -40,11 +41,13 @@ def test_evaluate_map_json_and_table(built: Path, capsys: pytest.CaptureFixture[
     payload = json.loads(result.out)
     for key in ("rooms_covered", "node_purity", "nodes_per_room_instance", "doorway_coverage", "lc_precision",
                 "lc_recall", "lc_f1", "false_merge_rate", "ate_raw_m", "ate_opt_m", "edges_through_walls",
-                "map_bytes", "same_facing_share", "revisit_segments_same_facing"):
+                "map_bytes", "same_facing_share", "revisit_segments_same_facing", "lc_precision_segments",
+                "lc_recall_segments", "lc_true_positives_segments", "loop_closures_unpaired",
+                "lc_pair_gt_distance_median_m", "lc_pair_gt_distance_max_m"):
         assert key in payload
     assert payload["map_bytes"] > 0 and payload["lc_precision"] >= 0.9
     table = run_cli(capsys, ["evaluate", "map", built])
-    assert table.code == 0 and "loop-closure precision" in table.out
+    assert table.code == 0 and "loop-closure precision" in table.out and "(segments)" in table.out
 
 
 def test_explain(built: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -55,6 +58,12 @@ def test_explain(built: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert payload["node"] == 0 and payload["decisions"][0]["kind"] == "first"
     text = run_cli(capsys, ["explain", built, "--node", "0"])
     assert text.code == 0 and "first place of the map" in text.out
+    loop = next(d for d in read_decisions(built) if d.accepted)
+    shown = json.loads(run_cli(capsys, ["explain", built, "--node", str(loop.node), "--json"]).out)
+    own = next(d for d in shown["decisions"] if d["segment"] == loop.segment)
+    assert (own["frame_new"], own["frame_old"]) == (loop.frame_new, loop.frame_old) and loop.frame_old >= 0
+    text = run_cli(capsys, ["explain", built, "--node", str(loop.node)])
+    assert f"matched frames new {loop.frame_new} / old {loop.frame_old}" in " ".join(text.out.split())
     missing = run_cli(capsys, ["explain", built, "--node", "999"])
     assert missing.code == 2 and "not in the graph" in missing.err
 

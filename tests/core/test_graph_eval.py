@@ -137,8 +137,18 @@ class TestOnABuild:
                      if r != result.graph.room[result.graph.index_of(decisions[i].node)])
         decisions[i] = Decision(**{**decisions[i].__dict__, "node": other})
         worse = evaluate_map(result.graph, decisions, *args)
-        assert worse.lc_true_positives == ev.lc_true_positives - 1
+        assert worse.lc_true_positives_segments == ev.lc_true_positives_segments - 1
         assert worse.false_merge_rate is not None and worse.false_merge_rate > 0
+        # the matched frames judge the closure: move the old frame far from the new one
+        decisions = list(result.decisions)
+        d = decisions[i]
+        xy = result.trajectory.gt[:, :2]
+        far = int(np.argmax(np.linalg.norm(xy - xy[d.frame_new], axis=1)))
+        decisions[i] = Decision(**{**d.__dict__, "frame_old": far})
+        moved = evaluate_map(result.graph, decisions, *args)
+        assert ev.lc_true_positives == ev.loop_closures  # every closure's matched frames coincide here
+        assert moved.lc_true_positives == ev.lc_true_positives - 1
+        assert moved.lc_true_positives_segments == ev.lc_true_positives_segments
 
     def test_room_list_must_match_frames(self) -> None:
         world = make_world(rooms_per_side=2, laps=1, seed=5)
@@ -146,3 +156,60 @@ class TestOnABuild:
         with pytest.raises(ShapeError, match="one per frame"):
             evaluate_map(result.graph, result.decisions, result.trajectory, world.seg_start, world.seg_end,
                          world.seg_rep, world.frames.room[:-3])
+
+
+def corridor_case(frame_old: int) -> tuple[Graph, list[Decision], Trajectory, tuple[np.ndarray, ...], list[str]]:
+    """Segment 0 walks x = 0..4 m, segment 1 goes elsewhere, segment 2 walks x = 0..4 m again and closes into
+    node 0 with matched frames (10, ``frame_old``)."""
+    seg0 = np.column_stack([np.arange(5.0), np.zeros(5)])
+    seg1 = np.array([[4.0, 3.0], [5.0, 4.0], [6.0, 5.0], [7.0, 6.0], [8.0, 7.0]])
+    seg2 = seg0 + np.array([0.0, 0.1])
+    xy = np.vstack([seg0, seg1, seg2])  # (15, 2)
+    poses = np.column_stack([xy, np.zeros(15)])
+    rooms = ["A"] * 5 + ["B"] * 5 + ["A"] * 5
+    graph = Graph(
+        node_id=np.arange(2), pose=poses[[2, 7]], cov=np.tile(np.eye(3) * 0.01, (2, 1, 1)),
+        keyframes=((2, 12), (7,)), keyframe_images=(("a", "c"), ("b",)), segments=((0, 2), (1,)),
+        gt_xy=xy[[2, 7]], room=("A", "B"), category=("A", "B"), edge_u=np.array([0]), edge_v=np.array([1]),
+        edge_kind=(EdgeKind.SEQUENTIAL,), edge_length_m=np.array([5.0]), descriptors=np.eye(3, dtype=np.float32),
+        descriptor_node=np.array([0, 0, 1]), descriptor_frame=np.array([2, 12, 7]), pose_frame=PoseFrame.GT,
+    )
+    traj = Trajectory(np.arange(15), poses, poses, poses, np.repeat([0, 1, 0], 5))
+    decisions = [
+        Decision(0, 0, (), -1, np.nan, np.nan, np.nan, False, DecisionKind.FIRST, "x"),
+        Decision(1, 1, (), -1, np.nan, np.nan, np.nan, False, DecisionKind.NEW, "x"),
+        Decision(2, 0, (0,), 0, np.nan, 0.9, np.nan, True, DecisionKind.LOOP, "x", frame_new=10, frame_old=frame_old),
+    ]
+    segs = (np.array([0, 5, 10]), np.array([4, 9, 14]), np.array([2, 7, 12]))
+    return graph, decisions, traj, segs, rooms
+
+
+class TestMatchedFrameTruth:
+    def test_a_closure_whose_frames_coincide_is_correct(self) -> None:
+        graph, decisions, traj, segs, rooms = corridor_case(frame_old=0)
+        ev = evaluate_map(graph, decisions, traj, *segs, rooms)
+        assert ev.loop_closures == 1 and ev.revisit_segments == 1
+        assert ev.lc_precision == 1.0 and ev.lc_recall == 1.0 and ev.lc_precision_segments == 1.0
+        assert ev.lc_pair_gt_distance_median_m == pytest.approx(0.1)
+
+    def test_far_apart_frames_are_wrong_while_the_segments_overlap(self) -> None:
+        graph, decisions, traj, segs, rooms = corridor_case(frame_old=4)
+        ev = evaluate_map(graph, decisions, traj, *segs, rooms)
+        assert ev.lc_true_positives == 0 and ev.lc_precision == 0.0 and ev.lc_recall == 0.0
+        assert ev.lc_true_positives_segments == 1 and ev.lc_precision_segments == 1.0
+        assert ev.lc_recall_segments == 1.0
+        assert ev.lc_pair_gt_distance_max_m == pytest.approx(np.hypot(4.0, 0.1))
+
+    def test_revisit_lists_judge_the_pair(self) -> None:
+        revisits = [np.zeros(0, np.int64)] * 10 + [np.array([i]) for i in range(5)]  # frame 10 + i revisits i
+        for frame_old, correct in ((0, 1), (1, 0), (4, 0)):
+            graph, decisions, traj, segs, rooms = corridor_case(frame_old)
+            ev = evaluate_map(graph, decisions, traj, *segs, rooms, frame_revisits=revisits)
+            assert ev.revisit_truth == "revisits.parquet"
+            assert ev.lc_true_positives == correct and ev.lc_true_positives_segments == 1
+
+    def test_a_closure_without_matched_frames_is_judged_by_its_segments(self) -> None:
+        graph, decisions, traj, segs, rooms = corridor_case(frame_old=-1)
+        ev = evaluate_map(graph, decisions, traj, *segs, rooms)
+        assert ev.loop_closures_unpaired == 1 and ev.lc_true_positives == 1
+        assert ev.lc_pair_gt_distance_median_m is None

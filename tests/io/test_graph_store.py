@@ -1,7 +1,10 @@
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from vtslam_cli.core.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
@@ -14,7 +17,7 @@ from vtslam_cli.io.graph_store import (
     read_trajectory,
     write_graph,
 )
-from vtslam_cli.io.schemas import EDGES, NODES
+from vtslam_cli.io.schemas import DECISIONS, EDGES, NODES
 
 
 def small_graph() -> Graph:
@@ -47,7 +50,7 @@ def decisions() -> list[Decision]:
     return [
         Decision(0, 0, (), -1, float("nan"), float("nan"), float("nan"), False, DecisionKind.FIRST, "first place"),
         Decision(4, 7, (7, 1), 7, 1.5, 0.93, 0.2, True, DecisionKind.LOOP, "visual confirmation", 0.8,
-                 (1.5, 2.5), (0.93, 0.73), (0.4, 1.2)),
+                 (1.5, 2.5), (0.93, 0.73), (0.4, 1.2), frame_new=9, frame_old=1),
     ]
 
 
@@ -77,6 +80,7 @@ def test_round_trip(tmp_path: Path) -> None:
     got = read_decisions(tmp_path)
     assert got[1] == decisions()[1]
     assert got[0].best_candidate == -1 and np.isnan(got[0].mahalanobis)
+    assert (got[0].frame_new, got[0].frame_old) == (-1, -1) and (got[1].frame_new, got[1].frame_old) == (9, 1)
     traj = read_trajectory(tmp_path)
     np.testing.assert_array_equal(traj.opt, trajectory().opt)
     np.testing.assert_array_equal(traj.node, [0, 0, 1, -1])
@@ -141,3 +145,22 @@ class TestGraphChecks:
         np.testing.assert_array_equal(graph.pose, before)
         assert moved.pose_frame is PoseFrame.ALIGNED
         np.testing.assert_allclose(moved.edge_length_m[0], 2 * np.hypot(1.0, 0.5))
+
+
+def test_decision_frames_are_int64_and_null_where_none(tmp_path: Path) -> None:
+    write(tmp_path)
+    table = pq.read_table(DECISIONS.path(tmp_path))
+    assert table.schema.field("frame_new").type == pa.int64() and table.schema.field("frame_old").type == pa.int64()
+    assert table.column("frame_new").to_pylist() == [None, 9]
+    assert table.column("frame_old").to_pylist() == [None, 1]
+
+
+def test_decisions_of_an_older_schema_are_refused(tmp_path: Path) -> None:
+    write(tmp_path)
+    manifest = DECISIONS.path(tmp_path).with_name("decisions.manifest.json")
+    data = json.loads(manifest.read_text())
+    assert data["schema_version"] == DECISIONS.schema_version == 2
+    manifest.write_text(json.dumps({**data, "schema_version": 1}))
+    with pytest.raises(ArtefactError, match=r"schema version 1.*rerun the stage"):
+        read_decisions(tmp_path)
+    assert not graph_is_fresh(tmp_path, {"a": 1}, {"frames": "x"})  # build-graph rewrites it

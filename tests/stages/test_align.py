@@ -229,6 +229,11 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     fused = [d for d in decisions if d.reason.startswith("align:")]
     assert len(fused) == result.merged_input_nodes and all(d.accepted for d in fused)
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
+    # Matched frames are renumbered into the fused folder's frames, like its keyframes.
+    own_a, own_b = (read_decisions(run) for run in runs)
+    expected = [d.frame_new for d in own_a] + [d.frame_new + counts[0] for d in own_b]
+    assert [d.frame_new for d in decisions if not d.reason.startswith("align:")] == expected
+    assert min(expected) >= 0 and max(expected) >= counts[0]
     trajectory = read_trajectory(tmp_path / "ab")
     assert set(trajectory.node.tolist()) <= set(graph.node_id.tolist())
     # Every frame sits where its fused node's member ended up (the synthetic frames sit on their node).

@@ -138,7 +138,9 @@ def explain_command(
                           _fmt(d.distance_m, 2), _fmt(d.visual_similarity), _fmt(d.margin))
         console.print(table)
         for d in rows:
-            console.print(f"  segment {d.segment}: {d.reason}", highlight=False)
+            pair = (f" [matched frames new {d.frame_new} / old {d.frame_old}]"
+                    if d.frame_new >= 0 and d.frame_old >= 0 else "")
+            console.print(f"  segment {d.segment}: {d.reason}{pair}", highlight=False, markup=False)
     if not why.considered:
         console.print("no later place had this node among its candidates")
 
@@ -217,8 +219,14 @@ def evaluate_map_command(
         ("doorway coverage (1 m)", f"{_fmt(result.doorway_coverage)} of {result.doorways_traversed}"),
         ("loop closures (true)", f"{result.loop_closures} ({result.lc_true_positives}); "
                                  f"{result.revisit_segments} revisiting segments"),
-        ("loop-closure precision / recall / F1",
+        ("loop-closure precision / recall / F1 (matched frames)",
          f"{_fmt(result.lc_precision)} / {_fmt(result.lc_recall)} / {_fmt(result.lc_f1)}"),
+        ("loop-closure precision / recall (segments)",
+         f"{_fmt(result.lc_precision_segments)} / {_fmt(result.lc_recall_segments)} "
+         f"({result.lc_true_positives_segments} true)"),
+        ("matched-frame gt distance median / max",
+         f"{_fmt(result.lc_pair_gt_distance_median_m, 2, ' m')} / {_fmt(result.lc_pair_gt_distance_max_m, 2, ' m')}"
+         + (f"; {result.loop_closures_unpaired} closures without a pair" if result.loop_closures_unpaired else "")),
         ("same-facing revisiting segments",
          f"{_fmt(result.same_facing_share)} ({result.revisit_segments_same_facing} of {result.revisit_segments})"),
         ("false-merge rate", _fmt(result.false_merge_rate)),

@@ -212,6 +212,8 @@ class Decision:
     ``mahalanobis``, ``distance_m``, ``visual_similarity`` and ``margin`` refer to the best
     candidate (NaN when there was none); ``candidates`` are the node ids that passed the geometric
     gate, best combined score first, and the ``candidate_*`` tuples hold each one's numbers.
+    ``frame_new`` and ``frame_old`` (frame indices) are the best candidate's best-matching keyframes —
+    for an accepted loop, the pair its loop factor ties together as taken from one spot.
     """
 
     segment: int
@@ -228,6 +230,8 @@ class Decision:
     candidate_mahalanobis: tuple[float, ...] = ()
     candidate_similarity: tuple[float, ...] = ()
     candidate_score: tuple[float, ...] = ()  # combined score (lower is better)
+    frame_new: int = -1  # frame of this segment in the best candidate's matched pair (-1: none)
+    frame_old: int = -1  # frame of the candidate node in that pair; an accepted loop's factor ties the two
 
 
 @dataclasses.dataclass(frozen=True)

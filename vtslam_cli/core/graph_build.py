@@ -635,6 +635,7 @@ class _Builder:
             candidate_mahalanobis=tuple(row[3] for row in scored),
             candidate_similarity=tuple(row[5] for row in scored),
             candidate_score=tuple(row[0] for row in scored),
+            frame_new=int(frame_new), frame_old=int(frame_old),
         )
         if not passing:
             reason = (f"no candidate looks alike: best similarity {sim:.3f} (node {best}) < "

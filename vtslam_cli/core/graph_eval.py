@@ -5,9 +5,17 @@ instance within ``revisit_radius_m`` of each other and the robot travelled at le
 ``revisit_min_path_m`` between them — it went away and came back, rather than just moving on (1.5 m
 and 3 m: the rule of ``revisits.parquet`` written by ``vtslam simulate``, which is used instead when
 the recording has it). A
-segment revisits an earlier segment when any of their frames do. A loop closure of segment s into
-node n is correct when a segment of n that is older than s is revisited by s; recall is over the
-segments that revisit some older segment.
+segment revisits an earlier segment when any of their frames do.
+
+Loop-closure truth judges what the loop factor asserts: it ties the closure's matched keyframes
+(``frame_new`` of segment s, ``frame_old`` of node n) as if taken from one spot, so a closure is
+correct when that pair is a true revisit pair — ``frame_old`` is among ``frame_new``'s revisits
+(``revisits.parquet``), or, computed, both frames lie in the same room instance within
+``revisit_radius_m`` after at least ``revisit_min_path_m`` of travel. A closure that records no
+matched pair (an aligned map's cross-recording fusions) is judged at segment level. Recall is over
+the segments that revisit some older segment; one counts as recalled when it got a correct closure.
+The older, looser segment-level figures (``lc_*_segments``: correct when some older segment of n is
+revisited by s, wherever the matched frames were) are kept for comparison.
 
 Same-facing revisits: a camera confirms a revisit only when it sees the place again, so a
 revisiting segment counts as *same-facing* when one of its revisit frame pairs also differs in
@@ -62,9 +70,9 @@ class MapEvaluation:
     doorway_coverage: float | None  # share of traversed doorways with a node within 1 m
     loop_closures: int
     revisit_segments: int  # segments that revisit an older segment (the loop-closure positives)
-    lc_true_positives: int
-    lc_precision: float | None
-    lc_recall: float | None
+    lc_true_positives: int  # accepted closures whose matched frames are a true revisit pair
+    lc_precision: float | None  # frame-pair truth (see module docstring)
+    lc_recall: float | None  # share of revisiting segments recalled by a correct closure
     lc_f1: float | None
     false_merge_rate: float | None  # accepted closures that fused different room instances
     ate_raw_m: float | None  # node ATE of raw odometry (SE(2)-aligned)
@@ -75,6 +83,12 @@ class MapEvaluation:
     revisit_truth: str = "computed"  # where the loop-closure truth came from
     revisit_segments_same_facing: int | None = None  # revisiting segments with a same-facing revisit pair
     same_facing_share: float | None = None  # their share of the revisiting segments
+    lc_true_positives_segments: int = 0  # closures whose segment revisits an older segment of the node
+    lc_precision_segments: float | None = None  # segment-level truth (the looser, older figure)
+    lc_recall_segments: float | None = None
+    loop_closures_unpaired: int = 0  # accepted closures with no matched frame pair (judged at segment level)
+    lc_pair_gt_distance_median_m: float | None = None  # ground-truth distance of the closures' matched frames
+    lc_pair_gt_distance_max_m: float | None = None
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
@@ -148,8 +162,7 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     stride = max(1, math.ceil(n / max_points))
     idx = np.arange(0, n, stride)
     known = np.isfinite(gt_xy).all(axis=1)
-    step = np.linalg.norm(np.diff(np.where(known[:, None], gt_xy, 0.0), axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(np.where(known[1:] & known[:-1], step, 0.0))])  # (N,) path length
+    arc = _arc_length_m(gt_xy)  # (N,) path length
     labelled = np.array([r is not None for r in room], dtype=bool)
     ok = idx[known[idx] & labelled[idx] & (frame_segment[idx] >= 0)]
     if len(ok) < 2:
@@ -286,19 +299,45 @@ def evaluate_map(
         same_facing = len({s for s, t in facing if (s, t) in revisits})
         share = _ratio(same_facing, len(revisiting))
     accepted = [d for d in decisions if d.accepted]
-    tp = 0
+    tp = tp_seg = unpaired = 0
     false_merges = 0
+    recalled: set[int] = set()
+    recalled_seg: set[int] = set()
+    pair_dist: list[float] = []
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
+    room_arr = np.array([r if r is not None else "" for r in room], dtype=object) if labelled else None
+    arc = _arc_length_m(gt_xy_frames)
     for d in accepted:
         members = graph.segments[rows[d.node]] if d.node in rows else ()
-        if any((d.segment, m) in revisits for m in members if m < d.segment):
+        segment_ok = any((d.segment, m) in revisits for m in members if m < d.segment)
+        paired = 0 <= d.frame_new < n and 0 <= d.frame_old < n
+        if paired:
+            dist = float(np.linalg.norm(gt_xy_frames[d.frame_new] - gt_xy_frames[d.frame_old]))
+            if math.isfinite(dist):
+                pair_dist.append(dist)
+            if frame_revisits is not None:
+                pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
+            else:
+                pair_ok = (room_arr is not None and room_arr[d.frame_new] != ""
+                           and room_arr[d.frame_new] == room_arr[d.frame_old] and dist <= revisit_radius_m
+                           and abs(arc[d.frame_new] - arc[d.frame_old]) >= revisit_min_path_m)
+        else:
+            unpaired += 1
+            pair_ok = segment_ok
+        if pair_ok:
             tp += 1
+            recalled.add(d.segment)
+        if segment_ok:
+            tp_seg += 1
+            recalled_seg.add(d.segment)
         first = min(members) if members else None
         if labelled and first is not None and seg_room[d.segment] != seg_room[first]:
             false_merges += 1
     gt_ready = (have_gt and labelled) or frame_revisits is not None
     precision = _ratio(tp, len(accepted)) if gt_ready else None
-    recall = _ratio(tp, len(revisiting)) if gt_ready else None
+    recall = _ratio(len(recalled & revisiting), len(revisiting)) if gt_ready else None
+    precision_seg = _ratio(tp_seg, len(accepted)) if gt_ready else None
+    recall_seg = _ratio(len(recalled_seg & revisiting), len(revisiting)) if gt_ready else None
     f1 = None
     if precision is not None and recall is not None:
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
@@ -357,7 +396,20 @@ def evaluate_map(
         pose_frame=graph.pose_frame.value,
         revisit_truth="revisits.parquet" if frame_revisits is not None else "computed",
         revisit_segments_same_facing=same_facing, same_facing_share=share,
+        lc_true_positives_segments=tp_seg, lc_precision_segments=precision_seg, lc_recall_segments=recall_seg,
+        loop_closures_unpaired=unpaired,
+        lc_pair_gt_distance_median_m=float(np.median(pair_dist)) if pair_dist else None,
+        lc_pair_gt_distance_max_m=max(pair_dist) if pair_dist else None,
     )
+
+
+def _arc_length_m(gt_xy: np.ndarray) -> np.ndarray:
+    """Ground-truth path length (N,) travelled up to each frame (m); unknown steps add nothing."""
+    known = np.isfinite(gt_xy).all(axis=1)
+    if not len(gt_xy):
+        return np.zeros(0)
+    step = np.linalg.norm(np.diff(np.where(known[:, None], gt_xy, 0.0), axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(np.where(known[1:] & known[:-1], step, 0.0))])
 
 
 def _segment_rooms(room: Sequence[str | None], start: np.ndarray, end: np.ndarray) -> list[str | None]:

@@ -104,6 +104,8 @@ def decisions_to_table(decisions: list[Decision]) -> pa.Table:
         "candidate_mahalanobis": pa.array([list(d.candidate_mahalanobis) for d in decisions], floats),
         "candidate_similarity": pa.array([list(d.candidate_similarity) for d in decisions], floats),
         "candidate_score": pa.array([list(d.candidate_score) for d in decisions], floats),
+        "frame_new": pa.array([d.frame_new if d.frame_new >= 0 else None for d in decisions], pa.int64()),
+        "frame_old": pa.array([d.frame_old if d.frame_old >= 0 else None for d in decisions], pa.int64()),
     })
 
 
@@ -120,6 +122,8 @@ def decisions_from_table(table: pa.Table) -> list[Decision]:
             candidate_mahalanobis=tuple(float(v) for v in r["candidate_mahalanobis"] or ()),
             candidate_similarity=tuple(float(v) for v in r["candidate_similarity"] or ()),
             candidate_score=tuple(float(v) for v in r["candidate_score"] or ()),
+            frame_new=-1 if r["frame_new"] is None else int(r["frame_new"]),
+            frame_old=-1 if r["frame_old"] is None else int(r["frame_old"]),
         )
         for r in rows
     ]

@@ -40,7 +40,7 @@ EDGES = ArtefactSpec("edges", "edges.parquet", 1)
 #: node_descriptors.npz — per-keyframe descriptors of every node.
 NODE_DESCRIPTORS = ArtefactSpec("node_descriptors", "node_descriptors.npz", 1)
 #: decisions.parquet — every loop-closure accept/reject decision with its numbers.
-DECISIONS = ArtefactSpec("decisions", "decisions.parquet", 1)
+DECISIONS = ArtefactSpec("decisions", "decisions.parquet", 2)
 #: trajectory.parquet — per frame odometry and optimised poses.
 TRAJECTORY = ArtefactSpec("trajectory", "trajectory.parquet", 1)
 #: labels.parquet — per node detected objects and sentence.

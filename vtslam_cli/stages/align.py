@@ -522,6 +522,8 @@ def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[in
                 node=fused_of[k].get(d.node, -1),
                 candidates=tuple(fused_of[k].get(c, -1) for c in d.candidates),
                 best_candidate=fused_of[k].get(d.best_candidate, -1),
+                frame_new=d.frame_new + item.frame_offset if d.frame_new >= 0 else -1,
+                frame_old=d.frame_old + item.frame_offset if d.frame_old >= 0 else -1,
             ))
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
