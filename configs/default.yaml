@@ -75,8 +75,10 @@ graph:
   place_sigma_m: 1.0
   # Largest candidate search radius (m), whatever the covariance says.
   max_gate_radius_m: 10.0
-  # Visual confirmation: least similarity (mean best cosine over the new place's keyframes).
-  min_similarity: 0.8
+  # Visual confirmation: least similarity (mean best cosine over the new place's keyframes). 0.92: on the
+  # built-in office every closure above it ties a true revisit pair (0.936-0.974) and the false ones sit below
+  # (0.895; on rendered COLD all are <= 0.883); one false closure undoes what the true ones gained.
+  min_similarity: 0.92
   # Visual confirmation: least similarity margin over the best rival candidate.
   min_margin: 0.02
   # A rival is a candidate not linked to the chosen one and farther than this (m) from it.

@@ -39,8 +39,8 @@ def test_writes_the_graph_then_skips(run_dir: Path, world: World) -> None:
     second = stage.run(GraphConfig(), run_dir)
     assert second.skipped and second.nodes == first.nodes and second.loop_closures == first.loop_closures
     assert NODES.path(run_dir).stat().st_mtime_ns == stamp
-    assert not stage.run(GraphConfig(min_similarity=0.9), run_dir).skipped  # a changed config rebuilds
-    assert not stage.run(GraphConfig(min_similarity=0.9), run_dir, overwrite=True).skipped
+    assert not stage.run(GraphConfig(min_similarity=0.95), run_dir).skipped  # a changed config rebuilds
+    assert not stage.run(GraphConfig(min_similarity=0.95), run_dir, overwrite=True).skipped
 
 
 def test_ground_truth_poses_and_auto_without_odometry(tmp_path: Path, world: World) -> None:
@@ -92,9 +92,11 @@ def test_missing_run_folder(tmp_path: Path) -> None:
 def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -> None:
     """Regression on the small rendered office (default encoder, segmentation and graph config).
 
-    Level reached when this was written: loop-closure precision 1.0 at recall 0.27, rooms covered
-    1.0, node ATE 0.98 m raw → 0.46 m optimised, 29 % of edges through walls (28 % with ground-truth
-    poses: the segments' representatives, not drift, put those edges there).
+    Level reached with ``graph.min_similarity`` 0.92 (chosen so that no closure on the built-in office or
+    on rendered COLD ties a false revisit pair): one closure, precision 1.0 at recall 0.09 (matched
+    frames), rooms covered 1.0, node ATE 1.12 m raw → 0.85 m optimised, 38 % of edges through walls. At
+    0.8 this office closed 3 of 11 (all true) but the built-in office and rendered COLD closed mostly
+    false pairs.
     """
     import shutil
 
@@ -110,7 +112,7 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
     ev = stage.evaluate(run)
     assert ev.revisit_truth == "revisits.parquet"
     assert ev.rooms_covered is not None and ev.rooms_covered >= 0.9
-    assert ev.loop_closures >= 2 and ev.lc_precision is not None and ev.lc_precision >= 0.95
-    assert ev.lc_recall is not None and ev.lc_recall >= 0.2
-    assert ev.ate_raw_m is not None and ev.ate_opt_m is not None and ev.ate_opt_m <= 0.6 * ev.ate_raw_m
-    assert ev.edges_through_walls is not None and ev.edges_through_walls <= 0.4
+    assert ev.loop_closures >= 1 and ev.lc_precision is not None and ev.lc_precision >= 0.95
+    assert ev.lc_recall is not None and ev.lc_recall >= 0.09
+    assert ev.ate_raw_m is not None and ev.ate_opt_m is not None and ev.ate_opt_m <= 0.8 * ev.ate_raw_m
+    assert ev.edges_through_walls is not None and ev.edges_through_walls <= 0.45

@@ -83,7 +83,7 @@ class GraphConfig:
     gate_chi2: float = 9.21
     place_sigma_m: float = 1.0
     max_gate_radius_m: float = 10.0
-    min_similarity: float = 0.8
+    min_similarity: float = 0.92
     min_margin: float = 0.02
     rival_distance_m: float = 2.0
     min_revisit_path_m: float = 3.0
