@@ -36,7 +36,7 @@ from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
-__all__ = ["LabelOutputs", "check_config", "frame_image_paths", "keyframe_image_paths", "labelled_frames", "run"]
+__all__ = ["LabelOutputs", "check_config", "frame_image_paths", "labelled_frames", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,11 +58,6 @@ class LabelOutputs:
 def _frames_manifest(graph_dir: Path) -> Manifest | None:
     path = FRAMES.path(graph_dir)
     return read_manifest(path, FRAMES.name, FRAMES.schema_version) if path.exists() else None
-
-
-def keyframe_image_paths(graph: Graph, graph_dir: Path) -> list[list[str | None]]:
-    """Absolute image path of every keyframe of every node (None where unknown)."""
-    return frame_image_paths(graph, graph_dir, [tuple(f) for f in graph.keyframes])
 
 
 def frame_image_paths(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]]
@@ -98,15 +93,15 @@ def _uses_segments(conf: LabelConfig, graph_dir: Path, nodes_manifest: Manifest)
 
 
 def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_manifest: Manifest
-                    ) -> tuple[list[tuple[int, ...]], FrameSource, Manifest | None]:
-    """The frames the detector sees at each node, the source they came from, and the segments' manifest.
+                    ) -> tuple[list[tuple[int, ...]], FrameSource]:
+    """The frames the detector sees at each node, and the source they came from.
 
     ``segments`` needs the ``segments.parquet`` the graph was built from (its checksum among the
     nodes' inputs); without it the keyframes are used.
     """
     keyframes = [tuple(int(f) for f in kf) for kf in graph.keyframes]
     if not _uses_segments(conf, graph_dir, nodes_manifest):
-        return keyframes, FrameSource.KEYFRAMES, None
+        return keyframes, FrameSource.KEYFRAMES
     path = SEGMENTS.path(graph_dir)
     segments, manifest = read_segments(graph_dir)
     check_lineage({NODES.name: nodes_manifest, SEGMENTS.name: manifest})
@@ -118,7 +113,7 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
                                 f"{path} (with {len(segments)} segments) lacks")
         ranges = [(int(segments.start[s]), int(segments.end[s])) for s in segs]
         out.append(node_frames(kf, ranges, conf.frame_stride))
-    return out, FrameSource.SEGMENTS, manifest
+    return out, FrameSource.SEGMENTS
 
 
 def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]],
@@ -247,7 +242,7 @@ def run(
             return _summary(labels, out_dir, str(extra.get("detector")), str(extra.get("text_encoder")),
                             str(extra.get("frames", FrameSource.KEYFRAMES.value)), True)
     graph = read_graph(graph_dir)
-    frames_per_node, source, _ = labelled_frames(conf, graph, graph_dir, nodes_manifest)
+    frames_per_node, source = labelled_frames(conf, graph, graph_dir, nodes_manifest)
     images = frame_image_paths(graph, graph_dir, frames_per_node)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.GROUNDTRUTH:
