@@ -444,16 +444,21 @@ class _Builder:
         self.n_vars = seg + 1
         self.max_var_xy = max(self.max_var_xy, float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max()))
 
+    def gate_radius_m(self, seg: int, gt_radius_m: float) -> float:
+        """Search radius (m) around ``seg``: ``gt_radius_m`` with ground-truth poses, else the chi-square
+        gate on its own and the largest node position variance plus the place spread, capped."""
+        conf = self.conf
+        if self.gt_mode:
+            return gt_radius_m
+        own = float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max())
+        return min(conf.max_gate_radius_m,
+                   math.sqrt(conf.gate_chi2 * (own + self.max_var_xy + conf.place_sigma_m**2)))
+
     def candidates(self, seg: int, exclude: set[int]) -> list[tuple[int, int, float, float]]:
         """Gated candidates: (node, best member variable, Mahalanobis distance or NaN, distance_m)."""
         conf = self.conf
         p = self.var_pose[seg]
-        if self.gt_mode:
-            radius = conf.fusion_distance_m
-        else:
-            own = float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max())
-            radius = min(conf.max_gate_radius_m,
-                         math.sqrt(conf.gate_chi2 * (own + self.max_var_xy + conf.place_sigma_m**2)))
+        radius = self.gate_radius_m(seg, conf.fusion_distance_m)
         tree, indexed = self.tree()
         rows = indexed[np.asarray(tree.query_ball_point(p[:2], radius), dtype=np.int64)]
         nodes = self.var_node[rows]
@@ -541,12 +546,7 @@ class _Builder:
         conf = self.conf
         query = self.evidence[seg]
         q_pose = self.frame_in_map(seg, query)  # (Q, 3)
-        if self.gt_mode:
-            radius = conf.evidence_gate_m
-        else:
-            own = float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max())
-            radius = min(conf.max_gate_radius_m,
-                         math.sqrt(conf.gate_chi2 * (own + self.max_var_xy + conf.place_sigma_m**2)))
+        radius = self.gate_radius_m(seg, conf.evidence_gate_m)
         tree, indexed = self.tree()
         reach = radius + self.extent_m[seg] + float(self.extent_m[:seg].max(initial=0.0))
         rows = np.unique(indexed[np.asarray(tree.query_ball_point(self.var_pose[seg, :2], reach), dtype=np.int64)])
