@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vtslam_cli.core.semantic_eval import (
@@ -55,6 +55,7 @@ class TestFitThreshold:
 
     @settings(max_examples=30, deadline=None)
     @given(st.lists(st.floats(0, 1), min_size=1, max_size=15), st.lists(st.floats(0, 1), min_size=1, max_size=15))
+    @example(pos=[5e-324], neg=[0.0])  # no float between the two scores: the midpoint rounds onto the lower
     def test_fit_is_at_least_as_good_as_any_score(self, pos: list, neg: list) -> None:
         p, n = np.array(pos), np.array(neg)
         t = fit_threshold(p, n)

@@ -120,7 +120,11 @@ def fit_threshold(positive: np.ndarray, negative: np.ndarray) -> float:
     if len(pos) == 0 or len(neg) == 0:
         raise ShapeError(f"fit_threshold needs positives and negatives, got {len(pos)} and {len(neg)}")
     values = np.unique(np.concatenate([pos, neg]))
-    candidates = np.concatenate([[values[0] - 1e-6], (values[:-1] + values[1:]) / 2, [values[-1] + 1e-6]])
+    mid = (values[:-1] + values[1:]) / 2
+    mid = np.where(mid > values[:-1], mid, values[1:])  # scores too close to have a float between them
+    below = min(values[0] - 1e-6, np.nextafter(values[0], -np.inf))
+    above = max(values[-1] + 1e-6, np.nextafter(values[-1], np.inf))
+    candidates = np.concatenate([[below], mid, [above]])
     j = np.array([(pos >= t).mean() - (neg >= t).mean() for t in candidates])
     best = np.isclose(j, j.max())
     first = int(np.argmax(best))
