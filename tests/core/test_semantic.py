@@ -128,6 +128,18 @@ class TestFrameRoomAffinity:
         assert frame_room_affinity(meeting, rooms)[1] == 1.0
         assert frame_room_affinity(meeting[:1], rooms)[1] == 0.0
 
+    def test_prior_frames_favour_the_better_seen_room(self) -> None:
+        """Two nodes that show a toilet in every labelled frame: the one with more frames is more a toilet."""
+        glimpse, visit = [[("toilet", 1.0)]] * 2, [[("toilet", 1.0)]] * 20
+        assert frame_room_affinity(glimpse, ROOMS, "corridor")[2] == frame_room_affinity(visit, ROOMS, "corridor")[2]
+        short = frame_room_affinity(glimpse, ROOMS, "corridor", prior_frames=3)
+        long = frame_room_affinity(visit, ROOMS, "corridor", prior_frames=3)
+        assert short[2] == pytest.approx(2 / 5) and long[2] == pytest.approx(20 / 23)
+        assert np.argmax(short) == np.argmax(long) == 2  # the room type a node is labelled with does not change
+        assert frame_room_affinity([[]], ROOMS, "corridor", prior_frames=3)[0] == 1.0  # nothing seen: corridor
+        with pytest.raises(ShapeError):
+            frame_room_affinity(visit, ROOMS, "corridor", prior_frames=-1)
+
     @settings(max_examples=30, deadline=None)
     @given(st.lists(st.lists(st.tuples(st.sampled_from(COCO_CLASSES[55:]), st.floats(0.0, 1.0)), max_size=4),
                     max_size=6))
@@ -268,6 +280,7 @@ class TestConfigs:
         {"frames": "panorama", "rooms": ()},
         {"frame_stride": 0, "rooms": ()},
         {"room_completeness": -1.0, "rooms": ()},
+        {"room_prior_frames": -1.0, "rooms": ()},
         {"object_share": 1.5, "rooms": ()},
     ])
     def test_bad_label_config(self, kwargs: dict) -> None:
@@ -282,7 +295,8 @@ class TestConfigs:
 
 
 def test_presence_from_detections_is_the_label_stage_presence() -> None:
-    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5, room_completeness=0.0)
+    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5, room_completeness=0.0,
+                       room_prior_frames=1.0)
     vocabulary = build_vocabulary(ROOMS)
     detections = [[[("toilet", 1.0)], [("sink", 0.8)], [], []], [[("bench", 1.0)]] * 3 + [[("toilet", 0.9)]]]
     nodes = presence_from_detections([7, 9], detections, conf, vocabulary)
@@ -291,7 +305,7 @@ def test_presence_from_detections_is_the_label_stage_presence() -> None:
     assert nodes.presence[0, toilet] == pytest.approx(0.5) and nodes.presence[1, toilet] == pytest.approx(0.45)
     assert nodes.support[1, toilet] == pytest.approx(0.225)
     np.testing.assert_allclose(nodes.presence[:, :3], nodes.room_affinity)
-    assert nodes.room_affinity[1, 0] == pytest.approx(0.75)
+    assert nodes.room_affinity[1, 0] == pytest.approx(3 / 5)  # three corridor frames of four, one prior frame
     with pytest.raises(ShapeError):
         presence_from_detections([1], detections, conf, vocabulary)
 

@@ -5,9 +5,10 @@ recordings (tests/data/cold_a_nodes.yaml: per node its labelled frames' visible 
 label stage scores them (:func:`presence_from_detections`). The queries of the targets are
 tests/data/queries_cold_a.yaml, on which nothing was fitted; query.min_score is fitted on
 tests/data/queries_cold_a_calibration.yaml. Issue targets: Recall@1 ≥ 0.9 in English and in Spanish,
-rejection AUROC ≥ 0.9; the thresholds below hold the level reached (mean over the maps: Recall@1 0.82 in
-both languages, AUROC 0.92 English, 0.89 Spanish), short of the targets on the Saarbrücken maps, whose
-terminal rooms and robotics lab hold the objects offices hold.
+rejection AUROC ≥ 0.9; the thresholds below hold the level reached (mean over the 12 maps: Recall@1 0.87
+in both languages, AUROC 0.92 English, 0.89 Spanish), short of the targets where a node in a doorway shows
+the next room throughout (Freiburg's stairs and toilet) and on the Saarbrücken maps, whose robotics lab holds
+the objects offices hold.
 """
 
 from __future__ import annotations
@@ -74,9 +75,9 @@ def test_recall_and_rejection_hold_the_level_reached(scored: dict, lang: str) ->
     results = _evaluate(scored, "queries_cold_a")
     recall = {name: r[lang].recall_at_1 for name, r in results.items()}
     auroc = {name: r[lang].rejection_auroc for name, r in results.items()}
-    assert np.mean(list(recall.values())) >= 0.8 and min(recall.values()) >= 0.4, recall
+    assert np.mean(list(recall.values())) >= 0.85 and min(recall.values()) >= 0.6, recall
     assert np.mean(list(auroc.values())) >= 0.88 and min(auroc.values()) >= 0.85, auroc
-    assert all(r[lang].recall_at_3 >= 0.7 for r in results.values())
+    assert all(r[lang].recall_at_3 >= 0.9 for r in results.values())
 
 
 def test_every_map_has_positives_and_negatives(scored: dict) -> None:

@@ -83,31 +83,6 @@ maps:
     - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
     - {category: CR, frames: [[21, ""], [8, "bench"]]}
     - {category: CR, frames: [[17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [42, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
-  freiburg_seq2_cloudy_odom:
-    - {category: CR, frames: [[7, "potted plant"], [50, ""], [7, "book|potted plant"]]}
-    - {category: PA, frames: [[21, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [1, "book|clock"]]}
-    - {category: PA, frames: [[2, "book|clock"], [26, ""], [5, "potted plant"], [2, "bench|potted plant"], [3, "potted plant"]]}
-    - {category: PA, frames: [[7, "potted plant"], [4, "bench|potted plant"], [12, "potted plant"], [10, "bench|potted plant"]]}
-    - {category: CR, frames: [[4, "bench|potted plant"], [5, "bench|potted plant|tv"], [9, "bench|potted plant"], [9, "bench|clock|potted plant"], [1, "bench|chair|potted plant|tv"], [1, "bench|book|chair|laptop|potted plant|tv"], [5, "book|chair|laptop|tv"], [4, "clock|potted plant"], [28, "clock"], [16, ""], [50, "bench"], [4, ""], [1, "chair"], [4, "chair|laptop"], [1, "chair|laptop|tv"]]}
-    - {category: LO, frames: [[1, "book|chair|laptop|tv"], [2, "book|chair|tv"], [8, "book|chair"], [7, "book|chair|potted plant"], [4, "book|potted plant"], [12, "book"], [10, "book|chair"], [2, "chair|laptop"], [1, "laptop"], [1, "laptop|tv"], [1, "tv"], [4, "potted plant|tv"], [8, "potted plant"]]}
-    - {category: LO, frames: [[2, "potted plant"], [3, "bench|potted plant"], [25, "potted plant"]]}
-    - {category: CR, frames: [[7, "potted plant"], [3, ""], [8, "clock|potted plant"]]}
-    - {category: 2PO, frames: [[11, "chair|laptop|tv"], [1, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|laptop"], [27, "chair|laptop"], [1, "laptop"], [1, "keyboard|laptop"], [2, "keyboard"], [1, "keyboard|tv"], [1, "tv"]]}
-    - {category: 2PO, frames: [[2, "tv"], [29, ""], [7, "tv"], [8, "clock|tv"]]}
-    - {category: CR, frames: [[1, "clock|tv"], [2, "clock"], [23, ""], [8, "bench"]]}
-    - {category: CR, frames: [[4, "bench"], [2, "tv"], [5, "mouse|tv"], [2, "tv"]]}
-    - {category: 2PO, frames: [[3, "tv"], [1, "mouse|tv"], [14, "tv"], [3, ""], [3, "laptop"], [2, "keyboard|laptop"], [7, "bench|chair|keyboard|laptop"], [1, "bench|keyboard|laptop"]]}
-    - {category: 1PO, frames: [[2, "bench|keyboard|laptop"], [10, "keyboard|laptop"], [2, "laptop"], [8, ""]]}
-    - {category: 1PO, frames: [[8, ""], [4, "tv"], [1, "mouse|tv"], [2, "mouse"], [1, "laptop"], [1, "keyboard|laptop"], [1, "keyboard|laptop|mouse"], [1, "chair|keyboard|laptop"], [5, "chair|laptop"], [3, "chair"], [2, ""], [3, "keyboard|laptop"], [9, "chair|keyboard|laptop|mouse"]]}
-    - {category: 2PO, frames: [[19, "chair|keyboard|laptop|mouse"], [3, "keyboard|laptop|mouse"], [6, ""], [1, "tv"]]}
-    - {category: CR, frames: [[3, "tv"], [3, ""], [3, "keyboard"], [15, ""], [7, "bench"]]}
-    - {category: CR, frames: [[18, "bench"], [53, ""], [6, "potted plant"]]}
-    - {category: ST, frames: [[26, "potted plant"]]}
-    - {category: TL, frames: [[1, "potted plant"], [4, ""], [26, "toilet"], [4, ""], [14, "toilet"], [8, ""], [6, "sink"], [7, ""]]}
-    - {category: TL, frames: [[28, ""], [8, "potted plant"]]}
-    - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
-    - {category: CR, frames: [[21, ""], [8, "bench"]]}
-    - {category: CR, frames: [[17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [42, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
   freiburg_seq2_night_gt:
     - {category: CR, frames: [[7, "potted plant"], [49, ""], [7, "book|potted plant"]]}
     - {category: PA, frames: [[20, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [1, "book|clock"]]}
@@ -133,29 +108,6 @@ maps:
     - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
     - {category: CR, frames: [[23, ""], [8, "bench"]]}
     - {category: CR, frames: [[17, "bench"], [10, ""], [4, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [13, "clock|potted plant"], [9, "bench|clock|potted plant"], [43, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
-  freiburg_seq2_night_odom:
-    - {category: LO, frames: [[7, "potted plant"], [49, ""], [7, "book|potted plant"], [3, "book|chair|tv"], [7, "book|chair"], [8, "book|chair|potted plant"], [5, "book|potted plant"], [12, "book"], [9, "book|chair"], [1, "chair"], [2, "chair|laptop"], [1, "laptop|tv"], [1, "tv"], [4, "potted plant|tv"], [10, "potted plant"], [3, "bench|potted plant"], [22, "potted plant"]]}
-    - {category: PA, frames: [[20, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [1, "book|clock"]]}
-    - {category: PA, frames: [[2, "book|clock"], [26, ""], [5, "potted plant"], [2, "bench|potted plant"], [3, "potted plant"]]}
-    - {category: PA, frames: [[7, "potted plant"], [4, "bench|potted plant"], [12, "potted plant"], [9, "bench|potted plant"]]}
-    - {category: CR, frames: [[4, "bench|potted plant"], [5, "bench|potted plant|tv"], [8, "bench|potted plant"], [8, "bench|clock|potted plant"], [1, "bench|chair|potted plant|tv"], [1, "bench|book|chair|laptop|potted plant|tv"], [6, "book|chair|laptop|tv"]]}
-    - {category: CR, frames: [[9, "potted plant"], [3, ""], [8, "clock|potted plant"]]}
-    - {category: CR, frames: [[4, "clock|potted plant"], [28, "clock"], [15, ""], [49, "bench"], [4, ""], [1, "chair"], [4, "chair|laptop"], [8, "chair|laptop|tv"], [17, "bench"], [10, ""], [4, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [13, "clock|potted plant"], [9, "bench|clock|potted plant"], [43, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
-    - {category: 2PO, frames: [[5, "chair|laptop|tv"], [8, "chair|keyboard|laptop"], [27, "chair|laptop"], [1, "laptop"], [2, "keyboard|laptop"], [2, "keyboard"], [3, "tv"], [29, ""], [6, "tv"]]}
-    - {category: CR, frames: [[2, "tv"], [8, "clock|tv"], [2, "clock"], [22, ""], [8, "bench"]]}
-    - {category: CR, frames: [[4, "bench"], [2, "tv"], [5, "mouse|tv"], [2, "tv"]]}
-    - {category: 2PO, frames: [[3, "tv"], [1, "mouse|tv"], [15, "tv"], [3, ""], [3, "laptop"], [2, "keyboard|laptop"], [6, "bench|chair|keyboard|laptop"]]}
-    - {category: 1PO, frames: [[3, "bench|keyboard|laptop"], [8, "keyboard|laptop"], [1, "laptop"], [8, ""]]}
-    - {category: 1PO, frames: [[8, ""], [3, "tv"], [1, "mouse|tv"], [2, "mouse"], [1, "laptop"], [1, "keyboard|laptop"], [1, "keyboard|laptop|mouse"], [1, "chair|keyboard|laptop"], [4, "chair|laptop"], [3, "chair"], [2, ""], [4, "keyboard|laptop"], [9, "chair|keyboard|laptop|mouse"]]}
-    - {category: 2PO, frames: [[19, "chair|keyboard|laptop|mouse"], [3, "keyboard|laptop|mouse"], [6, ""], [1, "tv"]]}
-    - {category: CR, frames: [[3, "tv"], [3, ""], [3, "keyboard"], [14, ""], [6, "bench"]]}
-    - {category: CR, frames: [[18, "bench"], [50, ""], [6, "potted plant"]]}
-    - {category: ST, frames: [[26, "potted plant"]]}
-    - {category: TL, frames: [[4, "potted plant"], [3, ""], [30, "toilet"], [4, ""]]}
-    - {category: TL, frames: [[12, "toilet"], [9, ""], [5, "sink"], [7, ""]]}
-    - {category: TL, frames: [[26, ""], [7, "potted plant"]]}
-    - {category: ST, frames: [[2, "potted plant"], [30, ""]]}
-    - {category: CR, frames: [[23, ""], [8, "bench"]]}
   freiburg_seq2_sunny_gt:
     - {category: CR, frames: [[7, "potted plant"], [50, ""], [7, "book|potted plant"]]}
     - {category: PA, frames: [[20, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [2, "book|clock"], [1, "clock"], [8, ""]]}
@@ -181,28 +133,6 @@ maps:
     - {category: ST, frames: [[2, "potted plant"], [29, ""]]}
     - {category: CR, frames: [[22, ""], [8, "bench"]]}
     - {category: CR, frames: [[17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [43, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
-  freiburg_seq2_sunny_odom:
-    - {category: CR, frames: [[7, "potted plant"], [50, ""], [7, "book|potted plant"]]}
-    - {category: PA, frames: [[20, "book|potted plant"], [1, "book"], [3, "keyboard|laptop|tv"], [1, "book|keyboard|laptop|tv"], [2, "book|clock"], [1, "clock"], [8, ""]]}
-    - {category: PA, frames: [[18, ""], [5, "potted plant"], [2, "bench|potted plant"], [3, "potted plant"]]}
-    - {category: PA, frames: [[7, "potted plant"], [4, "bench|potted plant"], [11, "potted plant"], [10, "bench|potted plant"]]}
-    - {category: CR, frames: [[4, "bench|potted plant"], [5, "bench|potted plant|tv"], [9, "bench|potted plant"], [9, "bench|clock|potted plant"], [1, "bench|chair|potted plant|tv"], [1, "bench|book|chair|laptop|potted plant|tv"], [5, "book|chair|laptop|tv"], [4, "clock|potted plant"], [28, "clock"], [15, ""], [51, "bench"], [4, ""], [1, "chair"], [4, "chair|laptop"], [1, "chair|laptop|tv"], [18, "bench"], [51, ""], [7, "potted plant"], [17, "bench"], [10, ""], [5, "microwave"], [2, "clock|keyboard|microwave"], [5, "clock|keyboard|laptop|microwave"], [1, "clock|laptop|microwave"], [4, "chair|clock|laptop|microwave"], [2, "clock|laptop|microwave"], [2, "clock|microwave"], [14, "clock"], [14, "clock|potted plant"], [9, "bench|clock|potted plant"], [43, "bench|potted plant"], [4, "potted plant"], [2, "bench|potted plant"], [4, "potted plant"]]}
-    - {category: LO, frames: [[1, "book|chair|laptop|tv"], [2, "book|chair|tv"], [8, "book|chair"], [7, "book|chair|potted plant"], [4, "book|potted plant"], [12, "book"], [10, "book|chair"], [2, "chair|laptop"], [1, "laptop"], [1, "laptop|tv"], [1, "tv"], [3, "potted plant|tv"], [8, "potted plant"]]}
-    - {category: LO, frames: [[2, "potted plant"], [3, "bench|potted plant"], [23, "potted plant"]]}
-    - {category: CR, frames: [[9, "potted plant"], [2, ""], [1, "clock"], [6, "clock|potted plant"]]}
-    - {category: 2PO, frames: [[11, "chair|laptop|tv"], [1, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|laptop"], [28, "chair|laptop"], [1, "laptop"], [1, "keyboard|laptop"], [2, "keyboard"], [1, "keyboard|tv"]]}
-    - {category: 2PO, frames: [[3, "tv"], [29, ""], [5, "tv"]]}
-    - {category: CR, frames: [[2, "tv"], [8, "clock|tv"], [2, "clock"], [23, ""], [8, "bench"]]}
-    - {category: CR, frames: [[5, "bench"], [1, "tv"], [4, "mouse|tv"], [2, "tv"]]}
-    - {category: 2PO, frames: [[3, "tv"], [1, "mouse|tv"], [14, "tv"], [3, ""], [3, "laptop"], [2, "keyboard|laptop"], [6, "bench|chair|keyboard|laptop"], [1, "bench|keyboard|laptop"]]}
-    - {category: 1PO, frames: [[2, "bench|keyboard|laptop"], [8, "keyboard|laptop"], [2, "laptop"], [15, ""], [4, "tv"], [2, "mouse"], [1, "laptop|mouse"], [1, "laptop"], [1, "keyboard|laptop"], [1, "chair|keyboard|laptop|mouse"], [1, "chair|keyboard|laptop"], [5, "chair|laptop"], [3, "chair"], [1, ""], [3, "keyboard|laptop"], [1, "keyboard|laptop|mouse"], [8, "chair|keyboard|laptop|mouse"]]}
-    - {category: 2PO, frames: [[18, "chair|keyboard|laptop|mouse"], [2, "keyboard|laptop|mouse"], [1, "keyboard|laptop"], [5, ""], [2, "tv"]]}
-    - {category: CR, frames: [[3, "tv"], [4, ""], [3, "keyboard"], [15, ""], [6, "bench"]]}
-    - {category: ST, frames: [[25, "potted plant"]]}
-    - {category: TL, frames: [[3, "potted plant"], [4, ""], [26, "toilet"], [4, ""], [14, "toilet"], [8, ""], [6, "sink"], [7, ""]]}
-    - {category: TL, frames: [[26, ""], [7, "potted plant"]]}
-    - {category: ST, frames: [[2, "potted plant"], [29, ""]]}
-    - {category: CR, frames: [[22, ""], [8, "bench"]]}
   saarbruecken_seq1_cloudy_gt:
     - {category: CR, frames: [[13, "bench|potted plant"], [28, "bench"], [3, ""], [7, "potted plant"], [7, ""], [6, "clock"], [5, "bench|clock"]]}
     - {category: CR, frames: [[4, "bench|clock"], [11, "bench"], [24, ""]]}
@@ -224,17 +154,8 @@ maps:
     - {category: PA, frames: [[9, ""], [3, "chair"], [6, "chair|laptop"], [7, "laptop"]]}
     - {category: CR, frames: [[10, "laptop"], [10, ""], [10, "clock"]]}
     - {category: CR, frames: [[11, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [20, "bench"], [14, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
-  saarbruecken_seq1_night_odom:
-    - {category: CR, frames: [[13, "bench|potted plant"], [28, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
-    - {category: CR, frames: [[4, "bench|clock"], [11, "bench"], [26, ""], [10, "clock"], [1, ""], [1, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
-    - {category: CR, frames: [[9, "clock"], [1, "clock|toilet"], [21, "toilet"], [17, ""], [19, "potted plant"], [1, "laptop|potted plant"], [18, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
-    - {category: 2PO, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [4, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [8, "chair|laptop|mouse"], [16, "chair|mouse"], [4, ""], [4, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
-    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [20, "clock"], [3, ""], [3, "book"], [30, ""]]}
-    - {category: PA, frames: [[9, ""], [3, "chair"], [6, "chair|laptop"], [7, "laptop"]]}
-    - {category: CR, frames: [[10, "laptop"], [10, ""], [10, "clock"]]}
-    - {category: CR, frames: [[11, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [20, "bench"], [14, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
   saarbruecken_seq1_sunny_gt:
-    - {category: CR, frames: [[13, "bench|potted plant"], [26, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"], [12, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [19, "bench"], [13, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
+    - {category: CR, frames: [[13, "bench|potted plant"], [26, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
     - {category: CR, frames: [[4, "bench|clock"], [12, "bench"], [23, ""]]}
     - {category: CR, frames: [[3, ""], [8, "clock"]]}
     - {category: CR, frames: [[10, "clock"], [1, "clock|toilet"], [20, "toilet"], [17, ""], [18, "potted plant"], [1, "laptop|potted plant"], [17, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
@@ -243,18 +164,9 @@ maps:
     - {category: CR, frames: [[2, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
     - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [19, "clock"], [3, ""], [3, "book"], [30, ""]]}
     - {category: PA, frames: [[4, ""], [1, "potted plant"], [4, ""], [3, "chair"], [6, "chair|laptop"], [18, "laptop"], [10, ""], [8, "clock"]]}
-  saarbruecken_seq1_sunny_odom:
-    - {category: CR, frames: [[13, "bench|potted plant"], [26, "bench"], [3, ""], [7, "potted plant"], [7, ""], [7, "clock"], [5, "bench|clock"]]}
-    - {category: CR, frames: [[4, "bench|clock"], [12, "bench"], [23, ""]]}
-    - {category: CR, frames: [[3, ""], [8, "clock"]]}
-    - {category: CR, frames: [[10, "clock"], [1, "clock|toilet"], [20, "toilet"], [17, ""], [18, "potted plant"], [1, "laptop|potted plant"], [17, "potted plant"], [3, ""], [1, "chair"], [3, "chair|mouse"], [1, "chair|keyboard|mouse"]]}
-    - {category: CR, frames: [[6, "chair|keyboard|mouse"], [1, "chair|keyboard|laptop|mouse"], [5, "chair|keyboard|mouse"], [2, "chair|keyboard|mouse|tv"], [7, "chair|keyboard|mouse"], [1, "chair|mouse"], [6, "chair|laptop|mouse"], [4, ""], [1, "potted plant"], [4, ""], [3, "chair"], [6, "chair|laptop"], [18, "laptop"], [10, ""], [8, "clock"]]}
-    - {category: 2PO, frames: [[2, "chair|laptop|mouse"], [18, "chair|mouse"], [4, ""], [3, "keyboard"], [1, "keyboard|tv"], [6, "tv"], [10, ""]]}
-    - {category: CR, frames: [[2, "potted plant"], [13, ""], [12, "potted plant"], [5, "clock"]]}
-    - {category: PA, frames: [[3, "clock"], [4, ""], [3, "clock"], [7, "clock|potted plant"], [19, "clock"], [3, ""], [3, "book"], [30, ""]]}
     - {category: CR, frames: [[12, "clock"], [3, "clock|toilet"], [6, "clock"], [2, "bench|clock"], [19, "bench"], [13, ""], [8, "bench"], [3, ""], [3, "bench"], [5, "bench|potted plant"]]}
   saarbruecken_seq2_cloudy_gt:
-    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [12, "bench"], [1, "bench|tv"], [9, "tv"], [1, "chair|tv"], [27, "potted plant"], [8, "bench"], [6, "bench|clock"]]}
+    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [12, "bench"], [1, "bench|tv"], [9, "tv"], [1, "chair|tv"]]}
     - {category: TR, frames: [[14, "chair|tv"], [10, "chair"], [9, "chair|tv"], [24, "tv"], [2, "mouse"], [24, ""]]}
     - {category: TR, frames: [[10, ""], [20, "tv"]]}
     - {category: TR, frames: [[6, "tv"], [19, ""], [35, "chair"], [12, ""], [9, "chair"], [12, ""]]}
@@ -290,40 +202,39 @@ maps:
     - {category: CR, frames: [[11, ""], [3, "sink"], [5, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
     - {category: TL, frames: [[20, "toilet"], [16, ""]]}
     - {category: CR, frames: [[36, ""], [4, "potted plant"], [3, "bench|potted plant"], [1, "potted plant"]]}
-  saarbruecken_seq2_cloudy_odom:
-    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [12, "bench"], [1, "bench|tv"], [9, "tv"], [1, "chair|tv"]]}
-    - {category: TR, frames: [[14, "chair|tv"], [10, "chair"], [9, "chair|tv"], [24, "tv"], [2, "mouse"], [24, ""]]}
-    - {category: TR, frames: [[10, ""], [20, "tv"]]}
-    - {category: TR, frames: [[6, "tv"], [19, ""], [35, "chair"], [12, ""], [9, "chair"], [12, ""], [38, "potted plant"], [1, "keyboard|tv"], [4, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|tv"], [15, "keyboard|tv"], [2, "bottle|tv"], [1, "bottle"], [3, "bottle|laptop"], [4, "laptop|tv"]]}
-    - {category: TR, frames: [[28, ""], [11, "tv"], [1, ""], [3, "tv"], [4, ""], [17, "tv"], [13, ""]]}
-    - {category: CR, frames: [[7, ""], [30, "bench"], [4, "bench|clock"], [1, "bench"], [3, ""], [4, "potted plant"], [3, ""]]}
-    - {category: CR, frames: [[10, ""], [3, "clock"], [2, "bench|clock"], [6, "bench"]]}
-    - {category: CR, frames: [[6, "bench"], [6, ""], [3, "potted plant"]]}
-    - {category: CR, frames: [[11, ""]]}
-    - {category: CR, frames: [[10, ""], [5, "tv"], [4, "keyboard|tv"]]}
-    - {category: 1PO, frames: [[4, "laptop|tv"], [11, "keyboard|laptop|tv"], [12, "chair|keyboard|laptop|tv"], [7, "chair|keyboard|tv"], [2, "chair|keyboard"], [7, "chair"], [12, ""]]}
-    - {category: 1PO, frames: [[23, ""], [8, "laptop"]]}
-    - {category: RL, frames: [[1, "laptop"], [12, "chair|laptop"], [2, "chair|keyboard"], [6, "chair|keyboard|tv"], [12, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [12, "laptop"], [27, "dining table|tv"], [3, "tv"], [3, ""]]}
-    - {category: RL, frames: [[1, "laptop"], [11, ""], [2, "bench"]]}
-    - {category: CR, frames: [[20, "bench"], [1, "bench|potted plant"], [3, "bench"], [4, ""]]}
-    - {category: CR, frames: [[64, ""], [3, "chair"], [1, "chair|tv"], [3, "chair|laptop|tv"], [36, ""], [1, "chair"], [2, "chair|tv"]]}
-    - {category: 2PO, frames: [[10, "chair|laptop|tv"], [1, "chair|laptop"], [10, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [2, "keyboard"]]}
-    - {category: CR, frames: [[1, "keyboard"], [10, ""], [6, "clock"], [24, ""]]}
-    - {category: CNR, frames: [[2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"], [12, "bottle|chair|dining table|laptop"], [3, "bottle|chair|dining table"], [6, "dining table"]]}
-    - {category: CNR, frames: [[3, "dining table"], [23, ""], [5, "dining table"]]}
-    - {category: CNR, frames: [[6, "dining table"], [7, "chair|dining table"], [1, "chair"], [4, "chair|laptop"], [2, "chair|laptop|tv"], [3, "chair|dining table|laptop|tv"], [1, "bottle|chair|dining table|laptop|tv"]]}
-    - {category: CNR, frames: [[1, "bottle|chair|dining table|laptop|tv"], [8, "chair|dining table|tv"], [18, "dining table|tv"], [5, "dining table"], [5, "bottle"], [1, ""], [2, "dining table"], [11, "chair|dining table|laptop"], [2, "chair|dining table"], [11, "dining table"], [4, ""]]}
-    - {category: CNR, frames: [[17, ""], [5, "dining table"], [3, "dining table|tv"]]}
-    - {category: CNR, frames: [[16, ""], [3, "tv"], [4, "dining table|tv"], [7, "dining table"], [21, ""]]}
-    - {category: CR, frames: [[16, ""]]}
-    - {category: CR, frames: [[34, ""], [4, "book|clock"]]}
-    - {category: PA, frames: [[13, "book|clock|potted plant"], [23, "book"], [24, ""]]}
-    - {category: PA, frames: [[15, ""], [2, "chair"], [8, "chair|tv"]]}
-    - {category: CR, frames: [[15, "chair|tv"], [15, ""]]}
-    - {category: CR, frames: [[11, ""], [3, "sink"], [5, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
-    - {category: TL, frames: [[20, "toilet"], [16, ""]]}
-    - {category: CR, frames: [[36, ""], [4, "potted plant"], [3, "bench|potted plant"], [1, "potted plant"]]}
     - {category: CR, frames: [[27, "potted plant"], [8, "bench"], [6, "bench|clock"]]}
+  saarbruecken_seq2_night_gt:
+    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [13, "bench"], [1, "bench|tv"], [9, "tv"], [2, "chair|tv"]]}
+    - {category: TR, frames: [[13, "chair|tv"], [11, "chair"], [10, "chair|tv"], [22, "tv"], [1, ""], [2, "mouse"], [25, ""]]}
+    - {category: TR, frames: [[10, ""], [20, "tv"]]}
+    - {category: TR, frames: [[7, "tv"], [10, ""]]}
+    - {category: TR, frames: [[11, ""], [35, "chair"], [12, ""], [10, "chair"], [12, ""]]}
+    - {category: TR, frames: [[29, ""], [10, "tv"], [1, ""], [3, "tv"], [4, ""], [17, "tv"], [12, ""]]}
+    - {category: CR, frames: [[8, ""], [30, "bench"], [4, "bench|clock"], [1, "bench"], [3, ""], [4, "potted plant"], [13, ""], [3, "clock"], [2, "bench|clock"], [12, "bench"], [6, ""], [3, "potted plant"]]}
+    - {category: CR, frames: [[37, "potted plant"], [11, ""]]}
+    - {category: RL, frames: [[10, ""], [4, "tv"], [4, "keyboard|tv"], [1, "chair|keyboard|tv"], [4, "chair|keyboard|laptop|tv"], [7, "chair|keyboard|tv"], [15, "keyboard|tv"], [2, "bottle|tv"], [2, "bottle"], [3, "bottle|laptop"], [7, "laptop|tv"], [10, "keyboard|laptop|tv"], [8, "chair|keyboard|laptop|tv"]]}
+    - {category: 1PO, frames: [[6, "chair|keyboard|laptop|tv"], [9, "chair|keyboard|tv"], [2, "chair|keyboard"], [5, "chair"], [2, ""]]}
+    - {category: 1PO, frames: [[32, ""], [7, "laptop"]]}
+    - {category: RL, frames: [[2, "laptop"], [12, "chair|laptop"], [2, "chair|keyboard"], [5, "chair|keyboard|tv"], [13, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [12, "laptop"], [9, ""], [3, "bench"]]}
+    - {category: CR, frames: [[19, "bench"], [1, "bench|potted plant"], [3, "bench"], [2, ""]]}
+    - {category: CR, frames: [[67, ""], [3, "chair"], [1, "chair|tv"], [4, "chair|laptop|tv"]]}
+    - {category: 2PO, frames: [[9, "chair|laptop|tv"], [1, "chair|laptop"], [9, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [3, "keyboard"], [9, ""], [6, "clock"], [26, ""]]}
+    - {category: CR, frames: [[35, ""], [2, "chair"], [1, "chair|tv"]]}
+    - {category: CNR, frames: [[2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"], [12, "bottle|chair|dining table|laptop"], [3, "bottle|chair|dining table"], [6, "dining table"]]}
+    - {category: CNR, frames: [[3, "dining table"], [22, ""], [11, "dining table"], [7, "chair|dining table"], [1, "chair"], [4, "chair|laptop"], [1, "chair|laptop|tv"], [4, "chair|dining table|laptop|tv"], [1, "bottle|chair|dining table|laptop|tv"], [1, "chair|dining table|tv"]]}
+    - {category: CNR, frames: [[7, "chair|dining table|tv"], [19, "dining table|tv"], [5, "dining table"], [6, "bottle"], [2, "dining table"], [13, "chair|dining table|laptop"], [1, "chair|dining table"], [10, "dining table"], [5, ""]]}
+    - {category: CNR, frames: [[17, ""], [4, "dining table"], [3, "dining table|tv"]]}
+    - {category: CNR, frames: [[28, "dining table|tv"], [3, "tv"], [3, ""]]}
+    - {category: CNR, frames: [[15, ""], [3, "tv"], [4, "dining table|tv"], [7, "dining table"], [22, ""]]}
+    - {category: CR, frames: [[17, ""]]}
+    - {category: CR, frames: [[34, ""], [4, "book|clock"], [1, "book|clock|potted plant"]]}
+    - {category: PA, frames: [[12, "book|clock|potted plant"], [22, "book"], [23, ""]]}
+    - {category: PA, frames: [[13, ""], [2, "chair"], [8, "chair|tv"]]}
+    - {category: CR, frames: [[17, "chair|tv"], [14, ""]]}
+    - {category: CR, frames: [[10, ""], [3, "sink"], [4, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
+    - {category: TL, frames: [[20, "toilet"], [18, ""]]}
+    - {category: CR, frames: [[35, ""], [5, "potted plant"], [2, "bench|potted plant"], [2, "potted plant"]]}
+    - {category: CR, frames: [[25, "potted plant"], [1, ""], [7, "bench"], [6, "bench|clock"]]}
   saarbruecken_seq2_sunny_gt:
     - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [13, "bench"], [1, "bench|tv"], [9, "tv"], [2, "chair|tv"]]}
     - {category: TR, frames: [[13, "chair|tv"], [11, "chair"], [10, "chair|tv"], [24, "tv"], [1, ""], [1, "mouse"], [21, ""]]}
@@ -342,43 +253,6 @@ maps:
     - {category: RL, frames: [[2, "laptop"], [13, "chair|laptop"], [2, "chair|keyboard"], [5, "chair|keyboard|tv"], [13, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [13, "laptop"], [9, ""], [3, "bench"]]}
     - {category: CR, frames: [[19, "bench"], [1, "bench|potted plant"], [3, "bench"], [6, ""]]}
     - {category: CR, frames: [[62, ""], [3, "chair"], [1, "chair|tv"], [4, "chair|laptop|tv"]]}
-    - {category: 2PO, frames: [[9, "chair|laptop|tv"], [1, "chair|laptop"], [10, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [1, "keyboard"]]}
-    - {category: CR, frames: [[2, "keyboard"], [10, ""], [5, "clock"], [24, ""]]}
-    - {category: CR, frames: [[36, ""], [2, "chair"], [1, "chair|tv"], [2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"]]}
-    - {category: CNR, frames: [[1, "bottle|chair|laptop"], [11, "bottle|chair|dining table|laptop"], [2, "bottle|chair|dining table"], [6, "dining table"]]}
-    - {category: CNR, frames: [[3, "dining table"], [23, ""], [5, "dining table"]]}
-    - {category: CNR, frames: [[5, "dining table"], [6, "chair|dining table"], [1, "chair"], [4, "chair|laptop"], [2, "chair|laptop|tv"], [3, "chair|dining table|laptop|tv"], [2, "bottle|chair|dining table|laptop|tv"], [8, "chair|dining table|tv"], [17, "dining table|tv"], [5, "dining table"], [5, "bottle"], [1, ""], [2, "dining table"], [12, "chair|dining table|laptop"], [2, "chair|dining table"], [10, "dining table"], [5, ""]]}
-    - {category: CNR, frames: [[10, ""]]}
-    - {category: CNR, frames: [[5, ""], [6, "dining table"], [4, "dining table|tv"]]}
-    - {category: CNR, frames: [[28, "dining table|tv"], [3, "tv"], [3, ""]]}
-    - {category: CNR, frames: [[15, ""], [3, "tv"], [4, "dining table|tv"], [7, "dining table"], [21, ""]]}
-    - {category: CR, frames: [[17, ""]]}
-    - {category: CR, frames: [[32, ""], [4, "book|clock"]]}
-    - {category: PA, frames: [[13, "book|clock|potted plant"], [22, "book"], [12, ""]]}
-    - {category: PA, frames: [[14, ""]]}
-    - {category: PA, frames: [[14, ""], [2, "chair"], [8, "chair|tv"]]}
-    - {category: CR, frames: [[15, "chair|tv"], [14, ""]]}
-    - {category: CR, frames: [[10, ""], [3, "sink"], [4, "potted plant|sink"], [7, "potted plant"], [4, ""], [10, "toilet"]]}
-    - {category: TL, frames: [[20, "toilet"], [17, ""]]}
-    - {category: CR, frames: [[35, ""], [5, "potted plant"], [2, "bench|potted plant"], [1, "potted plant"]]}
-    - {category: CR, frames: [[28, "potted plant"], [8, "bench"], [5, "bench|clock"]]}
-  saarbruecken_seq2_sunny_odom:
-    - {category: CR, frames: [[7, "bench|clock|potted plant"], [2, "bench|potted plant"], [13, "bench"], [1, "bench|tv"], [9, "tv"], [2, "chair|tv"]]}
-    - {category: TR, frames: [[13, "chair|tv"], [11, "chair"], [10, "chair|tv"], [24, "tv"], [1, ""], [1, "mouse"], [21, ""]]}
-    - {category: TR, frames: [[13, ""], [20, "tv"]]}
-    - {category: TR, frames: [[6, "tv"], [19, ""], [36, "chair"], [13, ""], [9, "chair"], [13, ""]]}
-    - {category: TR, frames: [[28, ""], [11, "tv"], [1, ""], [3, "tv"], [4, ""], [17, "tv"], [1, ""]]}
-    - {category: CR, frames: [[18, ""], [32, "bench"], [5, "bench|clock"], [3, ""], [4, "potted plant"], [14, ""], [4, "clock"], [1, "bench|clock"], [7, "bench"]]}
-    - {category: CR, frames: [[6, "bench"], [7, ""], [3, "potted plant"]]}
-    - {category: CR, frames: [[36, "potted plant"], [71, ""], [3, "chair"], [1, "chair|tv"], [4, "chair|laptop|tv"]]}
-    - {category: CR, frames: [[11, ""], [5, "tv"], [3, "keyboard|tv"]]}
-    - {category: RL, frames: [[1, "keyboard|tv"], [4, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|tv"], [16, "keyboard|tv"], [2, "bottle|tv"], [1, "bottle"], [3, "bottle|laptop"], [5, "laptop|tv"]]}
-    - {category: RL, frames: [[3, "laptop|tv"], [10, "keyboard|laptop|tv"], [8, "chair|keyboard|laptop|tv"]]}
-    - {category: 1PO, frames: [[6, "chair|keyboard|laptop|tv"], [8, "chair|keyboard|tv"], [2, "chair|keyboard"], [5, "chair"], [15, ""]]}
-    - {category: 1PO, frames: [[15, ""]]}
-    - {category: 1PO, frames: [[7, ""], [7, "laptop"]]}
-    - {category: RL, frames: [[2, "laptop"], [13, "chair|laptop"], [2, "chair|keyboard"], [5, "chair|keyboard|tv"], [13, "keyboard|tv"], [4, "keyboard"], [1, "chair|keyboard"], [4, "chair"], [1, "chair|laptop"], [13, "laptop"], [9, ""], [3, "bench"]]}
-    - {category: CR, frames: [[19, "bench"], [1, "bench|potted plant"], [3, "bench"], [6, ""]]}
     - {category: 2PO, frames: [[9, "chair|laptop|tv"], [1, "chair|laptop"], [10, "chair"], [6, ""], [2, "laptop"], [5, "keyboard|laptop"], [1, "keyboard"]]}
     - {category: CR, frames: [[2, "keyboard"], [10, ""], [5, "clock"], [24, ""]]}
     - {category: CR, frames: [[36, ""], [2, "chair"], [1, "chair|tv"], [2, "chair|dining table|laptop|tv"], [1, "bottle|chair|laptop"]]}

@@ -12,7 +12,8 @@ room types. A query reaches the map through a multilingual sentence embedding on
    gives the probability ``p(c | query)`` of each concept, and the background absorbs what the map's
    vocabulary cannot explain;
 2. a node's *presence* of each concept is its room-type affinity (room concepts: the mean over its
-   frames of each frame's affinity, 1 for the room type a frame fits best, see
+   frames of each frame's affinity, 1 for the room type a frame fits best, with ``room_prior_frames``
+   empty frames added so that a room seen in a few frames counts less, see
    :func:`frame_room_affinity`) or the detector's best confidence scaled by the share of its frames
    that saw the object (object concepts, full from ``object_share`` of the frames on), in [0, 1];
 3. the score of a node is ``sum_c p(c | query) * presence(node, c)`` — the probability that what the
@@ -159,6 +160,7 @@ class LabelConfig:
     empty_room: str = "corridor"
     room_sharpness: float = 1.0
     room_completeness: float = 0.1
+    room_prior_frames: float = 3.0
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
@@ -195,6 +197,8 @@ class LabelConfig:
             raise ConfigError(f"label.room_sharpness must be positive, got {self.room_sharpness}")
         if self.room_completeness < 0:
             raise ConfigError(f"label.room_completeness must be at least 0, got {self.room_completeness}")
+        if self.room_prior_frames < 0:
+            raise ConfigError(f"label.room_prior_frames must be at least 0, got {self.room_prior_frames}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
         if not 0.0 <= self.object_share <= 1.0:
@@ -353,7 +357,8 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
 
 def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms: Sequence[RoomType],
                         empty_room: str = "", sharpness: float = 1.0, *, completeness: float = 0.0,
-                        min_confidence: float = 0.0, classes: Collection[str] | None = None) -> np.ndarray:
+                        prior_frames: float = 0.0, min_confidence: float = 0.0,
+                        classes: Collection[str] | None = None) -> np.ndarray:
     """How well (R,) a node fits each room type: the mean over its frames of each frame's :func:`room_affinity`.
 
     ``detections`` are the node's per-frame ``[(class, confidence), …]``; a frame's weights are the
@@ -364,7 +369,13 @@ def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms
     share of its frames that look like one — the way its ground-truth category is the majority of its
     frames — so a corridor node that glimpses a toilet through a door in a few frames is mostly a
     corridor, while the node-level affinity would call it a toilet. No fitting frame: ``empty_room``.
+
+    ``prior_frames`` > 0 adds that many frames that show nothing to the mean (a pseudo-count): a room
+    shown in a handful of frames — a short segment that looks through a doorway — is less that room
+    than one shown in dozens, so of two nodes that fit a room type alike, the better-seen one answers.
     """
+    if prior_frames < 0:
+        raise ShapeError(f"prior_frames must be at least 0, got {prior_frames}")
     frames: list[dict[str, float]] = []
     for frame in detections:
         weights: dict[str, float] = {}
@@ -384,7 +395,7 @@ def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms
             total += affinity
             fitting += 1
     if fitting:
-        return total / fitting
+        return total / (fitting + prior_frames)
     return room_affinity({}, rooms, empty_room, sharpness)
 
 
@@ -496,8 +507,8 @@ def presence_from_detections(node_ids: Sequence[int], detections: Sequence[Seque
     affinity = np.zeros((len(objects), len(conf.rooms)), dtype=np.float64)
     for row, (node, dets) in enumerate(zip(objects, detections, strict=True)):
         affinity[row] = frame_room_affinity(dets, conf.rooms, conf.empty_room, conf.room_sharpness,
-                                            completeness=conf.room_completeness, min_confidence=conf.min_confidence,
-                                            classes=set(node.objects))
+                                            completeness=conf.room_completeness, prior_frames=conf.room_prior_frames,
+                                            min_confidence=conf.min_confidence, classes=set(node.objects))
     presence = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness,
                              object_share=conf.object_share, room_presence=affinity)
     support = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
