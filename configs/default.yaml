@@ -334,6 +334,14 @@ simulate:
   height: 240
   # Horizontal field of view (degrees), COLD's camera.
   hfov_deg: 68.9
+  # Camera projection: perspective (COLD's forward camera: width × height, hfov_deg) or panoramic
+  # (a cylindrical 360° view, like COLD's omnidirectional camera unwrapped; the centre column looks ahead).
+  projection: perspective
+  # Panorama size (px) when projection is panoramic: 512 px = 0.70° per column; rows are square at 160.
+  panorama_width: 512
+  panorama_height: 160
+  # Vertical field of view (degrees) of the panorama: 90 shows floor to ceiling from the middle of a 3 m room.
+  panorama_vfov_deg: 90.0
   # Camera height above the floor (m).
   camera_height_m: 1.1
   # Height of walls and of door openings (m).

@@ -41,6 +41,8 @@ def test_simulate_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     (["--trajectory", "somewhere", "--frames", "10"], "takes neither --layout nor --frames"),
     (["--trajectory", "does-not-exist"], "trajectory folder not found"),
     (["--set", "simulate.nonsense=1"], "unknown config key"),
+    (["--projection", "fisheye"], "must be one of perspective, panoramic"),
+    (["--projection", "panoramic", "--set", "simulate.panorama_vfov_deg=179"], "panorama_vfov_deg must be within"),
 ])
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                    extra: list[str], message: str) -> None:
@@ -84,3 +86,24 @@ def test_demo_runs_the_pipeline_on_the_office(tmp_path: Path, capsys: pytest.Cap
         assert (tmp_path / "demo" / name).is_file(), name
     again = run_cli(capsys, args)
     assert again.code == 0 and "up to date" in again.out
+
+
+def test_panoramic_projection_then_skip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["simulate", "-o", tmp_path / "pano", "--frames", "8", "--projection", "panoramic", "--size", "96x32",
+            "--json", *SMALL]
+    first = run_cli(capsys, args)
+    assert first.code == 0, first.err
+    assert json.loads(first.out)["size"] == "96x32"
+    assert cv2.imread(str(next((tmp_path / "pano" / "std_cam").iterdir()))).shape == (32, 96, 3)
+    config = json.loads((tmp_path / "pano" / "groundtruth" / "frames.manifest.json").read_text())["config"]
+    assert config["projection"] == "panoramic" and config["panorama_width"] == 96
+    assert json.loads(run_cli(capsys, args).out)["skipped"] is True
+
+
+def test_perspective_manifest_keeps_its_keys(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A perspective sequence's manifest holds no panorama key, so sequences rendered before them stay fresh."""
+    result = run_cli(capsys, ["simulate", "-o", tmp_path / "seq", "--frames", "3", "--size", "32x24", *SMALL])
+    assert result.code == 0, result.err
+    config = json.loads((tmp_path / "seq" / "groundtruth" / "frames.manifest.json").read_text())["config"]
+    assert not {"projection", "panorama_width", "panorama_height", "panorama_vfov_deg"} & set(config)
+    assert config["width"] == 32

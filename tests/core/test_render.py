@@ -9,6 +9,7 @@ from vtslam_cli.core.render import (
     Camera,
     Condition,
     Material,
+    Projection,
     Renderer,
     Scene,
     SceneObject,
@@ -145,3 +146,52 @@ class TestLooks:
 
     def test_stable_hash_is_stable(self) -> None:
         assert stable_hash("look", 0, "KT-A") == stable_hash("look", 0, "KT-A") == 1861452054
+
+
+class TestPanorama:
+    """The cylindrical 360° camera (``Projection.PANORAMIC``)."""
+
+    CAM = Camera(64, 24, projection=Projection.PANORAMIC, vfov_deg=90.0)
+
+    def test_columns_cover_the_circle_centre_ahead_turning_right(self) -> None:
+        angles = self.CAM.column_angles_rad()
+        assert np.allclose(np.diff(angles), -2 * math.pi / 64)
+        assert math.isclose(angles[31], math.pi / 64) and math.isclose(angles[32], -math.pi / 64)
+        assert math.isclose(self.CAM.focal_y_px, 12.0) and math.isclose(self.CAM.focal_x_px, 64 / (2 * math.pi))
+
+    def test_perspective_is_unchanged_by_the_new_fields(self) -> None:
+        cam = Camera(320, 240, 68.9)
+        assert cam.projection is Projection.PERSPECTIVE
+        assert cam.focal_y_px == cam.focal_x_px == cam.focal_px
+        np.testing.assert_array_equal(cam.column_angles_rad(), np.arctan2(160 - (np.arange(320) + 0.5), cam.focal_px))
+
+    @pytest.mark.parametrize("vfov", [5.0, 175.0])
+    def test_rejects_vertical_fov(self, vfov: float) -> None:
+        with pytest.raises(ShapeError, match="vertical field of view"):
+            Camera(64, 24, projection=Projection.PANORAMIC, vfov_deg=vfov)
+
+    @settings(max_examples=30, deadline=None)
+    @given(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-math.pi, math.pi))
+    def test_depths_are_ray_lengths_all_around(self, x: float, y: float, theta: float) -> None:
+        renderer = Renderer(box_scene(), self.CAM, Condition.CLOUDY, near_clip_m=0.0)
+        expected = [ray_box(x, y, theta + a) for a in self.CAM.column_angles_rad()]
+        np.testing.assert_allclose(renderer.depths((x, y, theta)), expected, atol=1e-6)
+
+    def test_turning_by_k_columns_shifts_the_image_by_k(self) -> None:
+        chair = TestObjects.chair(1.2, 0.3)
+        renderer = Renderer(box_scene((chair,)), self.CAM, Condition.CLOUDY, noise_scale=0.0)
+        a = renderer.render((0.2, -0.4, 0.3)).image.astype(int)
+        for k in (5, 16, 40):
+            b = renderer.render((0.2, -0.4, 0.3 + 2 * math.pi * k / 64)).image.astype(int)
+            same = np.abs(np.roll(a, k, axis=1) - b).max(axis=2) <= 2  # (H, W) rounding at edges only
+            assert same.mean() > 0.97, k
+
+    def test_sees_behind_and_across_the_seam_counted_once(self) -> None:
+        behind = box_scene((TestObjects.chair(-1.5, 0.0),))
+        assert Renderer(behind, Camera(64, 48), Condition.CLOUDY).render((0.0, 0.0, 0.0)).visible == ()
+        with_chair = Renderer(behind, self.CAM, Condition.CLOUDY, noise_scale=0.0)
+        without = Renderer(box_scene(), self.CAM, Condition.CLOUDY, noise_scale=0.0)
+        frame = with_chair.render((0.0, 0.0, 0.0))  # the chair straddles the left/right edges
+        assert frame.visible == (0,)
+        changed = np.flatnonzero((frame.image != without.render((0.0, 0.0, 0.0)).image).any(axis=(0, 2)))
+        assert changed.min() == 0 and changed.max() == 63 and not np.isin([20, 32, 44], changed).any()

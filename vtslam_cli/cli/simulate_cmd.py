@@ -28,11 +28,12 @@ from vtslam_cli.errors import InputError
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
-def _size_overrides(size: str) -> list[str]:
+def _size_overrides(size: str, *, panoramic: bool = False) -> list[str]:
     match = _SIZE.match(size)
     if match is None:
         raise InputError(f"--size expects WIDTHxHEIGHT, e.g. 320x240, got {size!r}")
-    return [f"simulate.width={int(match[1])}", f"simulate.height={int(match[2])}"]
+    keys = ("panorama_width", "panorama_height") if panoramic else ("width", "height")
+    return [f"simulate.{keys[0]}={int(match[1])}", f"simulate.{keys[1]}={int(match[2])}"]
 
 
 @app.command("simulate")
@@ -46,7 +47,10 @@ def simulate_command(
     ] = None,
     condition: Annotated[str | None, typer.Option(
         "--condition", help="Lighting: cloudy, sunny or night.")] = None,
-    size: Annotated[str | None, typer.Option("--size", help="Image size WIDTHxHEIGHT (default 320x240).")] = None,
+    projection: Annotated[str | None, typer.Option(
+        "--projection", help="Camera: perspective (COLD's forward camera) or panoramic (360°).")] = None,
+    size: Annotated[str | None, typer.Option(
+        "--size", help="Image size WIDTHxHEIGHT (default 320x240; a panorama's 512x160).")] = None,
     frames: Annotated[int | None, typer.Option(
         "--frames", help="Frames of a generated route (0: the whole route; cut or extended to this many).")] = None,
     config: ConfigFiles = None,
@@ -57,6 +61,7 @@ def simulate_command(
     """Render first-person images by ray casting through a floor plan, with odometry and full ground truth
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
     from vtslam_cli.core.progress import ProgressFn
+    from vtslam_cli.core.render import Projection
     from vtslam_cli.core.simulation import SimulateConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import simulate as simulate_stage
@@ -72,9 +77,12 @@ def simulate_command(
         extra.append(f"simulate.condition={condition}")
     if frames is not None:
         extra.append(f"simulate.frames={frames}")
-    if size is not None:
-        extra += _size_overrides(size)
+    if projection is not None:
+        extra.append(f"simulate.projection={projection}")
     conf = section(resolve_config(config, extra), "simulate", SimulateConfig)
+    if size is not None:
+        extra += _size_overrides(size, panoramic=conf.projection is Projection.PANORAMIC)
+        conf = section(resolve_config(config, extra), "simulate", SimulateConfig)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 

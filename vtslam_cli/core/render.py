@@ -31,6 +31,7 @@ __all__ = [
     "Frame",
     "Lighting",
     "Material",
+    "Projection",
     "Renderer",
     "RoomLook",
     "Scene",
@@ -47,6 +48,17 @@ class Condition(str, enum.Enum):
     CLOUDY = "cloudy"
     SUNNY = "sunny"
     NIGHT = "night"
+
+
+class Projection(str, enum.Enum):
+    """How image columns map to directions."""
+
+    #: A level pinhole camera (COLD's forward camera).
+    PERSPECTIVE = "perspective"
+    #: A cylindrical 360° panorama (COLD's omnidirectional camera, unwrapped): column u looks at
+    #: yaw θ − 2π((u + ½)/W − ½), so the centre column looks ahead and the image turns right as u
+    #: grows, like the perspective view; rows are a pinhole projection on the cylinder.
+    PANORAMIC = "panoramic"
 
 
 class Material(enum.IntEnum):
@@ -74,23 +86,53 @@ class Shape(enum.IntEnum):
 
 @dataclasses.dataclass(frozen=True)
 class Camera:
-    """A level pinhole camera: image size (px), horizontal field of view (deg), height above the floor (m)."""
+    """A level camera: image size (px), horizontal field of view (deg), height above the floor (m).
+
+    A :attr:`Projection.PANORAMIC` camera sees all 360° around it (``hfov_deg`` does not apply) and
+    ``vfov_deg`` from the lowest to the highest row; a perspective camera ignores ``vfov_deg``.
+    """
 
     width: int = 320
     height: int = 240
     hfov_deg: float = 68.9
     height_m: float = 1.1
+    projection: Projection = Projection.PERSPECTIVE
+    vfov_deg: float = 90.0
 
     def __post_init__(self) -> None:
         if self.width < 8 or self.height < 8:
             raise ShapeError(f"image size must be at least 8×8 px, got {self.width}×{self.height}")
         if not 10.0 <= self.hfov_deg <= 170.0:
             raise ShapeError(f"horizontal field of view must be within [10, 170] degrees, got {self.hfov_deg}")
+        if not 10.0 <= self.vfov_deg <= 170.0:
+            raise ShapeError(f"vertical field of view must be within [10, 170] degrees, got {self.vfov_deg}")
+        object.__setattr__(self, "projection", Projection(self.projection))
 
     @property
     def focal_px(self) -> float:
-        """Focal length in pixels (square pixels)."""
+        """Focal length in pixels of a perspective camera (square pixels)."""
         return (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
+
+    @property
+    def focal_y_px(self) -> float:
+        """Pixels per unit of tan(elevation): rows lie at ``cy − focal_y_px · tan(elevation)``."""
+        if self.projection is Projection.PANORAMIC:
+            return (self.height / 2.0) / math.tan(math.radians(self.vfov_deg) / 2.0)
+        return self.focal_px
+
+    @property
+    def focal_x_px(self) -> float:
+        """Pixels across an object of width w at depth d are ``focal_x_px · w / d`` (px per radian, panoramic)."""
+        if self.projection is Projection.PANORAMIC:
+            return self.width / (2.0 * math.pi)
+        return self.focal_px
+
+    def column_angles_rad(self) -> np.ndarray:
+        """(W,) angle of each column's centre relative to the heading, positive to the left."""
+        centre = np.arange(self.width) + 0.5
+        if self.projection is Projection.PANORAMIC:
+            return 2.0 * math.pi * (0.5 - centre / self.width)
+        return np.arctan2(self.width / 2.0 - centre, self.focal_px)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -327,12 +369,15 @@ class Renderer:
         self.object_range_m = float(object_range_m)
         self.near_clip_m = float(near_clip_m)
         w, h = camera.width, camera.height
-        f = camera.focal_px
-        self._f = f
+        f = camera.focal_y_px
+        self._f = f  # vertical: rows
+        self._fx = camera.focal_x_px  # horizontal: object widths
         self._cy = h / 2.0
+        self._panoramic = camera.projection is Projection.PANORAMIC
         # (W,) angle of each column relative to the optical axis, positive to the left
-        self._col_off = np.arctan2((w / 2.0 - (np.arange(w) + 0.5)), f)
-        self._cos_off = np.cos(self._col_off)
+        self._col_off = camera.column_angles_rad()
+        # (W,) perpendicular depth / ray length: a panorama's rows project on a cylinder, by ray length
+        self._cos_off = np.ones(w) if self._panoramic else np.cos(self._col_off)
         rows = np.arange(h) + 0.5
         self._rows = rows.astype(np.float32)[:, None]  # (H, 1)
         self._above = (self._cy - rows).astype(np.float32)[:, None]  # (H, 1) px above the horizon
@@ -609,7 +654,11 @@ class Renderer:
         return _Hits(t_tall, mat_tall, xface, t_low, t_low_end, mat_low, top_low, t_lintel)
 
     def _objects(self, x: float, y: float, theta: float) -> list[tuple[int, float, float]]:
-        """Objects in range and in front: (index, perpendicular depth m, column of centre px)."""
+        """Objects in range and in view: (index, depth m, column of centre px), far to near.
+
+        Depth is perpendicular for a perspective camera and the distance for a panorama, whose
+        objects straddling the image's left/right seam are listed twice (at u and u ± W).
+        """
         if not len(self._obj_xy):
             return []
         rel = self._obj_xy - np.array([x, y])
@@ -617,7 +666,10 @@ class Renderer:
         fwd = rel[:, 0] * c + rel[:, 1] * s
         left = -rel[:, 0] * s + rel[:, 1] * c
         w = self.camera.width
-        keep = np.flatnonzero((fwd > 0.25) & (np.hypot(fwd, left) <= self.object_range_m))
+        dist = np.hypot(fwd, left)
+        if self._panoramic:
+            return self._panorama_objects(fwd, left, dist)
+        keep = np.flatnonzero((fwd > 0.25) & (dist <= self.object_range_m))
         out = []
         for i in keep:
             u = w / 2.0 - self._f * left[i] / fwd[i]
@@ -625,6 +677,22 @@ class Renderer:
             if u + half < 0 or u - half > w:
                 continue
             out.append((int(i), float(fwd[i]), float(u)))
+        out.sort(key=lambda item: -item[1])  # far to near
+        return out
+
+    def _panorama_objects(self, fwd: np.ndarray, left: np.ndarray,
+                          dist: np.ndarray) -> list[tuple[int, float, float]]:
+        """:meth:`_objects` of a panorama from camera-frame offsets (N,) and distances (N,) (m)."""
+        w = self.camera.width
+        out = []
+        for i in np.flatnonzero((dist > 0.25) & (dist <= self.object_range_m)):
+            u = w * (0.5 - math.atan2(left[i], fwd[i]) / (2.0 * math.pi))  # in [0, W]
+            half = self._fx * self._obj_w[i] / 2.0 / dist[i]
+            out.append((int(i), float(dist[i]), float(u)))
+            if u - half < 0:
+                out.append((int(i), float(dist[i]), float(u + w)))
+            if u + half > w:
+                out.append((int(i), float(dist[i]), float(u - w)))
         out.sort(key=lambda item: -item[1])  # far to near
         return out
 
@@ -748,10 +816,10 @@ class Renderer:
         image *= (bright * np.float32(1.0 / 255.0))[..., None]
 
         # objects, far to near, occluded by the walls and low solids in front of them
-        visible: list[int] = []
+        visible: set[int] = set()
         for index_obj, depth, u in self._objects(x, y, theta):
             if self._draw_object(image, index_obj, depth, u, d_tall, d_low, top_low_row):
-                visible.append(index_obj)
+                visible.add(index_obj)
         return Frame(self._finish(image, window, frame_index), tuple(sorted(visible)))
 
     def _draw_object(self, image: np.ndarray, index: int, depth: float, u: float, d_tall: np.ndarray,
@@ -759,7 +827,7 @@ class Renderer:
         """Draw object ``index`` into ``image`` (in place, a private buffer); True when any part shows."""
         cam, f, cy = self.camera, self._f, self._cy
         w, h = cam.width, cam.height
-        half = f * self._obj_w[index] / 2.0 / depth
+        half = self._fx * self._obj_w[index] / 2.0 / depth
         c0, c1 = max(0, math.floor(u - half)), min(w, math.ceil(u + half))
         z0, z1 = self._obj_z[index]
         r0 = max(0, math.floor(cy - f * (z1 - cam.height_m) / depth))

@@ -8,11 +8,12 @@ from collections import Counter
 
 import numpy as np
 
-from vtslam_cli.core.render import Camera, Condition
+from vtslam_cli.core.render import Camera, Condition, Projection
 from vtslam_cli.core.trajectory import Motion
 from vtslam_cli.errors import ShapeError
 
 __all__ = [
+    "PANORAMA_KEYS",
     "Layout",
     "SimulateConfig",
     "SimulateSummary",
@@ -27,6 +28,10 @@ class Layout(str, enum.Enum):
     OFFICE = "office"
 
 
+#: Keys of ``simulate`` that change no byte of a perspective sequence (left out of its manifest).
+PANORAMA_KEYS = ("projection", "panorama_width", "panorama_height", "panorama_vfov_deg")
+
+
 @dataclasses.dataclass(frozen=True)
 class SimulateConfig:
     """Section ``simulate`` of the configuration (see ``configs/default.yaml`` for every key's meaning)."""
@@ -38,6 +43,10 @@ class SimulateConfig:
     width: int = 320
     height: int = 240
     hfov_deg: float = 68.9
+    projection: Projection = Projection.PERSPECTIVE
+    panorama_width: int = 512
+    panorama_height: int = 160
+    panorama_vfov_deg: float = 90.0
     camera_height_m: float = 1.1
     wall_height_m: float = 2.6
     door_height_m: float = 2.05
@@ -71,9 +80,18 @@ class SimulateConfig:
             raise ShapeError(f"simulate.workers must be >= 1, got {self.workers}")
         if self.revisit_radius_m <= 0:
             raise ShapeError(f"simulate.revisit_radius_m must be positive, got {self.revisit_radius_m}")
+        if min(self.panorama_width, self.panorama_height) < 8:
+            raise ShapeError(f"simulate.panorama_width and panorama_height must be >= 8 px, "
+                             f"got {self.panorama_width}×{self.panorama_height}")
+        if not 10.0 <= self.panorama_vfov_deg <= 170.0:
+            raise ShapeError(f"simulate.panorama_vfov_deg must be within [10, 170], got {self.panorama_vfov_deg}")
 
     @property
     def camera(self) -> Camera:
+        """The camera: ``width``×``height`` perspective, or ``panorama_width``×``panorama_height`` panoramic."""
+        if self.projection is Projection.PANORAMIC:
+            return Camera(self.panorama_width, self.panorama_height, self.hfov_deg, self.camera_height_m,
+                          Projection.PANORAMIC, self.panorama_vfov_deg)
         return Camera(self.width, self.height, self.hfov_deg, self.camera_height_m)
 
     @property

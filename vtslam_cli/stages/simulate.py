@@ -43,9 +43,10 @@ from vtslam_cli.core.odometry import sample_odometry
 from vtslam_cli.core.office import generate_office
 from vtslam_cli.core.places import parse_place, room_visits
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.render import Renderer, Scene
+from vtslam_cli.core.render import Projection, Renderer, Scene
 from vtslam_cli.core.scene import scene_from_floorplan, scene_from_office
 from vtslam_cli.core.simulation import (
+    PANORAMA_KEYS,
     SimulateConfig,
     SimulateSummary,
     cold_image_name,
@@ -192,6 +193,9 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
             raise InputError(f"{trajectory}: trajectory folder not found")
     config = dataclasses.asdict(conf)
     config.pop("workers")  # how many processes render does not change a single byte
+    if conf.projection is Projection.PERSPECTIVE:  # manifests of perspective sequences stay as they were
+        for key in PANORAMA_KEYS:
+            config.pop(key)
     config["trajectory"] = str(trajectory.resolve()) if trajectory is not None else None
     if trajectory is not None:  # a real trajectory: the generator's keys do not apply
         for key in ("layout", "route_variant", "frames", "rooms_min", "rooms_max", "corridors_max", "revisits",
@@ -402,6 +406,6 @@ def _summarise(seq: _Sequence, conf: SimulateConfig, revisit_frames: int, object
         revisit_frames=revisit_frames,
         objects=objects,
         condition=conf.condition.value,
-        size=f"{conf.width}x{conf.height}",
+        size=f"{conf.camera.width}x{conf.camera.height}",
         source=seq.source,
     )
