@@ -19,6 +19,7 @@ from vtslam_cli.core.align import (
     mutual_matches,
     node_similarity,
     offset_frames,
+    processing_order,
     ransac_se2,
     transform_graph,
 )
@@ -265,6 +266,38 @@ class TestAlignGraphs:
         same_b = np.linalg.norm(b[:, None] - b[None], axis=2) < 1e-9
         assert np.mean(same_f == same_b) > 0.99
 
+    def test_every_input_order_gives_one_map(self, three):
+        """Processing follows the inputs' content, so any order fuses the same places at the same positions
+        (up to the frame of the first input, removed by one rigid fit)."""
+        import itertools
+
+        graphs = _graphs(three)
+        names = [g.sequence for g in graphs]
+        forward = align_graphs(graphs, AlignConfig())
+        pos_f = _positions_by_input_node(forward, names)
+        keys = sorted(pos_f)
+        f = np.array([pos_f[key] for key in keys])
+        groups_f = {frozenset((names[k], n) for k, n in group) for group in forward.members}
+        for perm in itertools.permutations(range(3)):
+            other = align_graphs([graphs[k] for k in perm], AlignConfig())
+            assert {frozenset((names[perm[k]], n) for k, n in group) for group in other.members} == groups_f
+            pos_o = _positions_by_input_node(other, [names[k] for k in perm])
+            o = np.array([pos_o[key] for key in keys])
+            assert np.sqrt(np.mean(np.sum((apply_se2(fit_se2(o, f), o) - f) ** 2, axis=1))) < 1e-6
+            if perm[0] == 0:  # the same first input: the same frame
+                assert np.allclose(o, f, atol=1e-6)
+
+    def test_registrations_are_relative_to_the_first_input(self, world):
+        """Whichever input processing starts from, input k's registration takes its frame into the first's."""
+        a = make_recording(world, snake_route(world, "rows"), seed=1, sequence="b", drift_m=0.0, place_noise_m=0.0)
+        truth = np.array([2.2, -7.0, 11.0])
+        moved = dataclasses.replace(transform_graph(a.graph, truth), sequence="a")  # "a" is processed first
+        result = align_graphs([a.graph, offset_frames(moved, 10_000)], AlignConfig())
+        assert not result.registrations[0].estimated and np.allclose(result.registrations[0].transform, 0.0)
+        assert result.registrations[1].estimated
+        assert np.allclose(result.registrations[1].transform, _inverse(truth), atol=1e-6)
+        assert np.allclose(result.graph.pose[:, :2], a.graph.pose[:, :2], atol=1e-4)
+
     def test_assume_same_frame_skips_registration(self, world):
         a = make_recording(world, snake_route(world, "rows"), seed=1, sequence="a", pose_frame=PoseFrame.GT)
         b = make_recording(world, snake_route(world, "cols"), seed=2, sequence="b", pose_frame=PoseFrame.GT)
@@ -466,3 +499,23 @@ class TestDescriptorGroups:
             align_graphs(graphs, AlignConfig(), descriptor_groups=[None])
         with pytest.raises(ShapeError, match=r"descriptor_groups\[0\]"):
             align_graphs(graphs, AlignConfig(), descriptor_groups=[np.zeros(3, np.int64), None])
+
+
+class TestProcessingOrder:
+    def test_the_best_connected_input_comes_first_whatever_the_order_given(self, three):
+        import itertools
+
+        from vtslam_cli.core.align import _grouped_pair_match
+
+        def order_of(graphs):
+            owner = [g.rows_of(g.descriptor_node) for g in graphs]
+            matches = {(j, k): _grouped_pair_match(graphs[j].descriptors, owner[j], graphs[j].num_nodes, None,
+                                                   graphs[k].descriptors, owner[k], graphs[k].num_nodes, None)
+                       for k in range(len(graphs)) for j in range(k)}
+            return [graphs[k].sequence for k in processing_order(graphs, matches, AlignConfig())]
+
+        graphs = _graphs(three)
+        orders = {tuple(order_of([graphs[k] for k in perm])) for perm in itertools.permutations(range(3))}
+        assert len(orders) == 1
+        # c walks only the loop, a and b the whole lattice: a and b share the most keyframes.
+        assert next(iter(orders))[-1] == "c"

@@ -58,6 +58,7 @@ __all__ = [
     "mutual_matches",
     "node_similarity",
     "offset_frames",
+    "processing_order",
     "ransac_se2",
     "register",
     "register_matches",
@@ -969,6 +970,19 @@ def align_graphs(
     within = {(k, k): _within_match(graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes, groups[k])
               for k in range(len(graphs)) if groups[k] is not None and len(np.unique(groups[k])) > 1}
 
+    # Inputs are processed in an order fixed by their content (see processing_order), not the order given,
+    # so the fused map does not depend on it; the result is expressed in the first given input's frame.
+    given = graphs
+    order = processing_order(graphs, matches, config)
+    position = np.argsort(order)  # (n,) processing position of each given input
+    graphs = [given[k] for k in order]
+    desc_owner = [desc_owner[k] for k in order]
+    kf_pose = [kf_pose[k] for k in order]
+    kf_xy = [kf_xy[k] for k in order]
+    chains = None if chains is None else [chains[k] for k in order]
+    matches = _reorder_matches(matches, order)
+    within = {(int(position[k]), int(position[k])): m for (k, _), m in within.items()}
+
     # 1. Registration of every input onto the keyframes of the inputs before it.
     identity = Registration(np.zeros(3), 0, 0, float("nan"), estimated=False)
     registrations: list[Registration] = [identity]
@@ -1024,6 +1038,26 @@ def align_graphs(
     for k, v in enumerate(variables):
         cov_k = v.node_cov(opt_cov[offsets[k]:offsets[k + 1]])
         node_cov.append(np.where(np.isfinite(cov_k), cov_k, registered[k].cov))
+    if not assume_same_frame:
+        # The fused map in the first given input's frame: the rigid fit of its optimised nodes onto its own
+        # poses (the processing reference only fixed the gauge of the optimisation). Registrations stay as
+        # estimated (rigid fits of keyframe matches), expressed relative to the first input.
+        first = int(position[0])
+        own = graphs[first]
+        to_first = (fit_se2(node_pose[first][:, :2], own.pose[:, :2]) if own.num_nodes >= 2
+                    else _inverse_se2(registrations[first].transform))
+        node_pose = [apply_se2(to_first, p) for p in node_pose]
+        rot = _rotation3(float(to_first[0]))
+        node_cov = [rot[None] @ c @ rot.T[None] for c in node_cov]
+        if first != 0:  # registrations relative to the first input; the processing reference takes its statistics
+            onto_reference = registrations[first]
+            from_first = _inverse_se2(onto_reference.transform)
+            registrations = [dataclasses.replace(r, transform=_compose_se2(from_first, r.transform), estimated=True)
+                             for r in registrations]
+            registrations[0] = dataclasses.replace(onto_reference, transform=registrations[0].transform)
+            registrations[first] = identity
+            registered = [transform_graph(g, r.transform) if r.estimated else g
+                          for g, r in zip(graphs, registrations, strict=True)]
     n_fused = len(members)
     node_row = [np.zeros(g.num_nodes, dtype=np.int64) for g in graphs]
     for c, group in enumerate(members):
@@ -1095,7 +1129,7 @@ def align_graphs(
     eu_arr, ev_arr = np.array(edge_u, dtype=np.int64), np.array(edge_v, dtype=np.int64)
     length = np.linalg.norm(pose[eu_arr, :2] - pose[ev_arr, :2], axis=1) if len(eu_arr) else np.zeros(0)
     dim = next(iter(dims)) if dims else 0
-    sequences = list(dict.fromkeys(s for g in graphs for s in g.sequence.split("+") if s))
+    sequences = list(dict.fromkeys(s for g in given for s in g.sequence.split("+") if s))
     fused = Graph(
         node_id=np.arange(n_fused, dtype=np.int64), pose=pose, cov=cov, keyframes=tuple(keyframes),
         keyframe_images=tuple(keyframe_images), segments=tuple(segments), gt_xy=gt_xy, room=tuple(room),
@@ -1106,8 +1140,81 @@ def align_graphs(
         sequence="+".join(sequences),
     )
     progress(total_steps, total_steps, "fused")
-    member_ids = tuple(tuple((k, int(graphs[k].node_id[r])) for k, r in group) for group in members)
+    member_ids = tuple(tuple((int(order[k]), int(graphs[k].node_id[r])) for k, r in group) for group in members)
     multi = sum(1 for group in members if len({k for k, _ in group}) > 1)
     merged = sum(len(group) - 1 for group in members)
-    optimised = tuple(p.copy() for p in node_pose)
-    return AlignResult(fused, tuple(registrations), tuple(registered), optimised, member_ids, multi, merged, splits)
+    optimised = tuple(node_pose[p].copy() for p in position)
+    return AlignResult(fused, tuple(registrations[p] for p in position), tuple(registered[p] for p in position),
+                       optimised, member_ids, multi, merged, splits)
+
+
+def processing_order(graphs: Sequence[Graph], matches: dict[tuple[int, int], _PairMatch],
+                     config: AlignConfig) -> list[int]:
+    """The order in which inputs are registered and associated, from their content alone.
+
+    The reference is the input with the most keyframe matches (cosine ≥ ``registration_min_similarity``)
+    to all others — the best connected, so that fewer registrations chain through a poorly matched map;
+    each next input is the one with the most matches to those placed already. Ties go to the input with
+    more keyframes, then to the smaller sequence name, then to the earlier given position. ``matches``
+    holds every pair (j, k), j < k, of the given order.
+    """
+    n = len(graphs)
+    strong = np.zeros((n, n), dtype=np.int64)
+    for (j, k), m in matches.items():
+        strong[j, k] = strong[k, j] = int(np.count_nonzero(m.cosine >= config.registration_min_similarity))
+
+    def rank(k: int, placed: list[int]) -> tuple[int, int, int, str, int]:
+        tie = (int(strong[k].sum()), len(graphs[k].descriptors))
+        return (int(strong[k, placed].sum()) if placed else 0, *tie, _negated(graphs[k].sequence), -k)
+
+    order: list[int] = []
+    while len(order) < n:
+        left = [k for k in range(n) if k not in order]
+        order.append(max(left, key=lambda k: rank(k, order)))
+    return order
+
+
+def _negated(text: str) -> str:
+    """A key that sorts strings in reverse, so that ``max`` picks the smallest."""
+    return "".join(chr(0x10FFFF - ord(c)) for c in text)
+
+
+def _reorder_matches(matches: dict[tuple[int, int], _PairMatch], order: Sequence[int]) -> dict[tuple[int, int],
+                                                                                               _PairMatch]:
+    """``matches`` of the given order re-keyed for the processing ``order``, keyframe pairs sorted by row.
+
+    A pair that changes sides is transposed (place similarity and mutual matches are symmetric); sorting
+    the keyframe pairs makes what registration samples independent of which side computed them.
+    """
+    out: dict[tuple[int, int], _PairMatch] = {}
+    for b in range(len(order)):
+        for a in range(b):
+            ga, gb = int(order[a]), int(order[b])
+            if ga < gb:
+                m = matches[(ga, gb)]
+            else:
+                t = matches[(gb, ga)]
+                m = _PairMatch(t.node_sim.T, t.pairs[:, ::-1], t.cosine)
+            keep = np.lexsort((m.pairs[:, 1], m.pairs[:, 0]))
+            out[(a, b)] = _PairMatch(np.ascontiguousarray(m.node_sim), np.ascontiguousarray(m.pairs[keep]),
+                                     m.cosine[keep])
+    return out
+
+
+def _inverse_se2(transform: np.ndarray) -> np.ndarray:
+    """(theta, tx, ty) of the inverse transform: p = R(−theta) (q − t)."""
+    theta, tx, ty = (float(v) for v in np.asarray(transform, dtype=float).reshape(3))
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([-theta, -(c * tx + s * ty), s * tx - c * ty])
+
+
+def _compose_se2(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
+    """(theta, tx, ty) of ``outer`` after ``inner``: p ↦ outer(inner(p))."""
+    t = apply_se2(outer, np.asarray(inner, dtype=float).reshape(1, 3)[:, 1:])[0]
+    return np.array([float(wrap_angle(float(outer[0]) + float(inner[0]))), t[0], t[1]])
+
+
+def _rotation3(theta_rad: float) -> np.ndarray:
+    """(3, 3) rotation of a pose covariance (x, y, theta) by ``theta_rad``."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

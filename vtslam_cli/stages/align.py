@@ -527,7 +527,7 @@ def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[in
             ))
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
-        first_input = group[0][0]
+        first_input = min(k for k, _ in group)  # the earliest on the fused timeline (segment ids follow the inputs)
         for k, node in group:
             if k == first_input:
                 continue
