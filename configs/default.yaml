@@ -226,6 +226,9 @@ align:
   anchor_sigma_m: 100.0
   # Levenberg–Marquardt iteration limit.
   max_iterations: 100
+  # What registration and appearance factors match between recordings: frames (every frame of a recording's
+  # segments, from its descriptors.npz; keyframes where that is missing) or keyframes (the nodes' keyframes).
+  match_views: frames
 
 label:
   # Object detector run on every keyframe of every node: ssd-mobilenet-v2-coco (COCO SSD-MobileNetV2 from

@@ -10,6 +10,7 @@ from vtslam_cli.core.align import (
     AlignConfig,
     AlignResult,
     OdometryChain,
+    Views,
     _pair_match,
     align_graphs,
     apply_se2,
@@ -413,6 +414,54 @@ def test_keyframe_positions_steer_registration(world):
         align_graphs([a.graph, b_moved], AlignConfig(), keyframe_pose=[true_kf[0]])
     with pytest.raises(ShapeError, match=r"keyframe_pose\[1\]"):
         align_graphs([a.graph, b_moved], AlignConfig(), keyframe_pose=[true_kf[0], true_kf[1][:3]])
+
+
+def test_views_replace_the_keyframes_in_registration(world):
+    """Frames given as views steer registration as keyframe poses do (same setting as the test above)."""
+    a = make_recording(world, snake_route(world, "rows"), seed=1, sequence="a", drift_m=0.0, place_noise_m=0.0)
+    truth = np.array([0.8, 4.0, -2.0])
+    b = transform_graph(make_recording(world, snake_route(world, "cols"), seed=2, sequence="b", drift_m=0.0,
+                                       place_noise_m=0.0).graph, truth)
+    true_kf = b.pose[b.rows_of(b.descriptor_node)]
+    shifted = b.pose.copy()
+    shifted[:, 0] += 1.5 * np.cos(b.pose[:, 2])
+    shifted[:, 1] += 1.5 * np.sin(b.pose[:, 2])
+    b_moved = offset_frames(b.with_poses(shifted), 10_000)
+    without = align_graphs([a.graph, b_moved], AlignConfig())
+    assert not np.allclose(without.registrations[1].transform, _inverse(truth), atol=1e-3)
+    views = [None, Views(b.descriptors, b.descriptor_node, true_kf)]
+    with_views = align_graphs([a.graph, b_moved], AlignConfig(), views=views)
+    assert np.allclose(with_views.registrations[1].transform, _inverse(truth), atol=1e-6)
+
+
+class TestViews:
+    def test_shapes_are_checked(self, three):
+        g = three[0].graph
+        with pytest.raises(ShapeError, match="Views needs"):
+            Views(g.descriptors, g.descriptor_node[:-1], np.zeros((len(g.descriptors), 3)))
+        with pytest.raises(ShapeError, match="finite"):
+            Views(g.descriptors, g.descriptor_node, np.full((len(g.descriptors), 3), np.nan))
+
+    def test_views_must_fit_their_graph(self, three):
+        graphs = _graphs(three)
+        g = graphs[1]
+        good = Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)])
+        with pytest.raises(ShapeError, match="one entry per graph"):
+            align_graphs(graphs, AlignConfig(), views=[None, good])
+        unknown = Views(g.descriptors, g.descriptor_node + 10_000, good.pose)
+        with pytest.raises(ShapeError, match=r"views\[1\] name nodes"):
+            align_graphs(graphs, AlignConfig(), views=[None, unknown, None])
+        narrow = Views(g.descriptors[:, :5], g.descriptor_node, good.pose)
+        with pytest.raises(ShapeError, match=r"views\[1\] descriptors are 5-d"):
+            align_graphs(graphs, AlignConfig(), views=[None, narrow, None])
+
+    def test_keyframes_as_views_change_nothing(self, three):
+        graphs = _graphs(three)
+        views = [Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)]) for g in graphs]
+        plain = align_graphs(graphs, AlignConfig())
+        viewed = align_graphs(graphs, AlignConfig(), views=views)
+        np.testing.assert_allclose(viewed.graph.pose, plain.graph.pose, atol=1e-9)
+        assert viewed.members == plain.members
 
 
 def _bend(graph: Graph, from_row: int, angle_rad: float) -> Graph:

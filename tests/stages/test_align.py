@@ -287,3 +287,40 @@ def test_independent_of_the_order_of_the_recordings(runs_per_frame, tmp_path):
     xy_b = apply_se2(fit_se2(b.pose[:, :2], b.gt_xy), b.pose[:, :2])
     dist = np.linalg.norm(xy_f[:, None] - xy_b[None], axis=2)
     assert np.median(dist.min(axis=1)) < 0.2 and np.median(dist.min(axis=0)) < 0.2
+
+
+def _write_frame_descriptors(run_dir: Path, nudge: float = 0.0) -> None:
+    """descriptors.npz as the embed stage writes it: one row per frame (here each keyframe's own row,
+    the first one nudged by ``nudge`` and normalised again)."""
+    from vtslam_cli.io.descriptors import write_descriptors
+    from vtslam_cli.io.schemas import DESCRIPTORS
+
+    graph = read_graph(run_dir)
+    order = np.argsort(graph.descriptor_frame)
+    desc, frame = graph.descriptors[order].copy(), graph.descriptor_frame[order]
+    desc[0] += nudge
+    desc[0] /= np.linalg.norm(desc[0])
+    write_descriptors(DESCRIPTORS.path(run_dir), [desc], count=len(desc), dim=desc.shape[1], frame=frame,
+                      stage="embed", config={}, inputs={})
+
+
+def test_frame_descriptors_are_matched_and_checked(runs_per_frame, tmp_path):
+    """With descriptors.npz the recordings' frames are matched (here they are the keyframes, so the map is the
+    one keyframes give); the descriptors are an input: changing them reruns."""
+    from vtslam_cli.core.align import MatchViews
+
+    copies = []
+    for d in runs_per_frame:
+        shutil.copytree(d, tmp_path / d.name)
+        _write_frame_descriptors(tmp_path / d.name)
+        copies.append(tmp_path / d.name)
+    frames = align_stage.run(AlignConfig(), copies, tmp_path / "frames")
+    manifest = read_graph_manifest(tmp_path / "frames")
+    assert all(f"descriptors[{i}]" in manifest.inputs for i in range(3))
+    keyframes = align_stage.run(AlignConfig(match_views=MatchViews.KEYFRAMES), copies, tmp_path / "keyframes")
+    assert frames.nodes == keyframes.nodes
+    np.testing.assert_allclose(read_graph(tmp_path / "frames").pose, read_graph(tmp_path / "keyframes").pose,
+                               atol=1e-6)
+    assert align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped
+    _write_frame_descriptors(copies[1], nudge=0.01)
+    assert not align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped

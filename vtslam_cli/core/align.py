@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import enum
 from collections.abc import Sequence
 
 import numpy as np
@@ -48,8 +49,10 @@ from vtslam_cli.errors import ConfigError, NoMatchError, ShapeError
 __all__ = [
     "AlignConfig",
     "AlignResult",
+    "MatchViews",
     "OdometryChain",
     "Registration",
+    "Views",
     "align_graphs",
     "apply_se2",
     "circular_mean",
@@ -64,6 +67,13 @@ __all__ = [
     "register_matches",
     "transform_graph",
 ]
+
+
+class MatchViews(str, enum.Enum):
+    """What registration and the appearance factors match between recordings."""
+
+    FRAMES = "frames"  # every frame of a recording's segments (the stage reads its descriptors.npz)
+    KEYFRAMES = "keyframes"  # the nodes' keyframes only (node_descriptors.npz)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,6 +109,7 @@ class AlignConfig:
     robust_threshold: float = 1.345
     anchor_sigma_m: float = 100.0
     max_iterations: int = 100
+    match_views: MatchViews = MatchViews.FRAMES
 
     def __post_init__(self) -> None:
         positive = ("k_nearest", "association_rounds", "match_distance_m", "ransac_iterations", "ransac_inlier_m",
@@ -119,6 +130,7 @@ class AlignConfig:
         if not -1.0 <= self.reroute_cosine <= 1.0:
             raise ConfigError(f"align.reroute_cosine must lie in [-1, 1], got {self.reroute_cosine}")
         object.__setattr__(self, "robust_kernel", RobustKernel(self.robust_kernel))
+        object.__setattr__(self, "match_views", MatchViews(self.match_views))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,6 +176,33 @@ class OdometryChain:
         object.__setattr__(self, "odom", odom)
         object.__setattr__(self, "pose", pose)
         object.__setattr__(self, "start", start)
+
+
+@dataclasses.dataclass(frozen=True)
+class Views:
+    """Frames of one input matched by appearance in place of its nodes' keyframes.
+
+    Every frame of a recording (not only a node's three keyframes) gives registration and the appearance
+    factors many more correct ties between recordings: on rendered COLD, mutual nearest frames across
+    lighting conditions lie at one pose, where keyframes of two segmentations rarely do.
+    """
+
+    descriptors: np.ndarray  # (M, D) float32, L2-normalised
+    node: np.ndarray  # (M,) int64 id of the node whose segment holds the frame
+    pose: np.ndarray  # (M, 3) float64 camera pose at the frame, in the input's pose frame
+
+    def __post_init__(self) -> None:
+        desc = np.asarray(self.descriptors, dtype=np.float32)
+        node = np.asarray(self.node, dtype=np.int64).reshape(-1)
+        pose = np.asarray(self.pose, dtype=float)
+        if desc.ndim != 2 or node.shape != (len(desc),) or pose.shape != (len(desc), 3):
+            raise ShapeError(f"Views needs descriptors (M, D), node (M,), pose (M, 3); got {desc.shape}, "
+                             f"{node.shape}, {pose.shape}")
+        if not np.isfinite(pose).all():
+            raise ShapeError("Views poses must be finite")
+        object.__setattr__(self, "descriptors", desc)
+        object.__setattr__(self, "node", node)
+        object.__setattr__(self, "pose", pose)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -910,6 +949,7 @@ def align_graphs(
     keyframe_pose: Sequence[np.ndarray | None] | None = None,
     chains: Sequence[OdometryChain | None] | None = None,
     descriptor_groups: Sequence[np.ndarray | None] | None = None,
+    views: Sequence[Views | None] | None = None,
     progress: ProgressFn | None = None,
 ) -> AlignResult:
     """Fuse ``graphs`` (two or more maps of one environment) into one map in the frame of ``graphs[0]``.
@@ -920,7 +960,9 @@ def align_graphs(
     tie the views, otherwise both use their node's pose. ``chains[k]``, when given, lets the joint optimisation work
     from graph k's raw odometry (see :class:`OdometryChain`). ``descriptor_groups[k]`` (M_k,) int,
     when given, labels each descriptor row of graph k with the recording it comes from (an input that
-    is itself a fused map): keyframe matches are then mutual per recording. Raises :class:`NoMatchError` when a
+    is itself a fused map): keyframe matches are then mutual per recording. ``views[k]``, when given,
+    replaces graph k's keyframes (and ``keyframe_pose[k]``, ``descriptor_groups[k]``) in registration and
+    appearance factors by the frames it lists. Raises :class:`NoMatchError` when a
     recording cannot be registered and :class:`ShapeError` on inputs whose descriptors, keyframe
     positions or chains disagree with their graphs.
     """
@@ -963,11 +1005,28 @@ def align_graphs(
         if given_groups is not None and np.shape(given_groups) != (len(g.descriptors),):
             raise ShapeError(f"descriptor_groups[{k}] must be ({len(g.descriptors)},), got {np.shape(given_groups)}")
         groups.append(given_groups)
-    matches = {(j, k): _grouped_pair_match(graphs[j].descriptors, desc_owner[j], graphs[j].num_nodes, groups[j],
-                                           graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes, groups[k])
+    # What registration and the appearance factors match: an input's views when given, else its keyframes.
+    if views is not None and len(views) != len(graphs):
+        raise ShapeError(f"views needs one entry per graph ({len(graphs)}), got {len(views)}")
+    match_desc = [g.descriptors for g in graphs]
+    match_owner = list(desc_owner)
+    for k, g in enumerate(graphs):
+        v = None if views is None else views[k]
+        if v is None:
+            continue
+        if len(v.descriptors) and v.descriptors.shape[1] != g.descriptors.shape[1]:
+            raise ShapeError(f"views[{k}] descriptors are {v.descriptors.shape[1]}-d, the graph's "
+                             f"{g.descriptors.shape[1]}-d")
+        try:
+            match_owner[k] = g.rows_of(v.node)
+        except KeyError:
+            raise ShapeError(f"views[{k}] name nodes graph {k} does not have") from None
+        match_desc[k], kf_pose[k], kf_xy[k], groups[k] = v.descriptors, v.pose, v.pose[:, :2], None
+    matches = {(j, k): _grouped_pair_match(match_desc[j], match_owner[j], graphs[j].num_nodes, groups[j],
+                                           match_desc[k], match_owner[k], graphs[k].num_nodes, groups[k])
                for k in range(len(graphs)) for j in range(k)}
     # An input fusing several recordings keeps the appearance ties between them (key (k, k); appearance only).
-    within = {(k, k): _within_match(graphs[k].descriptors, desc_owner[k], graphs[k].num_nodes, groups[k])
+    within = {(k, k): _within_match(match_desc[k], match_owner[k], graphs[k].num_nodes, groups[k])
               for k in range(len(graphs)) if groups[k] is not None and len(np.unique(groups[k])) > 1}
 
     # Inputs are processed in an order fixed by their content (see processing_order), not the order given,
@@ -977,6 +1036,7 @@ def align_graphs(
     position = np.argsort(order)  # (n,) processing position of each given input
     graphs = [given[k] for k in order]
     desc_owner = [desc_owner[k] for k in order]
+    match_owner = [match_owner[k] for k in order]
     kf_pose = [kf_pose[k] for k in order]
     kf_xy = [kf_xy[k] for k in order]
     chains = None if chains is None else [chains[k] for k in order]
@@ -1014,7 +1074,7 @@ def align_graphs(
     init = np.concatenate([v.init for v in variables], axis=0)  # (V, 3)
     own_factors = [dataclasses.replace(f, i=f.i + int(offsets[k]), j=f.j + int(offsets[k]))
                    for k, v in enumerate(variables) for f in v.factors]
-    own_factors += _appearance_factors({**matches, **within}, desc_owner, kf_pose, variables, offsets, config)
+    own_factors += _appearance_factors({**matches, **within}, match_owner, kf_pose, variables, offsets, config)
     head_of = [int(offsets[k]) + v.head for k, v in enumerate(variables)]  # (K_k,) variable of each node
     node_pose = [v.node_pose(init[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
     pair_sim = {key: m.node_sim for key, m in matches.items()}

@@ -47,7 +47,9 @@ import pyarrow as pa
 from vtslam_cli.core.align import (
     AlignConfig,
     AlignResult,
+    MatchViews,
     OdometryChain,
+    Views,
     align_graphs,
     apply_se2,
     offset_frames,
@@ -59,6 +61,7 @@ from vtslam_cli.core.graph import Decision, DecisionKind, Graph, PoseFrame, Traj
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, file_sha256, read_manifest, read_table, write_table
+from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.graph_store import (
     GraphPaths,
@@ -69,7 +72,16 @@ from vtslam_cli.io.graph_store import (
     read_trajectory,
     write_graph,
 )
-from vtslam_cli.io.schemas import DECISIONS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS, TRAJECTORY
+from vtslam_cli.io.schemas import (
+    DECISIONS,
+    DESCRIPTORS,
+    EDGES,
+    FRAMES,
+    NODE_DESCRIPTORS,
+    NODES,
+    SEGMENTS,
+    TRAJECTORY,
+)
 
 __all__ = [
     "AlignOutputs",
@@ -191,7 +203,7 @@ def _checksums(run_dir: Path, index: int) -> tuple[dict[str, str], set[str]]:
     for spec in (EDGES, NODE_DESCRIPTORS):
         out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
     missing: set[str] = set()
-    for spec in PER_FRAME:
+    for spec in (*PER_FRAME, DESCRIPTORS):
         try:
             out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
         except ArtefactError:
@@ -404,6 +416,41 @@ def _keyframe_pose(item: _Input) -> np.ndarray:
         if r is not None and np.all(np.isfinite(traj.opt[r])):
             out[i] = traj.opt[r]
     return out
+
+
+def _views(item: _Input, segments: pa.Table) -> Views | None:
+    """Every frame of a single recording's segments with its descriptor, node and estimated camera pose.
+
+    None for an aligned input (its recordings' frames are not kept together) or a folder without
+    ``descriptors.npz``; frames of segments no node holds are left out.
+    """
+    if len(item.recordings) != 1:
+        return None
+    try:
+        frames = read_descriptors(item.run_dir)
+    except ArtefactError:
+        return None
+    traj = read_trajectory(item.run_dir)
+    row_of = {int(f): r for r, f in enumerate(traj.frame)}
+    node_of = {int(s): int(n) for n, segs in zip(item.graph.node_id.tolist(), item.graph.segments, strict=True)
+               for s in segs}
+    seg_ids = segments.column("segment").to_numpy().astype(np.int64)
+    starts = segments.column("start").to_numpy().astype(np.int64)
+    ends = segments.column("end").to_numpy().astype(np.int64)
+    order = np.argsort(starts)
+    seg_ids, starts, ends = seg_ids[order], starts[order], ends[order]
+    at = np.searchsorted(starts, frames.frame, side="right") - 1
+    keep, node, pose = [], [], []
+    for i, (f, s) in enumerate(zip(frames.frame.tolist(), at.tolist(), strict=True)):
+        r = row_of.get(int(f))
+        if s < 0 or f > ends[s] or r is None or int(seg_ids[s]) not in node_of or not np.isfinite(traj.opt[r]).all():
+            continue
+        keep.append(i)
+        node.append(node_of[int(seg_ids[s])])
+        pose.append(traj.opt[r])
+    if not keep:
+        return None
+    return Views(frames.descriptors[np.array(keep)], np.array(node, dtype=np.int64), np.array(pose).reshape(-1, 3))
 
 
 def _descriptor_groups(item: _Input) -> np.ndarray | None:
@@ -643,8 +690,12 @@ def run(
     chains = [_chain(item, table) if present[TRAJECTORY.name] and table is not None else None
               for item, table in zip(items, segments_tables, strict=True)]
     groups = [_descriptor_groups(item) for item in items]
+    views = None
+    if conf.match_views is MatchViews.FRAMES and present[TRAJECTORY.name]:
+        views = [_views(item, table) if table is not None else None
+                 for item, table in zip(items, segments_tables, strict=True)]
     result = align_graphs(shifted, conf, assume_same_frame=assume_same_frame, keyframe_pose=keyframe_pose,
-                          chains=chains, descriptor_groups=groups, progress=progress)
+                          chains=chains, descriptor_groups=groups, views=views, progress=progress)
     summaries = _summaries(dirs, graphs, result)
     fused_of = _fused_id_maps(items, result)
     extra: dict[str, Any] = {
