@@ -172,8 +172,9 @@ align:
   pose_weight: 0.8
   # Weight of the visual term (1 − best keyframe cosine) of the association score (thesis: 0.2).
   visual_weight: 0.2
-  # Association gate (m): counterparts farther than this never fuse; also the largest extent of a fused place.
-  match_distance_m: 3.0
+  # Association gate (m): counterparts farther than this never fuse; also the largest extent of a fused place
+  # (3.0 let places straddle doorways once the maps agree, so small rooms vanished into the corridor).
+  match_distance_m: 2.5
   # Least place similarity (best keyframe cosine) for two nodes to fuse.
   match_min_similarity: 0.5
   # Largest association score (weighted sum above, divided by the sum of the weights) for two nodes to fuse.
@@ -218,10 +219,12 @@ align:
   appearance_sigma_xy_m: 1.0
   # Standard deviation (rad) of the heading of an appearance factor.
   appearance_sigma_theta_rad: 0.5
-  # Robust noise model of loop, proximity, rewired and same-place factors: huber or cauchy.
-  robust_kernel: cauchy
+  # Robust noise model of loop, proximity, rewired, same-place and appearance factors: huber or cauchy.
+  # Huber: Cauchy gave up the ties between recordings exactly where their odometry disagrees most, so the
+  # fused map followed one recording there instead of averaging them.
+  robust_kernel: huber
   # Threshold of the robust kernel, in standard deviations.
-  robust_threshold: 1.345
+  robust_threshold: 2.0
   # Standard deviation (m) of the weak factor tying a part of the joint graph that no match reaches to the reference.
   anchor_sigma_m: 100.0
   # Levenberg–Marquardt iteration limit.

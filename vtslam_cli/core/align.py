@@ -12,7 +12,7 @@ map's ``aligned`` frame):
    (1 − sim)``. The best passing counterpart of each node (in both directions, so the result does
    not depend on which map is "new") links the two; linked nodes fuse (complete linkage: a fused
    place never spans more than ``match_distance_m``), the others are inserted.
-3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors Cauchy by default): with an
+3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors, Huber by default): with an
    input's odometry chain (:class:`OdometryChain`), one ``Pose2`` per visit, raw-odometry factors
    between consecutive visits and the input's loop closures as robust "same place" factors between
    the visits of one node; without, one pose per node and a factor per input edge measured from the
@@ -83,7 +83,7 @@ class AlignConfig:
     k_nearest: int = 5
     pose_weight: float = 0.8
     visual_weight: float = 0.2
-    match_distance_m: float = 3.0
+    match_distance_m: float = 2.5
     match_min_similarity: float = 0.5
     match_max_score: float = 0.7
     association_rounds: int = 2
@@ -105,8 +105,8 @@ class AlignConfig:
     appearance_min_similarity: float = 0.6
     appearance_sigma_xy_m: float = 1.0
     appearance_sigma_theta_rad: float = 0.5
-    robust_kernel: RobustKernel = RobustKernel.CAUCHY
-    robust_threshold: float = 1.345
+    robust_kernel: RobustKernel = RobustKernel.HUBER
+    robust_threshold: float = 2.0
     anchor_sigma_m: float = 100.0
     max_iterations: int = 100
     match_views: MatchViews = MatchViews.FRAMES
