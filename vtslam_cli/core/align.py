@@ -1,12 +1,13 @@
 """Fuse the topological maps of several recordings of one environment into one map.
 
-The steps, for inputs ``G_0, G_1, …`` (``G_0`` is the reference; its pose frame becomes the fused
-map's ``aligned`` frame):
+The steps, for inputs ``G_0, G_1, …`` taken in :func:`processing_order` (fixed by their content, not
+by the order given, so that the result does not depend on it; the first *given* input's pose frame
+becomes the fused map's ``aligned`` frame, by a rigid fit of its optimised nodes onto its own poses):
 
-1. **Registration** (skipped with ``assume_same_frame``): keyframes of ``G_k`` are matched to those
-   of ``G_0 … G_{k−1}`` by descriptor (mutual nearest neighbours per pair of inputs); an SE(2)
-   transform is estimated by RANSAC on the matched keyframe positions (two-point minimal samples)
-   and refined by least squares on the inliers.
+1. **Registration** (skipped with ``assume_same_frame``): keyframes (or every frame, :class:`Views`)
+   of ``G_k`` are matched to those of ``G_0 … G_{k−1}`` by descriptor (mutual nearest neighbours per
+   pair of inputs); an SE(2) transform is estimated by RANSAC on the matched positions (two-point
+   minimal samples) and refined by least squares on the inliers.
 2. **Association**: every node looks up its ``k`` nearest counterparts in the other maps by a k-d
    tree and scores them as the thesis does, ``pose_weight · d / match_distance + visual_weight ·
    (1 − sim)``. The best passing counterpart of each node (in both directions, so the result does
