@@ -267,10 +267,11 @@ label:
   # fit relative to the best: 0 counts a frame that shows a lone clock as fully corridor and fully printer
   # area; higher gives frames that show a room only partly less weight than frames that show most of it.
   room_completeness: 0.1
-  # Frames that show nothing added to a node's mean room fit (a pseudo-count, ≥ 0): a room type shown in a
-  # handful of frames (a short segment looking through a doorway) counts less than one shown in dozens, so of
-  # two nodes that fit a room alike the better-seen one answers. Chosen on the calibration queries (see min_score).
-  room_prior_frames: 3.0
+  # Frames that show nothing added to a node's mean room fit (a pseudo-count), as a share (≥ 0) of the map's
+  # median labelled frames per node: a room type shown in a handful of frames (a short segment looking through
+  # a doorway) counts less than one shown in dozens, so of two nodes that fit a room alike the better-seen one
+  # answers. Chosen on the calibration queries (see min_score).
+  room_prior_share: 0.08
   # Vocabulary (data, not code, applied to every language through the embedding): room types with their
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
@@ -314,7 +315,7 @@ query:
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
   # rendered COLD part-A maps (tests/core/test_semantic_cold.py); `vtslam evaluate query` reports the fit for
   # your data.
-  min_score: 0.62
+  min_score: 0.63
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05

@@ -280,7 +280,7 @@ class TestConfigs:
         {"frames": "panorama", "rooms": ()},
         {"frame_stride": 0, "rooms": ()},
         {"room_completeness": -1.0, "rooms": ()},
-        {"room_prior_frames": -1.0, "rooms": ()},
+        {"room_prior_share": -1.0, "rooms": ()},
         {"object_share": 1.5, "rooms": ()},
     ])
     def test_bad_label_config(self, kwargs: dict) -> None:
@@ -296,7 +296,7 @@ class TestConfigs:
 
 def test_presence_from_detections_is_the_label_stage_presence() -> None:
     conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5, room_completeness=0.0,
-                       room_prior_frames=1.0)
+                       room_prior_share=0.25)  # of the median 4 frames per node: one prior frame
     vocabulary = build_vocabulary(ROOMS)
     detections = [[[("toilet", 1.0)], [("sink", 0.8)], [], []], [[("bench", 1.0)]] * 3 + [[("toilet", 0.9)]]]
     nodes = presence_from_detections([7, 9], detections, conf, vocabulary)

@@ -12,8 +12,8 @@ room types. A query reaches the map through a multilingual sentence embedding on
    gives the probability ``p(c | query)`` of each concept, and the background absorbs what the map's
    vocabulary cannot explain;
 2. a node's *presence* of each concept is its room-type affinity (room concepts: the mean over its
-   frames of each frame's affinity, 1 for the room type a frame fits best, with ``room_prior_frames``
-   empty frames added so that a room seen in a few frames counts less, see
+   frames of each frame's affinity, 1 for the room type a frame fits best, with ``room_prior_share`` of
+   a typical node's frames added as empty frames so that a room seen in a few frames counts less, see
    :func:`frame_room_affinity`) or the detector's best confidence scaled by the share of its frames
    that saw the object (object concepts, full from ``object_share`` of the frames on), in [0, 1];
 3. the score of a node is ``sum_c p(c | query) * presence(node, c)`` — the probability that what the
@@ -160,7 +160,7 @@ class LabelConfig:
     empty_room: str = "corridor"
     room_sharpness: float = 1.0
     room_completeness: float = 0.1
-    room_prior_frames: float = 3.0
+    room_prior_share: float = 0.08
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
@@ -197,8 +197,8 @@ class LabelConfig:
             raise ConfigError(f"label.room_sharpness must be positive, got {self.room_sharpness}")
         if self.room_completeness < 0:
             raise ConfigError(f"label.room_completeness must be at least 0, got {self.room_completeness}")
-        if self.room_prior_frames < 0:
-            raise ConfigError(f"label.room_prior_frames must be at least 0, got {self.room_prior_frames}")
+        if self.room_prior_share < 0:
+            raise ConfigError(f"label.room_prior_share must be at least 0, got {self.room_prior_share}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
         if not 0.0 <= self.object_share <= 1.0:
@@ -499,15 +499,20 @@ class NodePresence:
 
 def presence_from_detections(node_ids: Sequence[int], detections: Sequence[Sequence[Sequence[tuple[str, float]]]],
                              conf: LabelConfig, vocabulary: Vocabulary) -> NodePresence:
-    """Aggregate each node's per-frame detections and derive the presence of every concept (the label stage)."""
+    """Aggregate each node's per-frame detections and derive the presence of every concept (the label stage).
+
+    The room fit's pseudo-count is ``room_prior_share`` of the map's median labelled frames per node, so
+    that it means the same at any frame rate, frame stride or keyframe count.
+    """
     if len(node_ids) != len(detections):
         raise ShapeError(f"{len(node_ids)} node ids but detections for {len(detections)} nodes")
     objects = tuple(aggregate_node(n, d, min_confidence=conf.min_confidence, min_keyframes=conf.min_keyframes)
                     for n, d in zip(node_ids, detections, strict=True))
     affinity = np.zeros((len(objects), len(conf.rooms)), dtype=np.float64)
+    prior_frames = conf.room_prior_share * float(np.median([len(d) for d in detections])) if detections else 0.0
     for row, (node, dets) in enumerate(zip(objects, detections, strict=True)):
         affinity[row] = frame_room_affinity(dets, conf.rooms, conf.empty_room, conf.room_sharpness,
-                                            completeness=conf.room_completeness, prior_frames=conf.room_prior_frames,
+                                            completeness=conf.room_completeness, prior_frames=prior_frames,
                                             min_confidence=conf.min_confidence, classes=set(node.objects))
     presence = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness,
                              object_share=conf.object_share, room_presence=affinity)
