@@ -120,6 +120,10 @@ graph:
   sequence_stride_frames: 2
   # Frame evidence: visual confirmation needs at least this sequence similarity (mean cosine).
   frame_min_similarity: 0.75
+  # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
+  # forward camera sees a place again), panorama (measured from the two 360° images, visual compass) or
+  # auto (panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano).
+  loop_heading: auto
 
 train:
   # Backbone giving pooled features: efficientnet-lite0 (1280-d) or torchscript:PATH.

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from tests.graph_world import World, make_world
+from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.graph import DecisionKind, EdgeKind, PoseFrame
 from vtslam_cli.core.graph_build import (
     BuildResult,
@@ -298,3 +299,60 @@ class TestFrameEvidence:
         odo = dataclasses.replace(gt, pose_frame=PoseFrame.ODOMETRY)
         frames = build_graph(odo, GraphConfig(evidence=Evidence.FRAMES))
         assert frames.loop_closures == 1 and frames.decisions[1].node == 0
+
+
+def panoramic_walk(seed: int = 0) -> tuple[GraphInputs, np.ndarray]:
+    """Odometry walk out along a 6 m corridor facing +x and back facing −x, one segment per pass.
+
+    A frame's descriptor depends only on where it is (a rotation-invariant panorama descriptor),
+    so the way back matches the way out frame for frame, facing the opposite way. Returns the
+    inputs and the true heading (rad) of every frame.
+    """
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(61, 32))  # (0.1 m step, D)
+    x = np.concatenate([np.linspace(0.0, 6.0, 61), np.linspace(6.0, 0.0, 61)])
+    theta = np.concatenate([np.zeros(61), np.full(61, np.pi)])
+    poses = np.column_stack([x, np.full(len(x), 0.5), theta])
+    desc = (codes[np.round(x * 10).astype(int)] + 0.01 * rng.normal(size=(len(x), 32))).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    start, end = np.array([0, 61]), np.array([60, 121])
+    inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc, seg_start=start,
+                         seg_end=end, seg_representative=np.array([20, 90]),
+                         seg_keyframes=(np.array([10, 20, 30]), np.array([80, 90, 100])))
+    return inputs, theta
+
+
+class TestPanoramaHeading:
+    """A panorama matches a revisit facing the other way; the loop factor must carry that turn."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, evidence_max_dtheta_rad=np.pi, sequence_frames=1)
+
+    def test_opposite_facing_revisit_closes_with_the_true_relative_pose(self) -> None:
+        inputs, theta = panoramic_walk()
+        asked: list[tuple[int, int]] = []
+
+        def compass(a: int, b: int) -> float:
+            asked.append((a, b))
+            return float(np.angle(np.exp(1j * (theta[a] - theta[b]))))
+
+        result = build_graph(dataclasses.replace(inputs, relative_yaw=compass), self.conf)
+        last = result.decisions[1]
+        assert last.kind is DecisionKind.LOOP, last.reason
+        assert asked == [(last.frame_new, last.frame_old)]
+        assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
+        assert "heading from the images +180°" in last.reason
+        # the odometry was exact: the closed graph keeps the true relative pose of the two visits
+        opt, raw = result.segment_pose_opt, inputs.poses[inputs.seg_representative]
+        np.testing.assert_allclose(relative(opt[0], opt[1]), relative(raw[0], raw[1]), atol=1e-4)
+
+    def test_taken_as_same_facing_the_pose_graph_rejects_it(self) -> None:
+        inputs, _ = panoramic_walk()
+        result = build_graph(inputs, self.conf)
+        last = result.decisions[1]
+        assert not last.accepted and "rejected by the pose graph" in last.reason, last.reason
+        assert "heading" not in last.reason and result.loop_closures == 0
+
+    def test_a_turn_that_is_not_a_number_is_refused(self) -> None:
+        inputs, _ = panoramic_walk()
+        with pytest.raises(ShapeError, match="relative_yaw"):
+            build_graph(dataclasses.replace(inputs, relative_yaw=lambda a, b: float("nan")), self.conf)

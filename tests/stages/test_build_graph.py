@@ -116,3 +116,86 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
     assert ev.lc_recall is not None and ev.lc_recall >= 0.09
     assert ev.ate_raw_m is not None and ev.ate_opt_m is not None and ev.ate_opt_m <= 0.8 * ev.ate_raw_m
     assert ev.edges_through_walls is not None and ev.edges_through_walls <= 0.45
+
+
+class TestLoopHeading:
+    """Panoramic recordings get the loop factor's heading from their images; forward cameras stay as they were."""
+
+    def test_forward_camera_manifest_has_no_heading_key(self, run_dir: Path) -> None:
+        stage.run(GraphConfig(), run_dir)
+        assert "loop_heading" not in read_graph_manifest(run_dir).config
+
+    def test_the_stage_knows_the_panorama_encoder_by_name(self) -> None:
+        from vtslam_cli.models.encoders import PANORAMA_ENCODER
+
+        assert stage._PANORAMA_ENCODER == PANORAMA_ENCODER
+
+    def test_panoramic_from_the_simulator_manifest_or_the_encoder(self, tmp_path: Path) -> None:
+        import pyarrow as pa
+
+        from vtslam_cli.io.artefacts import Manifest
+        from vtslam_cli.io.simulated import GROUNDTRUTH
+
+        def dataset(projection: str | None) -> Path:
+            root = tmp_path / str(projection)
+            config = {} if projection is None else {"projection": projection}
+            write_table(root / GROUNDTRUTH, pa.table({"a": [1]}), artefact="groundtruth", schema_version=1,
+                        stage="simulate", config=config, inputs={})
+            return root
+
+        def manifests(root: Path | None, encoder: str) -> tuple[Manifest, Manifest]:
+            frames = Manifest("frames", 1, "frames", {}, {}, "", extra={"dataset_root": str(root) if root else None})
+            return frames, Manifest("descriptors", 1, "embed", {}, {}, "", extra={"encoder_name": encoder})
+
+        pano, spp = "efficientnet-lite0-pano", "efficientnet-lite0-spp"
+        assert stage.recording_is_panoramic(*manifests(dataset("panoramic"), spp))
+        assert not stage.recording_is_panoramic(*manifests(dataset(None), spp))  # a perspective simulation
+        assert not stage.recording_is_panoramic(*manifests(dataset("perspective"), pano))  # the simulator knows
+        assert stage.recording_is_panoramic(*manifests(None, pano))  # no simulator: the encoder says so
+        assert not stage.recording_is_panoramic(*manifests(None, spp))
+
+    def test_auto_and_explicit_rules(self, world: World) -> None:
+        from vtslam_cli.core.graph_build import LoopHeading
+
+        has_images = dataclasses.replace(world.frames, image_path=["x.png"] * len(world.frames))
+        no_images = dataclasses.replace(world.frames, image_path=[None] * len(world.frames))
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, True) is LoopHeading.PANORAMA
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, True) is LoopHeading.ODOMETRY
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False) is LoopHeading.ODOMETRY
+        assert stage.resolve_loop_heading(LoopHeading.ODOMETRY, has_images, True) is LoopHeading.ODOMETRY
+        with pytest.raises(InputError, match="needs the recording's images"):
+            stage.resolve_loop_heading(LoopHeading.PANORAMA, no_images, False)
+
+    def test_image_compass_reads_the_turn_between_two_panoramas(self, tmp_path: Path) -> None:
+        import cv2
+
+        rng = np.random.default_rng(3)
+        base = cv2.GaussianBlur(rng.integers(0, 255, (40, 128, 3), dtype=np.uint8), (0, 0), 2.0)
+        paths = []
+        for k, shift in enumerate((0, 32, -16)):  # columns rolled: a turn of shift · 360° / 128
+            paths.append(str(tmp_path / f"{k}.png"))
+            cv2.imwrite(paths[-1], np.roll(base, shift, axis=1))
+        yaw = stage.image_compass(paths)
+        assert abs(yaw(1, 0)) == pytest.approx(np.pi / 2)
+        assert yaw(2, 0) == pytest.approx(-yaw(1, 0) / 2)
+        assert yaw(2, 1) == pytest.approx(-3 * yaw(1, 0) / 2)
+        assert yaw(0, 0) == 0.0
+
+    def test_panorama_heading_on_a_rendered_run(self, sim_office_run: Path, tmp_path: Path) -> None:
+        import shutil
+
+        from vtslam_cli.core.graph_build import LoopHeading
+        from vtslam_cli.core.segment import SegmentConfig
+        from vtslam_cli.io.config import load_config, section
+        from vtslam_cli.stages import segment
+
+        run = tmp_path / "run"
+        shutil.copytree(sim_office_run, run)
+        segment.run(section(load_config(), "segment", SegmentConfig), run)
+        auto = stage.run(GraphConfig(), run)
+        assert "loop_heading" not in read_graph_manifest(run).config  # a perspective simulation
+        out = stage.run(GraphConfig(loop_heading=LoopHeading.PANORAMA), run)
+        assert not out.skipped and read_graph_manifest(run).config["loop_heading"] == "panorama"
+        tried = [d for d in read_decisions(run) if d.accepted or "rejected by the pose graph" in d.reason]
+        assert tried and all("heading from the images" in d.reason for d in tried)
+        assert auto.loop_closures >= 1

@@ -21,6 +21,12 @@ that segments miss, but with odometry a gate wide enough for the drift lets fram
 places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
 they find fewer closures than segments: ``segments`` is the default.
 
+The loop factor ties the matched pair of frames as taken from one spot. With a forward camera the pair
+also faced the same way; a rotation-invariant panorama descriptor matches a revisit facing any way (on
+rendered COLD 80–90 % of true panoramic revisit pairs face the opposite way), so then the inputs carry
+``relative_yaw``, the pair's heading difference measured from the images (the visual compass of
+:mod:`vtslam_cli.core.panorama`), and the factor is composed with it.
+
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
 """
@@ -30,7 +36,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -47,6 +53,7 @@ __all__ = [
     "Evidence",
     "GraphConfig",
     "GraphInputs",
+    "LoopHeading",
     "PoseSource",
     "build_graph",
     "combined_score",
@@ -59,6 +66,14 @@ class Evidence(str, enum.Enum):
 
     FRAMES = "frames"  # evidence frames of every older segment nearby, same-facing, sequence similarity
     SEGMENTS = "segments"  # keyframes of the places whose visits lie within the gate
+
+
+class LoopHeading(str, enum.Enum):
+    """Where a loop factor's heading difference between the matched frames comes from."""
+
+    AUTO = "auto"  # panorama when the recording's images are 360° panoramas, else odometry
+    ODOMETRY = "odometry"  # the matched frames faced the same way (a forward camera sees a place again so)
+    PANORAMA = "panorama"  # measured from the two panoramas (visual compass)
 
 
 class PoseSource(str, enum.Enum):
@@ -104,6 +119,7 @@ class GraphConfig:
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.75
+    loop_heading: LoopHeading = LoopHeading.AUTO
 
     def __post_init__(self) -> None:
         positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
@@ -146,6 +162,9 @@ class GraphInputs:
     room: Sequence[str | None] = ()  # (N,) or empty
     category: Sequence[str | None] = ()  # (N,) or empty
     sequence: str = ""
+    #: heading (rad) of frame a's view minus frame b's, measured from the images (a, b frame indices);
+    #: None: the frames a loop factor ties faced the same way. Asked once per loop-closure attempt.
+    relative_yaw: Callable[[int, int], float] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.poses)
@@ -271,6 +290,7 @@ class _Builder:
         self.adjacency: dict[int, set[int]] = {}
         self.decisions: list[Decision] = []
         self.loop_count = 0
+        self.loop_yaw_rad = float("nan")  # heading from the images of the latest loop attempt (rad)
         self.max_var_xy = 0.0  # largest xy variance among the variables (bounds the search radius)
         self._tree: tuple[cKDTree, np.ndarray] | None = None
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)
@@ -647,7 +667,7 @@ class _Builder:
         elif (rejected := self.close_loop(seg, best, var, frame_new, frame_old, prev_node)) is not None:
             reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
                       f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
-                      f"{rejected.residual:.1f} σ)")
+                      f"{rejected.residual:.1f} σ){self.heading_note()}")
         else:
             over = (f"margin {margin:.3f} >= {conf.min_margin:.3f} over node {max(rivals, key=lambda r: r[5])[1]}"
                     if rivals else "no rival")
@@ -655,6 +675,7 @@ class _Builder:
                    f"distance {dist:.2f} m")
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
+            why += self.heading_note()
             self.decisions.append(Decision(seg, best, cand, best, maha, sim, margin, True, DecisionKind.LOOP, why,
                                            **numbers))
             self.passing_close(seg)
@@ -676,12 +697,29 @@ class _Builder:
         self.invalidate()
         return node
 
+    def heading_note(self) -> str:
+        """The latest loop attempt's heading from the images, for its decision's reason ("" without one)."""
+        if math.isnan(self.loop_yaw_rad):
+            return ""
+        return f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}°"
+
     def loop_measurement(self, seg: int, member: int, frame_new: int, frame_old: int) -> np.ndarray:
         """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
-        ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment)."""
+        ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
+
+        The two frames faced the same way, unless the inputs' ``relative_yaw`` measures how far
+        ``frame_new``'s view is turned from ``frame_old``'s.
+        """
         offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
         offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
-        return compose(offset_old, relative(offset_new, np.zeros(3)))
+        if self.inp.relative_yaw is None:
+            return compose(offset_old, relative(offset_new, np.zeros(3)))
+        yaw_rad = float(self.inp.relative_yaw(int(frame_new), int(frame_old)))
+        if not math.isfinite(yaw_rad):
+            raise ShapeError(f"relative_yaw({frame_new}, {frame_old}) must be a finite angle (rad), got {yaw_rad}")
+        self.loop_yaw_rad = yaw_rad
+        turned = compose(offset_old, np.array([0.0, 0.0, yaw_rad]))  # frame_new's pose seen from member's
+        return compose(turned, relative(offset_new, np.zeros(3)))
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
                    prev_node: int) -> LoopResidual | None:
@@ -695,6 +733,7 @@ class _Builder:
         conf = self.conf
         member = next(m for m in self.node_members[node]
                       if self.inp.seg_start[m] <= frame_old <= self.inp.seg_end[m])
+        self.loop_yaw_rad = float("nan")
         if self.gt_mode and self.frame_evidence:  # the frame gate placed the pair; ground truth says where
             rel = relative(self.raw[self.rep[member]], self.raw[self.rep[seg]])
         else:

@@ -58,16 +58,21 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     return data
 
 
+#: folders of bundled config files a bare name is looked up in, in order: per-lab values, camera presets
+_BUNDLED_LAYERS = ("labs", "presets")
+
+
 def _resolve_config_path(name: str | Path) -> Path:
-    """A path, or the bare name of a bundled lab file (``freiburg_a``)."""
+    """A path, or the bare name of a bundled lab file (``freiburg_a``) or preset (``panoramic``)."""
     path = Path(name)
     if path.exists() or path.suffix in {".yaml", ".yml"} or len(path.parts) > 1:
         return path
-    lab = bundled_config_dir() / "labs" / f"{name}.yaml"
-    if lab.is_file():
-        return lab
-    known = sorted(p.stem for p in (bundled_config_dir() / "labs").glob("*.yaml"))
-    raise ConfigError(f"config {name!r} is neither a file nor a bundled lab ({', '.join(known)})")
+    for folder in _BUNDLED_LAYERS:
+        bundled = bundled_config_dir() / folder / f"{name}.yaml"
+        if bundled.is_file():
+            return bundled
+    known = sorted(p.stem for folder in _BUNDLED_LAYERS for p in (bundled_config_dir() / folder).glob("*.yaml"))
+    raise ConfigError(f"config {name!r} is neither a file nor a bundled lab or preset ({', '.join(known)})")
 
 
 def _type_name(value: Any) -> str:

@@ -4,11 +4,18 @@ Reads ``RUN/frames.parquet``, ``RUN/descriptors.npz`` and ``RUN/segments.parquet
 ``nodes.parquet``, ``edges.parquet``, ``node_descriptors.npz``, ``decisions.parquet`` and
 ``trajectory.parquet`` with ``extra.pose_frame`` = ``odometry`` or ``gt``. Also holds the
 evaluation (``vtslam evaluate map``) and the per-node explanation (``vtslam explain``).
+
+With 360° panoramas (``graph.loop_heading``: ``auto`` finds them in the simulator's manifest or the
+encoder's name) the builder asks the heading difference of each pair of frames a loop factor ties; the
+stage answers from the two images by the visual compass (:mod:`vtslam_cli.core.panorama`), reading
+only the frames asked (a few dozen per run) and each once.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +24,9 @@ import numpy as np
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.graph import Decision, Graph, PoseFrame
-from vtslam_cli.core.graph_build import GraphConfig, GraphInputs, PoseSource, build_graph
+from vtslam_cli.core.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.panorama import column_signature, relative_yaw_rad
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
@@ -33,8 +41,9 @@ from vtslam_cli.io.graph_store import (
     read_trajectory,
     write_graph,
 )
+from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.schemas import DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS
-from vtslam_cli.io.simulated import REVISITS, read_revisits
+from vtslam_cli.io.simulated import GROUNDTRUTH, REVISITS, read_revisits
 
 __all__ = [
     "STAGE",
@@ -44,7 +53,10 @@ __all__ = [
     "evaluate",
     "explain",
     "floorplan_for",
+    "image_compass",
     "read_segments",
+    "recording_is_panoramic",
+    "resolve_loop_heading",
     "resolve_pose_source",
     "run",
 ]
@@ -108,6 +120,53 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
     return PoseFrame.ODOMETRY if source is PoseSource.ODOMETRY else PoseFrame.GT
 
 
+#: the rotation-invariant encoder meant for 360° panoramas (``vtslam_cli.models.encoders.PANORAMA_ENCODER``;
+#: a test holds the two equal, so that this stage need not import the model registry)
+_PANORAMA_ENCODER = "efficientnet-lite0-pano"
+
+
+def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
+    """True when the recording's images are 360° panoramas.
+
+    The simulator records its projection (``groundtruth/frames.parquet``'s manifest); a recording it
+    did not write is taken as panoramic when it was embedded with the panorama encoder.
+    """
+    root = frames_manifest.extra.get("dataset_root")
+    if root and (Path(root) / GROUNDTRUTH).is_file():
+        try:
+            simulated = read_manifest(Path(root) / GROUNDTRUTH)
+        except ArtefactError:
+            simulated = None
+        if simulated is not None and simulated.stage == "simulate":
+            return simulated.config.get("projection") == "panoramic"
+    return desc_manifest.extra.get("encoder_name") == _PANORAMA_ENCODER
+
+
+def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) -> LoopHeading:
+    """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings."""
+    if heading is LoopHeading.AUTO:
+        return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
+    if heading is LoopHeading.PANORAMA and not frames.has_images:
+        raise InputError("graph.loop_heading panorama needs the recording's images (the frames table has none)")
+    return heading
+
+
+def image_compass(image_path: list[str | None]) -> Callable[[int, int], float]:
+    """``yaw(a, b)``: heading (rad) of panorama ``a``'s view minus ``b``'s (frame indices), from the images.
+
+    Each image is read once, when first asked, and kept as its column signature (3·3 × W float32).
+    """
+
+    @functools.cache
+    def signature(frame: int) -> np.ndarray:
+        return column_signature(read_image_bgr(image_path[frame]))  # type: ignore[arg-type]
+
+    def yaw(a: int, b: int) -> float:
+        return relative_yaw_rad(signature(a), signature(b))
+
+    return yaw
+
+
 def _frame_descriptors(arrays: dict[str, np.ndarray], n: int, path: Path) -> np.ndarray:
     desc, frame = arrays.get("descriptors"), arrays.get("frame")
     if desc is None or frame is None or desc.ndim != 2 or len(desc) != len(frame):
@@ -138,7 +197,10 @@ def run(
     desc_manifest = read_manifest(DESCRIPTORS.path(run_dir), DESCRIPTORS.name, DESCRIPTORS.schema_version)
     check_lineage({FRAMES.name: frames_manifest, DESCRIPTORS.name: desc_manifest, SEGMENTS.name: segments_manifest})
     pose_frame = resolve_pose_source(conf.poses, frames)
-    config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value}
+    heading = resolve_loop_heading(conf.loop_heading, frames, recording_is_panoramic(frames_manifest, desc_manifest))
+    config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
+    if heading is LoopHeading.ODOMETRY:  # manifests of forward-camera maps stay as they were
+        config.pop("loop_heading")
     inputs = {FRAMES.name: frames_manifest.sha256, DESCRIPTORS.name: desc_manifest.sha256,
               SEGMENTS.name: segments_manifest.sha256}
     if not overwrite and graph_is_fresh(out_dir, config, inputs):
@@ -157,6 +219,7 @@ def run(
             seg_end=segments.end, seg_representative=segments.representative, seg_keyframes=segments.keyframes,
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence,
+            relative_yaw=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
         )
     except ValueError as exc:
         raise ArtefactError(f"{SEGMENTS.path(run_dir)} does not fit the frames table: {exc}") from None

@@ -1,0 +1,38 @@
+# Panoramic camera preset: a 360° camera (COLD's omnidirectional camera, unwrapped) end to end.
+# Layered over configs/default.yaml with --config panoramic (then lab files, then --set).
+# Measured on rendered COLD part A (freiburg seq1 and seq2, saarbruecken seq2, cloudy; see the
+# build-graph stage's notes): the perspective defaults below do not suit panoramas, these do.
+
+simulate:
+  # Render cylindrical 360° panoramas instead of the forward camera's 320×240 views.
+  projection: panoramic
+  # Panorama width (px): 512 columns = 0.70° each, the visual compass's resolution.
+  panorama_width: 512
+  # Panorama height (px): 160 rows (vertical field of view 90°, square pixels).
+  panorama_height: 160
+
+embed:
+  # Rotation-invariant panorama descriptor (circular padding, banded column harmonics, 2304-d):
+  # a place revisited facing the other way still matches.
+  encoder: efficientnet-lite0-pano
+  # Short side (px) = the panorama's height: no resizing, about the cost of a 320×240 perspective frame.
+  short_side_px: 160
+
+segment:
+  # Minimum fall/rise of a lambda2 valley (fraction of n/(n-1)): consecutive panoramas are far more
+  # alike than forward views (a turn changes nothing), so the default 0.05 finds almost no valleys.
+  delta: 0.02
+  # Start a segment at the best normalised-cut split of the valley frame's window (sharper on panoramas).
+  boundary: ncut
+
+graph:
+  # Compare places on frame-level evidence (frames every evidence_spacing_m, sequence similarity):
+  # segments' three keyframes miss most panoramic revisits.
+  evidence: frames
+  # Largest heading difference (rad) between two compared frames: π = any, a panorama sees all round.
+  evidence_max_dtheta_rad: 3.14159
+  # Least sequence similarity for a closure: the rotation-invariant descriptors of different places
+  # are more alike than the perspective ones, 0.92 keeps the closures true (0.90 lets false ones in).
+  frame_min_similarity: 0.92
+  # The loop factor's heading from the two panoramas (visual compass), whatever the encoder.
+  loop_heading: panorama
