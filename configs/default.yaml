@@ -124,6 +124,10 @@ graph:
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass) or
   # auto (panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano).
   loop_heading: auto
+  # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
+  # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
+  # 0.37-0.92, matched look-alike pairs 2-3.4 m apart 0.26-0.35.
+  min_compass_agreement: 0.36
 
 train:
   # Backbone giving pooled features: efficientnet-lite0 (1280-d) or torchscript:PATH.

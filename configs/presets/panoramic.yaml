@@ -21,7 +21,9 @@ embed:
 segment:
   # Minimum fall/rise of a lambda2 valley (fraction of n/(n-1)): consecutive panoramas are far more
   # alike than forward views (a turn changes nothing), so the default 0.05 finds almost no valleys.
-  delta: 0.02
+  # 0.01 gives the map more places to close loops at (boundary F1 0.60-0.73, purity 0.97-0.98);
+  # 0.02 follows the rooms better (F1 0.77-1.00, purity 0.87-0.98) but closes fewer loops.
+  delta: 0.01
   # Start a segment at the best normalised-cut split of the valley frame's window (sharper on panoramas).
   boundary: ncut
 
@@ -36,3 +38,8 @@ graph:
   frame_min_similarity: 0.92
   # The loop factor's heading from the two panoramas (visual compass), whatever the encoder.
   loop_heading: panorama
+  # Refuse a closure whose two panoramas line up worse than this at the compass's turn (not one spot).
+  min_compass_agreement: 0.36
+  # Keep every closure that passed appearance and the compass: the pose-graph check (robust weight at
+  # least 0.3 under the Cauchy kernel) refused true panoramic closures 0.1 m apart at 3.4 sigma.
+  min_loop_weight: 0.0

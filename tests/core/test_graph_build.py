@@ -331,16 +331,16 @@ class TestPanoramaHeading:
         inputs, theta = panoramic_walk()
         asked: list[tuple[int, int]] = []
 
-        def compass(a: int, b: int) -> float:
+        def compass(a: int, b: int) -> tuple[float, float]:
             asked.append((a, b))
-            return float(np.angle(np.exp(1j * (theta[a] - theta[b]))))
+            return float(np.angle(np.exp(1j * (theta[a] - theta[b])))), 0.9
 
-        result = build_graph(dataclasses.replace(inputs, relative_yaw=compass), self.conf)
+        result = build_graph(dataclasses.replace(inputs, compass=compass), self.conf)
         last = result.decisions[1]
         assert last.kind is DecisionKind.LOOP, last.reason
         assert asked == [(last.frame_new, last.frame_old)]
         assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
-        assert "heading from the images +180°" in last.reason
+        assert "heading from the images +180° (compass agreement 0.90)" in last.reason
         # the odometry was exact: the closed graph keeps the true relative pose of the two visits
         opt, raw = result.segment_pose_opt, inputs.poses[inputs.seg_representative]
         np.testing.assert_allclose(relative(opt[0], opt[1]), relative(raw[0], raw[1]), atol=1e-4)
@@ -352,7 +352,17 @@ class TestPanoramaHeading:
         assert not last.accepted and "rejected by the pose graph" in last.reason, last.reason
         assert "heading" not in last.reason and result.loop_closures == 0
 
+    def test_panoramas_that_line_up_at_no_turn_are_refused(self) -> None:
+        inputs, theta = panoramic_walk()
+        inputs = dataclasses.replace(inputs, compass=lambda a, b: (float(theta[a] - theta[b]), 0.3))
+        last = build_graph(inputs, self.conf).decisions[1]
+        assert last.kind is DecisionKind.NEW and "compass agreement 0.30 < 0.36" in last.reason, last.reason
+        kept = build_graph(inputs, dataclasses.replace(self.conf, min_compass_agreement=0.2)).decisions[1]
+        assert kept.kind is DecisionKind.LOOP
+
     def test_a_turn_that_is_not_a_number_is_refused(self) -> None:
         inputs, _ = panoramic_walk()
-        with pytest.raises(ShapeError, match="relative_yaw"):
-            build_graph(dataclasses.replace(inputs, relative_yaw=lambda a, b: float("nan")), self.conf)
+        with pytest.raises(ShapeError, match="compass"):
+            build_graph(dataclasses.replace(inputs, compass=lambda a, b: (float("nan"), 1.0)), self.conf)
+        with pytest.raises(ShapeError, match="min_compass_agreement"):
+            GraphConfig(min_compass_agreement=1.5)

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.core.test_render import TestObjects, box_scene
-from vtslam_cli.core.panorama import column_signature, relative_yaw_rad
+from vtslam_cli.core.panorama import column_signature, compass, relative_yaw_rad
 from vtslam_cli.core.render import Camera, Condition, Projection, Renderer
 from vtslam_cli.errors import ShapeError
 
@@ -54,3 +54,20 @@ class TestRelativeYaw:
     def test_rejects_mismatched_signatures(self) -> None:
         with pytest.raises(ShapeError, match="one shape"):
             relative_yaw_rad(np.zeros((9, 32)), np.zeros((9, 16)))
+
+
+class TestCompassAgreement:
+    def test_one_spot_lines_up_far_apart_does_not(self) -> None:
+        renderer = _panorama_renderer()
+        pose = np.array([0.3, -0.2, 0.4])
+        old = column_signature(renderer.render(pose, 0).image)
+        yaw, here = compass(column_signature(renderer.render(pose + np.array([0.0, 0.0, 2.0]), 1).image), old)
+        assert yaw == relative_yaw_rad(column_signature(renderer.render(pose + np.array([0.0, 0.0, 2.0]), 1).image),
+                                       old)
+        _, away = compass(column_signature(renderer.render(pose + np.array([-1.5, 1.2, 2.0]), 1).image), old)
+        assert here > 0.9 and away < here - 0.2, (here, away)
+
+    def test_agreement_is_one_for_a_pure_turn(self) -> None:
+        image = np.random.default_rng(4).integers(0, 255, (9, 64, 3)).astype(np.uint8)
+        _, agreement = compass(column_signature(np.roll(image, 5, axis=1)), column_signature(image))
+        assert agreement == pytest.approx(1.0, abs=1e-4)

@@ -123,7 +123,7 @@ class TestLoopHeading:
 
     def test_forward_camera_manifest_has_no_heading_key(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
-        assert "loop_heading" not in read_graph_manifest(run_dir).config
+        assert not {"loop_heading", "min_compass_agreement"} & set(read_graph_manifest(run_dir).config)
 
     def test_the_stage_knows_the_panorama_encoder_by_name(self) -> None:
         from vtslam_cli.models.encoders import PANORAMA_ENCODER
@@ -175,11 +175,16 @@ class TestLoopHeading:
         for k, shift in enumerate((0, 32, -16)):  # columns rolled: a turn of shift · 360° / 128
             paths.append(str(tmp_path / f"{k}.png"))
             cv2.imwrite(paths[-1], np.roll(base, shift, axis=1))
-        yaw = stage.image_compass(paths)
+        compass = stage.image_compass(paths)
+
+        def yaw(a: int, b: int) -> float:
+            return compass(a, b)[0]
+
         assert abs(yaw(1, 0)) == pytest.approx(np.pi / 2)
         assert yaw(2, 0) == pytest.approx(-yaw(1, 0) / 2)
         assert yaw(2, 1) == pytest.approx(-3 * yaw(1, 0) / 2)
-        assert yaw(0, 0) == 0.0
+        assert compass(0, 0) == (0.0, pytest.approx(1.0, abs=1e-4))
+        assert compass(1, 0)[1] == pytest.approx(1.0, abs=1e-4)  # one view is the other turned
 
     def test_panorama_heading_on_a_rendered_run(self, sim_office_run: Path, tmp_path: Path) -> None:
         import shutil
@@ -197,5 +202,6 @@ class TestLoopHeading:
         out = stage.run(GraphConfig(loop_heading=LoopHeading.PANORAMA), run)
         assert not out.skipped and read_graph_manifest(run).config["loop_heading"] == "panorama"
         tried = [d for d in read_decisions(run) if d.accepted or "rejected by the pose graph" in d.reason]
-        assert tried and all("heading from the images" in d.reason for d in tried)
+        assert all("heading from the images" in d.reason for d in tried)
+        assert tried or any("line up at no turn" in d.reason for d in read_decisions(run))
         assert auto.loop_closures >= 1

@@ -58,8 +58,8 @@ err_console = Console(stderr=True)
 
 ConfigFiles = Annotated[
     list[str] | None,
-    typer.Option("--config", "-c", help="YAML file (or bundled lab name, e.g. freiburg_a) layered over "
-                 "configs/default.yaml; repeatable, later wins."),
+    typer.Option("--config", "-c", help="YAML file (or bundled lab or preset name, e.g. freiburg_a, panoramic) "
+                 "layered over configs/default.yaml; repeatable, later wins."),
 ]
 Overrides = Annotated[
     list[str] | None,

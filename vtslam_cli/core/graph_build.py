@@ -24,8 +24,10 @@ they find fewer closures than segments: ``segments`` is the default.
 The loop factor ties the matched pair of frames as taken from one spot. With a forward camera the pair
 also faced the same way; a rotation-invariant panorama descriptor matches a revisit facing any way (on
 rendered COLD 80–90 % of true panoramic revisit pairs face the opposite way), so then the inputs carry
-``relative_yaw``, the pair's heading difference measured from the images (the visual compass of
-:mod:`vtslam_cli.core.panorama`), and the factor is composed with it.
+``compass``: the pair's heading difference measured from the images (the visual compass of
+:mod:`vtslam_cli.core.panorama`), which the factor is composed with, and how well the two images line up
+at that turn — a closure whose pair lines up worse than ``min_compass_agreement`` is refused (the views
+were not taken at one spot).
 
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
@@ -120,6 +122,7 @@ class GraphConfig:
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.75
     loop_heading: LoopHeading = LoopHeading.AUTO
+    min_compass_agreement: float = 0.36
 
     def __post_init__(self) -> None:
         positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
@@ -138,6 +141,8 @@ class GraphConfig:
         if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
             raise ShapeError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
                              f"{self.sequence_frames}, {self.sequence_stride_frames}")
+        if not -1.0 <= self.min_compass_agreement <= 1.0:
+            raise ShapeError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
         if self.window_segments < 2:
             raise ShapeError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
@@ -162,9 +167,10 @@ class GraphInputs:
     room: Sequence[str | None] = ()  # (N,) or empty
     category: Sequence[str | None] = ()  # (N,) or empty
     sequence: str = ""
-    #: heading (rad) of frame a's view minus frame b's, measured from the images (a, b frame indices);
-    #: None: the frames a loop factor ties faced the same way. Asked once per loop-closure attempt.
-    relative_yaw: Callable[[int, int], float] | None = None
+    #: compass(a, b) of frames a, b: (heading of a's view minus b's in rad, agreement in [−1, 1] of the two
+    #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
+    #: same way. Asked once per loop-closure attempt.
+    compass: Callable[[int, int], tuple[float, float]] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.poses)
@@ -291,6 +297,7 @@ class _Builder:
         self.decisions: list[Decision] = []
         self.loop_count = 0
         self.loop_yaw_rad = float("nan")  # heading from the images of the latest loop attempt (rad)
+        self.loop_agreement = float("nan")  # and how well its two images lined up at that turn
         self.max_var_xy = 0.0  # largest xy variance among the variables (bounds the search radius)
         self._tree: tuple[cKDTree, np.ndarray] | None = None
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)
@@ -664,6 +671,10 @@ class _Builder:
             rival = max(rivals, key=lambda row: row[5])[1]
             reason = (f"ambiguous: similarity {sim:.3f} to node {best} is only {margin:.3f} above node {rival} "
                       f"(< margin {conf.min_margin:.3f})")
+        elif (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
+            reason = (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {best}) were not taken at "
+                      f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
+                      f"{conf.min_compass_agreement:.2f})")
         elif (rejected := self.close_loop(seg, best, var, frame_new, frame_old, prev_node)) is not None:
             reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
                       f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
@@ -697,28 +708,40 @@ class _Builder:
         self.invalidate()
         return node
 
+    def compass_check(self, frame_new: int, frame_old: int) -> float:
+        """Ask the inputs' compass about the pair: keeps the turn for the loop factor, returns the agreement.
+
+        NaN without a compass (a NaN agreement passes every threshold check).
+        """
+        self.loop_yaw_rad = self.loop_agreement = float("nan")
+        if self.inp.compass is None:
+            return float("nan")
+        yaw_rad, agreement = (float(v) for v in self.inp.compass(int(frame_new), int(frame_old)))
+        if not (math.isfinite(yaw_rad) and math.isfinite(agreement)):
+            raise ShapeError(f"compass({frame_new}, {frame_old}) must give a finite turn (rad) and agreement, got "
+                             f"{yaw_rad}, {agreement}")
+        self.loop_yaw_rad, self.loop_agreement = yaw_rad, agreement
+        return agreement
+
     def heading_note(self) -> str:
         """The latest loop attempt's heading from the images, for its decision's reason ("" without one)."""
         if math.isnan(self.loop_yaw_rad):
             return ""
-        return f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}°"
+        return (f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}° (compass agreement "
+                f"{self.loop_agreement:.2f})")
 
     def loop_measurement(self, seg: int, member: int, frame_new: int, frame_old: int) -> np.ndarray:
         """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
         ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
 
-        The two frames faced the same way, unless the inputs' ``relative_yaw`` measures how far
-        ``frame_new``'s view is turned from ``frame_old``'s.
+        The two frames faced the same way, unless the inputs carry a ``compass``: then ``frame_new``'s
+        view is turned from ``frame_old``'s by what :meth:`compass_check` measured.
         """
         offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
         offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
-        if self.inp.relative_yaw is None:
+        if self.inp.compass is None:
             return compose(offset_old, relative(offset_new, np.zeros(3)))
-        yaw_rad = float(self.inp.relative_yaw(int(frame_new), int(frame_old)))
-        if not math.isfinite(yaw_rad):
-            raise ShapeError(f"relative_yaw({frame_new}, {frame_old}) must be a finite angle (rad), got {yaw_rad}")
-        self.loop_yaw_rad = yaw_rad
-        turned = compose(offset_old, np.array([0.0, 0.0, yaw_rad]))  # frame_new's pose seen from member's
+        turned = compose(offset_old, np.array([0.0, 0.0, self.loop_yaw_rad]))  # frame_new's pose seen from member's
         return compose(turned, relative(offset_new, np.zeros(3)))
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
@@ -733,7 +756,6 @@ class _Builder:
         conf = self.conf
         member = next(m for m in self.node_members[node]
                       if self.inp.seg_start[m] <= frame_old <= self.inp.seg_end[m])
-        self.loop_yaw_rad = float("nan")
         if self.gt_mode and self.frame_evidence:  # the frame gate placed the pair; ground truth says where
             rel = relative(self.raw[self.rep[member]], self.raw[self.rep[seg]])
         else:

@@ -26,7 +26,7 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.graph import Decision, Graph, PoseFrame
 from vtslam_cli.core.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.graph_eval import MapEvaluation, evaluate_map
-from vtslam_cli.core.panorama import column_signature, relative_yaw_rad
+from vtslam_cli.core.panorama import column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
@@ -124,6 +124,9 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 #: a test holds the two equal, so that this stage need not import the model registry)
 _PANORAMA_ENCODER = "efficientnet-lite0-pano"
 
+#: graph keys that only panoramic builds read (left out of forward-camera manifests)
+_PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
+
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
     """True when the recording's images are 360° panoramas.
@@ -151,8 +154,9 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) 
     return heading
 
 
-def image_compass(image_path: list[str | None]) -> Callable[[int, int], float]:
-    """``yaw(a, b)``: heading (rad) of panorama ``a``'s view minus ``b``'s (frame indices), from the images.
+def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[float, float]]:
+    """``yaw(a, b)``: heading (rad) of panorama ``a``'s view minus ``b``'s (frame indices) and the two
+    images' agreement at that turn (:func:`vtslam_cli.core.panorama.compass`).
 
     Each image is read once, when first asked, and kept as its column signature (3·3 × W float32).
     """
@@ -161,8 +165,8 @@ def image_compass(image_path: list[str | None]) -> Callable[[int, int], float]:
     def signature(frame: int) -> np.ndarray:
         return column_signature(read_image_bgr(image_path[frame]))  # type: ignore[arg-type]
 
-    def yaw(a: int, b: int) -> float:
-        return relative_yaw_rad(signature(a), signature(b))
+    def yaw(a: int, b: int) -> tuple[float, float]:
+        return compass(signature(a), signature(b))
 
     return yaw
 
@@ -200,7 +204,8 @@ def run(
     heading = resolve_loop_heading(conf.loop_heading, frames, recording_is_panoramic(frames_manifest, desc_manifest))
     config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
     if heading is LoopHeading.ODOMETRY:  # manifests of forward-camera maps stay as they were
-        config.pop("loop_heading")
+        for key in _PANORAMA_KEYS:
+            config.pop(key)
     inputs = {FRAMES.name: frames_manifest.sha256, DESCRIPTORS.name: desc_manifest.sha256,
               SEGMENTS.name: segments_manifest.sha256}
     if not overwrite and graph_is_fresh(out_dir, config, inputs):
@@ -219,7 +224,7 @@ def run(
             seg_end=segments.end, seg_representative=segments.representative, seg_keyframes=segments.keyframes,
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence,
-            relative_yaw=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
+            compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
         )
     except ValueError as exc:
         raise ArtefactError(f"{SEGMENTS.path(run_dir)} does not fit the frames table: {exc}") from None
