@@ -1,7 +1,11 @@
 # Panoramic camera preset: a 360° camera (COLD's omnidirectional camera, unwrapped) end to end.
 # Layered over configs/default.yaml with --config panoramic (then lab files, then --set).
-# Measured on rendered COLD part A (freiburg seq1 and seq2, saarbruecken seq2, cloudy; see the
-# build-graph stage's notes): the perspective defaults below do not suit panoramas, these do.
+# Measured on rendered COLD part A, default odometry noise (freiburg seq1 cloudy / seq2 cloudy /
+# saarbruecken seq2 cloudy / freiburg seq1 night): loop closures 4/8/3/2, all tying true revisit segments
+# (7 of fr2's 8 matched frame pairs are revisit pairs; the 8th, 0.25 m apart, is 1.6 m of true travel
+# from its match, under the truth's 3 m, where the odometry measured 3.3 m), node ATE
+# 2.12->1.57, 5.13->1.96, 10.51->4.48, 5.89->4.47 m; the perspective defaults on the forward camera
+# close no loop on these recordings. The settings below replace defaults that do not suit panoramas.
 
 simulate:
   # Render cylindrical 360° panoramas instead of the forward camera's 320×240 views.
