@@ -205,3 +205,42 @@ class TestLoopHeading:
         assert all("heading from the images" in d.reason for d in tried)
         assert tried or any("line up at no turn" in d.reason for d in read_decisions(run))
         assert auto.loop_closures >= 1
+
+
+def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
+    """Regression on a small rendered panoramic office with the ``panoramic`` preset (256×80, 600 frames).
+
+    Level reached: one closure, a true revisit pair facing the other way, node ATE 0.31 m raw → 0.13 m
+    with the heading from the panoramas; with the odometry's (same-facing) heading the same closure
+    drags the map to 0.95 m.
+    """
+    import shutil
+
+    from vtslam_cli.core.embed import EmbedConfig
+    from vtslam_cli.core.graph_build import LoopHeading
+    from vtslam_cli.core.segment import SegmentConfig
+    from vtslam_cli.core.simulation import SimulateConfig
+    from vtslam_cli.io.config import load_config, section
+    from vtslam_cli.stages import embed, frames, segment, simulate
+
+    config = load_config(["panoramic"], ["simulate.frames=600", "simulate.panorama_width=256",
+                                         "simulate.panorama_height=80", "embed.short_side_px=80"])
+    simulate.run(section(config, "simulate", SimulateConfig), tmp_path / "seq")
+    run = tmp_path / "run"
+    frames.run(tmp_path / "seq", run)
+    embed.run(section(config, "embed", EmbedConfig), run)
+    segment.run(section(config, "segment", SegmentConfig), run)
+    conf = section(config, "graph", GraphConfig)
+    stage.run(conf, run)
+    assert read_graph_manifest(run).config["loop_heading"] == "panorama"
+    ev = stage.evaluate(run)
+    assert ev.loop_closures >= 1 and ev.lc_precision == 1.0
+    assert ev.ate_raw_m is not None and ev.ate_opt_m is not None and ev.ate_opt_m <= 0.5 * ev.ate_raw_m, ev
+    same_facing = tmp_path / "same_facing"
+    same_facing.mkdir()
+    for path in run.iterdir():
+        if path.name.split(".")[0] in ("frames", "descriptors", "segments"):
+            shutil.copy(path, same_facing / path.name)
+    stage.run(dataclasses.replace(conf, loop_heading=LoopHeading.ODOMETRY), same_facing)
+    worse = stage.evaluate(same_facing)
+    assert worse.ate_opt_m is not None and worse.ate_opt_m > 2 * ev.ate_opt_m, (worse, ev)
