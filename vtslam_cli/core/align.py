@@ -1224,20 +1224,14 @@ def processing_order(graphs: Sequence[Graph], matches: dict[tuple[int, int], _Pa
     for (j, k), m in matches.items():
         strong[j, k] = strong[k, j] = int(np.count_nonzero(m.cosine >= config.registration_min_similarity))
 
-    def rank(k: int, placed: list[int]) -> tuple[int, int, int, str, int]:
-        tie = (int(strong[k].sum()), len(graphs[k].descriptors))
-        return (int(strong[k, placed].sum()) if placed else 0, *tie, _negated(graphs[k].sequence), -k)
+    def rank(k: int, placed: list[int]) -> tuple[int, int, int]:
+        return (int(strong[k, placed].sum()) if placed else 0, int(strong[k].sum()), len(graphs[k].descriptors))
 
+    by_name = sorted(range(n), key=lambda k: (graphs[k].sequence, k))  # max keeps the first of equal ranks
     order: list[int] = []
     while len(order) < n:
-        left = [k for k in range(n) if k not in order]
-        order.append(max(left, key=lambda k: rank(k, order)))
+        order.append(max((k for k in by_name if k not in order), key=lambda k: rank(k, order)))
     return order
-
-
-def _negated(text: str) -> str:
-    """A key that sorts strings in reverse, so that ``max`` picks the smallest."""
-    return "".join(chr(0x10FFFF - ord(c)) for c in text)
 
 
 def _reorder_matches(matches: dict[tuple[int, int], _PairMatch], order: Sequence[int]) -> dict[tuple[int, int],
