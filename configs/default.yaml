@@ -7,7 +7,9 @@ embed:
   # efficientnet-lite0 (its 1280-d average-pooled head), opencv-ssd-mobilenet (1280-d, no torch),
   # torchscript:PATH (any TorchScript image → vector module) or trained:DIR (a vtslam train model folder);
   # colour-logchroma (no network: 256-d histogram of ln R/G, ln B/G on a 60-px thumbnail; segments rooms
-  # better than the CNN under every lighting, but Corridor VPR R@1 only 0.63).
+  # better than the CNN under every lighting, but Corridor VPR R@1 only 0.63); efficientnet-lite0-pano (for 360°
+  # panoramas, simulate.projection panoramic: circular padding, horizontal bands, 2304-d, unchanged when the
+  # robot turns on the spot; use short_side_px 160, see configs/presets/panoramic.yaml).
   encoder: efficientnet-lite0-spp
   # Short side (px) images are resized to, aspect ratio kept (trained: models use their own input size).
   short_side_px: 256

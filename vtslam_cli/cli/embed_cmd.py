@@ -28,8 +28,8 @@ if TYPE_CHECKING:
 EncoderOption = Annotated[
     str | None,
     typer.Option("--encoder", "-e", help="Encoder: efficientnet-lite0-spp (default), efficientnet-lite0, "
-                 "opencv-ssd-mobilenet, colour-logchroma, torchscript:PATH or trained:DIR "
-                 "(sets embed.encoder)."),
+                 "opencv-ssd-mobilenet, colour-logchroma, efficientnet-lite0-pano (360° panoramas), "
+                 "torchscript:PATH or trained:DIR (sets embed.encoder)."),
 ]
 BatchSizeOption = Annotated[int | None, typer.Option("--batch-size", "-b", help="Images per forward pass.")]
 WorkersOption = Annotated[int | None, typer.Option("--workers", "-w", help="Image-decoding threads (0: in line).")]
