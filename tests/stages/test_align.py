@@ -129,12 +129,16 @@ def test_incremental_fallback_is_close_to_all_at_once(runs, runs_per_frame, tmp_
     assert read_graph_manifest(tmp_path / "ab+c").extra["incremental"] == "fallback"
     assert then.recordings == once.recordings
     assert abs(then.nodes - once.nodes) <= 0.05 * once.nodes
-    a, b = read_graph(tmp_path / "abc"), read_graph(tmp_path / "ab+c")
     # Up to the gauge (the prior sits on a fused node the second time), the maps overlay.
+    _assert_overlay(read_graph(tmp_path / "abc"), read_graph(tmp_path / "ab+c"))
+
+
+def _assert_overlay(a, b, median_m: float = 0.2) -> None:
+    """Both maps, each fitted onto its ground truth, overlay: median nearest-node distance both ways."""
     xy_a = apply_se2(fit_se2(a.pose[:, :2], a.gt_xy), a.pose[:, :2])
     xy_b = apply_se2(fit_se2(b.pose[:, :2], b.gt_xy), b.pose[:, :2])
     dist = np.linalg.norm(xy_a[:, None] - xy_b[None], axis=2)
-    assert np.median(dist.min(axis=1)) < 0.2 and np.median(dist.min(axis=0)) < 0.2
+    assert np.median(dist.min(axis=1)) < median_m and np.median(dist.min(axis=0)) < median_m
 
 
 @pytest.mark.parametrize("plans", ["shared", "own"])
@@ -282,11 +286,7 @@ def test_independent_of_the_order_of_the_recordings(runs_per_frame, tmp_path):
     forward = align_stage.run(AlignConfig(), runs_per_frame, tmp_path / "abc")
     backward = align_stage.run(AlignConfig(), runs_per_frame[::-1], tmp_path / "cba")
     assert abs(forward.nodes - backward.nodes) <= 0.05 * forward.nodes
-    f, b = read_graph(tmp_path / "abc"), read_graph(tmp_path / "cba")
-    xy_f = apply_se2(fit_se2(f.pose[:, :2], f.gt_xy), f.pose[:, :2])
-    xy_b = apply_se2(fit_se2(b.pose[:, :2], b.gt_xy), b.pose[:, :2])
-    dist = np.linalg.norm(xy_f[:, None] - xy_b[None], axis=2)
-    assert np.median(dist.min(axis=1)) < 0.2 and np.median(dist.min(axis=0)) < 0.2
+    _assert_overlay(read_graph(tmp_path / "abc"), read_graph(tmp_path / "cba"))
 
 
 def _write_frame_descriptors(run_dir: Path, nudge: float = 0.0) -> None:
