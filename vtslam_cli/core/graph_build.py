@@ -739,9 +739,8 @@ class _Builder:
         """
         offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
         offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
-        if self.inp.compass is None:
-            return compose(offset_old, relative(offset_new, np.zeros(3)))
-        turned = compose(offset_old, np.array([0.0, 0.0, self.loop_yaw_rad]))  # frame_new's pose seen from member's
+        turned = (offset_old if self.inp.compass is None  # frame_new's pose seen from member's
+                  else compose(offset_old, np.array([0.0, 0.0, self.loop_yaw_rad])))
         return compose(turned, relative(offset_new, np.zeros(3)))
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
