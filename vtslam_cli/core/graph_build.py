@@ -236,7 +236,7 @@ def combined_score(dist: np.ndarray | float, similarity: np.ndarray | float, dth
 
     ``dtheta_rad`` is wrapped into [0, π] first, so headings of 179° and −179° differ by 2°.
     """
-    dtheta = np.abs(np.remainder(np.asarray(dtheta_rad, dtype=float) + np.pi, 2 * np.pi) - np.pi)  # in [0, π]
+    dtheta = np.abs(wrap_angle(np.asarray(dtheta_rad, dtype=float)))  # in [0, π]
     w = 0.5 * (1.0 - dtheta / np.pi)
     score = (1.0 - w) * (np.asarray(dist, float) / position_scale_m) + w * (1.0 - np.asarray(similarity, float))
     return float(score) if np.ndim(score) == 0 else score

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vtslam_cli.core.floorplan import Floorplan, points_in_polygon
-from vtslam_cli.core.geometry import se2_apply
+from vtslam_cli.core.geometry import se2_apply, wrap_angle
 from vtslam_cli.core.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
@@ -175,7 +175,7 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     keep = (room_arr[fa] == room_arr[fb]) & (np.abs(arc[fb] - arc[fa]) >= min_path_m)
     if gt_theta is not None:
         theta = np.asarray(gt_theta, float)
-        dtheta = np.abs(np.remainder(theta[fa] - theta[fb] + np.pi, 2 * np.pi) - np.pi)  # in [0, π], NaN unknown
+        dtheta = np.abs(wrap_angle(theta[fa] - theta[fb]))  # in [0, π], NaN unknown
         keep &= dtheta <= max_dtheta_rad
     sa, sb = frame_segment[fa[keep]], frame_segment[fb[keep]]
     lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
