@@ -118,6 +118,17 @@ class TestObjects:
         assert frame.visible == (0,)
         assert not np.array_equal(frame.image, without.render((-1.0, 0.0, 0.0)).image)
 
+    def test_area_is_the_drawn_box_share_and_grows_as_the_camera_nears(self) -> None:
+        renderer = Renderer(box_scene((self.chair(1.0, 0.0),)), Camera(64, 48), Condition.CLOUDY, noise_scale=0.0)
+        far, near = renderer.render((-1.5, 0.0, 0.0)), renderer.render((0.0, 0.0, 0.0))
+        assert far.visible == near.visible == (0,)
+        assert 0.0 < far.visible_area[0] < near.visible_area[0] <= 1.0
+        drawn = np.any(near.image != Renderer(box_scene(), Camera(64, 48), Condition.CLOUDY,
+                                               noise_scale=0.0).render((0.0, 0.0, 0.0)).image, axis=2)
+        rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+        box = (rows[-1] - rows[0] + 1) * (cols[-1] - cols[0] + 1) / (64 * 48)
+        assert near.visible_area[0] == pytest.approx(box, abs=0.02)
+
     def test_behind_the_camera_or_a_wall_is_not(self) -> None:
         cam = Camera(64, 48)
         behind = Renderer(box_scene((self.chair(-1.5, 0.0),)), cam, Condition.CLOUDY)

@@ -51,6 +51,12 @@ class TestOfficeSequence:
         assert drift[-1] > 0 and drift[: len(drift) // 10].mean() < drift[-len(drift) // 10:].mean()
         assert {r["condition"] for r in gt} == {"cloudy"}
 
+    def test_visible_objects_carry_their_box_areas(self, sim_office: Path) -> None:
+        gt = pq.read_table(sim_office / "groundtruth" / "frames.parquet").to_pylist()
+        assert all(len(r["visible_object_areas"]) == len(r["visible_objects"]) for r in gt)
+        areas = np.array([a for r in gt for a in r["visible_object_areas"]])
+        assert areas.size and np.all((areas > 0) & (areas <= 1))
+
     def test_revisits_are_loop_closure_truth(self, sim_office: Path) -> None:
         gt = pq.read_table(sim_office / "groundtruth" / "frames.parquet").to_pylist()
         rev = pq.read_table(sim_office / "groundtruth" / "revisits.parquet").to_pylist()

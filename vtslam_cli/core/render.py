@@ -312,10 +312,15 @@ class Scene:
 
 @dataclasses.dataclass(frozen=True)
 class Frame:
-    """One rendered image (H, W, 3) uint8 RGB and the indices of the objects visible in it."""
+    """One rendered image (H, W, 3) uint8 RGB, the indices of the objects visible in it and how large they show.
+
+    ``visible_area[i]`` is the share of the image that the bounding box of object ``visible[i]``'s drawn
+    pixels covers (both parts of one that a panorama's seam splits): what a detector's box would say.
+    """
 
     image: np.ndarray
     visible: tuple[int, ...]
+    visible_area: tuple[float, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -816,15 +821,21 @@ class Renderer:
         image *= (bright * np.float32(1.0 / 255.0))[..., None]
 
         # objects, far to near, occluded by the walls and low solids in front of them
-        visible: set[int] = set()
+        area: dict[int, float] = {}
         for index_obj, depth, u in self._objects(x, y, theta):
-            if self._draw_object(image, index_obj, depth, u, d_tall, d_low, top_low_row):
-                visible.add(index_obj)
-        return Frame(self._finish(image, window, frame_index), tuple(sorted(visible)))
+            shown = self._draw_object(image, index_obj, depth, u, d_tall, d_low, top_low_row)
+            if shown > 0:
+                area[index_obj] = area.get(index_obj, 0.0) + shown
+        visible = tuple(sorted(area))
+        return Frame(self._finish(image, window, frame_index), visible, tuple(area[i] for i in visible))
 
     def _draw_object(self, image: np.ndarray, index: int, depth: float, u: float, d_tall: np.ndarray,
-                     d_low: np.ndarray, top_low_row: np.ndarray) -> bool:
-        """Draw object ``index`` into ``image`` (in place, a private buffer); True when any part shows."""
+                     d_low: np.ndarray, top_low_row: np.ndarray) -> float:
+        """Draw object ``index`` into ``image`` (in place, a private buffer).
+
+        Returns the share of the image covered by the bounding box of its drawn pixels when enough of it
+        shows to be recognised, else 0.
+        """
         cam, f, cy = self.camera, self._f, self._cy
         w, h = cam.width, cam.height
         half = self._fx * self._obj_w[index] / 2.0 / depth
@@ -833,11 +844,11 @@ class Renderer:
         r0 = max(0, math.floor(cy - f * (z1 - cam.height_m) / depth))
         r1 = min(h, math.ceil(cy - f * (z0 - cam.height_m) / depth))
         if c1 - c0 < 1 or r1 - r0 < 1:
-            return False
+            return 0.0
         cols = slice(c0, c1)
         open_cols = d_tall[cols] > depth + 0.05  # (C,)
         if not open_cols.any():
-            return False
+            return 0.0
         rows = np.arange(r0, r1, dtype=np.float32)[:, None] + 0.5  # (R, 1)
         blocked = (d_low[cols] < depth - 0.05)[None, :] & (rows >= top_low_row[cols][None, :])
         mask = open_cols[None, :] & ~blocked  # (R, C)
@@ -869,12 +880,17 @@ class Renderer:
             colour = np.where(edge[..., None], colour * 0.7, colour)
             colour = np.where((b < 0.06)[..., None], np.minimum(colour * 1.25, 1.0), colour)
         if not mask.any():
-            return False
+            return 0.0
         light = float(self._light(depth))
         region = image[r0:r1, cols]
         image[r0:r1, cols] = np.where(mask[..., None], colour * light, region)
-        shown = int(np.count_nonzero(mask.any(axis=0)))
-        return shown >= max(1, int(0.2 * (c1 - c0)))
+        shown_cols = mask.any(axis=0)
+        if int(np.count_nonzero(shown_cols)) < max(1, int(0.2 * (c1 - c0))):
+            return 0.0
+        shown_rows = np.flatnonzero(mask.any(axis=1))
+        shown_cols = np.flatnonzero(shown_cols)
+        box = (shown_rows[-1] - shown_rows[0] + 1) * (shown_cols[-1] - shown_cols[0] + 1)
+        return float(box) / float(w * h)
 
     def _finish(self, image: np.ndarray, window: np.ndarray | None, frame_index: int) -> np.ndarray:
         """Window glare, then sensor noise; → (H, W, 3) uint8."""

@@ -48,8 +48,13 @@ def ground_truth_schema() -> pa.Schema:
         ("category", pa.string()),
         ("in_doorway", pa.bool_()),
         ("visible_objects", pa.list_(pa.string())),
+        ("visible_object_areas", pa.list_(pa.float64())),
         ("condition", pa.string()),
     ])
+
+
+#: Ground-truth columns a sidecar may lack: written since a later version, read as unknown when absent.
+OPTIONAL_GROUND_TRUTH = ("visible_object_areas",)
 
 
 def revisits_schema() -> pa.Schema:
@@ -57,14 +62,14 @@ def revisits_schema() -> pa.Schema:
     return pa.schema([("frame", pa.int64()), ("image_name", pa.string()), ("revisit_of", pa.list_(pa.int64()))])
 
 
-def _read(path: Path, schema: pa.Schema) -> pa.Table:
+def _read(path: Path, schema: pa.Schema, optional: tuple[str, ...] = ()) -> pa.Table:
     if not path.is_file():
         raise InputError(f"{path}: not found (a sequence written by vtslam simulate has it)")
     try:
         table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as exc:
         raise InputError(f"{path}: not a readable Parquet file ({exc})") from None
-    missing = [n for n in schema.names if n not in table.column_names]
+    missing = [n for n in schema.names if n not in table.column_names and n not in optional]
     if missing:
         raise InputError(f"{path}: lacks column(s) {', '.join(missing)}")
     return table
@@ -72,7 +77,7 @@ def _read(path: Path, schema: pa.Schema) -> pa.Table:
 
 def read_ground_truth(sequence_dir: str | Path) -> pa.Table:
     """The per-frame ground truth of a simulated sequence."""
-    return _read(Path(sequence_dir) / GROUNDTRUTH, ground_truth_schema())
+    return _read(Path(sequence_dir) / GROUNDTRUTH, ground_truth_schema(), OPTIONAL_GROUND_TRUTH)
 
 
 def read_revisits(sequence_dir: str | Path) -> tuple[list[str], list[np.ndarray]]:

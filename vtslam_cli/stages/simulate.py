@@ -63,7 +63,7 @@ from vtslam_cli.io.simulated import GROUNDTRUTH, PLACE_NAMES, REVISITS, ground_t
 __all__ = ["SimulateOutputs", "render_frames", "run"]
 
 _ARTEFACT = "simulated_sequence"
-_SCHEMA_VERSION = 1
+_SCHEMA_VERSION = 2  # 2: visible_object_areas
 _ROW_GROUP = 1000
 _CHUNK = 16  # frames per task of a rendering worker
 _REVISIT_BLOCK = 500  # frames per block of the loop-closure truth, at most
@@ -203,7 +203,7 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
             config.pop(key)
     inputs = _inputs(trajectory)
     gt_path = out_dir / GROUNDTRUTH
-    if not overwrite and is_fresh(gt_path, config, inputs):
+    if not overwrite and is_fresh(gt_path, config, inputs) and read_manifest(gt_path).schema_version == _SCHEMA_VERSION:
         return SimulateOutputs(out_dir, gt_path, _summary_of(read_manifest(gt_path).extra), skipped=True)
     _check_target(out_dir)
     sequence = _office_sequence(conf) if trajectory is None else _cold_sequence(conf, trajectory)
@@ -238,9 +238,12 @@ def _write_sequence(conf: SimulateConfig, seq: _Sequence, root: Path, config: di
     buffer: dict[str, list] = {name: [] for name in schema.names}
     with pq.ParquetWriter(gt_tmp, schema) as writer:
         frames = render_frames(renderer, seq.pose_map, int(conf.jpeg_quality), conf.workers)
-        for i, (encoded, visible_ids) in enumerate(frames):
+        for i, (encoded, visible_ids, visible_areas) in enumerate(frames):
             (cam_dir / seq.names[i]).write_bytes(encoded)
-            visible = sorted({categories[k] for k in visible_ids})
+            largest: dict[str, float] = {}
+            for k, area in zip(visible_ids, visible_areas, strict=True):
+                largest[categories[k]] = max(largest.get(categories[k], 0.0), area)
+            visible = sorted(largest)
             seen.update(visible)
             room = seq.rooms[i]
             row = {
@@ -256,6 +259,7 @@ def _write_sequence(conf: SimulateConfig, seq: _Sequence, root: Path, config: di
                 "category": None if room is None else parse_place(room)[1],
                 "in_doorway": bool(in_doorway[i]),
                 "visible_objects": visible,
+                "visible_object_areas": [round(largest[o], 6) for o in visible],
                 "condition": conf.condition.value,
             }
             for key, value in row.items():
@@ -283,15 +287,16 @@ def _init_worker(renderer: Renderer, quality: int) -> None:
     _WORKER = (renderer, quality)
 
 
-def _encode(renderer: Renderer, pose_map: np.ndarray, index: int, quality: int) -> tuple[bytes, tuple[int, ...]]:
+def _encode(renderer: Renderer, pose_map: np.ndarray, index: int, quality: int
+            ) -> tuple[bytes, tuple[int, ...], tuple[float, ...]]:
     frame = renderer.render(pose_map, index)
     ok, encoded = cv2.imencode(".jpg", frame.image[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise InputError(f"cannot encode frame {index} as JPEG")
-    return encoded.tobytes(), frame.visible
+    return encoded.tobytes(), frame.visible, frame.visible_area
 
 
-def _render_chunk(start: int, poses: np.ndarray) -> list[tuple[bytes, tuple[int, ...]]]:
+def _render_chunk(start: int, poses: np.ndarray) -> list[tuple[bytes, tuple[int, ...], tuple[float, ...]]]:
     """Worker side: render and encode frames ``start``… at ``poses`` (K, 3)."""
     if _WORKER is None:
         raise RuntimeError("rendering worker used before its initialiser ran")
@@ -308,8 +313,9 @@ def _start_method() -> str:
 
 
 def render_frames(renderer: Renderer, poses: np.ndarray, quality: int,
-                   workers: int) -> Iterator[tuple[bytes, tuple[int, ...]]]:
-    """JPEG bytes and visible object indices of every frame, in order, rendered by ``workers`` processes.
+                   workers: int) -> Iterator[tuple[bytes, tuple[int, ...], tuple[float, ...]]]:
+    """JPEG bytes, visible object indices and their box areas of every frame, in order, rendered by ``workers``
+    processes.
 
     At most a few chunks are in flight, so memory does not grow with the sequence.
     """
