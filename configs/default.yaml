@@ -282,6 +282,17 @@ label:
   # a doorway) counts less than one shown in dozens, so of two nodes that fit a room alike the better-seen one
   # answers. Chosen on the calibration queries (see min_score).
   room_prior_share: 0.08
+  # How large an object shows (its box's share of the image) says whether it is at the place or seen from
+  # elsewhere: a detection's weight is its confidence × min(1, area / reference) ** prominence_exponent, the
+  # reference being this quantile of its class's box areas over the map (the map's closest views of that
+  # class). A toilet seen from the stairs through a doorway three metres away then counts less than the same
+  # toilet from inside. 0 turns it off; detections without a box (old simulator sidecars) keep their confidence.
+  prominence_quantile: 0.75
+  prominence_exponent: 0.25
+  # A labelled frame's room fit counts with its strongest weight raised to this (0: every fitting frame counts
+  # fully), so frames that show a room's objects only small and far count less. Chosen with the two above on
+  # the calibration queries.
+  room_evidence_exponent: 0.5
   # Vocabulary (data, not code, applied to every language through the embedding): room types with their
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
@@ -325,7 +336,7 @@ query:
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
   # rendered COLD part-A maps (tests/core/test_semantic_cold.py); `vtslam evaluate query` reports the fit for
   # your data.
-  min_score: 0.63
+  min_score: 0.59
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05

@@ -19,6 +19,7 @@ from vtslam_cli.core.semantic import (
     node_frames,
     node_presence,
     presence_from_detections,
+    prominence_weights,
     rank_nodes,
     room_affinity,
     score_queries,
@@ -136,7 +137,10 @@ class TestFrameRoomAffinity:
         long = frame_room_affinity(visit, ROOMS, "corridor", prior_frames=3)
         assert short[2] == pytest.approx(2 / 5) and long[2] == pytest.approx(20 / 23)
         assert np.argmax(short) == np.argmax(long) == 2  # the room type a node is labelled with does not change
-        assert frame_room_affinity([[]], ROOMS, "corridor", prior_frames=3)[0] == 1.0  # nothing seen: corridor
+        # nothing seen: corridor, the more surely the more frames saw nothing
+        np.testing.assert_allclose(frame_room_affinity([[]], ROOMS, "corridor", prior_frames=3), [0.25, 0, 0])
+        assert frame_room_affinity([[]] * 30, ROOMS, "corridor", prior_frames=3)[0] == pytest.approx(30 / 33)
+        assert frame_room_affinity([[]], ROOMS, "corridor")[0] == 1.0
         with pytest.raises(ShapeError):
             frame_room_affinity(visit, ROOMS, "corridor", prior_frames=-1)
 
@@ -147,6 +151,46 @@ class TestFrameRoomAffinity:
         aff = frame_room_affinity(frames, ROOMS, "corridor")
         assert aff.shape == (3,) and np.all((aff >= 0) & (aff <= 1)) and aff.max() > 0
         np.testing.assert_allclose(frame_room_affinity(frames[::-1], ROOMS, "corridor"), aff)
+
+
+    def test_evidence_exponent_counts_faint_frames_less(self) -> None:
+        frames = [[("toilet", 1.0)], [("toilet", 0.25)]]
+        assert frame_room_affinity(frames, ROOMS, "corridor")[2] == 1.0
+        assert frame_room_affinity(frames, ROOMS, "corridor", evidence_exponent=0.5)[2] == pytest.approx(0.75)
+
+
+class TestProminenceWeights:
+    def test_the_map_closest_views_are_full_the_far_ones_less(self) -> None:
+        detections = [[[("toilet", 1.0)], [("toilet", 0.8), ("sink", 0.9)]], [[("toilet", 1.0)]]]
+        areas = [[[0.04], [0.01, 0.003]], [[0.04]]]
+        out = prominence_weights(detections, areas, quantile=1.0, exponent=0.5)
+        assert out[0][0] == [("toilet", 1.0)] and out[1][0] == [("toilet", 1.0)]
+        (toilet, w_toilet), (sink, w_sink) = out[0][1]
+        assert toilet == "toilet" and w_toilet == pytest.approx(0.8 * 0.5) and (sink, w_sink) == ("sink", 0.9)
+
+    def test_unknown_areas_and_weak_detections(self) -> None:
+        detections = [[[("toilet", 0.9), ("sink", 0.3)]]]
+        out = prominence_weights(detections, [[[float("nan"), 0.1]]], min_confidence=0.5)
+        assert out == [[[("toilet", 0.9)]]]
+        with pytest.raises(ShapeError):
+            prominence_weights(detections, [[[0.1]]])
+        with pytest.raises(ShapeError):
+            prominence_weights(detections, [])
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.tuples(st.sampled_from(("toilet", "sink", "chair")), st.floats(0.0, 1.0),
+                              st.floats(1e-4, 1.0)), min_size=1, max_size=12),
+           st.floats(0.0, 1.0), st.floats(0.1, 10.0))
+    def test_bounded_and_free_of_the_image_scale(self, seen: list, quantile: float, scale: float) -> None:
+        """Weights lie in [floor^exp × confidence, confidence]; scaling every area alike changes nothing."""
+        detections = [[[(name, conf)] for name, conf, _ in seen]]
+        areas = [[[area] for _, _, area in seen]]
+        out = prominence_weights(detections, areas, quantile=quantile, exponent=0.5)
+        scaled = prominence_weights(detections, [[[a * scale / 10.0] for [a] in areas[0]]], quantile=quantile,
+                                    exponent=0.5)
+        for (name, conf, _), [(got, w)], [(_, w_scaled)] in zip(seen, out[0], scaled[0], strict=True):
+            assert got == name and 0.1 * conf - 1e-12 <= w <= conf + 1e-12
+            assert w_scaled == pytest.approx(w, rel=1e-9, abs=1e-12)
 
 
 class TestNodeFrames:
@@ -282,6 +326,9 @@ class TestConfigs:
         {"room_completeness": -1.0, "rooms": ()},
         {"room_prior_share": -1.0, "rooms": ()},
         {"object_share": 1.5, "rooms": ()},
+        {"prominence_quantile": 1.5, "rooms": ()},
+        {"prominence_exponent": -0.5, "rooms": ()},
+        {"room_evidence_exponent": -1.0, "rooms": ()},
     ])
     def test_bad_label_config(self, kwargs: dict) -> None:
         with pytest.raises(ConfigError):
@@ -308,6 +355,23 @@ def test_presence_from_detections_is_the_label_stage_presence() -> None:
     assert nodes.room_affinity[1, 0] == pytest.approx(3 / 5)  # three corridor frames of four, one prior frame
     with pytest.raises(ShapeError):
         presence_from_detections([1], detections, conf, vocabulary)
+
+
+def test_areas_tell_the_toilet_from_the_doorway_that_looks_at_it() -> None:
+    """Both nodes show the toilet in (nearly) every frame; only inside does it show large."""
+    conf = LabelConfig(rooms=ROOMS, empty_room="corridor", room_prior_share=0.0, prominence_quantile=0.9)
+    vocabulary = build_vocabulary(ROOMS)
+    doorway, inside = [[("toilet", 1.0)]] * 20, [[("toilet", 1.0)]] * 15 + [[]] * 3
+    areas = [[[0.01]] * 20, [[0.04]] * 15 + [[]] * 3]
+    toilet = vocabulary.keys.index("room:toilet")
+    plain = presence_from_detections([0, 1], [doorway, inside], conf, vocabulary)
+    assert plain.presence[0, toilet] >= plain.presence[1, toilet]
+    sized = presence_from_detections([0, 1], [doorway, inside], conf, vocabulary, areas)
+    assert sized.presence[1, toilet] > sized.presence[0, toilet]
+    assert sized.objects == plain.objects  # what the labels list keeps the detector's confidences
+    off = presence_from_detections([0, 1], [doorway, inside], dataclasses.replace(conf, prominence_exponent=0.0),
+                                   vocabulary, areas)
+    np.testing.assert_array_equal(off.presence, plain.presence)
 
 
 def test_node_objects_weights() -> None:

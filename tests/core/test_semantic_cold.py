@@ -1,14 +1,14 @@
 """Regression: natural-language goals on rendered COLD part-A maps (groundtruth objects, held-out queries).
 
 The nodes are those ``vtslam label --set label.detector=groundtruth`` made of the rendered part-A
-recordings (tests/data/cold_a_nodes.yaml: per node its labelled frames' visible objects), scored as the
-label stage scores them (:func:`presence_from_detections`). The queries of the targets are
-tests/data/queries_cold_a.yaml, on which nothing was fitted; query.min_score is fitted on
-tests/data/queries_cold_a_calibration.yaml. Issue targets: Recall@1 ≥ 0.9 in English and in Spanish,
-rejection AUROC ≥ 0.9; the thresholds below hold the level reached (mean over the 12 maps: Recall@1 0.87
-in both languages, AUROC 0.92 English, 0.89 Spanish), short of the targets where a node in a doorway shows
-the next room throughout (Freiburg's stairs and toilet) and on the Saarbrücken maps, whose robotics lab holds
-the objects offices hold.
+recordings (tests/data/cold_a_nodes.yaml: per node its labelled frames' visible objects and how large each
+shows), scored as the label stage scores them (:func:`presence_from_detections`). The queries of the targets
+are tests/data/queries_cold_a.yaml, on which nothing was fitted; query.min_score and the label section's
+prominence and prior parameters were chosen on tests/data/queries_cold_a_calibration.yaml. Issue targets:
+Recall@1 ≥ 0.9 in English and in Spanish, rejection AUROC ≥ 0.9; the thresholds below hold the level
+reached (mean over the 12 maps: Recall@1 0.90 in both languages, AUROC 0.92 English, 0.895 Spanish), short
+where a node in a doorway shows the next room throughout (Freiburg's stairs looking into the toilet) and on
+the Saarbrücken maps, whose robotics lab holds the objects offices hold.
 """
 
 from __future__ import annotations
@@ -29,12 +29,15 @@ from vtslam_cli.models.text import load_text_encoder
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-def _detections(runs: list) -> list[list[tuple[str, float]]]:
-    """``[[count, "a|b"], …]`` runs of identical frames → per-frame ``[(class, 1.0), …]``."""
-    frames = []
-    for count, objects in runs:
-        frames += [[(o, 1.0) for o in objects.split("|") if o] for _ in range(int(count))]
-    return frames
+def _frames(runs: list[str]) -> tuple[list[list[tuple[str, float]]], list[list[float]]]:
+    """``["k*a:123|b:45", …]`` → per-frame ``[(class, 1.0), …]`` and box areas (shares of the image)."""
+    detections, areas = [], []
+    for run in runs:
+        count, frame = run.split("*", 1) if "*" in run else ("1", run)
+        seen = [(o, int(a) * 1e-5) for o, a in (item.rsplit(":", 1) for item in frame.split("|") if item)]
+        detections += [[(o, 1.0) for o, _ in seen] for _ in range(int(count))]
+        areas += [[a for _, a in seen] for _ in range(int(count))]
+    return detections, areas
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +54,9 @@ def scored() -> dict[str, tuple]:
     maps = yaml.safe_load((DATA / "cold_a_nodes.yaml").read_text(encoding="utf-8"))["maps"]
     out = {}
     for name, entries in maps.items():
-        nodes = presence_from_detections(list(range(len(entries))), [_detections(e["frames"]) for e in entries],
-                                         label, vocabulary)
+        frames = [_frames(e["frames"]) for e in entries]
+        nodes = presence_from_detections(list(range(len(entries))), [d for d, _ in frames], label, vocabulary,
+                                         [a for _, a in frames])
         category = [str(e["category"]) for e in entries]
         sentence_emb = np.zeros((len(entries), phrase_emb.shape[1]))  # unused by the concepts method
         for set_name, queries in sets.items():
@@ -75,8 +79,8 @@ def test_recall_and_rejection_hold_the_level_reached(scored: dict, lang: str) ->
     results = _evaluate(scored, "queries_cold_a")
     recall = {name: r[lang].recall_at_1 for name, r in results.items()}
     auroc = {name: r[lang].rejection_auroc for name, r in results.items()}
-    assert np.mean(list(recall.values())) >= 0.85 and min(recall.values()) >= 0.6, recall
-    assert np.mean(list(auroc.values())) >= 0.88 and min(auroc.values()) >= 0.85, auroc
+    assert np.mean(list(recall.values())) >= 0.89 and min(recall.values()) >= 0.7, recall
+    assert np.mean(list(auroc.values())) >= 0.89 and min(auroc.values()) >= 0.85, auroc
     assert all(r[lang].recall_at_3 >= 0.9 for r in results.values())
 
 

@@ -1,3 +1,4 @@
+import math
 from pathlib import Path
 
 import numpy as np
@@ -86,9 +87,21 @@ def test_sidecar_visible_objects(tmp_path: Path) -> None:
     import pyarrow.parquet as pq
 
     (tmp_path / "seq" / "groundtruth").mkdir(parents=True)
-    pq.write_table(pa.table({"image_name": ["a.jpeg", "b.jpeg"], "visible_objects": [["sink"], []]}),
+    pq.write_table(pa.table({"image_name": ["a.jpeg", "b.jpeg"], "visible_objects": [["sink", "toilet"], []],
+                             "visible_object_areas": [[0.01, 0.2], []]}),
                    tmp_path / "seq" / "groundtruth" / "frames.parquet")
     cam = tmp_path / "seq" / "std_cam"
     out = sidecar_visible_objects([str(cam / "a.jpeg"), str(cam / "b.jpeg"), str(cam / "c.jpeg"), None,
                                    str(tmp_path / "other" / "std_cam" / "a.jpeg")])
-    assert out == [["sink"], [], None, None, None]
+    assert out == [[("sink", 0.01), ("toilet", 0.2)], [], None, None, None]
+
+
+def test_sidecar_without_areas_reads_them_as_unknown(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    (tmp_path / "seq" / "groundtruth").mkdir(parents=True)
+    pq.write_table(pa.table({"image_name": ["a.jpeg"], "visible_objects": [["sink"]]}),
+                   tmp_path / "seq" / "groundtruth" / "frames.parquet")
+    [(name, area)] = sidecar_visible_objects([str(tmp_path / "seq" / "std_cam" / "a.jpeg")])[0]
+    assert name == "sink" and math.isnan(area)

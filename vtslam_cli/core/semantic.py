@@ -15,7 +15,10 @@ room types. A query reaches the map through a multilingual sentence embedding on
    frames of each frame's affinity, 1 for the room type a frame fits best, with ``room_prior_share`` of
    a typical node's frames added as empty frames so that a room seen in a few frames counts less, see
    :func:`frame_room_affinity`) or the detector's best confidence scaled by the share of its frames
-   that saw the object (object concepts, full from ``object_share`` of the frames on), in [0, 1];
+   that saw the object (object concepts, full from ``object_share`` of the frames on), in [0, 1]; where
+   the detections come with boxes, a detection weighs by how large it shows against the map's closest
+   views of its class (:func:`prominence_weights`), so an object seen through a doorway from the next
+   room counts less there;
 3. the score of a node is ``sum_c p(c | query) * presence(node, c)`` — the probability that what the
    query asks for is at that node. The best score is also the rejection statistic: below
    ``min_score`` no place in the map matches. The threshold is fitted from labelled queries
@@ -40,6 +43,8 @@ __all__ = [
     "COCO_CLASSES",
     "FrameSource",
     "LabelConfig",
+    "NodeAreas",
+    "NodeDetections",
     "NodeObjects",
     "NodePresence",
     "ObjectNames",
@@ -56,6 +61,7 @@ __all__ = [
     "node_frames",
     "node_presence",
     "presence_from_detections",
+    "prominence_weights",
     "rank_nodes",
     "room_affinity",
     "score_queries",
@@ -161,6 +167,9 @@ class LabelConfig:
     room_sharpness: float = 1.0
     room_completeness: float = 0.1
     room_prior_share: float = 0.08
+    prominence_quantile: float = 0.75
+    prominence_exponent: float = 0.25
+    room_evidence_exponent: float = 0.5
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
@@ -199,6 +208,11 @@ class LabelConfig:
             raise ConfigError(f"label.room_completeness must be at least 0, got {self.room_completeness}")
         if self.room_prior_share < 0:
             raise ConfigError(f"label.room_prior_share must be at least 0, got {self.room_prior_share}")
+        if not 0.0 <= self.prominence_quantile <= 1.0:
+            raise ConfigError(f"label.prominence_quantile must be in [0, 1], got {self.prominence_quantile}")
+        for key in ("prominence_exponent", "room_evidence_exponent"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"label.{key} must be at least 0, got {getattr(self, key)}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
         if not 0.0 <= self.object_share <= 1.0:
@@ -358,7 +372,7 @@ def room_affinity(weights: Mapping[str, float], rooms: Sequence[RoomType], empty
 def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms: Sequence[RoomType],
                         empty_room: str = "", sharpness: float = 1.0, *, completeness: float = 0.0,
                         prior_frames: float = 0.0, min_confidence: float = 0.0,
-                        classes: Collection[str] | None = None) -> np.ndarray:
+                        classes: Collection[str] | None = None, evidence_exponent: float = 0.0) -> np.ndarray:
     """How well (R,) a node fits each room type: the mean over its frames of each frame's :func:`room_affinity`.
 
     ``detections`` are the node's per-frame ``[(class, confidence), …]``; a frame's weights are the
@@ -373,6 +387,11 @@ def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms
     ``prior_frames`` > 0 adds that many frames that show nothing to the mean (a pseudo-count): a room
     shown in a handful of frames — a short segment that looks through a doorway — is less that room
     than one shown in dozens, so of two nodes that fit a room type alike, the better-seen one answers.
+    The same holds for ``empty_room``: a node that saw nothing in n frames fits it n / (n + prior_frames).
+
+    ``evidence_exponent`` > 0 counts each fitting frame with its strongest weight raised to it, so that a
+    frame that shows its objects only faintly (small and far, see :func:`prominence_weights`) is less
+    that room than one that shows them close.
     """
     if prior_frames < 0:
         raise ShapeError(f"prior_frames must be at least 0, got {prior_frames}")
@@ -392,11 +411,12 @@ def frame_room_affinity(detections: Sequence[Sequence[tuple[str, float]]], rooms
     for weights in frames:
         affinity = room_affinity(weights, per_frame, "", sharpness, completeness)
         if affinity.max(initial=0.0) > 0:
-            total += affinity
+            total += affinity * (max(weights.values()) ** evidence_exponent if evidence_exponent else 1.0)
             fitting += 1
     if fitting:
         return total / (fitting + prior_frames)
-    return room_affinity({}, rooms, empty_room, sharpness)
+    empty = room_affinity({}, rooms, empty_room, sharpness)
+    return empty * (len(frames) / (len(frames) + prior_frames)) if prior_frames else empty
 
 
 def _article(word: str) -> str:
@@ -497,26 +517,86 @@ class NodePresence:
     support: np.ndarray  # (K, C) float32 :func:`node_presence` ``by_frequency`` (the tie-breaker)
 
 
-def presence_from_detections(node_ids: Sequence[int], detections: Sequence[Sequence[Sequence[tuple[str, float]]]],
-                             conf: LabelConfig, vocabulary: Vocabulary) -> NodePresence:
+#: Per node, per labelled frame: its detections ``(class, confidence)``.
+NodeDetections = Sequence[Sequence[Sequence[tuple[str, float]]]]
+#: Per node, per labelled frame, per detection: the share of the image its box covers (NaN: unknown).
+NodeAreas = Sequence[Sequence[Sequence[float]]]
+
+
+def prominence_weights(detections: NodeDetections, areas: NodeAreas, *, quantile: float = 0.75,
+                       exponent: float = 0.25, min_confidence: float = 0.0, floor: float = 0.01
+                       ) -> list[list[list[tuple[str, float]]]]:
+    """Detections re-weighted by how large each shows: ``confidence × min(1, area / reference) ** exponent``.
+
+    The reference of a class is the ``quantile`` of its box areas over the whole map (detections of at
+    least ``min_confidence``; others are dropped), so that each class is fully present where the map
+    sees it closest — a toilet inside the toilet, not the same toilet through the doorway from the
+    stairs three metres back, which a frame count alone cannot tell apart. Sizes are compared within a
+    class only (a clock is small wherever it hangs). A weight is at least ``floor`` × confidence; an
+    unknown (NaN) area keeps the confidence.
+    """
+    if len(areas) != len(detections):
+        raise ShapeError(f"areas for {len(areas)} nodes but detections for {len(detections)}")
+    by_class: dict[str, list[float]] = {}
+    for node_dets, node_areas in zip(detections, areas, strict=True):
+        if len(node_areas) != len(node_dets):
+            raise ShapeError(f"a node has {len(node_dets)} labelled frames but areas for {len(node_areas)}")
+        for frame, frame_areas in zip(node_dets, node_areas, strict=True):
+            if len(frame_areas) != len(frame):
+                raise ShapeError(f"a frame has {len(frame)} detections but {len(frame_areas)} areas")
+            for (name, conf), area in zip(frame, frame_areas, strict=True):
+                if float(conf) >= min_confidence and np.isfinite(area) and area > 0:
+                    by_class.setdefault(name, []).append(float(area))
+    reference = {name: float(np.quantile(values, quantile)) for name, values in by_class.items()}
+    out: list[list[list[tuple[str, float]]]] = []
+    for node_dets, node_areas in zip(detections, areas, strict=True):
+        node_out = []
+        for frame, frame_areas in zip(node_dets, node_areas, strict=True):
+            frame_out = []
+            for (name, conf), area in zip(frame, frame_areas, strict=True):
+                conf = float(conf)
+                if not conf >= min_confidence:
+                    continue
+                ref = reference.get(name)
+                if ref is None or not np.isfinite(area):
+                    frame_out.append((name, conf))
+                    continue
+                ratio = min(1.0, max(float(area) / ref, floor))
+                frame_out.append((name, conf * ratio**exponent))
+            node_out.append(frame_out)
+        out.append(node_out)
+    return out
+
+
+def presence_from_detections(node_ids: Sequence[int], detections: NodeDetections, conf: LabelConfig,
+                             vocabulary: Vocabulary, areas: NodeAreas | None = None) -> NodePresence:
     """Aggregate each node's per-frame detections and derive the presence of every concept (the label stage).
 
     The room fit's pseudo-count is ``room_prior_share`` of the map's median labelled frames per node, so
-    that it means the same at any frame rate, frame stride or keyframe count.
+    that it means the same at any frame rate, frame stride or keyframe count. With ``areas`` (each
+    detection's box area share) presence and room fit use :func:`prominence_weights`; the objects
+    returned (what the labels list) keep the detector's confidences.
     """
     if len(node_ids) != len(detections):
         raise ShapeError(f"{len(node_ids)} node ids but detections for {len(detections)} nodes")
     objects = tuple(aggregate_node(n, d, min_confidence=conf.min_confidence, min_keyframes=conf.min_keyframes)
                     for n, d in zip(node_ids, detections, strict=True))
+    weighted, weighted_objects = detections, objects
+    if areas is not None and conf.prominence_exponent > 0:
+        weighted = prominence_weights(detections, areas, quantile=conf.prominence_quantile,
+                                      exponent=conf.prominence_exponent, min_confidence=conf.min_confidence)
+        weighted_objects = tuple(aggregate_node(n, d, min_confidence=0.0, min_keyframes=conf.min_keyframes)
+                                 for n, d in zip(node_ids, weighted, strict=True))
     affinity = np.zeros((len(objects), len(conf.rooms)), dtype=np.float64)
     prior_frames = conf.room_prior_share * float(np.median([len(d) for d in detections])) if detections else 0.0
-    for row, (node, dets) in enumerate(zip(objects, detections, strict=True)):
+    for row, (node, dets) in enumerate(zip(objects, weighted, strict=True)):
         affinity[row] = frame_room_affinity(dets, conf.rooms, conf.empty_room, conf.room_sharpness,
                                             completeness=conf.room_completeness, prior_frames=prior_frames,
-                                            min_confidence=conf.min_confidence, classes=set(node.objects))
-    presence = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness,
+                                            min_confidence=conf.min_confidence if weighted is detections else 0.0,
+                                            classes=set(node.objects), evidence_exponent=conf.room_evidence_exponent)
+    presence = node_presence(weighted_objects, vocabulary, conf.empty_room, conf.room_sharpness,
                              object_share=conf.object_share, room_presence=affinity)
-    support = node_presence(objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
+    support = node_presence(weighted_objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
                             room_presence=affinity)
     return NodePresence(objects, affinity, presence, support)
 

@@ -7,6 +7,7 @@ embeddings list the labels' checksum, so a reader refuses labels left over from 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -203,14 +204,15 @@ def read_queries(path: Path) -> list[LabelledQuery]:
     return out
 
 
-def sidecar_visible_objects(image_paths: Sequence[str | None]) -> list[list[str] | None]:
-    """Visible COCO classes of each image from its sequence's simulator sidecar (None where unknown).
+def sidecar_visible_objects(image_paths: Sequence[str | None]) -> list[list[tuple[str, float]] | None]:
+    """Visible COCO classes of each image and the share of the image each covers, from its sequence's simulator
+    sidecar (None where the image is unknown; area NaN where the sidecar predates ``visible_object_areas``).
 
-    An image ``<sequence>/std_cam/<name>`` is looked up by name in ``<sequence>/groundtruth/frames.parquet``
-    (column ``visible_objects``); each sidecar is read once.
+    An image ``<sequence>/std_cam/<name>`` is looked up by name in ``<sequence>/groundtruth/frames.parquet``;
+    each sidecar is read once.
     """
-    cache: dict[Path, dict[str, list[str]] | None] = {}
-    out: list[list[str] | None] = []
+    cache: dict[Path, dict[str, list[tuple[str, float]]] | None] = {}
+    out: list[list[tuple[str, float]] | None] = []
     for raw in image_paths:
         if not raw:
             out.append(None)
@@ -220,15 +222,28 @@ def sidecar_visible_objects(image_paths: Sequence[str | None]) -> list[list[str]
         if sidecar not in cache:
             cache[sidecar] = None
             if sidecar.is_file():
-                try:
-                    table = pq.read_table(sidecar, columns=["image_name", "visible_objects"])
-                except (pa.ArrowInvalid, OSError, KeyError) as exc:
-                    raise InputError(f"{sidecar}: unreadable ground-truth sidecar ({exc})") from None
-                cache[sidecar] = {
-                    str(n): list(v or [])
-                    for n, v in zip(table.column("image_name").to_pylist(),
-                                    table.column("visible_objects").to_pylist(), strict=True)
-                }
+                cache[sidecar] = _read_sidecar(sidecar)
         lookup = cache[sidecar]
         out.append(None if lookup is None else lookup.get(path.name))
     return out
+
+
+def _read_sidecar(sidecar: Path) -> dict[str, list[tuple[str, float]]]:
+    try:
+        names = pq.read_schema(sidecar).names
+        columns = ["image_name", "visible_objects"] + (["visible_object_areas"] if "visible_object_areas" in names
+                                                        else [])
+        table = pq.read_table(sidecar, columns=columns)
+    except (pa.ArrowInvalid, OSError, KeyError) as exc:
+        raise InputError(f"{sidecar}: unreadable ground-truth sidecar ({exc})") from None
+    objects = table.column("visible_objects").to_pylist()
+    areas = (table.column("visible_object_areas").to_pylist() if "visible_object_areas" in columns
+             else [None] * len(objects))
+    lookup: dict[str, list[tuple[str, float]]] = {}
+    for name, frame_objects, frame_areas in zip(table.column("image_name").to_pylist(), objects, areas, strict=True):
+        frame_objects = list(frame_objects or [])
+        if frame_areas is None or len(frame_areas) != len(frame_objects):
+            frame_areas = [math.nan] * len(frame_objects)
+        lookup[str(name)] = [(str(o), math.nan if a is None else float(a))
+                             for o, a in zip(frame_objects, frame_areas, strict=True)]
+    return lookup

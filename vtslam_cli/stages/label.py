@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import math
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,8 @@ from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantic import (
     FrameSource,
     LabelConfig,
+    NodeAreas,
+    NodeDetections,
     build_vocabulary,
     describe,
     node_frames,
@@ -118,49 +121,54 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
 
 def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]],
                             images: list[list[str | None]], progress: ProgressFn
-                            ) -> list[list[list[tuple[str, float]]]]:
-    """Per node, per listed frame: the simulator's visible objects with confidence 1."""
+                            ) -> tuple[NodeDetections, NodeAreas]:
+    """Per node, per listed frame: the simulator's visible objects with confidence 1, and their box areas."""
     flat = [p for row in images for p in row]
     visible = sidecar_visible_objects(flat)
     frames_objects: list[list[str]] | None = None
     if any(v is None for v in visible) and FRAMES.path(graph_dir).exists():
         frames, _ = read_frames(graph_dir)
         frames_objects = frames.visible_objects
-    out: list[list[list[tuple[str, float]]]] = []
+    detections: list[list[list[tuple[str, float]]]] = []
+    areas: list[list[list[float]]] = []
     k = 0
     missing = 0
     for frames in frames_per_node:
-        node_dets = []
+        node_dets, node_areas = [], []
         for frame in frames:
-            objects = visible[k]
-            if objects is None and frames_objects is not None and 0 <= int(frame) < len(frames_objects):
-                objects = frames_objects[int(frame)]
-            if objects is None:
+            seen = visible[k]
+            if seen is None and frames_objects is not None and 0 <= int(frame) < len(frames_objects):
+                seen = [(str(o), math.nan) for o in frames_objects[int(frame)]]
+            if seen is None:
                 missing += 1
-                objects = []
-            node_dets.append([(str(o), 1.0) for o in objects])
+                seen = []
+            node_dets.append([(name, 1.0) for name, _ in seen])
+            node_areas.append([area for _, area in seen])
             k += 1
-        out.append(node_dets)
-        progress(len(out), graph.num_nodes, "ground truth")
+        detections.append(node_dets)
+        areas.append(node_areas)
+        progress(len(detections), graph.num_nodes, "ground truth")
     if flat and missing == len(flat):
         raise InputError(
             "detector groundtruth needs the simulator's visible objects (groundtruth/frames.parquet next to "
             "std_cam/, or visible_objects in the run's frames table); this graph's frames have none"
         )
-    return out
+    return detections, areas
 
 
 def _image_detections(conf: LabelConfig, images: list[list[str | None]],
-                      progress: ProgressFn) -> tuple[list[list[list[tuple[str, float]]]], str]:
+                      progress: ProgressFn) -> tuple[NodeDetections, NodeAreas, str]:
+    """Per node, per listed frame: the detector's classes and confidences, and their box areas."""
     import cv2
 
     detector = load_detector(parse_detector(conf.detector), min_confidence=conf.min_confidence,
                              nms_iou=conf.nms_iou)
     total = sum(len(row) for row in images)
     done = 0
-    out = []
+    detections: list[list[list[tuple[str, float]]]] = []
+    areas: list[list[list[float]]] = []
     for row in images:
-        node_dets = []
+        node_dets, node_areas = [], []
         for path in row:
             if path is None:
                 raise InputError("a frame has no image path (the dataset has no images); use "
@@ -168,11 +176,14 @@ def _image_detections(conf: LabelConfig, images: list[list[str | None]],
             image = cv2.imread(path, cv2.IMREAD_COLOR)
             if image is None:
                 raise InputError(f"cannot read frame image {path}")
-            node_dets.append([(d.label, d.confidence) for d in detector.detect(image)])
+            found = detector.detect(image)
+            node_dets.append([(d.label, d.confidence) for d in found])
+            node_areas.append([max(0.0, d.box[2] - d.box[0]) * max(0.0, d.box[3] - d.box[1]) for d in found])
             done += 1
             progress(done, total, Path(path).name)
-        out.append(node_dets)
-    return out, detector.name
+        detections.append(node_dets)
+        areas.append(node_areas)
+    return detections, areas, detector.name
 
 
 def check_config(conf: LabelConfig) -> None:
@@ -246,17 +257,17 @@ def run(
     images = frame_image_paths(graph, graph_dir, frames_per_node)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.GROUNDTRUTH:
-        detections = _groundtruth_detections(graph, graph_dir, frames_per_node, images, progress)
+        detections, areas = _groundtruth_detections(graph, graph_dir, frames_per_node, images, progress)
         detector_name = spec.kind.value
     else:
-        detections, detector_name = _image_detections(conf, images, progress)
+        detections, areas, detector_name = _image_detections(conf, images, progress)
     if encoder is None:
         encoder = load_text_encoder(conf.text_encoder)
     elif encoder.name != conf.text_encoder.value:
         raise InputError(f"text encoder {encoder.name!r} given, the config asks for {conf.text_encoder.value!r}")
     vocabulary = build_vocabulary(conf.rooms, conf.object_names)
     room_names = [r.name for r in conf.rooms]
-    nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary)
+    nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary, areas)
     labels: list[NodeLabel] = []
     for row, objects in enumerate(nodes.objects):
         affinity = nodes.room_affinity[row]
