@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.core.test_render import TestObjects, box_scene
-from vtslam_cli.core.panorama import column_signature, compass, relative_yaw_rad
+from vtslam_cli.core.panorama import column_signature, compass
 from vtslam_cli.core.render import Camera, Condition, Projection, Renderer
 from vtslam_cli.errors import ShapeError
 
@@ -37,7 +37,7 @@ class TestRelativeYaw:
     @given(st.integers(-64, 64))
     def test_a_circular_shift_is_recovered_exactly(self, k: int) -> None:
         image = np.random.default_rng(3).integers(0, 255, (9, 128, 3)).astype(np.uint8)
-        yaw = relative_yaw_rad(column_signature(np.roll(image, k, axis=1)), column_signature(image))
+        yaw = compass(column_signature(np.roll(image, k, axis=1)), column_signature(image))[0]
         expected = 2 * math.pi * (k if k != -64 else 64) / 128
         assert math.isclose(yaw, expected, abs_tol=1e-9)
 
@@ -48,12 +48,12 @@ class TestRelativeYaw:
         for turn_rad in (0.1, 1.3, -2.2, math.pi - 0.05):
             turned = pose + np.array([0.0, 0.0, turn_rad])
             new = column_signature(renderer.render(turned, 1).image)  # other sensor noise
-            error = (relative_yaw_rad(new, old) - turn_rad + math.pi) % (2 * math.pi) - math.pi
+            error = (compass(new, old)[0] - turn_rad + math.pi) % (2 * math.pi) - math.pi
             assert abs(error) <= 2 * math.pi / 128 + 1e-9, turn_rad  # within a column
 
     def test_rejects_mismatched_signatures(self) -> None:
         with pytest.raises(ShapeError, match="one shape"):
-            relative_yaw_rad(np.zeros((9, 32)), np.zeros((9, 16)))
+            compass(np.zeros((9, 32)), np.zeros((9, 16)))
 
 
 class TestCompassAgreement:
@@ -62,8 +62,7 @@ class TestCompassAgreement:
         pose = np.array([0.3, -0.2, 0.4])
         old = column_signature(renderer.render(pose, 0).image)
         yaw, here = compass(column_signature(renderer.render(pose + np.array([0.0, 0.0, 2.0]), 1).image), old)
-        assert yaw == relative_yaw_rad(column_signature(renderer.render(pose + np.array([0.0, 0.0, 2.0]), 1).image),
-                                       old)
+        assert abs(yaw - 2.0) < 0.1, yaw
         _, away = compass(column_signature(renderer.render(pose + np.array([-1.5, 1.2, 2.0]), 1).image), old)
         assert here > 0.9 and away < here - 0.2, (here, away)
 

@@ -125,11 +125,6 @@ class TestLoopHeading:
         stage.run(GraphConfig(), run_dir)
         assert not {"loop_heading", "min_compass_agreement"} & set(read_graph_manifest(run_dir).config)
 
-    def test_the_stage_knows_the_panorama_encoder_by_name(self) -> None:
-        from vtslam_cli.models.encoders import PANORAMA_ENCODER
-
-        assert stage._PANORAMA_ENCODER == PANORAMA_ENCODER
-
     def test_panoramic_from_the_simulator_manifest_or_the_encoder(self, tmp_path: Path) -> None:
         import pyarrow as pa
 

@@ -24,7 +24,11 @@ import numpy as np
 
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["column_signature", "compass", "relative_yaw_rad"]
+__all__ = ["PANORAMA_ENCODER", "column_signature", "compass"]
+
+#: Name of the rotation-invariant encoder for 360° panoramas (:mod:`vtslam_cli.models.panorama`); here, with
+#: no model import, so that build-graph can tell a panoramic recording by the encoder it was embedded with.
+PANORAMA_ENCODER = "efficientnet-lite0-pano"
 
 
 def column_signature(image: np.ndarray, bands: int = 3) -> np.ndarray:
@@ -45,17 +49,11 @@ def column_signature(image: np.ndarray, bands: int = 3) -> np.ndarray:
     return (profile / (np.linalg.norm(profile, axis=1, keepdims=True) + 1e-6)).astype(np.float32)
 
 
-def relative_yaw_rad(signature_new: np.ndarray, signature_old: np.ndarray) -> float:
-    """Heading of the new view minus that of the old (rad, in (−π, π], positive = turned left).
-
-    Both are :func:`column_signature` outputs of panoramas of equal width W; the answer is a whole
-    number of columns (2π/W rad each).
-    """
-    return compass(signature_new, signature_old)[0]
-
-
 def compass(signature_new: np.ndarray, signature_old: np.ndarray) -> tuple[float, float]:
-    """(:func:`relative_yaw_rad`, agreement): the turn, and how well the two views line up at it.
+    """(yaw, agreement): heading of the new view minus that of the old, and how well the two line up at it.
+
+    Both are :func:`column_signature` outputs of panoramas of equal width W; the yaw (rad, in (−π, π],
+    positive = turned left) is a whole number of columns (2π/W rad each).
 
     The agreement is the correlation of the two signatures at the best turn, averaged over their K
     rows (in [−1, 1]; 1: one view is the other turned). It is high only for views taken at one spot.

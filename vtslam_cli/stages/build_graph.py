@@ -26,7 +26,7 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.graph import Decision, Graph, PoseFrame
 from vtslam_cli.core.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.graph_eval import MapEvaluation, evaluate_map
-from vtslam_cli.core.panorama import column_signature, compass
+from vtslam_cli.core.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
@@ -120,10 +120,6 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
     return PoseFrame.ODOMETRY if source is PoseSource.ODOMETRY else PoseFrame.GT
 
 
-#: the rotation-invariant encoder meant for 360° panoramas (``vtslam_cli.models.encoders.PANORAMA_ENCODER``;
-#: a test holds the two equal, so that this stage need not import the model registry)
-_PANORAMA_ENCODER = "efficientnet-lite0-pano"
-
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
 
@@ -142,7 +138,7 @@ def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -
             simulated = None
         if simulated is not None and simulated.stage == "simulate":
             return simulated.config.get("projection") == "panoramic"
-    return desc_manifest.extra.get("encoder_name") == _PANORAMA_ENCODER
+    return desc_manifest.extra.get("encoder_name") == PANORAMA_ENCODER
 
 
 def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) -> LoopHeading:
