@@ -32,8 +32,9 @@ def test_query_json_and_table(labelled: Path, capsys: pytest.CaptureFixture[str]
     payload = json.loads(result.out)
     assert payload["accepted"] and len(payload["matches"]) == 2
     assert payload["matches"][0]["category"] == "TL" and "toilet" in payload["matches"][0]["objects"]
+    assert {u["concept"].split(":")[0] for u in payload["understood"]} <= {"room", "object"}
     table = run_cli(capsys, ["query", labelled, "go to the kitchen"])
-    assert table.code == 0 and "kitchen" in table.out and "understood as" in table.out
+    assert table.code == 0 and "kitchen (room)" in table.out and "understood as" in table.out
 
 
 def test_query_rejected_exits_1(labelled: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -75,7 +75,8 @@ def _matches_table(answer: Answer, title: str) -> Table:
 
 
 def _understood(answer: Answer) -> str:
-    parts = [f"{c} {p:.2f}" for c, p in answer.understood]
+    parts = [f"{name} ({kind}) {p:.2f}" for (kind, _, name), p in
+             ((c.partition(":"), p) for c, p in answer.understood)]
     return f"understood as: {', '.join(parts)} (background {answer.background:.2f})" if parts else ""
 
 

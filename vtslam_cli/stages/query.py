@@ -102,7 +102,7 @@ class Answer:
     best_score: float
     min_score: float
     matches: tuple[Match, ...]
-    understood: tuple[tuple[str, float], ...]  # the most probable concepts with p(concept | query)
+    understood: tuple[tuple[str, float], ...]  # the most probable concepts ("room:toilet") with p(concept | query)
     background: float  # probability mass on the background (places the map's vocabulary does not name)
 
 
@@ -176,7 +176,7 @@ class QueryEngine:
         if self.conf.method is QueryMethod.CONCEPTS and len(keys):
             prob = scores.concept_probability[i]
             top = np.argsort(-prob, kind="stable")[:3]
-            understood = tuple((keys[c].split(":", 1)[1], float(prob[c])) for c in top)
+            understood = tuple((keys[c], float(prob[c])) for c in top)
         return Answer(text, best >= self.conf.min_score, best, self.conf.min_score, matches, understood,
                       float(scores.background_probability[i]))
 
