@@ -91,7 +91,8 @@ def label_command(
     overwrite: Overwrite = False,
     as_json: JsonFlag = False,
 ) -> None:
-    """Detect objects in every keyframe of every node, describe each node in a sentence and embed it."""
+    """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
+    types, describe it in a sentence and embed it."""
     from vtslam_cli.core.semantic import LabelConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import label as label_stage
