@@ -60,7 +60,7 @@ def _speed(report, width: int, height: int, frames: int) -> None:
         # the stage's pipeline on every core (worker start-up included)
         workers = min(2, os.cpu_count() or 1)
         start = time.perf_counter()
-        for i, (data, _) in enumerate(render_frames(renderer, route.pose_map, 90, workers)):
+        for i, (data, _, _) in enumerate(render_frames(renderer, route.pose_map, 90, workers)):
             (Path(tmp) / f"{i}.jpeg").write_bytes(data)
         parallel = frames / (time.perf_counter() - start)
     target = SPEED_TARGETS[(width, height)]
