@@ -280,13 +280,15 @@ label:
   # Frames that show nothing added to a node's mean room fit (a pseudo-count), as a share (≥ 0) of the map's
   # median labelled frames per node: a room type shown in a handful of frames (a short segment looking through
   # a doorway) counts less than one shown in dozens, so of two nodes that fit a room alike the better-seen one
-  # answers. Chosen on the calibration queries (see min_score).
+  # answers; likewise a node that saw nothing in n frames fits empty_room n / (n + prior). Chosen on the
+  # calibration queries (see min_score).
   room_prior_share: 0.08
   # How large an object shows (its box's share of the image) says whether it is at the place or seen from
   # elsewhere: a detection's weight is its confidence × min(1, area / reference) ** prominence_exponent, the
-  # reference being this quantile of its class's box areas over the map (the map's closest views of that
-  # class). A toilet seen from the stairs through a doorway three metres away then counts less than the same
-  # toilet from inside. 0 turns it off; detections without a box (old simulator sidecars) keep their confidence.
+  # reference being this quantile of its class's box areas over the map (0.75: an object shown as large as the
+  # map's closest quarter of views of its class is fully present). A toilet seen from the stairs through a
+  # doorway three metres away then counts less than the same toilet from inside. 0 turns it off; detections
+  # without a box (old simulator sidecars) keep their confidence.
   prominence_quantile: 0.75
   prominence_exponent: 0.25
   # A labelled frame's room fit counts with its strongest weight raised to this (0: every fitting frame counts
