@@ -15,7 +15,9 @@ from vtslam_cli.core.align import (
     align_graphs,
     apply_se2,
     circular_mean,
+    compose_se2,
     fit_se2,
+    inverse_se2,
     mutual_descriptor_matches,
     mutual_matches,
     node_similarity,
@@ -98,6 +100,15 @@ class TestCircularMean:
         moved = circular_mean(theta + shift)
         assert -np.pi < moved <= np.pi
         assert abs(np.angle(np.exp(1j * (moved - base - shift)))) < 1e-9
+
+
+@given(angles, st.floats(-50, 50), st.floats(-50, 50), angles, st.floats(-50, 50), st.floats(-50, 50))
+@settings(max_examples=50)
+def test_compose_and_inverse_se2_act_on_points_as_maps(ta, xa, ya, tb, xb, yb):
+    a, b = np.array([ta, xa, ya]), np.array([tb, xb, yb])
+    points = np.random.default_rng(0).uniform(-20, 20, size=(5, 2))
+    np.testing.assert_allclose(apply_se2(compose_se2(a, b), points), apply_se2(a, apply_se2(b, points)), atol=1e-8)
+    np.testing.assert_allclose(apply_se2(inverse_se2(a), apply_se2(a, points)), points, atol=1e-8)
 
 
 class TestFitSe2:

@@ -57,7 +57,9 @@ __all__ = [
     "align_graphs",
     "apply_se2",
     "circular_mean",
+    "compose_se2",
     "fit_se2",
+    "inverse_se2",
     "mutual_descriptor_matches",
     "mutual_matches",
     "node_similarity",
@@ -256,6 +258,27 @@ def apply_se2(transform: np.ndarray, pose: np.ndarray) -> np.ndarray:
     if pose.shape[1] == 3:
         out[:, 2] = wrap_angle(pose[:, 2] + theta)
     return out
+
+
+def inverse_se2(transform: np.ndarray) -> np.ndarray:
+    """(theta, tx, ty) of the inverse transform: p = R(−theta) (q − t)."""
+    return _transform_of(relative(_pose_of(transform), np.zeros(3)))
+
+
+def compose_se2(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
+    """(theta, tx, ty) of ``outer`` after ``inner``: p ↦ outer(inner(p))."""
+    return _transform_of(compose(_pose_of(outer), _pose_of(inner)))
+
+
+def _pose_of(transform: np.ndarray) -> np.ndarray:
+    """A transform (theta, tx, ty) as the pose (x, y, theta) of the frame it maps onto."""
+    theta, tx, ty = (float(v) for v in np.asarray(transform, dtype=float).reshape(3))
+    return np.array([tx, ty, theta])
+
+
+def _transform_of(pose: np.ndarray) -> np.ndarray:
+    """The pose (x, y, theta) of a frame as the transform (theta, tx, ty) into it."""
+    return np.array([float(pose[2]), float(pose[0]), float(pose[1])])
 
 
 def fit_se2(src_xy: np.ndarray, dst_xy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -540,9 +563,7 @@ def register(
 
 def transform_graph(graph: Graph, transform: np.ndarray, pose_frame: PoseFrame | None = None) -> Graph:
     """A copy of ``graph`` with poses and covariances moved by (theta_rad, tx_m, ty_m)."""
-    theta = float(np.asarray(transform, dtype=float).reshape(3)[0])
-    c, s = np.cos(theta), np.sin(theta)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    rot = _rotation3(float(np.asarray(transform, dtype=float).reshape(3)[0]))
     cov = rot[None] @ graph.cov @ rot.T[None]
     pose = apply_se2(transform, graph.pose) if graph.num_nodes else graph.pose.copy()
     return graph.with_poses(pose, cov, pose_frame)
@@ -1106,14 +1127,14 @@ def align_graphs(
         first = int(position[0])
         own = graphs[first]
         to_first = (fit_se2(node_pose[first][:, :2], own.pose[:, :2]) if own.num_nodes >= 2
-                    else _inverse_se2(registrations[first].transform))
+                    else inverse_se2(registrations[first].transform))
         node_pose = [apply_se2(to_first, p) for p in node_pose]
         rot = _rotation3(float(to_first[0]))
         node_cov = [rot[None] @ c @ rot.T[None] for c in node_cov]
         if first != 0:  # registrations relative to the first input; the processing reference takes its statistics
             onto_reference = registrations[first]
-            from_first = _inverse_se2(onto_reference.transform)
-            registrations = [dataclasses.replace(r, transform=_compose_se2(from_first, r.transform), estimated=True)
+            from_first = inverse_se2(onto_reference.transform)
+            registrations = [dataclasses.replace(r, transform=compose_se2(from_first, r.transform), estimated=True)
                              for r in registrations]
             registrations[0] = dataclasses.replace(onto_reference, transform=registrations[0].transform)
             registrations[first] = identity
@@ -1254,19 +1275,6 @@ def _reorder_matches(matches: dict[tuple[int, int], _PairMatch], order: Sequence
             out[(a, b)] = _PairMatch(np.ascontiguousarray(m.node_sim), np.ascontiguousarray(m.pairs[keep]),
                                      m.cosine[keep])
     return out
-
-
-def _inverse_se2(transform: np.ndarray) -> np.ndarray:
-    """(theta, tx, ty) of the inverse transform: p = R(−theta) (q − t)."""
-    theta, tx, ty = (float(v) for v in np.asarray(transform, dtype=float).reshape(3))
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([-theta, -(c * tx + s * ty), s * tx - c * ty])
-
-
-def _compose_se2(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
-    """(theta, tx, ty) of ``outer`` after ``inner``: p ↦ outer(inner(p))."""
-    t = apply_se2(outer, np.asarray(inner, dtype=float).reshape(1, 3)[:, 1:])[0]
-    return np.array([float(wrap_angle(float(outer[0]) + float(inner[0]))), t[0], t[1]])
 
 
 def _rotation3(theta_rad: float) -> np.ndarray:

@@ -52,6 +52,8 @@ from vtslam_cli.core.align import (
     Views,
     align_graphs,
     apply_se2,
+    compose_se2,
+    inverse_se2,
     offset_frames,
     transform_graph,
 )
@@ -304,15 +306,6 @@ def _floorplan_of(run_dir: Path, manifest: Manifest) -> str | None:
         frames = _frames_manifest(run_dir)
         folder = frames.extra.get("floorplan") if frames is not None else None
     return None if folder is None else str(folder)
-
-
-def _compose_inverse_then(a: tuple[float, float, float], b: tuple[float, float, float]) -> np.ndarray:
-    """a⁻¹ ∘ b as (theta, tx, ty): points of frame B taken into frame A through the common map frame."""
-    ta, xa, ya = a
-    tb, xb, yb = b
-    c, s = np.cos(-ta), np.sin(-ta)
-    moved = apply_se2(np.array([tb, xb, yb]), np.zeros((1, 2)))[0] - np.array([xa, ya])
-    return np.array([tb - ta, c * moved[0] - s * moved[1], s * moved[0] + c * moved[1]])
 
 
 def _summaries(dirs: Sequence[Path], graphs: Sequence[Graph], result: AlignResult) -> tuple[InputSummary, ...]:
@@ -673,7 +666,7 @@ def run(
         gt_transform = None
         ref, own_frame = gt_frames[0], gt_frames[k]
         if k > 0 and ref is not None and own_frame is not None and ref.map_sha256 == own_frame.map_sha256:
-            gt_transform = _compose_inverse_then(ref.traj_to_map, own_frame.traj_to_map)
+            gt_transform = compose_se2(inverse_se2(np.asarray(ref.traj_to_map)), np.asarray(own_frame.traj_to_map))
         n_segments = _segment_count(g, segments_tables[k], m)
         items.append(_Input(d, m, _absolute_images(g, frames_tables[k]), own, frame_offset, segment_offset,
                             n_segments, gt_transform))
