@@ -493,32 +493,34 @@ def _grouped_pair_match(desc_a: np.ndarray, owner_a: np.ndarray, n_a: int, group
     labels_b = np.zeros(len(desc_b), np.int64) if group_b is None else np.asarray(group_b, np.int64)
     if len(np.unique(labels_a)) <= 1 and len(np.unique(labels_b)) <= 1:
         return full
-    pairs = []
-    for ga in np.unique(labels_a):
-        rows_a = np.flatnonzero(labels_a == ga)
-        for gb in np.unique(labels_b):
-            rows_b = np.flatnonzero(labels_b == gb)
-            sub = _pair_match(desc_a[rows_a], owner_a[rows_a], n_a, desc_b[rows_b], owner_b[rows_b], n_b)
-            pairs.append(np.column_stack([rows_a[sub.pairs[:, 0]], rows_b[sub.pairs[:, 1]]]))
-    merged = np.concatenate(pairs, axis=0).reshape(-1, 2).astype(np.int64)
-    cosine = np.einsum("pd,pd->p", np.asarray(desc_a, np.float32)[merged[:, 0]],
-                       np.asarray(desc_b, np.float32)[merged[:, 1]]).astype(np.float32)
-    return _PairMatch(full.node_sim, merged, cosine)
+    group_pairs = [(ga, gb) for ga in np.unique(labels_a) for gb in np.unique(labels_b)]
+    pairs, cosine = _matches_by_group(desc_a, owner_a, n_a, labels_a, desc_b, owner_b, n_b, labels_b, group_pairs)
+    return _PairMatch(full.node_sim, pairs, cosine)
 
 
 def _within_match(desc: np.ndarray, owner: np.ndarray, n: int, group: np.ndarray) -> _PairMatch:
     """Mutual keyframe matches between the recordings (groups) of one fused input, for appearance factors."""
     labels = np.asarray(group, np.int64)
+    groups = np.unique(labels)
+    group_pairs = [(ga, gb) for ga in groups for gb in groups if gb > ga]
+    pairs, cosine = _matches_by_group(desc, owner, n, labels, desc, owner, n, labels, group_pairs)
+    return _PairMatch(np.full((n, n), -1.0, np.float32), pairs, cosine)
+
+
+def _matches_by_group(desc_a: np.ndarray, owner_a: np.ndarray, n_a: int, labels_a: np.ndarray,
+                      desc_b: np.ndarray, owner_b: np.ndarray, n_b: int, labels_b: np.ndarray,
+                      group_pairs: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Mutual keyframe matches (P, 2) rows of a ↔ rows of b, taken within each (group of a, group of b)
+    pair, and their cosines (P,) float32."""
     pairs = []
-    for ga in np.unique(labels):
-        for gb in np.unique(labels[labels > ga]):
-            rows_a, rows_b = np.flatnonzero(labels == ga), np.flatnonzero(labels == gb)
-            sub = _pair_match(desc[rows_a], owner[rows_a], n, desc[rows_b], owner[rows_b], n)
-            pairs.append(np.column_stack([rows_a[sub.pairs[:, 0]], rows_b[sub.pairs[:, 1]]]))
+    for ga, gb in group_pairs:
+        rows_a, rows_b = np.flatnonzero(labels_a == ga), np.flatnonzero(labels_b == gb)
+        sub = _pair_match(desc_a[rows_a], owner_a[rows_a], n_a, desc_b[rows_b], owner_b[rows_b], n_b)
+        pairs.append(np.column_stack([rows_a[sub.pairs[:, 0]], rows_b[sub.pairs[:, 1]]]))
     merged = np.concatenate(pairs, axis=0).reshape(-1, 2).astype(np.int64) if pairs else np.zeros((0, 2), np.int64)
-    d = np.asarray(desc, np.float32)
-    cosine = np.einsum("pd,pd->p", d[merged[:, 0]], d[merged[:, 1]]).astype(np.float32)
-    return _PairMatch(np.full((n, n), -1.0, np.float32), merged, cosine)
+    cosine = np.einsum("pd,pd->p", np.asarray(desc_a, np.float32)[merged[:, 0]],
+                       np.asarray(desc_b, np.float32)[merged[:, 1]]).astype(np.float32)
+    return merged, cosine
 
 
 def register_matches(ref_xy: np.ndarray, new_xy: np.ndarray, config: AlignConfig,
