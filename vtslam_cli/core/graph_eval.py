@@ -171,8 +171,7 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     if len(pairs) == 0:
         return set()
     fa, fb = ok[pairs[:, 0]], ok[pairs[:, 1]]
-    room_arr = np.array([r if r is not None else "" for r in room], dtype=object)
-    keep = (room_arr[fa] == room_arr[fb]) & (np.abs(arc[fb] - arc[fa]) >= min_path_m)
+    keep = _one_room_after_travel(fa, fb, _room_instances(room), arc, min_path_m)
     if gt_theta is not None:
         theta = np.asarray(gt_theta, float)
         dtheta = np.abs(wrap_angle(theta[fa] - theta[fb]))  # in [0, π], NaN unknown
@@ -266,6 +265,7 @@ def evaluate_map(
     rows = {int(node): row for row, node in enumerate(graph.node_id)}
     gt_xy_frames = trajectory.gt[:, :2]
     labelled = bool(len(room)) and any(r is not None for r in room)
+    room_arr = _room_instances(room) if labelled else None  # (N,) room instance per frame, "" unknown
 
     # rooms covered, purity, nodes per room instance
     rooms_visited = sorted({r for r in room if r is not None}) if labelled else []
@@ -275,7 +275,6 @@ def evaluate_map(
         rooms_covered = _ratio(len(set(node_rooms) & set(rooms_visited)), len(rooms_visited))
         nodes_per_room = _ratio(len(node_rooms), len(rooms_visited))
         purities = []
-        room_arr = np.array([r if r is not None else "" for r in room], dtype=object)
         for node, majority in zip(graph.node_id.tolist(), graph.room, strict=True):
             frames = np.flatnonzero(trajectory.node == node)
             if majority is not None and len(frames):
@@ -305,7 +304,6 @@ def evaluate_map(
     recalled_seg: set[int] = set()
     pair_dist: list[float] = []
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    room_arr = np.array([r if r is not None else "" for r in room], dtype=object) if labelled else None
     arc = _arc_length_m(gt_xy_frames)
     for d in accepted:
         members = graph.segments[rows[d.node]] if d.node in rows else ()
@@ -318,9 +316,9 @@ def evaluate_map(
             if frame_revisits is not None:
                 pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
             else:
-                pair_ok = (room_arr is not None and room_arr[d.frame_new] != ""
-                           and room_arr[d.frame_new] == room_arr[d.frame_old] and dist <= revisit_radius_m
-                           and abs(arc[d.frame_new] - arc[d.frame_old]) >= revisit_min_path_m)
+                pair_ok = (room_arr is not None and dist <= revisit_radius_m
+                           and bool(_one_room_after_travel(np.array([d.frame_new]), np.array([d.frame_old]),
+                                                           room_arr, arc, revisit_min_path_m)[0]))
         else:
             unpaired += 1
             pair_ok = segment_ok
@@ -401,6 +399,18 @@ def evaluate_map(
         lc_pair_gt_distance_median_m=float(np.median(pair_dist)) if pair_dist else None,
         lc_pair_gt_distance_max_m=max(pair_dist) if pair_dist else None,
     )
+
+
+def _room_instances(room: Sequence[str | None]) -> np.ndarray:
+    """(N,) object array of each frame's room instance, "" where unknown."""
+    return np.array([r if r is not None else "" for r in room], dtype=object)
+
+
+def _one_room_after_travel(fa: np.ndarray, fb: np.ndarray, room_arr: np.ndarray, arc: np.ndarray,
+                           min_path_m: float) -> np.ndarray:
+    """Which frame pairs (fa[i], fb[i]) lie in one known room instance with at least ``min_path_m`` of travel
+    between them: the revisit rule, less its distance bound (see the module docstring)."""
+    return (room_arr[fa] != "") & (room_arr[fa] == room_arr[fb]) & (np.abs(arc[fb] - arc[fa]) >= min_path_m)
 
 
 def _arc_length_m(gt_xy: np.ndarray) -> np.ndarray:
