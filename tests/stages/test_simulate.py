@@ -102,6 +102,13 @@ class TestRuns:
         again = simulate.run(conf, tmp_path / "a")
         assert again.skipped and again.summary == first.summary == second.summary
 
+    def test_a_sequence_of_an_older_schema_rerenders(self, tmp_path: Path) -> None:
+        conf = sim_config("simulate.frames=20")
+        simulate.run(conf, tmp_path / "a")
+        manifest = tmp_path / "a" / "groundtruth" / "frames.manifest.json"
+        manifest.write_text(manifest.read_text().replace('"schema_version": 2', '"schema_version": 1'))
+        assert not simulate.run(conf, tmp_path / "a").skipped
+
     def test_parallel_workers_write_the_same_bytes(self, tmp_path: Path) -> None:
         serial = simulate.run(sim_config("simulate.frames=70", "simulate.workers=1"), tmp_path / "one")
         parallel = simulate.run(sim_config("simulate.frames=70", "simulate.workers=2"), tmp_path / "two")

@@ -203,7 +203,7 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
             config.pop(key)
     inputs = _inputs(trajectory)
     gt_path = out_dir / GROUNDTRUTH
-    if not overwrite and is_fresh(gt_path, config, inputs) and read_manifest(gt_path).schema_version == _SCHEMA_VERSION:
+    if not overwrite and is_fresh(gt_path, config, inputs, _SCHEMA_VERSION):
         return SimulateOutputs(out_dir, gt_path, _summary_of(read_manifest(gt_path).extra), skipped=True)
     _check_target(out_dir)
     sequence = _office_sequence(conf) if trajectory is None else _cold_sequence(conf, trajectory)
