@@ -94,12 +94,11 @@ class TestFreshnessAndLineage:
     def test_is_fresh(self, tmp_path: Path) -> None:
         path = tmp_path / "t.parquet"
         write_table(path, _table(), artefact="t", schema_version=1, **COMMON)
-        assert is_fresh(path, {"a": 1}, {"frames": "abc"})
-        assert not is_fresh(path, {"a": 2}, {"frames": "abc"})
-        assert not is_fresh(path, {"a": 1}, {"frames": "abd"})
-        assert not is_fresh(tmp_path / "absent.parquet", {}, {})
-        assert is_fresh(path, {"a": 1}, {"frames": "abc"}, schema_version=1)
-        assert not is_fresh(path, {"a": 1}, {"frames": "abc"}, schema_version=2)  # an older schema is stale
+        assert is_fresh(path, {"a": 1}, {"frames": "abc"}, 1)
+        assert not is_fresh(path, {"a": 2}, {"frames": "abc"}, 1)
+        assert not is_fresh(path, {"a": 1}, {"frames": "abd"}, 1)
+        assert not is_fresh(tmp_path / "absent.parquet", {}, {}, 1)
+        assert not is_fresh(path, {"a": 1}, {"frames": "abc"}, 2)  # an older schema is stale
 
     def test_stale_input_is_refused(self, tmp_path: Path) -> None:
         frames = write_table(tmp_path / "frames.parquet", _table(), artefact="frames", schema_version=1,

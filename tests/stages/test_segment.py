@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from vtslam_cli.core.segment import BoundaryPlacement, SegmentConfig, Similarity
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.descriptors import write_descriptors
-from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES
+from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 from vtslam_cli.stages import frames as frames_stage
 from vtslam_cli.stages import segment as stage
@@ -58,6 +59,20 @@ def test_writes_both_artefacts_then_skips(tmp_path: Path) -> None:
     assert not again.skipped
     changed = stage.run(dataclasses.replace(CONF, delta=0.05), run)
     assert not changed.skipped
+
+
+def test_artefacts_of_an_older_schema_are_recomputed(tmp_path: Path) -> None:
+    run = make_segment_run(tmp_path)
+    stage.run(CONF, run)
+    manifest_path = SEGMENTS.path(run).with_name("segments.manifest.json")
+    record = json.loads(manifest_path.read_text())
+    record["schema_version"] = SEGMENTS.schema_version - 1
+    manifest_path.write_text(json.dumps(record))
+    with pytest.raises(ArtefactError, match="schema version"):
+        read_segments(run)
+    assert not stage.run(CONF, run).skipped
+    segments, manifest = read_segments(run)
+    assert manifest.schema_version == SEGMENTS.schema_version and len(segments) >= 2
 
 
 def test_evaluate_against_rooms(tmp_path: Path) -> None:

@@ -218,15 +218,14 @@ def read_arrays(path: Path, artefact: str, schema_version: int) -> tuple[dict[st
     return arrays, manifest
 
 
-def is_fresh(path: Path, config: Mapping[str, Any], inputs: Mapping[str, str],
-             schema_version: int | None = None) -> bool:
-    """True when ``path`` exists, is intact, and was made from this config and these inputs (and, when
-    ``schema_version`` is given, in that version of its schema)."""
+def is_fresh(path: Path, config: Mapping[str, Any], inputs: Mapping[str, str], schema_version: int) -> bool:
+    """True when ``path`` exists, is intact, and was made from this config and these inputs in this version
+    of its schema: an artefact of an older vtslam is recomputed, not read and refused."""
     try:
         manifest = read_manifest(path)
     except ArtefactError:
         return False
-    if schema_version is not None and manifest.schema_version != schema_version:
+    if manifest.schema_version != schema_version:
         return False
     expected = json.loads(json.dumps(dict(config), default=_json_default))
     return manifest.config == expected and manifest.inputs == dict(inputs)

@@ -280,7 +280,7 @@ def graph_is_fresh(run_dir: Path, config: Mapping[str, Any], inputs: Mapping[str
                    *, with_decisions: bool = True, with_trajectory: bool = True) -> bool:
     """True when the graph of ``run_dir`` was built from this config and inputs and is complete."""
     run_dir = Path(run_dir)
-    if not is_fresh(NODES.path(run_dir), config, inputs):
+    if not is_fresh(NODES.path(run_dir), config, inputs, NODES.schema_version):
         return False
     nodes_manifest = read_graph_manifest(run_dir)
     wanted = [EDGES, NODE_DESCRIPTORS]

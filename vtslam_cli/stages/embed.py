@@ -147,7 +147,7 @@ def run(
     config = {"encoder": identity}
     inputs = {FRAMES.name: frames_manifest.sha256}
     path = DESCRIPTORS.path(out_dir)
-    if not overwrite and is_fresh(path, config, inputs):
+    if not overwrite and is_fresh(path, config, inputs, DESCRIPTORS.schema_version):
         report(count, count, "up to date")
         manifest = read_manifest(path, DESCRIPTORS.name, DESCRIPTORS.schema_version)
         dim = int(manifest.extra.get("dim", 0))

@@ -32,7 +32,7 @@ def run(dataset: Path, out_dir: Path, *, overwrite: bool = False) -> FramesOutpu
         read_dataset(dataset)  # raises the reader's one-line error
     inputs = {"dataset": dataset_fingerprint(dataset)}
     config: dict[str, Any] = {"dataset": str(dataset.resolve())}
-    if not overwrite and is_fresh(path, config, inputs):
+    if not overwrite and is_fresh(path, config, inputs, FRAMES.schema_version):
         frames, _ = read_frames(out_dir)
         return FramesOutputs(path, summarise(frames), skipped=True)
     frames = read_dataset(dataset)

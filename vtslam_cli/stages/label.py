@@ -246,9 +246,10 @@ def run(
     out_dir = graph_dir if out_dir is None else Path(out_dir)
     progress = progress or no_progress
     config, inputs, nodes_manifest = _config_and_inputs(conf, graph_dir)
-    if not overwrite and is_fresh(LABELS.path(out_dir), config, inputs):
+    if not overwrite and is_fresh(LABELS.path(out_dir), config, inputs, LABELS.schema_version):
         labels, labels_manifest = read_labels(out_dir, nodes_manifest)
-        if is_fresh(LABEL_EMBEDDINGS.path(out_dir), config, {**inputs, LABELS.name: labels_manifest.sha256}):
+        if is_fresh(LABEL_EMBEDDINGS.path(out_dir), config, {**inputs, LABELS.name: labels_manifest.sha256},
+                    LABEL_EMBEDDINGS.schema_version):
             extra = labels_manifest.extra
             return _summary(labels, out_dir, str(extra.get("detector")), str(extra.get("text_encoder")),
                             str(extra.get("frames", FrameSource.KEYFRAMES.value)), True)

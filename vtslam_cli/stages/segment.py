@@ -65,7 +65,8 @@ def run(
     inputs = {FRAMES.name: frames_manifest.sha256, DESCRIPTORS.name: desc_manifest.sha256}
     config = _config_dict(conf)
     frames_path, segments_path = SEGMENT_FRAMES.path(out_dir), SEGMENTS.path(out_dir)
-    if not overwrite and is_fresh(frames_path, config, inputs) and is_fresh(segments_path, config, inputs):
+    if not overwrite and is_fresh(frames_path, config, inputs, SEGMENT_FRAMES.schema_version) \
+            and is_fresh(segments_path, config, inputs, SEGMENTS.schema_version):
         extra = read_manifest(segments_path).extra
         return SegmentOutputs(frames_path, segments_path, int(extra.get("frames", 0)), int(extra.get("segments", 0)),
                               int(extra.get("valleys", 0)), None, int(extra.get("dense_windows", 0)), skipped=True)

@@ -169,7 +169,7 @@ def _cached_features(
     config = {"backbone": backbone.identity, "input_size": list(input_size), "recon_size": list(conf.recon_size)}
     path = feature_cache_path(cache_dir, ref.name, config)
     inputs = {"dataset": ref.fingerprint}
-    if is_fresh(path, config, inputs):
+    if is_fresh(path, config, inputs, TRAIN_FEATURES.schema_version):
         arrays, _ = read_arrays(path, TRAIN_FEATURES.name, TRAIN_FEATURES.schema_version)
         if len(arrays["features"]) == len(frames):
             return arrays["features"], arrays["thumbnails"]
@@ -240,8 +240,8 @@ def run(
     config = _config_record(conf, refs)
     inputs = {f"dataset:{ref.name}": ref.fingerprint for ref in refs} | {"backbone": backbone_identity(conf.backbone)}
     model_path = TRAINED_MODEL.path(out_dir)
-    artefacts = (model_path, TRAIN_EPOCHS.path(out_dir), TRAIN_PREDICTIONS.path(out_dir), TRAIN_CONFUSION.path(out_dir))
-    if not overwrite and all(is_fresh(p, config, inputs) for p in artefacts):
+    artefacts = (TRAINED_MODEL, TRAIN_EPOCHS, TRAIN_PREDICTIONS, TRAIN_CONFUSION)
+    if not overwrite and all(is_fresh(spec.path(out_dir), config, inputs, spec.schema_version) for spec in artefacts):
         recorded = _summary_from_manifest(read_manifest(model_path).extra)
         if recorded is not None:
             return _outputs(out_dir, recorded, skipped=True)
