@@ -342,13 +342,16 @@ query:
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05
-  # Background phrases: generic references and places an indoor map does not hold. They absorb the
-  # probability of queries the map's vocabulary cannot explain (the reference sentences of the rejection).
-  background: [a place, a room, a building, somewhere, something, outside, city, street, park, forest,
-               mountain, river, lake, field, farm, airport, train station, bus stop, hospital, school,
-               university, kindergarten, church, museum, theatre, cinema, stadium, zoo, hotel, restaurant,
-               bar, shop, supermarket, market, bakery, pharmacy, bank, post office, police station, factory,
-               castle, tower, bridge, island, desert, house]
+  # Background phrases, embedded as written: generic references and places an indoor map does not hold.
+  # They absorb the probability of queries the map's vocabulary cannot explain (the reference sentences of
+  # the rejection).
+  background: [a place, a room, a building, somewhere, something, outside, the city, the street, the park,
+               the forest, the mountain, the river, the lake, the field, the farm, the airport,
+               the train station, the bus stop, the hospital, the school, the university, the kindergarten,
+               the church, the museum, the theatre, the cinema, the stadium, the zoo, the hotel,
+               the restaurant, the bar, the shop, the supermarket, the market, the bakery, the pharmacy,
+               the bank, the post office, the police station, the factory, the castle, the tower, the bridge,
+               the island, the desert, the house]
 
 simulate:
   # Procedural floor-plan generator used when no --trajectory is given (only "office" exists).

@@ -48,7 +48,7 @@ def scored() -> dict[str, tuple]:
     encoder = load_text_encoder(label.text_encoder)
     vocabulary = build_vocabulary(label.rooms, label.object_names)
     phrase_emb = encoder.encode(list(vocabulary.phrases))
-    background_emb = encoder.encode([f"the {b}" for b in query.background])
+    background_emb = encoder.encode(list(query.background))
     sets = {name: read_queries(DATA / f"{name}.yaml") for name in ("queries_cold_a", "queries_cold_a_calibration")}
     query_emb = {name: encoder.encode([q.text for q in queries]) for name, queries in sets.items()}
     maps = yaml.safe_load((DATA / "cold_a_nodes.yaml").read_text(encoding="utf-8"))["maps"]

@@ -148,7 +148,7 @@ class QueryEngine:
         self.map = smap
         self.conf = conf
         self.encoder = encoder
-        self._background = encoder.encode([f"the {b}" for b in conf.background])
+        self._background = encoder.encode(list(conf.background))
 
     def score(self, texts: Sequence[str]) -> QueryScores:
         """Scores (Q, K) of ``texts`` against every node."""
