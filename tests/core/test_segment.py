@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vtslam_cli.core import segment as sg
@@ -118,6 +118,9 @@ class TestWindowLambda2:
         chunk=st.integers(1, 40),
         mapping=st.sampled_from(MAPPINGS),
     )
+    # a window of three frames whose cosines are all negative: every affinity at the floor, degrees 2e-12,
+    # which a difference of prefix sums over the band got wrong by ~1e-4 (λ2 off by 3e-5)
+    @example(seed=32292, n_frames=38, dim=6, window=3, chunk=3, mapping=sg.SimilarityMapping.CLIPPED_COSINE)
     def test_batch_equals_online_on_random_sequences(
         self, seed: int, n_frames: int, dim: int, window: int, chunk: int, mapping: sg.SimilarityMapping,
     ) -> None:

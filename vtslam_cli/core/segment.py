@@ -86,6 +86,10 @@ _CERTIFY_BLOCK = 64
 _KINK = 1e-4
 #: Frames per matrix product of the affinity band.
 _GRAM_BLOCK = 8
+#: Window rows whose degree (from a difference of prefix sums over the band, absolute error ~1e-14) falls
+#: below this are summed directly: a frame whose affinities are all near the floor would otherwise get a
+#: degree off by a few percent, and with it a wrong λ2.
+_EXACT_DEGREE_BELOW = 1e-6
 #: Diagonal entry standing in for Lanczos steps after a breakdown (below the spectrum of S A S, in [−1, 1]).
 _INERT = -4.0
 
@@ -529,7 +533,12 @@ def _degrees(rows: np.ndarray, count: int, n: int) -> np.ndarray:
     # C[p + i, c − i] sits at flat (p + i)(2n) + c − i = p(2n) + i(2n − 1) + c
     upper = as_strided(flat[2 * n - 1:], shape=(count, n), strides=(stride, stride - item), writeable=False)
     lower = as_strided(flat[n - 1:], shape=(count, n), strides=(stride, stride - item), writeable=False)
-    return upper - lower
+    degrees = upper - lower
+    window, row = np.nonzero(degrees < _EXACT_DEGREE_BELOW)
+    if window.size:
+        first = n - 1 - row  # row i of window p is rows[p + i, n−1−i : 2n−1−i]
+        degrees[window, row] = rows[(window + row)[:, None], first[:, None] + np.arange(n)].sum(axis=1)
+    return degrees
 
 
 def window_lambda2(
