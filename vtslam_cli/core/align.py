@@ -41,7 +41,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from vtslam_cli.core.geometry import compose, relative, wrap_angle
+from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
 from vtslam_cli.core.graph import EdgeKind, Graph, PoseFrame
 from vtslam_cli.core.pose_graph import PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -565,7 +565,7 @@ def register(
 
 def transform_graph(graph: Graph, transform: np.ndarray, pose_frame: PoseFrame | None = None) -> Graph:
     """A copy of ``graph`` with poses and covariances moved by (theta_rad, tx_m, ty_m)."""
-    rot = _rotation3(float(np.asarray(transform, dtype=float).reshape(3)[0]))
+    rot = pose_rotation(float(np.asarray(transform, dtype=float).reshape(3)[0]))
     cov = rot[None] @ graph.cov @ rot.T[None]
     pose = apply_se2(transform, graph.pose) if graph.num_nodes else graph.pose.copy()
     return graph.with_poses(pose, cov, pose_frame)
@@ -1131,7 +1131,7 @@ def align_graphs(
         to_first = (fit_se2(node_pose[first][:, :2], own.pose[:, :2]) if own.num_nodes >= 2
                     else inverse_se2(registrations[first].transform))
         node_pose = [apply_se2(to_first, p) for p in node_pose]
-        rot = _rotation3(float(to_first[0]))
+        rot = pose_rotation(float(to_first[0]))
         node_cov = [rot[None] @ c @ rot.T[None] for c in node_cov]
         if first != 0:  # registrations relative to the first input; the processing reference takes its statistics
             onto_reference = registrations[first]
@@ -1277,9 +1277,3 @@ def _reorder_matches(matches: dict[tuple[int, int], _PairMatch], order: Sequence
             out[(a, b)] = _PairMatch(np.ascontiguousarray(m.node_sim), np.ascontiguousarray(m.pairs[keep]),
                                      m.cosine[keep])
     return out
-
-
-def _rotation3(theta_rad: float) -> np.ndarray:
-    """(3, 3) rotation of a pose covariance (x, y, theta) by ``theta_rad``."""
-    c, s = np.cos(theta_rad), np.sin(theta_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -6,7 +6,7 @@ import numpy as np
 
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["compose", "relative", "se2_apply", "unwrap_interp", "wrap_angle"]
+__all__ = ["compose", "pose_rotation", "relative", "se2_apply", "unwrap_interp", "wrap_angle"]
 
 
 def wrap_angle(angle_rad: np.ndarray | float) -> np.ndarray | float:
@@ -25,6 +25,13 @@ def se2_apply(theta_rad: float, tx_m: float, ty_m: float, xy: np.ndarray) -> np.
     c, s = np.cos(theta_rad), np.sin(theta_rad)
     rot = np.array([[c, -s], [s, c]])
     return xy @ rot.T + np.array([tx_m, ty_m])
+
+
+def pose_rotation(theta_rad: float) -> np.ndarray:
+    """(3, 3) rotation by ``theta_rad`` of a pose (x, y, theta) or of its covariance (R Σ Rᵀ): x and y turn,
+    theta stays."""
+    c, s = np.cos(theta_rad), np.sin(theta_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def compose(pose_a: np.ndarray, pose_b: np.ndarray) -> np.ndarray:

@@ -44,7 +44,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vtslam_cli.core.dead_reckoning import DeadReckoning, MotionNoise
-from vtslam_cli.core.geometry import compose, relative, wrap_angle
+from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
 from vtslam_cli.core.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.pose_graph import LoopResidual, PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -255,11 +255,6 @@ _GATE_MEMBERS = 8
 _REWIRE_MOVE_M = 0.2
 
 
-def _world_rotation(theta: float) -> np.ndarray:
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 class _Builder:
     """The mutable state of one build; :func:`build_graph` is its only user."""
 
@@ -464,7 +459,7 @@ class _Builder:
             c, s_ = math.cos(prev_pose[2]), math.sin(prev_pose[2])
             f = np.array([[1.0, 0.0, -s_ * rel[0] - c * rel[1]], [0.0, 1.0, c * rel[0] - s_ * rel[1]],
                           [0.0, 0.0, 1.0]])
-            g = _world_rotation(prev_pose[2])
+            g = pose_rotation(prev_pose[2])
             self.var_cov[seg] = f @ self.var_cov[seg - 1] @ f.T + g @ cov_rel @ g.T
             self.pg.add_pose(seg, self.var_pose[seg])
             self.pg.add_odometry(seg - 1, seg, rel, cov_rel)
@@ -780,7 +775,7 @@ class _Builder:
         self.add_edge(prev_node, node, EdgeKind.LOOP)
         self.move(moved_rows, np.array([self.pg.pose(int(k)) for k in moved_rows]))
         if not self.gt_mode:  # now known through the visit it matched, as well as through odometry
-            rot = _world_rotation(float(self.var_pose[member, 2]))
+            rot = pose_rotation(float(self.var_pose[member, 2]))
             via_loop = self.var_cov[member] + rot @ cov @ rot.T
             if np.trace(via_loop) < np.trace(self.var_cov[seg]):
                 self.var_cov[seg] = via_loop

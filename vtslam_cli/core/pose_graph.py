@@ -29,6 +29,7 @@ from collections.abc import Sequence
 import gtsam
 import numpy as np
 
+from vtslam_cli.core.geometry import pose_rotation
 from vtslam_cli.errors import ShapeError
 
 __all__ = ["LoopResidual", "PoseGraph", "RobustKernel", "Solver", "robust_weight"]
@@ -347,8 +348,7 @@ class PoseGraph:
         blocks = {k: np.asarray(joint.at(k, k)) for k in unique}
         out = np.zeros((len(keys), 3, 3))
         for row, key in enumerate(keys):
-            c, s = np.cos(self.pose(key)[2]), np.sin(self.pose(key)[2])
-            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            rot = pose_rotation(self.pose(key)[2])
             out[row] = rot @ blocks[key] @ rot.T
         return out
 
@@ -357,9 +357,7 @@ class PoseGraph:
         out = np.zeros((len(keys), 3, 3))
         for row, key in enumerate(keys):
             cov = self.covariance(int(key))
-            theta = self.pose(int(key))[2]
-            c, s = np.cos(theta), np.sin(theta)
-            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            rot = pose_rotation(self.pose(int(key))[2])
             out[row] = rot @ cov @ rot.T
         return out
 
@@ -380,8 +378,7 @@ class PoseGraph:
         m = len(keys)
         jac = np.zeros((3, 3 * m))  # d(mean, world) / d(body perturbations)
         for row, key in enumerate(keys):
-            c, s = np.cos(self.pose(int(key))[2]), np.sin(self.pose(int(key))[2])
-            jac[:, 3 * row: 3 * row + 3] = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) / m
+            jac[:, 3 * row: 3 * row + 3] = pose_rotation(self.pose(int(key))[2]) / m
         cov = jac @ joint @ jac.T
         return 0.5 * (cov + cov.T)
 
