@@ -6,7 +6,7 @@ import contextlib
 import dataclasses
 import re
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.table import Table
@@ -25,15 +25,21 @@ from vtslam_cli.cli.app import (
 )
 from vtslam_cli.errors import InputError
 
+if TYPE_CHECKING:
+    from vtslam_cli.core.simulation import SimulateConfig
+
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
-def _size_overrides(size: str, *, panoramic: bool = False) -> list[str]:
+def _with_size(conf: SimulateConfig, size: str) -> SimulateConfig:
+    """``conf`` with the --size image size, a panorama's when the projection is panoramic."""
+    from vtslam_cli.core.render import Projection
+
     match = _SIZE.match(size)
     if match is None:
         raise InputError(f"--size expects WIDTHxHEIGHT, e.g. 320x240, got {size!r}")
-    keys = ("panorama_width", "panorama_height") if panoramic else ("width", "height")
-    return [f"simulate.{keys[0]}={int(match[1])}", f"simulate.{keys[1]}={int(match[2])}"]
+    keys = ("panorama_width", "panorama_height") if conf.projection is Projection.PANORAMIC else ("width", "height")
+    return dataclasses.replace(conf, **{keys[0]: int(match[1]), keys[1]: int(match[2])})
 
 
 @app.command("simulate")
@@ -61,7 +67,6 @@ def simulate_command(
     """Render first-person images by ray casting through a floor plan, with odometry and full ground truth
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
     from vtslam_cli.core.progress import ProgressFn
-    from vtslam_cli.core.render import Projection
     from vtslam_cli.core.simulation import SimulateConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import simulate as simulate_stage
@@ -81,8 +86,7 @@ def simulate_command(
         extra.append(f"simulate.projection={projection}")
     conf = section(resolve_config(config, extra), "simulate", SimulateConfig)
     if size is not None:
-        extra += _size_overrides(size, panoramic=conf.projection is Projection.PANORAMIC)
-        conf = section(resolve_config(config, extra), "simulate", SimulateConfig)
+        conf = _with_size(conf, size)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 
