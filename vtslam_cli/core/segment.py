@@ -78,8 +78,10 @@ _RESIDUAL_BOUND = 5e-6
 _AGREEMENT = 1e-6
 #: A Cholesky factorisation certifies that μ2 (the top of S A S on v⊥) lies at most this above its lower bound.
 _CERTIFY_EPS = 5e-6
-#: Windows per vectorised block (sized for the CPU cache).
-_BLOCK = 512
+#: Windows per Lanczos block (larger blocks spend less on Python; its vectors (P, 2, n) stay small).
+_BLOCK = 4096
+#: Windows from which the chunks are shared among the workers.
+_PARALLEL_FROM = 2048
 #: Windows per certificate block (its float64 matrices stay in the L2 cache).
 _CERTIFY_BLOCK = 64
 #: Cosines closer than this to 0 are recomputed in float64 for the clipped mapping (float32 errs by ~3e-7).
@@ -230,10 +232,14 @@ def _affinity_rows(x: np.ndarray, n: int, mapping: SimilarityMapping, kernel_wid
         past[f, n - 1 - f:] = x32[:f] @ x32[f]
     block = _GRAM_BLOCK
     full = (f_count - head) // block
-    g = np.empty((full + 1, block + n - 1, block), dtype=np.float32)  # g[i, c, r] = x_{lo+c}·x_{b+r}
-    for i in range(full):
-        b = head + i * block
-        np.matmul(x32[b - n + 1:b + block], x32[b:b + block].T, out=g[i])
+    # block i (first frame b = head + i·block): g[i, c, r] = x_{b−n+1+c}·x_{b+r}, one batched product over
+    # overlapping views of the frames (no copy)
+    d0, d1 = x32.strides
+    dim = x32.shape[1]
+    lhs = as_strided(x32[head - n + 1:], shape=(full, block + n - 1, dim), strides=(block * d0, d0, d1),
+                     writeable=False)
+    rhs = as_strided(x32[head:], shape=(full, dim, block), strides=(block * d0, d1, d0), writeable=False)
+    g = np.matmul(lhs, rhs)
     # past[b+r, j] = a(b+r, b+r−(n−1−j)) = g[i, r + j, r]
     s0, s1, s2 = g.strides
     past[head:head + full * block] = as_strided(g, shape=(full, block, n - 1), strides=(s0, s1 + s2, s1),
@@ -287,17 +293,21 @@ def _start_vectors(n: int) -> np.ndarray:
     return np.stack([ramp, np.random.default_rng(n).standard_normal(n)])
 
 
-def _lanczos(m: np.ndarray, v: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """Lanczos on M = S A S (P, n, n) float32 restricted to v⊥ from both starts; returns alpha, beta (P, 2, steps).
+def _lanczos(a: np.ndarray, s: np.ndarray, v: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lanczos on M = S A S restricted to v⊥ from both starts; returns alpha, beta (P, 2, steps).
 
-    The three-term recurrence with v projected out at every step (M maps v to itself with eigenvalue 1,
-    so rounding would otherwise let it grow). A window whose Krylov space becomes invariant (beta
-    vanishes, at the latest after n−1 steps) keeps its exact leading block; its later entries are inert.
+    ``a`` (P, n, n) float32 are the window affinities (any strides) and ``s`` (P, n) float32 the diagonal of
+    S = D^−½. M is applied as S (A (S q)): the overlapping windows of the band stay in the cache, where P
+    formed matrices S A S would not. The three-term recurrence with v projected out at every step (M maps
+    v to itself with eigenvalue 1, so rounding would otherwise let it grow). A window whose Krylov space
+    becomes invariant (beta vanishes, at the latest after n−1 steps) keeps its exact leading block; its
+    later entries are inert.
     """
-    p_count, n, _ = m.shape
+    p_count, n, _ = a.shape
     starts = _start_vectors(n).astype(np.float32)
     q = np.broadcast_to(starts, (p_count, len(starts), n)).copy()  # (P, 2, n) float32
     v = v[:, None, :]  # (P, 1, n)
+    s = s[:, None, :]
     q -= v * np.einsum("psi,psi->ps", v, q)[:, :, None]
     q /= np.sqrt(np.einsum("psi,psi->ps", q, q))[:, :, None]
     q_prev = np.zeros_like(q)
@@ -306,8 +316,10 @@ def _lanczos(m: np.ndarray, v: np.ndarray, steps: int) -> tuple[np.ndarray, np.n
     b = np.zeros((p_count, len(starts), 1), dtype=np.float32)
     w = np.empty_like(q)
     for j in range(steps):
-        for k in range(len(starts)):  # one row vector times M each: NumPy's fastest small batched product
-            np.matmul(q[:, k:k + 1], m, out=w[:, k:k + 1])  # M is symmetric
+        sq = q * s
+        for k in range(len(starts)):  # one row vector times A each: NumPy's fastest small batched product
+            np.matmul(sq[:, k:k + 1], a, out=w[:, k:k + 1])  # A is symmetric
+        w *= s
         al = np.einsum("psi,psi->ps", w, q, out=alpha[j])[:, :, None]
         w -= al * q
         w -= b * q_prev
@@ -432,25 +444,21 @@ def _lambda2_windows(windows: np.ndarray, windows32: np.ndarray, degrees: np.nda
 
     ``windows32`` are the same windows in float32 and ``degrees`` (P, n) float64 their row sums.
 
-    Per cache-sized block the normalised matrices S A S are formed once in float32 and a few Lanczos steps
-    from two starts run on them; the top Ritz values then come from all tridiagonals at once. A window
-    whose runs have not converged to the same value goes to a float64 Cholesky certificate that μ2 lies
-    within ``_CERTIFY_EPS`` above the larger one, and failing that to the dense float64 eigensolver.
+    Per block a few float32 Lanczos steps from two starts run on S A S; the top Ritz values then come from
+    all tridiagonals at once. A window whose runs have not converged to the same value goes to a float64
+    Cholesky certificate that μ2 lies within ``_CERTIFY_EPS`` above the larger one, and failing that to the
+    dense float64 eigensolver.
     """
     p_count, n, _ = windows.shape
     steps = min(_LANCZOS_STEPS, n - 1)
     alpha = np.empty((p_count, 2, steps))
     beta = np.empty((p_count, 2, steps))
-    m = np.empty((min(_BLOCK, p_count), n, n), dtype=np.float32)
     for b in range(0, p_count, _BLOCK):
         e = min(b + _BLOCK, p_count)
         d = degrees[b:e]
         s = (1.0 / np.sqrt(d)).astype(np.float32)
-        mb = m[:e - b]
-        np.multiply(windows32[b:e], s[:, :, None], out=mb)
-        mb *= s[:, None, :]
         v = np.sqrt(d / d.sum(axis=1, keepdims=True)).astype(np.float32)  # unit top eigenvector of S A S
-        alpha[b:e], beta[b:e] = _lanczos(mb, v, steps)
+        alpha[b:e], beta[b:e] = _lanczos(windows32[b:e], s, v, steps)
     mu2, accepted = _settle(alpha, beta, _RESIDUAL_BOUND, _AGREEMENT)
     lam2 = 1.0 - mu2
     accepted &= lam2 >= _DENSE_BELOW
@@ -578,7 +586,7 @@ def window_lambda2(
         return out, Lambda2Stats(0, 0, 0)
     windows = n_frames - window + 1
     chunks = -(-windows // max(1, chunk_frames))
-    if workers > 1 and windows >= 2 * _BLOCK * workers:  # equal chunks, as many as threads or a multiple
+    if workers > 1 and windows >= _PARALLEL_FROM:  # equal chunks, as many as threads or a multiple
         chunks = -(-chunks // workers) * workers
     size = -(-windows // chunks)
     starts = list(range(window - 1, n_frames, size))
