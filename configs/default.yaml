@@ -52,7 +52,7 @@ segment:
   degree_frames: 2000
   # Frames processed at once; memory grows with this, not with the sequence length.
   chunk_frames: 8192
-  # Threads computing lambda2.
+  # Processes computing lambda2 (forked on Linux; threads elsewhere).
   workers: 2
 
 graph:

@@ -6,9 +6,10 @@ resemble the default encoder's: a walk through rooms whose descriptors share a c
 cosines between rooms are about 0.5 and λ2 spans 0.63–1.03 as on rendered COLD (0.71–1.03). A second
 figure uses the plain walk (rooms orthogonal), where a tenth of the windows span two rooms joined by
 floor affinities only (λ2 ≈ 1e-12) and are solved densely so that the order of such values stays exact.
-Both paths run with one BLAS thread (the vectorised path parallelises over its own threads; BLAS threads
-on these small products only contend). Each figure reports the 1-minute load average when it was taken
-and the CPU time per frame (all threads), which a busy machine inflates less than the wall-clock rate.
+Both paths run with one BLAS thread (the vectorised path parallelises over its own worker processes; BLAS
+threads on these small products only contend). Each figure reports the 1-minute load average when it was
+taken and the CPU time per frame (all threads and workers), which a busy machine inflates less than the
+wall-clock rate.
 Memory: peak traced allocation of the vectorised path for 10,000 vs 40,000 frames (it must stay flat:
 chunks, not the whole sequence).
 """
@@ -46,15 +47,21 @@ def encoder_like_sequence(seed: int, n_frames: int, dim: int) -> np.ndarray:
     return out.astype(np.float32)
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its ended worker processes."""
+    times = os.times()
+    return times.user + times.system + times.children_user + times.children_system
+
+
 def _speed(report: Callable[..., None], desc: np.ndarray, label: str, targets: bool) -> None:
     conf = SegmentConfig(window=WINDOW)
     mapping, width = conf.similarity, conf.kernel_width
     frames = len(desc)
     window_lambda2(desc[:2000], WINDOW, mapping, width, workers=conf.workers)  # warm caches and threads
     load = os.getloadavg()[0]
-    start, cpu = time.perf_counter(), time.process_time()
+    start, cpu = time.perf_counter(), _cpu_seconds()
     fast, stats = window_lambda2(desc, WINDOW, mapping, width, chunk_frames=conf.chunk_frames, workers=conf.workers)
-    fast_s, fast_cpu = time.perf_counter() - start, time.process_time() - cpu
+    fast_s, fast_cpu = time.perf_counter() - start, _cpu_seconds() - cpu
     with threadpool_limits(limits=1, user_api="blas"):  # as the vectorised path: tiny products, no BLAS threads
         start, cpu = time.perf_counter(), time.process_time()
         ref = window_lambda2_reference(desc[:REFERENCE_FRAMES], WINDOW, mapping, width)
@@ -62,7 +69,7 @@ def _speed(report: Callable[..., None], desc: np.ndarray, label: str, targets: b
     fast_rate = frames / fast_s
     ref_rate = REFERENCE_FRAMES / ref_s
     err = float(np.nanmax(np.abs(fast[:REFERENCE_FRAMES] - ref)))
-    tag = f"{label}, D={desc.shape[1]}, n={WINDOW}, {conf.workers} threads"
+    tag = f"{label}, D={desc.shape[1]}, n={WINDOW}, {conf.workers} workers"
     cpu_note = f"{fast_cpu / frames * 1e6:.1f} CPU µs/frame, load {load:.1f}"
     measured = f"{fast_rate:,.0f} frames/s ({cpu_note}; {stats.dense} of {stats.windows} windows solved densely)"
     if targets:

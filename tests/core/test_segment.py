@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 
 import numpy as np
@@ -46,6 +47,26 @@ class TestWindowLambda2:
         assert np.nanmax(np.abs(fast - ref)) < sg.LAMBDA2_TOLERANCE
         assert stats.windows == 300 - 11 and stats.certified + stats.dense == stats.windows
         assert stats.certified > 0.8 * stats.windows  # structured data: Lanczos settles most
+
+    def test_forked_and_threaded_workers_agree(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        pools: list[int] = []
+
+        class CountedPool(concurrent.futures.ProcessPoolExecutor):
+            def __init__(self, workers: int, **kwargs: object) -> None:
+                pools.append(workers)
+                super().__init__(workers, **kwargs)
+
+        desc, _ = rooms_sequence(3, sg._PARALLEL_FROM + 200, dim=16)
+        one, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=1)
+        monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", CountedPool)
+        forked, stats = sg.window_lambda2(desc, 30, chunk_frames=500, workers=2)
+        assert pools == [1]  # this process and one forked worker
+        monkeypatch.setattr(sg, "_can_fork", lambda: False)
+        threaded, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=2)
+        np.testing.assert_array_equal(forked, threaded)
+        # chunks for two workers are cut elsewhere, and the float32 products of a chunk round by its blocks
+        np.testing.assert_allclose(forked, one, rtol=0, atol=1e-6)
+        assert stats.windows == len(desc) - 29
 
     def test_unstructured_windows_fall_back_and_stay_exact(self) -> None:
         rng = np.random.default_rng(0)

@@ -25,10 +25,14 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+import contextlib
 import dataclasses
 import enum
 import functools
-from collections.abc import Sequence
+import itertools
+import multiprocessing
+import sys
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
@@ -80,7 +84,7 @@ _AGREEMENT = 1e-6
 _CERTIFY_EPS = 5e-6
 #: Windows per Lanczos block (larger blocks spend less on Python; its vectors (P, 2, n) stay small).
 _BLOCK = 4096
-#: Windows from which the chunks are shared among the workers.
+#: Fewer windows are computed in one chunk by the calling thread (starting workers costs more).
 _PARALLEL_FROM = 2048
 #: Windows per certificate block (its float64 matrices stay in the L2 cache).
 _CERTIFY_BLOCK = 64
@@ -125,7 +129,7 @@ class SegmentConfig:
     min_segment_frames: int = 1  # a boundary closer than this to the previous one is dropped
     degree_frames: int = 2000  # at most this many frames of a segment enter the representative's degree
     chunk_frames: int = 8192  # frames processed at once (memory is flat in the number of frames)
-    workers: int = 2  # threads computing λ2
+    workers: int = 2  # processes computing λ2 (forked on Linux; threads elsewhere)
 
     def __post_init__(self) -> None:
         if self.window < 3:
@@ -549,6 +553,66 @@ def _degrees(rows: np.ndarray, count: int, n: int) -> np.ndarray:
     return degrees
 
 
+@dataclasses.dataclass(frozen=True)
+class _ChunkTask:
+    """λ2 of the windows ending at frames [start, end) of ``desc`` (the chunk reads n−1 frames of history)."""
+
+    desc: np.ndarray
+    window: int
+    mapping: SimilarityMapping
+    kernel_width: float
+
+    def __call__(self, span: tuple[int, int]) -> tuple[np.ndarray, int]:
+        start, end = span
+        return _chunk_lambda2(self.desc[start - self.window + 1:end], self.window, self.mapping, self.kernel_width)
+
+
+#: The task of a forked worker process, inherited from its parent (set by :func:`_adopt_task`).
+_FORKED_TASK: _ChunkTask | None = None
+
+
+def _adopt_task(task: _ChunkTask) -> None:
+    global _FORKED_TASK
+    _FORKED_TASK = task
+
+
+def _forked_chunk(span: tuple[int, int]) -> tuple[np.ndarray, int]:
+    if _FORKED_TASK is None:
+        raise RuntimeError("λ2 worker used before its initialiser ran")
+    return _FORKED_TASK(span)
+
+
+def _can_fork() -> bool:
+    """Whether the λ2 workers may be forked: on Linux (macOS's system libraries are not fork-safe, Windows
+    has no fork)."""
+    return sys.platform == "linux"
+
+
+@contextlib.contextmanager
+def _chunk_results(task: _ChunkTask, spans: list[tuple[int, int]], workers: int
+                   ) -> Iterator[Iterator[tuple[np.ndarray, int]]]:
+    """The chunks' results in order, computed on Linux by this process and ``workers`` − 1 forked ones, else
+    by ``workers`` threads.
+
+    NumPy holds the GIL between its many small kernels here, so threads share one core much of the time
+    (two threads ran 1.15–1.3× one on a 2-core machine, two processes 2×). Forked workers read the
+    descriptors their parent holds (copy-on-write, nothing is copied) and run NumPy only, so no lock another
+    thread of the parent may hold is touched in them.
+    """
+    if workers == 1 or len(spans) == 1:
+        yield map(task, spans)
+    elif _can_fork():
+        context = multiprocessing.get_context("fork")
+        own = len(spans) // workers  # the calling process computes the first chunks itself
+        with concurrent.futures.ProcessPoolExecutor(workers - 1, mp_context=context, initializer=_adopt_task,
+                                                    initargs=(task,)) as pool:
+            forked = [pool.submit(_forked_chunk, span) for span in spans[own:]]
+            yield itertools.chain(map(task, spans[:own]), (future.result() for future in forked))
+    else:
+        with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+            yield pool.map(task, spans)
+
+
 def window_lambda2(
     desc: np.ndarray,
     window: int,
@@ -570,7 +634,7 @@ def window_lambda2(
         mapping: how cosine similarities become affinities.
         kernel_width: width of the gaussian mapping.
         chunk_frames: frames per chunk; memory grows with this, not with N.
-        workers: threads (NumPy releases the GIL in its kernels).
+        workers: processes (forked, on Linux) or threads computing the chunks.
         progress: called with (frames done, N).
 
     Returns:
@@ -586,22 +650,17 @@ def window_lambda2(
         return out, Lambda2Stats(0, 0, 0)
     windows = n_frames - window + 1
     chunks = -(-windows // max(1, chunk_frames))
-    if workers > 1 and windows >= _PARALLEL_FROM:  # equal chunks, as many as threads or a multiple
-        chunks = -(-chunks // workers) * workers
+    if windows < _PARALLEL_FROM:
+        workers = 1
+    chunks = -(-chunks // workers) * workers  # equal chunks, as many as workers or a multiple
     size = -(-windows // chunks)
-    starts = list(range(window - 1, n_frames, size))
-
-    def job(start: int) -> tuple[int, np.ndarray, int]:
-        end = min(start + size, n_frames)
-        values, dense = _chunk_lambda2(desc[start - window + 1:end], window, mapping, kernel_width)
-        return start, values, dense
-
+    spans = [(start, min(start + size, n_frames)) for start in range(window - 1, n_frames, size)]
+    task = _ChunkTask(desc, window, mapping, kernel_width)
     dense_total = 0
     done = window - 1
     # the products are small and many: BLAS threads would only contend with ours (and spin on a busy machine)
-    with threadpool_limits(limits=1, user_api="blas"), \
-            concurrent.futures.ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        for start, values, dense in pool.map(job, starts):
+    with threadpool_limits(limits=1, user_api="blas"), _chunk_results(task, spans, workers) as results:
+        for (start, _), (values, dense) in zip(spans, results, strict=True):
             out[start:start + len(values)] = values
             dense_total += dense
             done += len(values)
