@@ -145,9 +145,47 @@ def room_visits(room: Sequence[str | None]) -> np.ndarray:
     return visit
 
 
+#: Frames searched for revisits at most (evenly subsampled beyond, to bound the cost on long recordings).
+_MAX_REVISIT_POINTS = 20000
+
+
+def _revisit_frame_pairs(gt_xy: np.ndarray, room: Sequence[str | None], frame_segment: np.ndarray,
+                         radius_m: float, min_path_m: float, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frame pairs (a, b) (two (K,) int arrays) where one frame revisits the other (see module docstring)."""
+    gt_xy = np.asarray(gt_xy, float)
+    n = len(gt_xy)
+    none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    stride = max(1, math.ceil(n / max_points))
+    idx = np.arange(0, n, stride)
+    known = np.isfinite(gt_xy).all(axis=1)
+    labelled = np.array([r is not None for r in room], dtype=bool)
+    ok = idx[known[idx] & labelled[idx] & (frame_segment[idx] >= 0)]
+    if len(ok) < 2:
+        return none
+    pairs = cKDTree(gt_xy[ok]).query_pairs(radius_m, output_type="ndarray")
+    if len(pairs) == 0:
+        return none
+    fa, fb = ok[pairs[:, 0]], ok[pairs[:, 1]]
+    keep = _one_room_after_travel(fa, fb, _room_instances(room), _arc_length_m(gt_xy), min_path_m)
+    return fa[keep], fb[keep]
+
+
+def _segment_pairs(fa: np.ndarray, fb: np.ndarray, frame_segment: np.ndarray) -> set[tuple[int, int]]:
+    """Pairs (s, s′), s′ < s, of the segments of frame pairs (a, b) that lie in different segments."""
+    sa, sb = frame_segment[fa], frame_segment[fb]
+    lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
+    return {(int(h), int(lo_)) for h, lo_ in zip(hi, lo, strict=True) if h != lo_}
+
+
+def _same_facing(fa: np.ndarray, fb: np.ndarray, gt_theta: np.ndarray, max_dtheta_rad: float) -> np.ndarray:
+    """Which frame pairs differ in ground-truth heading by at most ``max_dtheta_rad`` (unknown: no)."""
+    theta = np.asarray(gt_theta, float)
+    return np.abs(wrap_angle(theta[fa] - theta[fb])) <= max_dtheta_rad  # in [0, π], NaN unknown
+
+
 def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segment: np.ndarray,
                      radius_m: float = 1.5, min_path_m: float = 3.0,
-                     max_points: int = 20000, *, gt_theta: np.ndarray | None = None,
+                     max_points: int = _MAX_REVISIT_POINTS, *, gt_theta: np.ndarray | None = None,
                      max_dtheta_rad: float = math.pi) -> set[tuple[int, int]]:
     """Pairs (s, s′) with s′ < s where some frame of s revisits some frame of s′ (see module docstring).
 
@@ -155,30 +193,13 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     With ``gt_theta`` (N,) ground-truth headings (rad), only frame pairs whose headings differ by at
     most ``max_dtheta_rad`` count (same-facing revisits).
     """
-    gt_xy = np.asarray(gt_xy, float)
     if gt_theta is not None and np.shape(gt_theta) != (len(gt_xy),):
         raise ShapeError(f"gt_theta must be ({len(gt_xy)},), got {np.shape(gt_theta)}")
-    n = len(gt_xy)
-    stride = max(1, math.ceil(n / max_points))
-    idx = np.arange(0, n, stride)
-    known = np.isfinite(gt_xy).all(axis=1)
-    arc = _arc_length_m(gt_xy)  # (N,) path length
-    labelled = np.array([r is not None for r in room], dtype=bool)
-    ok = idx[known[idx] & labelled[idx] & (frame_segment[idx] >= 0)]
-    if len(ok) < 2:
-        return set()
-    pairs = cKDTree(gt_xy[ok]).query_pairs(radius_m, output_type="ndarray")
-    if len(pairs) == 0:
-        return set()
-    fa, fb = ok[pairs[:, 0]], ok[pairs[:, 1]]
-    keep = _one_room_after_travel(fa, fb, _room_instances(room), arc, min_path_m)
+    fa, fb = _revisit_frame_pairs(gt_xy, room, frame_segment, radius_m, min_path_m, max_points)
     if gt_theta is not None:
-        theta = np.asarray(gt_theta, float)
-        dtheta = np.abs(wrap_angle(theta[fa] - theta[fb]))  # in [0, π], NaN unknown
-        keep &= dtheta <= max_dtheta_rad
-    sa, sb = frame_segment[fa[keep]], frame_segment[fb[keep]]
-    lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
-    return {(int(h), int(lo_)) for h, lo_ in zip(hi, lo, strict=True) if h != lo_}
+        same = _same_facing(fa, fb, gt_theta, max_dtheta_rad)
+        fa, fb = fa[same], fb[same]
+    return _segment_pairs(fa, fb, frame_segment)
 
 
 def revisits_of_segments(frame_revisits: Sequence[np.ndarray], frame_segment: np.ndarray) -> set[tuple[int, int]]:
@@ -283,18 +304,24 @@ def evaluate_map(
 
     # loop closures against ground-truth revisits
     have_gt = bool(np.isfinite(gt_xy_frames).any())
+    gt_theta = trajectory.gt[:, 2]
+    with_facing = have_gt and labelled and bool(np.isfinite(gt_theta).any())
+    frame_pairs = None
+    if have_gt and labelled and (frame_revisits is None or with_facing):
+        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room, frame_segment, revisit_radius_m,
+                                           revisit_min_path_m, _MAX_REVISIT_POINTS)
     if frame_revisits is not None:
         revisits = revisits_of_segments(frame_revisits, frame_segment)
-    elif have_gt and labelled:
-        revisits = segment_revisits(gt_xy_frames, room, frame_segment, revisit_radius_m, revisit_min_path_m)
+    elif frame_pairs is not None:
+        revisits = _segment_pairs(*frame_pairs, frame_segment)
     else:
         revisits = set()
     revisiting = {s for s, _ in revisits}
     same_facing = share = None
-    gt_theta = trajectory.gt[:, 2]
-    if have_gt and labelled and np.isfinite(gt_theta).any():
-        facing = segment_revisits(gt_xy_frames, room, frame_segment, revisit_radius_m, revisit_min_path_m,
-                                  gt_theta=gt_theta, max_dtheta_rad=same_facing_dtheta_rad)
+    if with_facing and frame_pairs is not None:
+        fa, fb = frame_pairs
+        same = _same_facing(fa, fb, gt_theta, same_facing_dtheta_rad)
+        facing = _segment_pairs(fa[same], fb[same], frame_segment)
         same_facing = len({s for s, t in facing if (s, t) in revisits})
         share = _ratio(same_facing, len(revisiting))
     accepted = [d for d in decisions if d.accepted]
