@@ -658,7 +658,8 @@ def window_lambda2(
     task = _ChunkTask(desc, window, mapping, kernel_width)
     dense_total = 0
     done = window - 1
-    # the products are small and many: BLAS threads would only contend with ours (and spin on a busy machine)
+    # the products are small and many: BLAS threads would only contend with the workers (forked ones inherit the
+    # limit) and spin on a busy machine
     with threadpool_limits(limits=1, user_api="blas"), _chunk_results(task, spans, workers) as results:
         for (start, _), (values, dense) in zip(spans, results, strict=True):
             out[start:start + len(values)] = values
