@@ -553,7 +553,7 @@ def _degrees(rows: np.ndarray, count: int, n: int) -> np.ndarray:
     return degrees
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # holds an array: identity, not value, comparison
 class _ChunkTask:
     """λ2 of the windows ending at frames [start, end) of ``desc`` (the chunk reads n−1 frames of history)."""
 
