@@ -149,24 +149,26 @@ def room_visits(room: Sequence[str | None]) -> np.ndarray:
 _MAX_REVISIT_POINTS = 20000
 
 
-def _revisit_frame_pairs(gt_xy: np.ndarray, room: Sequence[str | None], frame_segment: np.ndarray,
+def _revisit_frame_pairs(gt_xy: np.ndarray, room_arr: np.ndarray, arc: np.ndarray, frame_segment: np.ndarray,
                          radius_m: float, min_path_m: float, max_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frame pairs (a, b) (two (K,) int arrays) where one frame revisits the other (see module docstring)."""
+    """Frame pairs (a, b) (two (K,) int arrays) where one frame revisits the other (see module docstring).
+
+    ``room_arr`` is :func:`_room_instances` of the frames' rooms and ``arc`` their :func:`_arc_length_m`.
+    """
     gt_xy = np.asarray(gt_xy, float)
     n = len(gt_xy)
     none = (np.zeros(0, np.int64), np.zeros(0, np.int64))
     stride = max(1, math.ceil(n / max_points))
     idx = np.arange(0, n, stride)
     known = np.isfinite(gt_xy).all(axis=1)
-    labelled = np.array([r is not None for r in room], dtype=bool)
-    ok = idx[known[idx] & labelled[idx] & (frame_segment[idx] >= 0)]
+    ok = idx[known[idx] & (room_arr[idx] != "") & (frame_segment[idx] >= 0)]
     if len(ok) < 2:
         return none
     pairs = cKDTree(gt_xy[ok]).query_pairs(radius_m, output_type="ndarray")
     if len(pairs) == 0:
         return none
     fa, fb = ok[pairs[:, 0]], ok[pairs[:, 1]]
-    keep = _one_room_after_travel(fa, fb, _room_instances(room), _arc_length_m(gt_xy), min_path_m)
+    keep = _one_room_after_travel(fa, fb, room_arr, arc, min_path_m)
     return fa[keep], fb[keep]
 
 
@@ -195,7 +197,8 @@ def segment_revisits(gt_xy: np.ndarray, room: Sequence[str | None], frame_segmen
     """
     if gt_theta is not None and np.shape(gt_theta) != (len(gt_xy),):
         raise ShapeError(f"gt_theta must be ({len(gt_xy)},), got {np.shape(gt_theta)}")
-    fa, fb = _revisit_frame_pairs(gt_xy, room, frame_segment, radius_m, min_path_m, max_points)
+    fa, fb = _revisit_frame_pairs(gt_xy, _room_instances(room), _arc_length_m(np.asarray(gt_xy, float)),
+                                  frame_segment, radius_m, min_path_m, max_points)
     if gt_theta is not None:
         same = _same_facing(fa, fb, gt_theta, max_dtheta_rad)
         fa, fb = fa[same], fb[same]
@@ -306,9 +309,10 @@ def evaluate_map(
     have_gt = bool(np.isfinite(gt_xy_frames).any())
     gt_theta = trajectory.gt[:, 2]
     with_facing = have_gt and labelled and bool(np.isfinite(gt_theta).any())
+    arc = _arc_length_m(gt_xy_frames)
     frame_pairs = None
-    if have_gt and labelled and (frame_revisits is None or with_facing):
-        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room, frame_segment, revisit_radius_m,
+    if have_gt and room_arr is not None and (frame_revisits is None or with_facing):
+        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room_arr, arc, frame_segment, revisit_radius_m,
                                            revisit_min_path_m, _MAX_REVISIT_POINTS)
     if frame_revisits is not None:
         revisits = revisits_of_segments(frame_revisits, frame_segment)
@@ -331,7 +335,6 @@ def evaluate_map(
     recalled_seg: set[int] = set()
     pair_dist: list[float] = []
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    arc = _arc_length_m(gt_xy_frames)
     for d in accepted:
         members = graph.segments[rows[d.node]] if d.node in rows else ()
         segment_ok = any((d.segment, m) in revisits for m in members if m < d.segment)
