@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import concurrent.futures
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.helpers import run_cli
+from tests.helpers import count_process_pools, run_cli
 from tests.stages.test_segment import make_segment_run
 from vtslam_cli.core.segment import _PARALLEL_FROM
 from vtslam_cli.io.segments_table import read_segments
@@ -71,14 +70,7 @@ def test_evaluate_before_segment_is_refused(tmp_path: Path, capsys: pytest.Captu
 def test_segment_with_forked_workers_matches_one_worker(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """A sequence long enough to share its chunks with a forked worker, through the CLI and its progress bar."""
-    pools: list[int] = []
-
-    class CountedPool(concurrent.futures.ProcessPoolExecutor):
-        def __init__(self, workers: int, **kwargs: object) -> None:
-            pools.append(workers)
-            super().__init__(workers, **kwargs)
-
-    monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", CountedPool)
+    pools = count_process_pools(monkeypatch)
     runs = [make_segment_run(tmp_path / name, n_frames=_PARALLEL_FROM + 300, seed=4) for name in ("two", "one")]
     for run, workers in zip(runs, (2, 1), strict=True):
         result = run_cli(capsys, ["segment", run, *SETTINGS, "--set", f"segment.workers={workers}"])

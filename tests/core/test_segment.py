@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
+from tests.helpers import count_process_pools
 from vtslam_cli.core import segment as sg
 from vtslam_cli.errors import ConfigError, ShapeError
 
@@ -49,16 +49,9 @@ class TestWindowLambda2:
         assert stats.certified > 0.8 * stats.windows  # structured data: Lanczos settles most
 
     def test_forked_and_threaded_workers_agree(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        pools: list[int] = []
-
-        class CountedPool(concurrent.futures.ProcessPoolExecutor):
-            def __init__(self, workers: int, **kwargs: object) -> None:
-                pools.append(workers)
-                super().__init__(workers, **kwargs)
-
         desc, _ = rooms_sequence(3, sg._PARALLEL_FROM + 200, dim=16)
         one, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=1)
-        monkeypatch.setattr(concurrent.futures, "ProcessPoolExecutor", CountedPool)
+        pools = count_process_pools(monkeypatch)
         forked, stats = sg.window_lambda2(desc, 30, chunk_frames=500, workers=2)
         assert pools == [1]  # this process and one forked worker
         monkeypatch.setattr(sg, "_can_fork", lambda: False)
