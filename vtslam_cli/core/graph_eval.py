@@ -11,8 +11,9 @@ Loop-closure truth judges what the loop factor asserts: it ties the closure's ma
 (``frame_new`` of segment s, ``frame_old`` of node n) as if taken from one spot, so a closure is
 correct when that pair is a true revisit pair — ``frame_old`` is among ``frame_new``'s revisits
 (``revisits.parquet``), or, computed, both frames lie in the same room instance within
-``revisit_radius_m`` after at least ``revisit_min_path_m`` of travel. A closure that records no
-matched pair (an aligned map's cross-recording fusions) is judged at segment level. Recall is over
+``revisit_radius_m`` after at least ``revisit_min_path_m`` of travel. An aligned map's fusions
+record the representatives of both nodes' first visits, the poses their factor ties; a closure that
+records no matched pair (an aligned map of an older vtslam) is judged at segment level. Recall is over
 the segments that revisit some older segment; one counts as recalled when it got a correct closure.
 The older, looser segment-level figures (``lc_*_segments``: correct when some older segment of n is
 revisited by s, wherever the matched frames were) are kept for comparison.

@@ -21,7 +21,8 @@ each recording's own frame), ``segments.parquet`` (segment ids offset per record
 ``extra.segment_offsets``), ``trajectory.parquet`` (raw odometry and optimised poses in the aligned
 frame; each frame follows its node's correction by the joint optimisation) and
 ``decisions.parquet`` (every input's decisions on the fused nodes, plus one accepted ``loop``
-decision per input node that alignment fused into a place of an earlier input).
+decision per input node that alignment fused into an earlier place, with the frame pair the fusion
+ties: the representatives of both nodes' first visits).
 
 Incremental alignment: an input that is itself an aligned map is replaced by the run folders it
 was aligned from (``extra.aligned_from``, recursively) when they are all still there and unchanged
@@ -551,8 +552,24 @@ def _trajectory(inputs: list[_Input], result: AlignResult, fused_of: list[dict[i
                       np.concatenate(gt).reshape(-1, 3), np.concatenate(node))
 
 
-def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[int, int]]) -> list[Decision]:
-    """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused."""
+def _representatives(item: _Input, table: pa.Table | None) -> dict[int, int]:
+    """Input segment id → its representative frame, both in the fused numbering (empty without a table)."""
+    if table is None:
+        return {}
+    segments = table.column("segment").to_numpy().astype(np.int64) + item.segment_offset
+    frames = table.column("representative").to_numpy().astype(np.int64) + item.frame_offset
+    return dict(zip(segments.tolist(), frames.tolist(), strict=True))
+
+
+def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[int, int]],
+               segments_tables: Sequence[pa.Table | None]) -> list[Decision]:
+    """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused.
+
+    A fused place's earliest member on the fused timeline is the place; every other member (of another
+    input, or another node of the same input) was fused into it. Its decision records the frame pair the
+    fusion asserts were taken at one spot — the representatives of the two nodes' first visits, the poses
+    the association factor ties — so that ``vtslam evaluate map`` judges it like any loop closure.
+    """
     out: list[Decision] = []
     for k, item in enumerate(inputs):
         for d in read_decisions(item.run_dir):
@@ -565,22 +582,26 @@ def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[in
                 frame_new=d.frame_new + item.frame_offset if d.frame_new >= 0 else -1,
                 frame_old=d.frame_old + item.frame_offset if d.frame_old >= 0 else -1,
             ))
+    representative = [_representatives(item, table) for item, table in zip(inputs, segments_tables, strict=True)]
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
-        first_input = min(k for k, _ in group)  # the earliest on the fused timeline (segment ids follow the inputs)
+        visits = []  # (first segment on the fused timeline, input, its representative frame)
         for k, node in group:
-            if k == first_input:
-                continue
-            member_row = result.registered[k].index_of(node)
-            own = inputs[k].graph.segments[member_row]
-            if not own:
-                continue
+            own = inputs[k].graph.segments[result.registered[k].index_of(node)]
+            if own:
+                first = min(own) + inputs[k].segment_offset
+                visits.append((first, k, representative[k].get(first, -1)))
+        visits.sort()
+        for segment, k, frame in visits[1:]:
+            _, k_old, frame_old = visits[0]
+            paired = frame >= 0 and frame_old >= 0
             out.append(Decision(
-                segment=min(own) + inputs[k].segment_offset, node=fused_id, candidates=(fused_id,),
+                segment=segment, node=fused_id, candidates=(fused_id,),
                 best_candidate=fused_id, mahalanobis=float("nan"), visual_similarity=float("nan"),
                 margin=float("nan"), accepted=True, kind=DecisionKind.LOOP,
                 reason=f"align: {inputs[k].graph.sequence or k} fused into a place of "
-                       f"{inputs[first_input].graph.sequence or first_input}",
+                       f"{inputs[k_old].graph.sequence or k_old}",
+                frame_new=frame if paired else -1, frame_old=frame_old if paired else -1,
             ))
     return sorted(out, key=lambda d: d.segment)
 
@@ -718,7 +739,7 @@ def run(
         extra["timestamp_shifts_s"] = shifts
     paths = write_graph(
         out_dir, result.graph, stage=STAGE, config=config, inputs=inputs, extra=extra,
-        decisions=_decisions(items, result, fused_of) if present[DECISIONS.name] else None,
+        decisions=_decisions(items, result, fused_of, segments_tables) if present[DECISIONS.name] else None,
         trajectory=_trajectory(items, result, fused_of) if present[TRAJECTORY.name] else None,
     )
     linked = {**inputs, NODES.name: read_graph_manifest(out_dir).sha256}
