@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.helpers import run_cli
@@ -53,8 +54,14 @@ def test_route_json_and_plot(labelled: Path, tmp_path: Path, capsys: pytest.Capt
     payload = json.loads(result.out)
     assert payload["route"][0] == payload["start"] and payload["route"][-1] == payload["goal"]
     assert payload["length_m"] > 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A position starts at the nearest node, and the answer says how far that is.
+    start_xy = np.array(payload["positions"][0])
+    assert payload["start_xy"] == [0.0, 0.0]
+    assert payload["start_offset_m"] == pytest.approx(float(np.linalg.norm(start_xy)), abs=1e-3)
     table = run_cli(capsys, ["route", labelled, "ve a la cocina", "--from", "3"])
     assert table.code == 0 and "node 3" in table.out
+    assert json.loads(run_cli(capsys, ["route", labelled, "ve a la cocina", "--from", "3", "--json"]).out)[
+        "start_offset_m"] is None
 
 
 def test_evaluate_query(labelled: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -75,6 +82,7 @@ def test_evaluate_query(labelled: Path, capsys: pytest.CaptureFixture[str]) -> N
     ["query", "{run}", "kitchen", "--set", "query.temperature=-1"],
     ["route", "{run}", "kitchen", "--from", "x"],
     ["route", "{run}", "kitchen", "--from", "4242"],
+    ["route", "{run}", "kitchen", "--from", "nan,0"],
     ["evaluate", "query", "{run}", "{missing}"],
     ["label", "{run}", "--detector", "yolo"],
     ["label", "{run}", "--detector", "yolo-onnx:{missing}"],

@@ -85,7 +85,7 @@ def test_route_from_node_and_position(engine: QueryEngine) -> None:
 def test_parse_start() -> None:
     assert parse_start("12") == (12, None)
     assert parse_start("1.5, -2") == (None, (1.5, -2.0))
-    for bad in ("a", "1,2,3", "x,y"):
+    for bad in ("a", "1,2,3", "x,y", "nan,0", "0,inf", "-inf,1"):
         with pytest.raises(InputError):
             parse_start(bad)
 

@@ -166,12 +166,16 @@ def route_command(
     if as_json:
         print_json({
             **_answer_json(result.answer), "start": result.start, "goal": result.goal,
+            "start_xy": None if result.start_xy is None else [_num(v) for v in result.start_xy],
+            "start_offset_m": None if result.start_offset_m is None else _num(result.start_offset_m),
             "route": list(route.nodes), "length_m": _num(route.length_m),
             "positions": [[_num(x), _num(y)] for x, y in result.positions.tolist()],
             "plot": str(plot) if plot else None,
         })
         return
-    table = Table(title=f"{text!r}: node {result.start} → node {result.goal}, {route.length_m:.1f} m")
+    origin = "" if result.start_xy is None else (f"({result.start_xy[0]:.2f}, {result.start_xy[1]:.2f}), "
+                                                 f"{result.start_offset_m:.1f} m from ")
+    table = Table(title=f"{text!r}: {origin}node {result.start} → node {result.goal}, {route.length_m:.1f} m")
     for column in ("step", "node", "x, y (m)", "leg (m)", "room type"):
         table.add_column(column, justify="right" if column != "room type" else "left")
     rows = engine.map.graph.rows_of(list(route.nodes))

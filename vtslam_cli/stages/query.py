@@ -115,6 +115,8 @@ class RouteAnswer:
     start: int
     goal: int
     positions: np.ndarray  # (len(route.nodes), 2) float64 node positions along the route (graph frame)
+    start_xy: tuple[float, float] | None = None  # the position given as the start (m), if one was
+    start_offset_m: float | None = None  # its distance to the start node, the nearest one
 
 
 def parse_start(text: str) -> tuple[int | None, tuple[float, float] | None]:
@@ -125,9 +127,12 @@ def parse_start(text: str) -> tuple[int | None, tuple[float, float] | None]:
         try:
             if len(parts) != 2:
                 raise ValueError
-            return None, (float(parts[0]), float(parts[1]))
+            x, y = float(parts[0]), float(parts[1])
         except ValueError:
             raise InputError(f"--from expects a node id or X,Y in metres, got {text!r}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise InputError(f"--from X,Y must be finite numbers (metres), got {text!r}")
+        return None, (x, y)
     try:
         return int(text), None
     except ValueError:
@@ -195,8 +200,10 @@ class QueryEngine:
         if graph.num_nodes == 0:
             raise NoMatchError("the map has no nodes")
         node, xy = parse_start(start)
+        offset = None
         if xy is not None:
             node = nearest_node(graph.node_id, graph.pose[:, :2], xy)
+            offset = float(np.linalg.norm(graph.pose[graph.index_of(node), :2] - np.asarray(xy)))
         if node is None or node not in set(graph.node_id.tolist()):
             raise InputError(f"--from: node {start!r} is not in this map ({graph.num_nodes} nodes)")
         scores = self.score([text])
@@ -210,7 +217,7 @@ class QueryEngine:
                  and row_scores[r] >= self.conf.min_score]
         route = shortest_route(graph.node_id, graph.edge_u, graph.edge_v, self._edge_lengths(), int(node), goals)
         rows = graph.rows_of(np.asarray(route.nodes, dtype=np.int64))
-        return RouteAnswer(answer, route, int(node), route.nodes[-1], graph.pose[rows, :2].copy())
+        return RouteAnswer(answer, route, int(node), route.nodes[-1], graph.pose[rows, :2].copy(), xy, offset)
 
     def _edge_lengths(self) -> np.ndarray:
         graph = self.map.graph

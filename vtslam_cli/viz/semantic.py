@@ -60,6 +60,11 @@ def save_route_figure(path: Path, smap: SemanticMap, result: RouteAnswer) -> Pat
                    label=f"start (node {result.start})")
         ax.scatter(xy[-1, 0], xy[-1, 1], s=180, marker="*", color="tab:red", zorder=5,
                    label=f"goal (node {result.goal})")
+        if result.start_xy is not None:  # the position asked for, joined to the node the route starts at
+            sx, sy = result.start_xy
+            ax.plot([sx, xy[0, 0]], [sy, xy[0, 1]], color="tab:red", lw=1.2, ls="--", zorder=3)
+            ax.scatter(sx, sy, s=60, marker="x", color="tab:red", zorder=5,
+                       label=f"from ({sx:.1f}, {sy:.1f}), {result.start_offset_m:.1f} m from node {result.start}")
         ax.set_title(f"{result.answer.query!r} → node {result.goal}")
         ax.set_xlabel(f"x (m, {graph.pose_frame.value} frame)")
         ax.set_ylabel("y (m)")
