@@ -135,6 +135,8 @@ def write_manifest(
 def read_manifest(path: Path, artefact: str | None = None, schema_version: int | None = None) -> Manifest:
     """Read and check the manifest of ``path``: present, of the expected kind and version, checksum matching."""
     if not path.exists():
+        if not path.parent.is_dir():
+            raise ArtefactError(f"{path.parent}: no such run folder")
         raise ArtefactError(f"{path}: artefact not found (run the stage that writes it first)")
     mpath = manifest_path(path)
     if not mpath.exists():

@@ -56,6 +56,8 @@ class SemanticMap:
 def load_semantic_map(run_dir: Path) -> SemanticMap:
     """Read ``RUN``'s labels and the graph they were made from (refusing labels of another graph)."""
     run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ArtefactError(f"{run_dir}: no such run folder")
     if not LABELS.path(run_dir).exists():
         raise ArtefactError(f"{run_dir}: no labels.parquet; run `vtslam label {run_dir}` first")
     labels, labels_manifest = read_labels(run_dir)
