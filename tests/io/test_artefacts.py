@@ -59,6 +59,8 @@ class TestTableRoundTrip:
     def test_missing_artefact(self, tmp_path: Path) -> None:
         with pytest.raises(ArtefactError, match="not found"):
             read_manifest(tmp_path / "absent.parquet")
+        with pytest.raises(ArtefactError, match="no such run folder"):
+            read_manifest(tmp_path / "absent" / "nodes.parquet")
 
 
 class TestArrays:
