@@ -339,6 +339,10 @@ class TestConfigs:
             QueryConfig(temperature=0)
         with pytest.raises(ConfigError):
             QueryConfig(top_k=0)
+        with pytest.raises(ConfigError, match="temperature"):
+            QueryConfig(temperature=float("inf"))
+        with pytest.raises(ConfigError, match="route_margin"):
+            QueryConfig(route_margin=-0.1)
 
 
 def test_presence_from_detections_is_the_label_stage_presence() -> None:

@@ -44,7 +44,7 @@ class TestLoadConfig:
         ("override", "message"),
         [("segment.nope=1", "segment.nope"), ("nosection.key=1", "nosection"),
          ("segment.window=abc", "segment.window"), ("segment.window=1.5", "segment.window"),
-         ("segment", "section.key=value")],
+         ("segment.delta=.nan", "segment.delta"), ("segment", "section.key=value")],
     )
     def test_bad_override_names_the_key(self, override: str, message: str) -> None:
         with pytest.raises(ConfigError, match=re.escape(message)):
@@ -79,6 +79,10 @@ class TestSection:
     def test_rejects_wrong_types(self) -> None:
         with pytest.raises(ConfigError, match=r"segment\.window"):
             section({"segment": {"window": "thirty"}}, "segment", SegmentLike)
+
+    def test_rejects_nan(self) -> None:
+        with pytest.raises(ConfigError, match=r"segment\.gamma.*nan"):
+            section({"segment": {"window": 20, "gamma": float("nan")}}, "segment", SegmentLike)
 
     def test_rejects_keys_the_dataclass_lacks(self) -> None:
         with pytest.raises(ConfigError, match="extra"):

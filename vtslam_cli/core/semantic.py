@@ -235,8 +235,10 @@ class QueryConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "method", QueryMethod(self.method))
         object.__setattr__(self, "background", tuple(str(b) for b in self.background))
-        if self.temperature <= 0:
-            raise ConfigError(f"query.temperature must be positive, got {self.temperature}")
+        if not 0 < self.temperature < float("inf"):
+            raise ConfigError(f"query.temperature must be positive and finite, got {self.temperature}")
+        if not 0 <= self.route_margin < float("inf"):
+            raise ConfigError(f"query.route_margin must be at least 0 and finite, got {self.route_margin}")
         if self.top_k < 1:
             raise ConfigError(f"query.top_k must be at least 1, got {self.top_k}")
 

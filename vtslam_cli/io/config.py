@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import enum
+import math
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -88,6 +89,8 @@ def _check_value(key: str, value: Any, default: Any) -> Any:
             return value
     elif isinstance(default, float):
         if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if math.isnan(value):
+                raise ConfigError(f"config key {key!r} expects a number, got nan")
             return float(value)
     elif isinstance(default, int):
         if isinstance(value, int) and not isinstance(value, bool):
@@ -187,6 +190,8 @@ def _coerce(key: str, value: Any, annotation: Any) -> Any:
         return tuple(_coerce(key, v, a) for v, a in zip(value, args, strict=True))
     if annotation is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
+    if annotation is float and isinstance(value, float) and math.isnan(value):
+        raise ConfigError(f"config key {key!r} expects a number, got nan")
     if annotation in (int, float, str, bool) and not isinstance(value, annotation):
         raise ConfigError(f"config key {key!r} expects {annotation.__name__}, got {_type_name(value)}")
     if annotation is int and isinstance(value, bool):
