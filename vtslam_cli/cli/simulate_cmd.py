@@ -129,7 +129,7 @@ def plot_frames_command(
     from vtslam_cli.io.datasets import read_dataset
     from vtslam_cli.viz.simulate import save_contact_sheet
 
-    if every <= 0 or columns < 1 or max_frames < 1:
+    if not every > 0 or columns < 1 or max_frames < 1:  # NaN is not positive either
         raise InputError("--every must be positive, --columns and --max-frames at least 1")
     frames = read_dataset(sequence)
     path = out or sequence.parent / f"{sequence.name}_frames.png"
