@@ -45,7 +45,7 @@ def test_corrupt_image_exit_2_one_line_nothing_written(tmp_path: Path, capsys: p
     assert not (run / "descriptors.npz").exists() and not (run / "descriptors.manifest.json").exists()
 
 
-@pytest.mark.parametrize("case", ["no-images", "no-frames", "unknown-encoder", "bad-batch"])
+@pytest.mark.parametrize("case", ["no-images", "no-run", "no-frames", "unknown-encoder", "bad-batch"])
 def test_bad_input_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str) -> None:
     run = tmp_path / "run"
     seq = make_cold(tmp_path / "seq")
@@ -53,13 +53,15 @@ def test_bad_input_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], ca
         for p in (seq / "std_cam").iterdir():
             p.unlink()
         (seq / "std_cam").rmdir()
-    if case != "no-frames":
+    if case == "no-frames":
+        run.mkdir()
+    elif case != "no-run":
         assert run_cli(capsys, ["frames", seq, "-o", run]).code == 0
     extra = {"unknown-encoder": ["--encoder", "resnet-9000"], "bad-batch": ["--batch-size", "0"]}.get(case, [])
     result = run_cli(capsys, ["embed", run, *FAST, *extra])
     assert result.code == 2
     line = one_error_line(result.err)
-    expected = {"no-images": "no images", "no-frames": "frames.parquet", "unknown-encoder": "resnet-9000",
-                "bad-batch": "batch_size"}[case]
+    expected = {"no-images": "no images", "no-run": "no such run folder", "no-frames": "frames.parquet",
+                "unknown-encoder": "resnet-9000", "bad-batch": "batch_size"}[case]
     assert expected in line
     assert not (run / "descriptors.npz").exists()
