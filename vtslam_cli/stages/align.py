@@ -585,15 +585,17 @@ def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[in
     representative = [_representatives(item, table) for item, table in zip(inputs, segments_tables, strict=True)]
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
-        visits = []  # (first segment on the fused timeline, input, its representative frame)
+        visits: list[tuple[int, int, int]] = []  # (first segment on the fused timeline, input, its representative)
         for k, node in group:
             own = inputs[k].graph.segments[result.registered[k].index_of(node)]
             if own:
                 first = min(own) + inputs[k].segment_offset
                 visits.append((first, k, representative[k].get(first, -1)))
+        if not visits:
+            continue
         visits.sort()
+        _, k_old, frame_old = visits[0]
         for segment, k, frame in visits[1:]:
-            _, k_old, frame_old = visits[0]
             paired = frame >= 0 and frame_old >= 0
             out.append(Decision(
                 segment=segment, node=fused_id, candidates=(fused_id,),
