@@ -34,7 +34,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -965,6 +965,185 @@ def _associate(
     return members
 
 
+def _match_inputs(
+    graphs: Sequence[Graph],
+    desc_owner: Sequence[np.ndarray],
+    keyframe_pose: Sequence[np.ndarray | None] | None,
+    descriptor_groups: Sequence[np.ndarray | None] | None,
+    views: Sequence[Views | None] | None,
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray | None]]:
+    """What registration and the appearance factors match, per input: descriptors, their node rows, camera
+    poses and recording groups — an input's views when given, else its keyframes (see :func:`align_graphs`)."""
+    if keyframe_pose is not None and len(keyframe_pose) != len(graphs):
+        raise ShapeError(f"keyframe_pose needs one entry per graph ({len(graphs)}), got {len(keyframe_pose)}")
+    kf_pose: list[np.ndarray] = []
+    for k, g in enumerate(graphs):
+        given = None if keyframe_pose is None else keyframe_pose[k]
+        if given is None:
+            kf_pose.append(g.pose[desc_owner[k]].reshape(-1, 3))
+            continue
+        given = np.asarray(given, dtype=float)
+        if given.shape != (len(g.descriptors), 3):
+            raise ShapeError(f"keyframe_pose[{k}] must be ({len(g.descriptors)}, 3), got {given.shape}")
+        kf_pose.append(given)
+    if descriptor_groups is not None and len(descriptor_groups) != len(graphs):
+        raise ShapeError(f"descriptor_groups needs one entry per graph ({len(graphs)}), got {len(descriptor_groups)}")
+    groups: list[np.ndarray | None] = []
+    for k, g in enumerate(graphs):
+        given_groups = None if descriptor_groups is None else descriptor_groups[k]
+        if given_groups is not None and np.shape(given_groups) != (len(g.descriptors),):
+            raise ShapeError(f"descriptor_groups[{k}] must be ({len(g.descriptors)},), got {np.shape(given_groups)}")
+        groups.append(given_groups)
+    if views is not None and len(views) != len(graphs):
+        raise ShapeError(f"views needs one entry per graph ({len(graphs)}), got {len(views)}")
+    match_desc = [g.descriptors for g in graphs]
+    match_owner = list(desc_owner)
+    for k, g in enumerate(graphs):
+        v = None if views is None else views[k]
+        if v is None:
+            continue
+        if len(v.descriptors) and v.descriptors.shape[1] != g.descriptors.shape[1]:
+            raise ShapeError(f"views[{k}] descriptors are {v.descriptors.shape[1]}-d, the graph's "
+                             f"{g.descriptors.shape[1]}-d")
+        try:
+            match_owner[k] = g.rows_of(v.node)
+        except KeyError:
+            raise ShapeError(f"views[{k}] name nodes graph {k} does not have") from None
+        match_desc[k], kf_pose[k], groups[k] = v.descriptors, v.pose, None
+    return match_desc, match_owner, kf_pose, groups
+
+
+def _register_in_order(
+    graphs: Sequence[Graph],
+    matches: dict[tuple[int, int], _PairMatch],
+    kf_xy: Sequence[np.ndarray],
+    config: AlignConfig,
+    rng: np.random.Generator,
+    assume_same_frame: bool,
+    registered: Callable[[int, Graph], None],
+) -> list[Registration]:
+    """The registration of every input (in processing order) onto the matched keyframes of those before it.
+
+    The first input is the reference (identity); with ``assume_same_frame`` every input is. ``registered``
+    is called after each input with its position and graph.
+    """
+    identity = Registration(np.zeros(3), 0, 0, float("nan"), estimated=False)
+    registrations: list[Registration] = [identity]
+    for k in range(1, len(graphs)):
+        g = graphs[k]
+        if assume_same_frame:
+            registration = identity
+        else:
+            ref_xy, new_xy = [], []
+            for j in range(k):
+                m = matches[(j, k)]
+                keep = m.cosine >= config.registration_min_similarity
+                moved = apply_se2(registrations[j].transform, kf_xy[j]) if registrations[j].estimated else kf_xy[j]
+                ref_xy.append(moved[m.pairs[keep, 0]].reshape(-1, 2))
+                new_xy.append(kf_xy[k][m.pairs[keep, 1]].reshape(-1, 2))
+            try:
+                registration = register_matches(np.concatenate(ref_xy), np.concatenate(new_xy), config, rng)
+            except NoMatchError as exc:
+                raise NoMatchError(f"graph {k} ({g.sequence or 'unnamed'}): {exc}") from None
+        registrations.append(registration)
+        registered(k, g)
+    return registrations
+
+
+def _fused_edges(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, int]]], node_row: Sequence[np.ndarray],
+                 xy: np.ndarray, config: AlignConfig) -> tuple[list[int], list[int], list[EdgeKind], int]:
+    """Every input edge between the fused places of its ends (once per pair), after re-routing through
+    places only one input saw; returns the ends, kinds and how many edges were split."""
+    edges: list[tuple[int, int, EdgeKind, int]] = []
+    for k, g in enumerate(graphs):
+        eu, ev = node_row[k][g.rows_of(g.edge_u)], node_row[k][g.rows_of(g.edge_v)]
+        edges.extend((int(a), int(b), kind, k) for a, b, kind in zip(eu, ev, g.edge_kind, strict=True) if a != b)
+    inserted = {c: group[0][0] for c, group in enumerate(members) if len({k for k, _ in group}) == 1}
+    edges, splits = _reroute(xy, edges, inserted, config)
+    seen: set[tuple[int, int]] = set()
+    edge_u: list[int] = []
+    edge_v: list[int] = []
+    edge_kind: list[EdgeKind] = []
+    for a, b, kind, _ in edges:
+        key = (min(a, b), max(a, b))
+        if a == b or key in seen:
+            continue
+        seen.add(key)
+        edge_u.append(a)
+        edge_v.append(b)
+        edge_kind.append(kind)
+    return edge_u, edge_v, edge_kind, splits
+
+
+def _fused_graph(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, int]]],
+                 node_pose: Sequence[np.ndarray], node_cov: Sequence[np.ndarray], desc_owner: Sequence[np.ndarray],
+                 config: AlignConfig, dim: int, sequence: str) -> tuple[Graph, int]:
+    """The fused map: a node per place (members' mean pose and covariance, their keyframes up to
+    ``max_keyframes_per_node``, the majority room) and the inputs' edges between places; returns it and
+    how many edges re-routing split."""
+    n_fused = len(members)
+    node_row = [np.zeros(g.num_nodes, dtype=np.int64) for g in graphs]
+    for c, group in enumerate(members):
+        for k, r in group:
+            node_row[k][r] = c
+
+    # Fused nodes.
+    pose = np.zeros((n_fused, 3))
+    cov = np.zeros((n_fused, 3, 3))
+    gt_xy = np.full((n_fused, 2), np.nan)
+    keyframes: list[tuple[int, ...]] = []
+    keyframe_images: list[tuple[str, ...]] = []
+    segments: list[tuple[int, ...]] = []
+    room: list[str | None] = []
+    category: list[str | None] = []
+    desc_rows: list[np.ndarray] = []
+    desc_nodes: list[np.ndarray] = []
+    desc_frames: list[np.ndarray] = []
+    for c, group in enumerate(members):
+        member_pose = np.array([node_pose[k][r] for k, r in group]).reshape(len(group), 3)
+        pose[c, :2] = member_pose[:, :2].mean(axis=0)
+        pose[c, 2] = circular_mean(member_pose[:, 2])
+        cov[c] = np.mean([node_cov[k][r] for k, r in group], axis=0)
+        gts = np.array([graphs[k].gt_xy[r] for k, r in group]).reshape(len(group), 2)
+        known = np.isfinite(gts).all(axis=1)
+        if np.any(known):
+            gt_xy[c] = gts[known].mean(axis=0)
+        frames_c = [f for k, r in group for f in graphs[k].keyframes[r]]
+        images_c = [im for k, r in group for im in graphs[k].keyframe_images[r]]
+        d_c = np.concatenate([graphs[k].descriptors[desc_owner[k] == r] for k, r in group], axis=0)
+        f_c = np.concatenate([graphs[k].descriptor_frame[desc_owner[k] == r] for k, r in group])
+        if len(frames_c) > config.max_keyframes_per_node and len(d_c):
+            keep = _select_keyframes(d_c, config.max_keyframes_per_node)
+            d_c, f_c = d_c[keep], f_c[keep]
+            kept = set(f_c.tolist())
+            if len(images_c) == len(frames_c):
+                images_c = [im for f, im in zip(frames_c, images_c, strict=True) if f in kept]
+            frames_c = [f for f in frames_c if f in kept]
+        keyframes.append(tuple(frames_c))
+        keyframe_images.append(tuple(images_c))
+        segments.append(tuple(s for k, r in group for s in graphs[k].segments[r]))
+        weights = [len(graphs[k].keyframes[r]) for k, r in group]
+        pick = _majority([graphs[k].room[r] for k, r in group], weights)
+        room.append(None if pick is None else graphs[group[pick][0]].room[group[pick][1]])
+        category.append(None if pick is None else graphs[group[pick][0]].category[group[pick][1]])
+        desc_rows.append(d_c)
+        desc_nodes.append(np.full(len(d_c), c, dtype=np.int64))
+        desc_frames.append(f_c.astype(np.int64))
+
+    edge_u, edge_v, edge_kind, splits = _fused_edges(graphs, members, node_row, pose[:, :2], config)
+    eu_arr, ev_arr = np.array(edge_u, dtype=np.int64), np.array(edge_v, dtype=np.int64)
+    length = np.linalg.norm(pose[eu_arr, :2] - pose[ev_arr, :2], axis=1) if len(eu_arr) else np.zeros(0)
+    return Graph(
+        node_id=np.arange(n_fused, dtype=np.int64), pose=pose, cov=cov, keyframes=tuple(keyframes),
+        keyframe_images=tuple(keyframe_images), segments=tuple(segments), gt_xy=gt_xy, room=tuple(room),
+        category=tuple(category), edge_u=eu_arr, edge_v=ev_arr, edge_kind=tuple(edge_kind), edge_length_m=length,
+        descriptors=np.concatenate(desc_rows, axis=0) if desc_rows else np.zeros((0, dim), np.float32),
+        descriptor_node=np.concatenate(desc_nodes), descriptor_frame=np.concatenate(desc_frames),
+        pose_frame=PoseFrame.ALIGNED,
+        sequence=sequence,
+    ), splits
+
+
 def align_graphs(
     graphs: Sequence[Graph],
     config: AlignConfig,
@@ -1004,48 +1183,12 @@ def align_graphs(
     total_steps = len(graphs) + config.association_rounds + 1
     rows = [{int(n): r for r, n in enumerate(g.node_id)} for g in graphs]
     desc_owner = [np.array([rows[k][int(n)] for n in g.descriptor_node], dtype=np.int64) for k, g in enumerate(graphs)]
-    if keyframe_pose is not None and len(keyframe_pose) != len(graphs):
-        raise ShapeError(f"keyframe_pose needs one entry per graph ({len(graphs)}), got {len(keyframe_pose)}")
-    kf_pose: list[np.ndarray] = []
-    for k, g in enumerate(graphs):
-        given = None if keyframe_pose is None else keyframe_pose[k]
-        if given is None:
-            kf_pose.append(g.pose[desc_owner[k]].reshape(-1, 3))
-            continue
-        given = np.asarray(given, dtype=float)
-        if given.shape != (len(g.descriptors), 3):
-            raise ShapeError(f"keyframe_pose[{k}] must be ({len(g.descriptors)}, 3), got {given.shape}")
-        kf_pose.append(given)
-    kf_xy = [p[:, :2] for p in kf_pose]
     if chains is not None and len(chains) != len(graphs):
         raise ShapeError(f"chains needs one entry per graph ({len(graphs)}), got {len(chains)}")
-
+    match_desc, match_owner, kf_pose, groups = _match_inputs(graphs, desc_owner, keyframe_pose, descriptor_groups,
+                                                             views)
+    kf_xy = [p[:, :2] for p in kf_pose]
     # Every pair of inputs compared once: place similarity and mutual keyframe matches.
-    if descriptor_groups is not None and len(descriptor_groups) != len(graphs):
-        raise ShapeError(f"descriptor_groups needs one entry per graph ({len(graphs)}), got {len(descriptor_groups)}")
-    groups: list[np.ndarray | None] = []
-    for k, g in enumerate(graphs):
-        given_groups = None if descriptor_groups is None else descriptor_groups[k]
-        if given_groups is not None and np.shape(given_groups) != (len(g.descriptors),):
-            raise ShapeError(f"descriptor_groups[{k}] must be ({len(g.descriptors)},), got {np.shape(given_groups)}")
-        groups.append(given_groups)
-    # What registration and the appearance factors match: an input's views when given, else its keyframes.
-    if views is not None and len(views) != len(graphs):
-        raise ShapeError(f"views needs one entry per graph ({len(graphs)}), got {len(views)}")
-    match_desc = [g.descriptors for g in graphs]
-    match_owner = list(desc_owner)
-    for k, g in enumerate(graphs):
-        v = None if views is None else views[k]
-        if v is None:
-            continue
-        if len(v.descriptors) and v.descriptors.shape[1] != g.descriptors.shape[1]:
-            raise ShapeError(f"views[{k}] descriptors are {v.descriptors.shape[1]}-d, the graph's "
-                             f"{g.descriptors.shape[1]}-d")
-        try:
-            match_owner[k] = g.rows_of(v.node)
-        except KeyError:
-            raise ShapeError(f"views[{k}] name nodes graph {k} does not have") from None
-        match_desc[k], kf_pose[k], kf_xy[k], groups[k] = v.descriptors, v.pose, v.pose[:, :2], None
     matches = {(j, k): _grouped_pair_match(match_desc[j], match_owner[j], graphs[j].num_nodes, groups[j],
                                            match_desc[k], match_owner[k], graphs[k].num_nodes, groups[k])
                for k in range(len(graphs)) for j in range(k)}
@@ -1069,27 +1212,10 @@ def align_graphs(
 
     # 1. Registration of every input onto the keyframes of the inputs before it.
     identity = Registration(np.zeros(3), 0, 0, float("nan"), estimated=False)
-    registrations: list[Registration] = [identity]
-    registered: list[Graph] = [graphs[0]]
-    for k in range(1, len(graphs)):
-        g = graphs[k]
-        if assume_same_frame:
-            registration = identity
-        else:
-            ref_xy, new_xy = [], []
-            for j in range(k):
-                m = matches[(j, k)]
-                keep = m.cosine >= config.registration_min_similarity
-                moved = apply_se2(registrations[j].transform, kf_xy[j]) if registrations[j].estimated else kf_xy[j]
-                ref_xy.append(moved[m.pairs[keep, 0]].reshape(-1, 2))
-                new_xy.append(kf_xy[k][m.pairs[keep, 1]].reshape(-1, 2))
-            try:
-                registration = register_matches(np.concatenate(ref_xy), np.concatenate(new_xy), config, rng)
-            except NoMatchError as exc:
-                raise NoMatchError(f"graph {k} ({g.sequence or 'unnamed'}): {exc}") from None
-        registrations.append(registration)
-        registered.append(transform_graph(g, registration.transform) if registration.estimated else g)
-        progress(k, total_steps, f"registered {g.sequence or k}")
+    registrations = _register_in_order(graphs, matches, kf_xy, config, rng, assume_same_frame,
+                                       lambda k, g: progress(k, total_steps, f"registered {g.sequence or k}"))
+    registered = [transform_graph(g, r.transform) if r.estimated else g for g, r in zip(graphs, registrations,
+                                                                                          strict=True)]
 
     # 2.–3. Association and joint optimisation; later rounds associate at the optimised positions.
     variables = [_variables(graphs[k], registrations[k], None if chains is None else chains[k], config)
@@ -1142,87 +1268,9 @@ def align_graphs(
             registrations[first] = identity
             registered = [transform_graph(g, r.transform) if r.estimated else g
                           for g, r in zip(graphs, registrations, strict=True)]
-    n_fused = len(members)
-    node_row = [np.zeros(g.num_nodes, dtype=np.int64) for g in graphs]
-    for c, group in enumerate(members):
-        for k, r in group:
-            node_row[k][r] = c
-
-    # Fused nodes.
-    pose = np.zeros((n_fused, 3))
-    cov = np.zeros((n_fused, 3, 3))
-    gt_xy = np.full((n_fused, 2), np.nan)
-    keyframes: list[tuple[int, ...]] = []
-    keyframe_images: list[tuple[str, ...]] = []
-    segments: list[tuple[int, ...]] = []
-    room: list[str | None] = []
-    category: list[str | None] = []
-    desc_rows: list[np.ndarray] = []
-    desc_nodes: list[np.ndarray] = []
-    desc_frames: list[np.ndarray] = []
-    for c, group in enumerate(members):
-        member_pose = np.array([node_pose[k][r] for k, r in group]).reshape(len(group), 3)
-        pose[c, :2] = member_pose[:, :2].mean(axis=0)
-        pose[c, 2] = circular_mean(member_pose[:, 2])
-        cov[c] = np.mean([node_cov[k][r] for k, r in group], axis=0)
-        gts = np.array([graphs[k].gt_xy[r] for k, r in group]).reshape(len(group), 2)
-        known = np.isfinite(gts).all(axis=1)
-        if np.any(known):
-            gt_xy[c] = gts[known].mean(axis=0)
-        frames_c = [f for k, r in group for f in graphs[k].keyframes[r]]
-        images_c = [im for k, r in group for im in graphs[k].keyframe_images[r]]
-        d_c = np.concatenate([graphs[k].descriptors[desc_owner[k] == r] for k, r in group], axis=0)
-        f_c = np.concatenate([graphs[k].descriptor_frame[desc_owner[k] == r] for k, r in group])
-        if len(frames_c) > config.max_keyframes_per_node and len(d_c):
-            keep = _select_keyframes(d_c, config.max_keyframes_per_node)
-            d_c, f_c = d_c[keep], f_c[keep]
-            kept = set(f_c.tolist())
-            if len(images_c) == len(frames_c):
-                images_c = [im for f, im in zip(frames_c, images_c, strict=True) if f in kept]
-            frames_c = [f for f in frames_c if f in kept]
-        keyframes.append(tuple(frames_c))
-        keyframe_images.append(tuple(images_c))
-        segments.append(tuple(s for k, r in group for s in graphs[k].segments[r]))
-        weights = [len(graphs[k].keyframes[r]) for k, r in group]
-        pick = _majority([graphs[k].room[r] for k, r in group], weights)
-        room.append(None if pick is None else graphs[group[pick][0]].room[group[pick][1]])
-        category.append(None if pick is None else graphs[group[pick][0]].category[group[pick][1]])
-        desc_rows.append(d_c)
-        desc_nodes.append(np.full(len(d_c), c, dtype=np.int64))
-        desc_frames.append(f_c.astype(np.int64))
-
-    # Edges: every input edge between the fused nodes of its ends; then re-routing.
-    edges: list[tuple[int, int, EdgeKind, int]] = []
-    for k, g in enumerate(graphs):
-        eu, ev = node_row[k][g.rows_of(g.edge_u)], node_row[k][g.rows_of(g.edge_v)]
-        edges.extend((int(a), int(b), kind, k) for a, b, kind in zip(eu, ev, g.edge_kind, strict=True) if a != b)
-    inserted = {c: group[0][0] for c, group in enumerate(members) if len({k for k, _ in group}) == 1}
-    edges, splits = _reroute(pose[:, :2], edges, inserted, config)
-    seen: set[tuple[int, int]] = set()
-    edge_u: list[int] = []
-    edge_v: list[int] = []
-    edge_kind: list[EdgeKind] = []
-    for a, b, kind, _ in edges:
-        key = (min(a, b), max(a, b))
-        if a == b or key in seen:
-            continue
-        seen.add(key)
-        edge_u.append(a)
-        edge_v.append(b)
-        edge_kind.append(kind)
-    eu_arr, ev_arr = np.array(edge_u, dtype=np.int64), np.array(edge_v, dtype=np.int64)
-    length = np.linalg.norm(pose[eu_arr, :2] - pose[ev_arr, :2], axis=1) if len(eu_arr) else np.zeros(0)
     dim = next(iter(dims)) if dims else 0
     sequences = list(dict.fromkeys(s for g in given for s in g.sequence.split("+") if s))
-    fused = Graph(
-        node_id=np.arange(n_fused, dtype=np.int64), pose=pose, cov=cov, keyframes=tuple(keyframes),
-        keyframe_images=tuple(keyframe_images), segments=tuple(segments), gt_xy=gt_xy, room=tuple(room),
-        category=tuple(category), edge_u=eu_arr, edge_v=ev_arr, edge_kind=tuple(edge_kind), edge_length_m=length,
-        descriptors=np.concatenate(desc_rows, axis=0) if desc_rows else np.zeros((0, dim), np.float32),
-        descriptor_node=np.concatenate(desc_nodes), descriptor_frame=np.concatenate(desc_frames),
-        pose_frame=PoseFrame.ALIGNED,
-        sequence="+".join(sequences),
-    )
+    fused, splits = _fused_graph(graphs, members, node_pose, node_cov, desc_owner, config, dim, "+".join(sequences))
     progress(total_steps, total_steps, "fused")
     member_ids = tuple(tuple((int(order[k]), int(graphs[k].node_id[r])) for k, r in group) for group in members)
     multi = sum(1 for group in members if len({k for k, _ in group}) > 1)
