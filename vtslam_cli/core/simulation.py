@@ -72,8 +72,8 @@ class SimulateConfig:
     workers: int = 2
 
     def __post_init__(self) -> None:
-        if self.frames < 0:
-            raise ShapeError(f"simulate.frames must be >= 0, got {self.frames}")
+        if self.frames < 0 or self.frames == 1:  # one frame has no odometry step: no later stage could read it
+            raise ShapeError(f"simulate.frames must be 0 (the whole route) or >= 2, got {self.frames}")
         if not 1 <= self.jpeg_quality <= 100:
             raise ShapeError(f"simulate.jpeg_quality must be within [1, 100], got {self.jpeg_quality}")
         if self.workers < 1:
