@@ -189,6 +189,12 @@ align:
   match_min_similarity: 0.5
   # Largest association score (weighted sum above, divided by the sum of the weights) for two nodes to fuse.
   match_max_score: 0.7
+  # Least views (frames or keyframes) two places must share — mutual nearest neighbours with at least
+  # appearance_min_similarity — for them to fuse; 0: position and place similarity alone decide. On the
+  # rendered COLD combinations 1 raised the share of fusions that tie frames of one spot from 0.47 to 0.63
+  # and 3 to 0.74, but left more nodes per room and a larger node ATE: fewer places are merged, and wrong
+  # merges no longer average the recordings' errors away.
+  match_min_views: 0
   # Association rounds: each after the first associates again at the jointly optimised positions.
   association_rounds: 2
   # Least place similarity of a mutual-nearest-neighbour match used for registration.

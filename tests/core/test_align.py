@@ -24,6 +24,7 @@ from vtslam_cli.core.align import (
     offset_frames,
     processing_order,
     ransac_se2,
+    shared_views,
     transform_graph,
 )
 from vtslam_cli.core.graph import EdgeKind, Graph, PoseFrame
@@ -400,9 +401,26 @@ def test_rerouting_respects_the_direction_cosine():
     assert EdgeKind.REWIRED not in result.graph.edge_kind
 
 
+def test_shared_views_counts_alike_matches_by_place():
+    pairs = np.array([[0, 0], [1, 2], [2, 1], [3, 3]])
+    cosine = np.array([0.9, 0.7, 0.65, 0.3], dtype=np.float32)  # the last pair does not look alike
+    owner_a, owner_b = np.array([0, 0, 1, 1]), np.array([0, 1, 1, 1])
+    assert shared_views(pairs, cosine, owner_a, owner_b, 2, 2, 0.6).tolist() == [[1, 1], [0, 1]]
+
+
+def test_fusion_can_require_shared_views(three):
+    """match_min_views: a node fuses into a place only when enough of their views match; the true places still do."""
+    graphs = _graphs(three)
+    gated = align_graphs(graphs, AlignConfig(match_min_views=1))
+    assert gated.fused_nodes > 0.8 * max(r.graph.num_nodes for r in three)
+    assert align_graphs(graphs, AlignConfig(match_min_views=10**6)).fused_nodes == 0
+
+
 def test_config_is_checked():
     with pytest.raises(ConfigError, match="k_nearest"):
         AlignConfig(k_nearest=0)
+    with pytest.raises(ConfigError, match="match_min_views"):
+        AlignConfig(match_min_views=-1)
     with pytest.raises(ConfigError, match="reroute_cosine"):
         AlignConfig(reroute_cosine=1.5)
 

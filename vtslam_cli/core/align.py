@@ -68,6 +68,7 @@ __all__ = [
     "ransac_se2",
     "register",
     "register_matches",
+    "shared_views",
     "transform_graph",
 ]
 
@@ -89,6 +90,7 @@ class AlignConfig:
     match_distance_m: float = 2.5
     match_min_similarity: float = 0.5
     match_max_score: float = 0.7
+    match_min_views: int = 0
     association_rounds: int = 2
     registration_min_similarity: float = 0.6
     ransac_iterations: int = 2000
@@ -123,6 +125,8 @@ class AlignConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"align.{name} must be positive, got {getattr(self, name)!r}")
+        if self.match_min_views < 0:
+            raise ConfigError(f"align.match_min_views must be at least 0, got {self.match_min_views}")
         if self.registration_min_inliers < 2:
             raise ConfigError(f"align.registration_min_inliers must be at least 2, got {self.registration_min_inliers}")
         if self.pose_weight < 0 or self.visual_weight < 0 or self.pose_weight + self.visual_weight <= 0:
@@ -965,6 +969,17 @@ def _associate(
     return members
 
 
+def shared_views(pairs: np.ndarray, cosine: np.ndarray, owner_a: np.ndarray, owner_b: np.ndarray, n_a: int,
+                 n_b: int, min_similarity: float) -> np.ndarray:
+    """Views (n_a, n_b) int64 that each pair of places shares: mutual nearest-neighbour view matches ``pairs``
+    (P, 2) rows of a and b with ``cosine`` ≥ ``min_similarity``, counted by the places (``owner_*`` rows) of
+    their ends."""
+    keep = np.asarray(cosine) >= min_similarity
+    counts = np.zeros((n_a, n_b), dtype=np.int64)
+    np.add.at(counts, (np.asarray(owner_a)[pairs[keep, 0]], np.asarray(owner_b)[pairs[keep, 1]]), 1)
+    return counts
+
+
 def _match_inputs(
     graphs: Sequence[Graph],
     desc_owner: Sequence[np.ndarray],
@@ -1228,6 +1243,11 @@ def align_graphs(
     head_of = [int(offsets[k]) + v.head for k, v in enumerate(variables)]  # (K_k,) variable of each node
     node_pose = [v.node_pose(init[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
     pair_sim = {key: m.node_sim for key, m in matches.items()}
+    if config.match_min_views:  # a place fuses a node only when enough of their views look alike
+        for (j, k), m in matches.items():
+            shared = shared_views(m.pairs, m.cosine, match_owner[j], match_owner[k], graphs[j].num_nodes,
+                                  graphs[k].num_nodes, config.appearance_min_similarity)
+            pair_sim[(j, k)] = np.where(shared >= config.match_min_views, m.node_sim, np.float32(-1.0))
     opt = init
     opt_cov = np.full((len(init), 3, 3), np.nan)
     for round_ in range(config.association_rounds):
