@@ -36,20 +36,24 @@ def _run_module(name: str, report: Callable[..., None]) -> None:
 
 def _in_child(name: str, out: Path) -> int:
     """``python -m tests.bench --child NAME OUT``: run one module here and write its rows to OUT (JSON)."""
-    console = Console()
     rows: list[Row] = []
-
-    def report(benchmark: str, measured: str, target: str = "", ok: bool | None = None) -> None:
-        rows.append((benchmark, measured, target, ok))
-        console.print(f"  {benchmark}: {measured}  {target}  {_verdict(ok)}")
-
-    _run_module(name, report)
+    _run_module(name, _reporter(Console(), rows))
     out.write_text(json.dumps(rows), encoding="utf-8")
     return 0
 
 
 def _verdict(ok: bool | None) -> str:
     return "" if ok is None else ("[green]ok[/]" if ok else "[red]MISSED[/]")
+
+
+def _reporter(console: Console, rows: list[Row]) -> Callable[..., None]:
+    """The ``report`` a benchmark calls: keeps the row and prints it as it comes."""
+
+    def report(benchmark: str, measured: str, target: str = "", ok: bool | None = None) -> None:
+        rows.append((benchmark, measured, target, ok))
+        console.print(f"  {benchmark}: {measured}  {target}  {_verdict(ok)}")
+
+    return report
 
 
 def main(argv: list[str]) -> int:
@@ -60,11 +64,7 @@ def main(argv: list[str]) -> int:
     wanted = args[0] if args else ""
     console = Console()
     rows: list[Row] = []
-
-    def report(benchmark: str, measured: str, target: str = "", ok: bool | None = None) -> None:
-        rows.append((benchmark, measured, target, ok))
-        console.print(f"  {benchmark}: {measured}  {target}  {_verdict(ok)}")
-
+    report = _reporter(console, rows)
     names = sorted(m.name for m in pkgutil.iter_modules(bench_package.__path__) if m.name.startswith("bench_"))
     for name in names:
         if wanted not in name:
