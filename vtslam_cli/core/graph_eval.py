@@ -292,19 +292,10 @@ def evaluate_map(
     labelled = bool(len(room)) and any(r is not None for r in room)
     room_arr = _room_instances(room) if labelled else None  # (N,) room instance per frame, "" unknown
 
-    # rooms covered, purity, nodes per room instance
     rooms_visited = sorted({r for r in room if r is not None}) if labelled else []
     rooms_covered = node_purity = nodes_per_room = None
     if labelled:
-        node_rooms = [r for r in graph.room if r is not None]
-        rooms_covered = _ratio(len(set(node_rooms) & set(rooms_visited)), len(rooms_visited))
-        nodes_per_room = _ratio(len(node_rooms), len(rooms_visited))
-        purities = []
-        for node, majority in zip(graph.node_id.tolist(), graph.room, strict=True):
-            frames = np.flatnonzero(trajectory.node == node)
-            if majority is not None and len(frames):
-                purities.append(float(np.mean(room_arr[frames] == majority)))
-        node_purity = float(np.mean(purities)) if purities else None
+        rooms_covered, node_purity, nodes_per_room = _room_measures(graph, trajectory.node, room_arr, rooms_visited)
 
     # loop closures against ground-truth revisits
     have_gt = bool(np.isfinite(gt_xy_frames).any())
@@ -381,39 +372,13 @@ def evaluate_map(
         ate_raw = ate_m(raw_nodes[finite], node_gt[finite])
         ate_opt = ate_m(graph.pose[finite, :2], node_gt[finite])
 
-    # doorways
     doorways_traversed, doorway_coverage = 0, None
-    places = node_gt[finite]
-    if floorplan is not None and floorplan.doorways and have_gt:
-        traj_map = floorplan.to_map(gt_xy_frames[np.isfinite(gt_xy_frames).all(axis=1)])
-        nodes_map = floorplan.to_map(places) if len(places) else np.zeros((0, 2))
-        covered = 0
-        for door in floorplan.doorways:
-            if not points_in_polygon(traj_map, door.polygon_m).any():
-                continue
-            doorways_traversed += 1
-            if len(nodes_map) and point_polygon_distance(nodes_map, door.polygon_m).min() <= doorway_radius_m:
-                covered += 1
-        doorway_coverage = _ratio(covered, doorways_traversed)
-    elif in_doorway is not None and have_gt and np.any(in_doorway):
-        doors = _doorway_passages(gt_xy_frames, np.asarray(in_doorway, bool))
-        doorways_traversed = len(doors)
-        covered = sum(bool(len(places)) and float(np.linalg.norm(places - d, axis=1).min()) <= doorway_radius_m
-                      for d in doors)
-        doorway_coverage = _ratio(covered, doorways_traversed)
-
-    # edges through walls, drawn where the map puts its nodes (aligned onto ground truth)
+    if have_gt:
+        doorways_traversed, doorway_coverage = _doorway_measures(node_gt[finite], gt_xy_frames, floorplan, in_doorway,
+                                                                 doorway_radius_m)
     walls = None
     if floorplan is not None and graph.num_edges and finite.sum() >= 2:
-        if graph.pose_frame is PoseFrame.GT:
-            node_traj = graph.pose[:, :2]
-        else:
-            theta, tx, ty = fit_se2(graph.pose[finite, :2], node_gt[finite])
-            node_traj = se2_apply(theta, tx, ty, graph.pose[:, :2])
-        node_map = floorplan.to_map(node_traj)
-        ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
-        hits = floorplan.segment_hits_wall(node_map[ru], node_map[rv])
-        walls = float(np.mean(hits))
+        walls = _wall_share(graph, finite, floorplan)
 
     return MapEvaluation(
         nodes=graph.num_nodes, edges=graph.num_edges, segments=n_seg, rooms_visited=len(rooms_visited),
@@ -430,6 +395,57 @@ def evaluate_map(
         lc_pair_gt_distance_median_m=float(np.median(pair_dist)) if pair_dist else None,
         lc_pair_gt_distance_max_m=max(pair_dist) if pair_dist else None,
     )
+
+
+def _room_measures(graph: Graph, frame_node: np.ndarray, room_arr: np.ndarray, rooms_visited: Sequence[str]
+                   ) -> tuple[float | None, float | None, float | None]:
+    """Rooms covered (share of visited room instances that are some node's majority room), node purity (mean
+    share of a node's frames in its majority room) and nodes per visited room instance."""
+    node_rooms = [r for r in graph.room if r is not None]
+    rooms_covered = _ratio(len(set(node_rooms) & set(rooms_visited)), len(rooms_visited))
+    nodes_per_room = _ratio(len(node_rooms), len(rooms_visited))
+    purities = []
+    for node, majority in zip(graph.node_id.tolist(), graph.room, strict=True):
+        frames = np.flatnonzero(frame_node == node)
+        if majority is not None and len(frames):
+            purities.append(float(np.mean(room_arr[frames] == majority)))
+    return rooms_covered, float(np.mean(purities)) if purities else None, nodes_per_room
+
+
+def _doorway_measures(places: np.ndarray, gt_xy_frames: np.ndarray, floorplan: Floorplan | None,
+                      in_doorway: np.ndarray | None, doorway_radius_m: float) -> tuple[int, float | None]:
+    """Doorways the robot went through and the share of them with a node (``places``, ground truth) within
+    ``doorway_radius_m``: the floor plan's doorway outlines when it has some, else the per-frame flags."""
+    if floorplan is not None and floorplan.doorways:
+        traj_map = floorplan.to_map(gt_xy_frames[np.isfinite(gt_xy_frames).all(axis=1)])
+        nodes_map = floorplan.to_map(places) if len(places) else np.zeros((0, 2))
+        traversed = covered = 0
+        for door in floorplan.doorways:
+            if not points_in_polygon(traj_map, door.polygon_m).any():
+                continue
+            traversed += 1
+            if len(nodes_map) and point_polygon_distance(nodes_map, door.polygon_m).min() <= doorway_radius_m:
+                covered += 1
+        return traversed, _ratio(covered, traversed)
+    if in_doorway is not None and np.any(in_doorway):
+        doors = _doorway_passages(gt_xy_frames, np.asarray(in_doorway, bool))
+        covered = sum(bool(len(places)) and float(np.linalg.norm(places - d, axis=1).min()) <= doorway_radius_m
+                      for d in doors)
+        return len(doors), _ratio(covered, len(doors))
+    return 0, None
+
+
+def _wall_share(graph: Graph, finite: np.ndarray, floorplan: Floorplan) -> float:
+    """Share of edges crossing an occupied cell, drawn where the map puts its nodes (aligned onto ground truth)."""
+    node_gt = graph.gt_xy
+    if graph.pose_frame is PoseFrame.GT:
+        node_traj = graph.pose[:, :2]
+    else:
+        theta, tx, ty = fit_se2(graph.pose[finite, :2], node_gt[finite])
+        node_traj = se2_apply(theta, tx, ty, graph.pose[:, :2])
+    node_map = floorplan.to_map(node_traj)
+    ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
+    return float(np.mean(floorplan.segment_hits_wall(node_map[ru], node_map[rv])))
 
 
 def _room_instances(room: Sequence[str | None]) -> np.ndarray:
