@@ -62,6 +62,15 @@ def test_descriptors_of_other_frames_are_refused(run_dir: Path, world: World) ->
     assert not NODES.path(run_dir).exists()
 
 
+def test_evaluating_a_map_whose_segments_were_recomputed_is_refused(run_dir: Path, world: World) -> None:
+    stage.run(GraphConfig(), run_dir)
+    stage.evaluate(run_dir)
+    moved = np.clip(world.seg_rep + 1, world.seg_start, world.seg_end)  # segment again: other representatives
+    write_run(dataclasses.replace(world, seg_rep=moved), run_dir)
+    with pytest.raises(ArtefactError, match="nodes is stale"):
+        stage.evaluate(run_dir)
+
+
 def test_segments_that_do_not_fit_the_frames(tmp_path: Path, world: World) -> None:
     short = dataclasses.replace(world, seg_end=np.minimum(world.seg_end, len(world.frames) - 1) + 5)
     run = write_run(short, tmp_path / "bad")

@@ -255,7 +255,10 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
     decisions = read_decisions(run_dir)
     trajectory = read_trajectory(run_dir)
     frames, frames_manifest = read_frames(run_dir)
-    segments, _ = read_segments(run_dir)
+    segments, segments_manifest = read_segments(run_dir)
+    # a map built from segments or frames that have since been recomputed would be scored against the wrong ones
+    check_lineage({NODES.name: read_graph_manifest(run_dir), SEGMENTS.name: segments_manifest,
+                   FRAMES.name: frames_manifest})
     if len(frames) != len(trajectory.frame):
         raise ArtefactError(f"{run_dir}: trajectory has {len(trajectory.frame)} frames, frames table {len(frames)}")
     floorplan = floorplan_for(run_dir, floorplan_dir)
