@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -6,9 +7,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from tests import graph_world
 from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.core.align import AlignConfig, apply_se2, fit_se2
 from vtslam_cli.core.graph import PoseFrame
+from vtslam_cli.core.graph_build import GraphConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import read_table
 from vtslam_cli.io.frames_table import read_frames
@@ -255,6 +258,18 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     assert align_stage.run(AlignConfig(), runs, tmp_path / "ab").skipped
     (tmp_path / "ab" / "segments.parquet").unlink()
     assert not align_stage.run(AlignConfig(), runs, tmp_path / "ab").skipped
+
+
+def test_an_input_whose_segments_were_recomputed_is_refused(runs_per_frame, tmp_path):
+    """Its graph's segment ids would no longer name the segments (and representatives) present."""
+    world = graph_world.make_world(rooms_per_side=2, laps=1, seed=5)
+    stale = graph_world.write_run(world, tmp_path / "b")
+    build_graph.run(GraphConfig(), stale)
+    moved = np.clip(world.seg_rep + 1, world.seg_start, world.seg_end)  # segmented again since
+    graph_world.write_run(dataclasses.replace(world, seg_rep=moved), stale)
+    with pytest.raises(ArtefactError, match=f"{stale.name}: nodes is stale"):
+        align_stage.run(AlignConfig(), [runs_per_frame[0], stale], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
 
 
 def test_alignment_view_refuses_a_single_recording(runs):

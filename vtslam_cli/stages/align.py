@@ -63,7 +63,7 @@ from vtslam_cli.core.geometry import compose, relative
 from vtslam_cli.core.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, file_sha256, read_manifest, read_table, write_table
+from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, read_manifest, read_table, write_table
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.graph_store import (
@@ -392,6 +392,18 @@ def _segment_count(graph: Graph, segments: pa.Table | None, manifest: Manifest) 
     return max(used, default=-1) + 1
 
 
+def _check_lineage_of(run_dir: Path, nodes_manifest: Manifest) -> None:
+    """Refuse an input whose graph was built from segments or frames that have since been recomputed."""
+    manifests = {NODES.name: nodes_manifest}
+    for spec in (SEGMENTS, FRAMES):
+        if spec.path(run_dir).exists():
+            manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
+    try:
+        check_lineage(manifests)
+    except ArtefactError as exc:
+        raise ArtefactError(f"{run_dir}: {exc}") from None
+
+
 def _read_optional(run_dir: Path, spec: Any) -> pa.Table | None:
     try:
         return read_table(spec.path(run_dir), spec.name, spec.schema_version)[0]
@@ -646,6 +658,8 @@ def run(
     if out_dir.resolve() in dirs:
         raise InputError(f"output folder {out_dir} is a source of an input map; choose another -o")
     manifests = [read_graph_manifest(d) for d in dirs]
+    for d, manifest in zip(dirs, manifests, strict=True):
+        _check_lineage_of(d, manifest)
     inputs: dict[str, str] = {}
     present = {spec.name: True for spec in PER_FRAME}
     for i, d in enumerate(dirs):
