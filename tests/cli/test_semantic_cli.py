@@ -64,6 +64,18 @@ def test_route_json_and_plot(labelled: Path, tmp_path: Path, capsys: pytest.Capt
         "start_offset_m"] is None
 
 
+def test_plot_map_annotates_nodes_with_their_objects(labelled: Path, tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    plain = run_cli(capsys, ["plot", "map", labelled, "-o", tmp_path / "plain.png"])
+    annotated = run_cli(capsys, ["plot", "map", labelled, "--objects", "-o", tmp_path / "objects.png"])
+    assert plain.code == 0 and annotated.code == 0, annotated.err
+    assert (tmp_path / "objects.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "objects.png").read_bytes() != (tmp_path / "plain.png").read_bytes()
+    unlabelled = write_world(tmp_path / "unlabelled")
+    refused = run_cli(capsys, ["plot", "map", unlabelled, "--objects", "-o", tmp_path / "none.png"])
+    assert refused.code == 2 and "vtslam label" in refused.err and not (tmp_path / "none.png").exists()
+
+
 def test_evaluate_query(labelled: Path, capsys: pytest.CaptureFixture[str]) -> None:
     result = run_cli(capsys, ["evaluate", "query", labelled, QUERIES, "--json"])
     assert result.code == 0, result.err

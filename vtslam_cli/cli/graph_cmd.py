@@ -171,6 +171,8 @@ def plot_map_command(
     run_dir: RunDir,
     floorplan: FloorplanOption = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG path (default RUN/map.png).")] = None,
+    objects: Annotated[bool, typer.Option("--objects", help="Annotate each node with its room type and top "
+                                                            "objects (needs vtslam label).")] = False,
 ) -> None:
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
     from vtslam_cli.io.graph_store import read_graph, read_trajectory
@@ -178,18 +180,25 @@ def plot_map_command(
     from vtslam_cli.viz.graph import save_map_figure
 
     graph = read_graph(run_dir)
+    labels = None
+    if objects:
+        from vtslam_cli.stages.query import load_semantic_map
+
+        semantic = load_semantic_map(run_dir)  # refuses labels of another graph
+        labels = semantic.labels
     path = out or Path(run_dir) / "map.png"
     if graph.pose_frame.value == "aligned":  # vtslam align: the recordings before fusion, the fused map after
         from vtslam_cli.stages.align import alignment_view
         from vtslam_cli.viz.align import save_alignment_figure
 
         view = alignment_view(run_dir, floorplan)
-        save_alignment_figure(path, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
+        save_alignment_figure(path, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan,
+                              labels=labels)
         console.print(f"wrote {path}")
         return
     trajectory = read_trajectory(run_dir) if (Path(run_dir) / "trajectory.parquet").exists() else None
     plan = floorplan_for(run_dir, floorplan)
-    save_map_figure(path, graph, trajectory=trajectory, floorplan=plan)
+    save_map_figure(path, graph, trajectory=trajectory, floorplan=plan, labels=labels)
     console.print(f"wrote {path}")
 
 

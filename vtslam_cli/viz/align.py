@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -21,6 +22,10 @@ from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.graph import Graph
 from vtslam_cli.io.artefacts import atomic_path
 from vtslam_cli.viz.graph import display_transform, plot_map
+from vtslam_cli.viz.semantic import annotate_objects
+
+if TYPE_CHECKING:
+    from vtslam_cli.io.labels_store import NodeLabel
 
 __all__ = ["ALIGN_PNG", "save_alignment_figure"]
 
@@ -35,6 +40,7 @@ def save_alignment_figure(
     shared: np.ndarray | None = None,
     floorplan: Floorplan | None = None,
     title: str = "",
+    labels: Sequence[NodeLabel] | None = None,
 ) -> Path:
     """Write the two-panel PNG.
 
@@ -44,6 +50,7 @@ def save_alignment_figure(
         inputs: (label, graph) of each input, already moved into the aligned frame.
         shared: (K,) bool, fused nodes seen by two or more recordings (ringed on the right).
         floorplan: drawn underneath when given.
+        labels: one per fused node row: the fused map's nodes are annotated with room type and top objects.
     """
     to_display, frame = display_transform(fused, floorplan)
     fig, (ax_in, ax_out) = plt.subplots(1, 2, figsize=(15, 6.5), dpi=120)
@@ -61,6 +68,8 @@ def save_alignment_figure(
         ax_in.set_title(f"{len(inputs)} recordings registered, before fusion ({frame} frame)", fontsize=9)
         ax_in.legend(handles=handles, fontsize=7, loc="best")
         drawing = plot_map(ax_out, fused, floorplan=floorplan, show_legend=True)
+        if labels is not None:
+            annotate_objects(ax_out, drawing.node_xy, labels)
         if shared is not None and np.any(shared):
             ring = drawing.node_xy[np.asarray(shared, bool)]
             ax_out.scatter(ring[:, 0], ring[:, 1], s=90, facecolors="none", edgecolors="black", linewidths=0.8,

@@ -12,8 +12,9 @@ moves the raw odometry, so its drift stays visible).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -25,6 +26,10 @@ from vtslam_cli.core.geometry import se2_apply
 from vtslam_cli.core.graph import EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.graph_eval import fit_se2
 from vtslam_cli.io.artefacts import atomic_path
+from vtslam_cli.viz.semantic import annotate_objects
+
+if TYPE_CHECKING:
+    from vtslam_cli.io.labels_store import NodeLabel
 
 __all__ = ["EDGE_STYLE", "MapDrawing", "display_transform", "plot_map", "save_map_figure"]
 
@@ -127,11 +132,15 @@ def plot_map(
 
 
 def save_map_figure(path: Path, graph: Graph, *, trajectory: Trajectory | None = None,
-                    floorplan: Floorplan | None = None, title: str = "") -> Path:
-    """Write the map figure of ``vtslam plot map`` as a PNG."""
+                    floorplan: Floorplan | None = None, title: str = "",
+                    labels: Sequence[NodeLabel] | None = None) -> Path:
+    """Write the map figure of ``vtslam plot map`` as a PNG; ``labels`` (one per node row) annotate each node
+    with its room type and top objects."""
     fig, ax = plt.subplots(figsize=(9, 7), dpi=130)
     try:
         drawing = plot_map(ax, graph, trajectory=trajectory, floorplan=floorplan)
+        if labels is not None:
+            annotate_objects(ax, drawing.node_xy, labels)
         ax.set_title(title or f"{graph.sequence or 'map'}: {graph.num_nodes} nodes, {graph.num_edges} edges "
                      f"({drawing.frame} frame)", fontsize=9)
         fig.tight_layout()
