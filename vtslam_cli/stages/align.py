@@ -200,18 +200,32 @@ def recordings_of(run_dir: Path, manifest: Manifest, graph: Graph) -> list[Recor
     return [RecordingInfo(str(run_dir.resolve()), graph.sequence, 0, count)]
 
 
-def _checksums(run_dir: Path, index: int) -> tuple[dict[str, str], set[str]]:
-    """The artefact checksums ``run_dir`` contributes as input ``index``, and the per-frame artefacts it lacks."""
-    out = {f"{NODES.name}[{index}]": read_graph_manifest(run_dir).sha256}
+def _input_manifests(run_dir: Path) -> tuple[dict[str, Manifest], set[str]]:
+    """The manifests of the artefacts ``run_dir`` contributes as an input, and the per-frame artefacts it lacks."""
+    manifests = {NODES.name: read_graph_manifest(run_dir)}
     for spec in (EDGES, NODE_DESCRIPTORS):
-        out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
+        manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
     missing: set[str] = set()
     for spec in (*PER_FRAME, DESCRIPTORS):
         try:
-            out[f"{spec.name}[{index}]"] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version).sha256
+            manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
         except ArtefactError:
             missing.add(spec.name)
-    return out, missing
+    return manifests, missing
+
+
+def _checksums(manifests: dict[str, Manifest], index: int) -> dict[str, str]:
+    """The artefact checksums an input contributes as input ``index``."""
+    return {f"{name}[{index}]": manifest.sha256 for name, manifest in manifests.items()}
+
+
+def _check_lineage_of(run_dir: Path, manifests: dict[str, Manifest]) -> None:
+    """Refuse an input whose graph was built from segments or frames that have since been recomputed: its
+    segment ids would no longer name the segments (and representatives) present."""
+    try:
+        check_lineage({name: manifests[name] for name in (NODES.name, SEGMENTS.name, FRAMES.name) if name in manifests})
+    except ArtefactError as exc:
+        raise ArtefactError(f"{run_dir}: {exc}") from None
 
 
 def _is_aligned(manifest: Manifest) -> bool:
@@ -231,7 +245,7 @@ def _sources(map_dir: Path, manifest: Manifest, visiting: tuple[Path, ...]) -> t
         if not source.is_dir():
             return [map_dir], [f"its source {source} is missing ({whole})"]
         try:
-            current, _ = _checksums(source, i)
+            current = _checksums(_input_manifests(source)[0], i)
         except ArtefactError:
             return [map_dir], [f"its source {source} no longer holds a readable graph ({whole})"]
         if current != recorded:
@@ -390,18 +404,6 @@ def _segment_count(graph: Graph, segments: pa.Table | None, manifest: Manifest) 
     if segments is not None and segments.num_rows:
         used.append(int(np.max(segments.column("segment").to_numpy())))
     return max(used, default=-1) + 1
-
-
-def _check_lineage_of(run_dir: Path, nodes_manifest: Manifest) -> None:
-    """Refuse an input whose graph was built from segments or frames that have since been recomputed."""
-    manifests = {NODES.name: nodes_manifest}
-    for spec in (SEGMENTS, FRAMES):
-        if spec.path(run_dir).exists():
-            manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
-    try:
-        check_lineage(manifests)
-    except ArtefactError as exc:
-        raise ArtefactError(f"{run_dir}: {exc}") from None
 
 
 def _read_optional(run_dir: Path, spec: Any) -> pa.Table | None:
@@ -658,13 +660,12 @@ def run(
     if out_dir.resolve() in dirs:
         raise InputError(f"output folder {out_dir} is a source of an input map; choose another -o")
     manifests = [read_graph_manifest(d) for d in dirs]
-    for d, manifest in zip(dirs, manifests, strict=True):
-        _check_lineage_of(d, manifest)
     inputs: dict[str, str] = {}
     present = {spec.name: True for spec in PER_FRAME}
     for i, d in enumerate(dirs):
-        checksums, missing = _checksums(d, i)
-        inputs.update(checksums)
+        input_manifests, missing = _input_manifests(d)
+        _check_lineage_of(d, input_manifests)
+        inputs.update(_checksums(input_manifests, i))
         for name in missing:
             present[name] = False
     config = _config_dict(conf, dirs, assume_same_frame)
