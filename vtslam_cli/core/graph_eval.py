@@ -378,7 +378,7 @@ def evaluate_map(
                                                                  doorway_radius_m)
     walls = None
     if floorplan is not None and graph.num_edges and finite.sum() >= 2:
-        walls = _wall_share(graph, finite, floorplan)
+        walls = _wall_share(graph, floorplan)
 
     return MapEvaluation(
         nodes=graph.num_nodes, edges=graph.num_edges, segments=n_seg, rooms_visited=len(rooms_visited),
@@ -435,9 +435,11 @@ def _doorway_measures(places: np.ndarray, gt_xy_frames: np.ndarray, floorplan: F
     return 0, None
 
 
-def _wall_share(graph: Graph, finite: np.ndarray, floorplan: Floorplan) -> float:
-    """Share of edges crossing an occupied cell, drawn where the map puts its nodes (aligned onto ground truth)."""
+def _wall_share(graph: Graph, floorplan: Floorplan) -> float:
+    """Share of edges crossing an occupied cell, drawn where the map puts its nodes (aligned onto ground truth,
+    which at least two nodes must have)."""
     node_gt = graph.gt_xy
+    finite = np.isfinite(node_gt).all(axis=1)
     if graph.pose_frame is PoseFrame.GT:
         node_traj = graph.pose[:, :2]
     else:
