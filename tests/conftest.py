@@ -6,11 +6,15 @@ from pathlib import Path
 
 import pytest
 
+from vtslam_cli.allocator import retain_freed_memory
+
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 COLD = SHARED / "data" / "cold"
 COLD_SEQUENCES = sorted(p.name for p in COLD.iterdir()) if COLD.is_dir() else []
 COLD_PART_A_WITH_FLOORPLAN = [s for s in COLD_SEQUENCES if (COLD / s / "floorplan").is_dir()]
+
+retain_freed_memory()  # as every vtslam command does: the torch-heavy tests run twice as fast
 
 
 @pytest.fixture(scope="session")

@@ -26,6 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 import tests.bench as bench_package
+from vtslam_cli.allocator import retain_freed_memory
 
 Row = tuple[str, str, str, bool | None]
 
@@ -57,6 +58,7 @@ def _reporter(console: Console, rows: list[Row]) -> Callable[..., None]:
 
 
 def main(argv: list[str]) -> int:
+    retain_freed_memory()  # as the vtslam command does
     if argv[:1] == ["--child"]:
         return _in_child(argv[1], Path(argv[2]))
     in_process = "--in-process" in argv

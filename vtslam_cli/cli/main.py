@@ -8,6 +8,7 @@ from collections.abc import Sequence
 
 import typer
 
+from vtslam_cli.allocator import retain_freed_memory
 from vtslam_cli.cli.app import app, err_console
 from vtslam_cli.errors import VtslamError
 
@@ -35,6 +36,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 no match, 2 bad input, 130 interrupted)."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
+    retain_freed_memory()
     command = typer.main.get_command(app)
     try:
         returned = command.main(args=args, prog_name="vtslam", standalone_mode=False)
