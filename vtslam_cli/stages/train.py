@@ -48,10 +48,11 @@ from vtslam_cli.io.artefacts import (
 )
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
 from vtslam_cli.io.schemas import TRAIN_CONFUSION, TRAIN_EPOCHS, TRAIN_FEATURES, TRAIN_PREDICTIONS, TRAINED_MODEL
-from vtslam_cli.models.heads import build_head
+from vtslam_cli.models.heads import CnnHead, build_head
 from vtslam_cli.models.training import (
     Backbone,
     FeatureData,
+    FitResult,
     ImageData,
     TrainingData,
     backbone_identity,
@@ -206,6 +207,135 @@ def _outputs(model_dir: Path, summary: TrainSummary, skipped: bool) -> TrainOutp
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class _Sequences:
+    """The run's sequences, read, by set, and which of their frames enter it."""
+
+    groups: dict[Role, list[SequenceRef]]
+    frames: dict[str, Frames]  # sequence name → its frames
+    classes: list[str]  # the training sequences' categories, sorted: the classifier's classes
+    selected: dict[str, np.ndarray]  # sequence name → (M,) int64 frames with an image and a trained class
+    excluded: dict[str, int]  # role → frames left out
+
+    def labels(self, role: Role) -> np.ndarray:
+        """(M,) int64 class index of every selected frame of the set, sequences in order."""
+        ids = {name: i for i, name in enumerate(self.classes)}
+        return np.concatenate([
+            class_index([str(self.frames[r.name].category[i]) for i in self.selected[r.name]], ids)
+            for r in self.groups[role]
+        ])
+
+
+def _read_sequences(refs: Sequence[SequenceRef], groups: dict[Role, list[SequenceRef]], folders: Mapping[str, Path]
+                    ) -> _Sequences:
+    """Read every sequence; refuse one without images and training sets with fewer than two categories."""
+    frames = {ref.name: read_dataset(folders[ref.name]) for ref in refs}
+    for ref in refs:
+        if not frames[ref.name].has_images:
+            raise InputError(f"{folders[ref.name]}: sequence {ref.name!r} has no images (std_cam/) to train on")
+    classes = sorted({c for ref in groups[Role.TRAIN] for c in frames[ref.name].category if c is not None})
+    if len(classes) < 2:
+        raise InputError(f"training sequences hold {len(classes)} room categor(ies) "
+                         f"({', '.join(classes) or 'no labels'}); a classifier needs at least two")
+    ids = {name: i for i, name in enumerate(classes)}
+    selected: dict[str, np.ndarray] = {}
+    excluded: dict[str, int] = {role.value: 0 for role in Role}
+    for ref in refs:
+        selected[ref.name], dropped = _labelled(frames[ref.name], ids)
+        excluded[ref.role.value] += dropped
+    return _Sequences(groups, frames, classes, selected, excluded)
+
+
+def _role_data(role: Role, seqs: _Sequences, conf: TrainConfig, backbone: Backbone, input_size: tuple[int, int],
+               cache_dir: Path, progress: ProgressFn) -> TrainingData:
+    """One set's frames: image paths when the backbone learns too, else its cached backbone features."""
+    members = seqs.groups[role]
+    labels = seqs.labels(role)
+    if not conf.frozen_backbone:
+        paths = [str(seqs.frames[r.name].image_path[i]) for r in members for i in seqs.selected[r.name]]
+        return ImageData(paths, labels, input_size, conf.recon_size, conf.workers)
+    features, thumbs = [], []
+    for r in members:
+        seq_features, seq_thumbs = _cached_features(backbone, r, seqs.frames[r.name], input_size, conf, cache_dir,
+                                                    progress)
+        features.append(seq_features[seqs.selected[r.name]])
+        thumbs.append(seq_thumbs[seqs.selected[r.name]])
+    return FeatureData(np.concatenate(features), np.concatenate(thumbs), labels)
+
+
+def _accuracy_by_sequence(seqs: _Sequences, predicted: np.ndarray, truth: np.ndarray) -> dict[str, float]:
+    """Test accuracy of each test sequence that has selected frames."""
+    members = seqs.groups[Role.TEST]
+    sequence = np.concatenate([np.full(len(seqs.selected[r.name]), k) for k, r in enumerate(members)])
+    return {r.name: float(np.mean(predicted[sequence == k] == truth[sequence == k]))
+            for k, r in enumerate(members) if np.any(sequence == k)}
+
+
+def _write_tables(out_dir: Path, common: dict[str, Any], conf: TrainConfig, result: FitResult, seqs: _Sequences,
+                  probabilities: np.ndarray, truth: np.ndarray, matrix: np.ndarray) -> None:
+    """``epochs.parquet`` (the learning curve), ``predictions.parquet`` and ``confusion.parquet`` (the test)."""
+    classes = seqs.classes
+    predicted = probabilities.argmax(axis=1)
+    history = {field.name: [getattr(r, field.name) for r in result.history]
+               for field in dataclasses.fields(result.history[0])}
+    history["kept"] = [r.epoch == result.kept_epoch for r in result.history]
+    write_table(TRAIN_EPOCHS.path(out_dir), pa.table(history), artefact=TRAIN_EPOCHS.name,
+                schema_version=TRAIN_EPOCHS.schema_version, extra={"head": conf.head.value}, **common)
+    test_rows = [(r.name, int(i)) for r in seqs.groups[Role.TEST] for i in seqs.selected[r.name]]
+    write_table(
+        TRAIN_PREDICTIONS.path(out_dir),
+        pa.table({
+            "sequence": pa.array([s for s, _ in test_rows], pa.string()),
+            "frame": pa.array([i for _, i in test_rows], pa.int64()),
+            "image_name": pa.array([seqs.frames[s].image_name[i] for s, i in test_rows], pa.string()),
+            "category": pa.array([classes[k] for k in truth], pa.string()),
+            "predicted": pa.array([classes[k] for k in predicted], pa.string()),
+            "confidence": pa.array(probabilities.max(axis=1).astype(np.float64)),
+            "correct": pa.array(truth == predicted),
+        }),
+        artefact=TRAIN_PREDICTIONS.name, schema_version=TRAIN_PREDICTIONS.schema_version, **common,
+    )
+    rows, cols = np.meshgrid(np.arange(len(classes)), np.arange(len(classes)), indexing="ij")
+    write_table(
+        TRAIN_CONFUSION.path(out_dir),
+        pa.table({
+            "true": pa.array([classes[k] for k in rows.ravel()], pa.string()),
+            "predicted": pa.array([classes[k] for k in cols.ravel()], pa.string()),
+            "count": pa.array(matrix.ravel().astype(np.int64)),
+        }),
+        artefact=TRAIN_CONFUSION.name, schema_version=TRAIN_CONFUSION.schema_version,
+        extra={"classes": classes}, **common,
+    )
+
+
+def _write_model(model_path: Path, common: dict[str, Any], conf: TrainConfig, backbone: Backbone, head: CnnHead,
+                 input_size: tuple[int, int], summary: TrainSummary) -> None:
+    """The TorchScript descriptor net and the manifest a consumer reads (classes, sizes, normalisation, metrics)."""
+    with atomic_path(model_path) as tmp:
+        export_descriptor_net(backbone.module, head, input_size, lambda module: torch.jit.save(module, os.fspath(tmp)))
+    write_manifest(
+        model_path, artefact=TRAINED_MODEL.name, schema_version=TRAINED_MODEL.schema_version, **common,
+        extra={
+            "encoder": "trained",
+            "backbone": conf.backbone,
+            "backbone_identity": backbone.identity,
+            "head": conf.head.value,
+            "input_size": list(input_size),
+            "mean": list(backbone.mean),
+            "std": list(backbone.std),
+            "dim": conf.descriptor_dim,
+            "classes": summary.classes,
+            "metrics": {
+                "val_accuracy": summary.val_accuracy,
+                "test_accuracy": summary.test_accuracy,
+                "test_balanced_accuracy": summary.test_balanced_accuracy,
+                "kept_epoch": summary.kept_epoch,
+            },
+            "summary": dataclasses.asdict(summary),
+        },
+    )
+
+
 def run(
     conf: TrainConfig,
     train: Sequence[Path],
@@ -247,74 +377,39 @@ def run(
             return _outputs(out_dir, recorded, skipped=True)
 
     started = time.perf_counter()
-    frames = {ref.name: read_dataset(folders[ref.name]) for ref in refs}
-    for ref in refs:
-        if not frames[ref.name].has_images:
-            raise InputError(f"{folders[ref.name]}: sequence {ref.name!r} has no images (std_cam/) to train on")
-    train_categories = sorted({c for ref in groups[Role.TRAIN] for c in frames[ref.name].category if c is not None})
-    if len(train_categories) < 2:
-        raise InputError(f"training sequences hold {len(train_categories)} room categor(ies) "
-                         f"({', '.join(train_categories) or 'no labels'}); a classifier needs at least two")
-    classes = {name: i for i, name in enumerate(train_categories)}
+    seqs = _read_sequences(refs, groups, folders)
     cache_dir = Path(conf.feature_cache_dir) if conf.feature_cache_dir else out_dir / "features"
-    first = read_image(str(frames[groups[Role.TRAIN][0].name].image_path[0]))
+    first = read_image(str(seqs.frames[seqs.groups[Role.TRAIN][0].name].image_path[0]))
     input_size = input_size_for(first.shape[:2], conf.input_short_side_px)
     backbone = load_backbone(conf.backbone, input_size)
     for parameter in backbone.module.parameters():
         parameter.requires_grad_(not conf.frozen_backbone)
-
-    selected: dict[str, np.ndarray] = {}
-    excluded: dict[str, int] = {role.value: 0 for role in Role}
-    for ref in refs:
-        selected[ref.name], dropped = _labelled(frames[ref.name], classes)
-        excluded[ref.role.value] += dropped
-
-    def role_data(role: Role) -> TrainingData:
-        members = groups[role]
-        labels = np.concatenate([
-            class_index([str(frames[r.name].category[i]) for i in selected[r.name]], classes) for r in members
-        ])
-        if not conf.frozen_backbone:
-            paths = [str(frames[r.name].image_path[i]) for r in members for i in selected[r.name]]
-            return ImageData(paths, labels, input_size, conf.recon_size, conf.workers)
-        features, thumbs = [], []
-        for r in members:
-            seq_features, seq_thumbs = _cached_features(backbone, r, frames[r.name], input_size, conf, cache_dir,
-                                                        progress)
-            features.append(seq_features[selected[r.name]])
-            thumbs.append(seq_thumbs[selected[r.name]])
-        return FeatureData(np.concatenate(features), np.concatenate(thumbs), labels)
-
-    data = {role: role_data(role) for role in Role}
+    data = {role: _role_data(role, seqs, conf, backbone, input_size, cache_dir, progress) for role in Role}
     if len(data[Role.TEST]) == 0:
         raise InputError("the test sequences hold no labelled frame of a class the training sequences hold")
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(conf.seed)
-        head = build_head(conf.head, backbone.dim, len(classes), descriptor_dim=conf.descriptor_dim,
+        head = build_head(conf.head, backbone.dim, len(seqs.classes), descriptor_dim=conf.descriptor_dim,
                           dropout=conf.dropout, recon_size=conf.recon_size)
         trained_backbone = None if conf.frozen_backbone else backbone.module
         result = fit(head, data[Role.TRAIN], data[Role.VAL], conf, backbone=trained_backbone, progress=progress)
     probabilities = predict(head, data[Role.TEST], backbone=trained_backbone, batch_size=conf.batch_size)
     predicted = probabilities.argmax(axis=1)
     truth = data[Role.TEST].labels
-    matrix = confusion_matrix(truth, predicted, len(classes))
-    metrics = class_metrics(matrix, train_categories)
+    matrix = confusion_matrix(truth, predicted, len(seqs.classes))
+    metrics = class_metrics(matrix, seqs.classes)
     kept = result.history[result.kept_epoch - 1]
-    test_sequence = np.concatenate([np.full(len(selected[r.name]), k) for k, r in enumerate(groups[Role.TEST])])
-    by_sequence = {r.name: float(np.mean(predicted[test_sequence == k] == truth[test_sequence == k]))
-                   for k, r in enumerate(groups[Role.TEST]) if np.any(test_sequence == k)}
-
     summary = TrainSummary(
-        classes=train_categories,
+        classes=seqs.classes,
         head=conf.head.value,
         backbone=conf.backbone,
         frozen_backbone=conf.frozen_backbone,
         input_size=list(input_size),
         dim=conf.descriptor_dim,
-        sequences={role.value: [r.name for r in groups[role]] for role in Role},
+        sequences={role.value: [r.name for r in seqs.groups[role]] for role in Role},
         frames={role.value: len(data[role]) for role in Role},
-        excluded_frames=excluded,
+        excluded_frames=seqs.excluded,
         epochs=conf.epochs,
         kept_epoch=result.kept_epoch,
         train_accuracy=kept.train_accuracy,
@@ -323,62 +418,10 @@ def run(
         test_balanced_accuracy=metrics.balanced_accuracy,
         test_recall=metrics.recall,
         test_support=metrics.support,
-        test_accuracy_by_sequence=by_sequence,
+        test_accuracy_by_sequence=_accuracy_by_sequence(seqs, predicted, truth),
         train_seconds=time.perf_counter() - started,
     )
     common = {"stage": "train", "config": config, "inputs": inputs}
-    history = {field.name: [getattr(r, field.name) for r in result.history]
-               for field in dataclasses.fields(result.history[0])}
-    history["kept"] = [r.epoch == result.kept_epoch for r in result.history]
-    write_table(TRAIN_EPOCHS.path(out_dir), pa.table(history), artefact=TRAIN_EPOCHS.name,
-                schema_version=TRAIN_EPOCHS.schema_version, extra={"head": conf.head.value}, **common)
-    test_rows = [(r.name, int(i)) for r in groups[Role.TEST] for i in selected[r.name]]
-    write_table(
-        TRAIN_PREDICTIONS.path(out_dir),
-        pa.table({
-            "sequence": pa.array([s for s, _ in test_rows], pa.string()),
-            "frame": pa.array([i for _, i in test_rows], pa.int64()),
-            "image_name": pa.array([frames[s].image_name[i] for s, i in test_rows], pa.string()),
-            "category": pa.array([train_categories[k] for k in truth], pa.string()),
-            "predicted": pa.array([train_categories[k] for k in predicted], pa.string()),
-            "confidence": pa.array(probabilities.max(axis=1).astype(np.float64)),
-            "correct": pa.array(truth == predicted),
-        }),
-        artefact=TRAIN_PREDICTIONS.name, schema_version=TRAIN_PREDICTIONS.schema_version, **common,
-    )
-    rows, cols = np.meshgrid(np.arange(len(classes)), np.arange(len(classes)), indexing="ij")
-    write_table(
-        TRAIN_CONFUSION.path(out_dir),
-        pa.table({
-            "true": pa.array([train_categories[k] for k in rows.ravel()], pa.string()),
-            "predicted": pa.array([train_categories[k] for k in cols.ravel()], pa.string()),
-            "count": pa.array(matrix.ravel().astype(np.int64)),
-        }),
-        artefact=TRAIN_CONFUSION.name, schema_version=TRAIN_CONFUSION.schema_version,
-        extra={"classes": train_categories}, **common,
-    )
-    with atomic_path(model_path) as tmp:
-        export_descriptor_net(backbone.module, head, input_size, lambda module: torch.jit.save(module, os.fspath(tmp)))
-    write_manifest(
-        model_path, artefact=TRAINED_MODEL.name, schema_version=TRAINED_MODEL.schema_version, **common,
-        extra={
-            "encoder": "trained",
-            "backbone": conf.backbone,
-            "backbone_identity": backbone.identity,
-            "head": conf.head.value,
-            "input_size": list(input_size),
-            "mean": list(backbone.mean),
-            "std": list(backbone.std),
-            "dim": conf.descriptor_dim,
-            "classes": train_categories,
-            "metrics": {
-                "val_accuracy": summary.val_accuracy,
-                "test_accuracy": summary.test_accuracy,
-                "test_balanced_accuracy": summary.test_balanced_accuracy,
-                "kept_epoch": summary.kept_epoch,
-            },
-            "summary": dataclasses.asdict(summary),
-        },
-    )
+    _write_tables(out_dir, common, conf, result, seqs, probabilities, truth, matrix)
+    _write_model(model_path, common, conf, backbone, head, input_size, summary)
     return _outputs(out_dir, summary, skipped=False)
-
