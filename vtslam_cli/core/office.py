@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -255,14 +256,184 @@ def _overlap(a: tuple[float, float, float, float], b: tuple[float, float, float,
     return a[0] < b[2] + gap and b[0] < a[2] + gap and a[1] < b[3] + gap and b[1] < a[3] + gap
 
 
+Rect = tuple[float, float, float, float]  # x0, y0, x1, y1 (m)
+
+_WALL_M = 0.15  # wall thickness
+_DOOR_M = 0.9  # width of a door opening
+
+
 @dataclasses.dataclass
 class _Slot:
     """A room being laid out: rectangle, door wall and the corridor it belongs to."""
 
     category: str
-    rect: tuple[float, float, float, float]
+    rect: Rect
     inward: tuple[float, float]
     corridor: int
+
+
+@dataclasses.dataclass(frozen=True)
+class _Door:
+    """A room's door: the centre of the opening in its wall, and whether that wall is one of constant y."""
+
+    position: tuple[float, float]
+    horizontal: bool
+
+    @property
+    def gap(self) -> Rect:
+        """The opening cut through the wall (a wall's thickness either side of it)."""
+        x, y = self.position
+        if self.horizontal:
+            return (x - _DOOR_M / 2, y - _WALL_M, x + _DOOR_M / 2, y + _WALL_M)
+        return (x - _WALL_M, y - _DOOR_M / 2, x + _WALL_M, y + _DOOR_M / 2)
+
+    @property
+    def lintel(self) -> Rect:
+        """The wall above the opening."""
+        x, y = self.position
+        if self.horizontal:
+            return (x - _DOOR_M / 2, y - _WALL_M / 2, x + _DOOR_M / 2, y + _WALL_M / 2)
+        return (x - _WALL_M / 2, y - _DOOR_M / 2, x + _WALL_M / 2, y + _DOOR_M / 2)
+
+
+def _lay_out(categories: Sequence[str], widths: Sequence[float], two: bool, cw: float, d_top: float, d_bot: float,
+             d_side: float) -> tuple[list[_Slot], list[Rect]]:
+    """Rooms along corridor 1 (+x; above and below it, alternating) and, with ``two``, along corridor 2 (+y from
+    the end of corridor 1; on its left above the top row, and on its right); the corridors' rectangles."""
+    n = len(categories)
+    n1 = math.ceil(n * 0.6) if two else n
+    slots: list[_Slot] = []
+    top_x, bot_x = 0.0, 0.0
+    for i in range(n1):
+        w = widths[i]
+        if top_x <= bot_x:
+            slots.append(_Slot(categories[i], (top_x, cw / 2, top_x + w, cw / 2 + d_top), (0.0, 1.0), 0))
+            top_x += w
+        else:
+            slots.append(_Slot(categories[i], (bot_x, -cw / 2 - d_bot, bot_x + w, -cw / 2), (0.0, -1.0), 0))
+            bot_x += w
+    length1 = max(top_x, bot_x)
+    if not two:
+        return slots, [(0.0, -cw / 2, length1, cw / 2)]
+    x_c2 = length1
+    left_y, right_y = cw / 2 + d_top, -cw / 2
+    for i in range(n1, n):
+        w = widths[i]
+        if left_y - (cw / 2 + d_top) <= right_y - (-cw / 2):
+            slots.append(_Slot(categories[i], (x_c2 - d_side, left_y, x_c2, left_y + w), (-1.0, 0.0), 1))
+            left_y += w
+        else:
+            slots.append(_Slot(categories[i], (x_c2 + cw, right_y, x_c2 + cw + d_side, right_y + w), (1.0, 0.0), 1))
+            right_y += w
+    end_y = max(left_y, right_y)
+    return slots, [(0.0, -cw / 2, x_c2 + cw, cw / 2), (x_c2, cw / 2, x_c2 + cw, end_y)]
+
+
+def _walled_grid(rects: Sequence[Rect], corridors: Sequence[Rect], resolution_m: float, wall_height_m: float
+                 ) -> _Grid:
+    """The building's grid: every rectangle walled and its inside free; two corridors open into each other."""
+    wt = _WALL_M
+    xs = [r[0] for r in rects] + [r[2] for r in rects]
+    ys = [r[1] for r in rects] + [r[3] for r in rects]
+    margin = 1.0
+    grid = _Grid(min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin, resolution_m)
+    for rect in rects:
+        grid.solid((rect[0] - wt / 2, rect[1] - wt / 2, rect[2] + wt / 2, rect[3] + wt / 2), Material.WALL,
+                   wall_height_m)
+    for rect in rects:
+        grid.free((rect[0] + wt / 2, rect[1] + wt / 2, rect[2] - wt / 2, rect[3] - wt / 2))
+    if len(corridors) == 2:
+        c1, c2 = corridors
+        grid.free((c2[0] + wt / 2, c1[3] - wt, c2[2] - wt / 2, c1[3] + wt))
+    return grid
+
+
+def _place_door(slot: _Slot, rng: np.random.Generator) -> _Door:
+    """The door of ``slot``: in its door wall, at a random place that keeps 0.35 m of wall either side."""
+    x0, y0, x1, y1 = slot.rect
+    horizontal = slot.inward[1] != 0
+    a0, a1 = (x0, x1) if horizontal else (y0, y1)
+    lo, hi = a0 + 0.35 + _DOOR_M / 2, a1 - 0.35 - _DOOR_M / 2
+    along = float(rng.uniform(lo, hi)) if hi > lo else (a0 + a1) / 2
+    if horizontal:
+        return _Door((along, y0 if slot.inward[1] > 0 else y1), True)
+    return _Door((x0 if slot.inward[0] > 0 else x1, along), False)
+
+
+def _cut_door(grid: _Grid, door: _Door, inward: tuple[float, float], rng: np.random.Generator, wall_height_m: float,
+              door_height_m: float) -> None:
+    """Open the door: frame posts either side, the gap, the lintel, and the open leaf against the inside of the
+    door wall on a random hinge side."""
+    wt, fw, leaf_t = _WALL_M, 0.08, 0.05
+    (x, y), gap = door.position, door.gap
+    if door.horizontal:
+        grid.solid((gap[0] - fw, y - wt / 2 - 0.02, gap[0], y + wt / 2 + 0.02), Material.FRAME, wall_height_m)
+        grid.solid((gap[2], y - wt / 2 - 0.02, gap[2] + fw, y + wt / 2 + 0.02), Material.FRAME, wall_height_m)
+    else:
+        grid.solid((x - wt / 2 - 0.02, gap[1] - fw, x + wt / 2 + 0.02, gap[1]), Material.FRAME, wall_height_m)
+        grid.solid((x - wt / 2 - 0.02, gap[3], x + wt / 2 + 0.02, gap[3] + fw), Material.FRAME, wall_height_m)
+    grid.free(gap)
+    grid.lintel[grid.slices(*door.lintel)] = True
+    hinge = 1 if rng.random() < 0.5 else -1
+    if door.horizontal:
+        y_in = y + inward[1] * wt / 2
+        leaf_x0 = x + hinge * _DOOR_M / 2
+        leaf = (min(leaf_x0, leaf_x0 + hinge * 0.85), min(y_in, y_in + inward[1] * leaf_t),
+                max(leaf_x0, leaf_x0 + hinge * 0.85), max(y_in, y_in + inward[1] * leaf_t))
+    else:
+        x_in = x + inward[0] * wt / 2
+        leaf_y0 = y + hinge * _DOOR_M / 2
+        leaf = (min(x_in, x_in + inward[0] * leaf_t), min(leaf_y0, leaf_y0 + hinge * 0.85),
+                max(x_in, x_in + inward[0] * leaf_t), max(leaf_y0, leaf_y0 + hinge * 0.85))
+    grid.solid(leaf, Material.DOOR, door_height_m)
+
+
+def _doorway_box(door: _Door) -> np.ndarray:
+    """(4, 2) the doorway box of rooms.json, COLD style: across the wall, a little wider than the opening."""
+    (x, y), depth, half = door.position, 0.5, 0.55
+    if door.horizontal:
+        return np.array([[x - half, y - depth], [x + half, y - depth], [x + half, y + depth], [x - half, y + depth]])
+    return np.array([[x - depth, y - half], [x + depth, y - half], [x + depth, y + half], [x - depth, y + half]])
+
+
+def _room_tour(slot: _Slot, door: _Door) -> list[np.ndarray]:
+    """Waypoints inside the room: just past the door, the room's middle, and its far side when it is wide."""
+    x0, y0, x1, y1 = slot.rect
+    inward_v = np.asarray(slot.inward)
+    door_v = np.asarray(door.position)
+    room_depth = (y1 - y0) if door.horizontal else (x1 - x0)
+    lateral = np.array([abs(slot.inward[1]), abs(slot.inward[0])])  # unit vector along the door wall
+    a0, a1 = (x0, x1) if door.horizontal else (y0, y1)
+    a_door = float(door_v @ lateral)
+    tour_depth = min(1.8, 0.42 * room_depth)
+    if slot.category == "ST":
+        tour_depth = min(1.3, 0.3 * room_depth)
+    a_main = (a_door + (a0 + a1) / 2) / 2
+    tour = [door_v + inward_v * 0.7, door_v + inward_v * tour_depth + lateral * (a_main - a_door)]
+    if (a1 - a0) > 4.4 and slot.category not in ("ST", "TL"):
+        a_far = a0 + 1.1 if abs(a0 + 1.1 - a_main) > abs(a1 - 1.1 - a_main) else a1 - 1.1
+        tour.append(door_v + inward_v * tour_depth + lateral * (a_far - a_door))
+    return tour
+
+
+def _corridor_line(rect: Rect, cw: float) -> tuple[bool, tuple[tuple[float, float], tuple[float, float]]]:
+    """Whether a corridor runs along x, and the line the robot follows down its middle."""
+    horizontal = (rect[2] - rect[0]) >= (rect[3] - rect[1])
+    if horizontal:
+        ymid = (rect[1] + rect[3]) / 2
+        return True, ((rect[0] + 0.8, ymid), (rect[2] - 0.8, ymid))
+    xmid = (rect[0] + rect[2]) / 2
+    return False, ((xmid, rect[1] - cw / 2), (xmid, rect[3] - 0.8))
+
+
+def _room_ids(slots: Sequence[_Slot]) -> list[str]:
+    """``1-<category>-<k>``, numbering the rooms of each category in layout order."""
+    counters: dict[str, int] = {}
+    ids = []
+    for slot in slots:
+        counters[slot.category] = counters.get(slot.category, 0) + 1
+        ids.append(f"1-{slot.category}-{counters[slot.category]}")
+    return ids
 
 
 def generate_office(seed: int, *, rooms_min: int = 6, rooms_max: int = 15, corridors_max: int = 2,
@@ -290,158 +461,39 @@ def generate_office(seed: int, *, rooms_min: int = 6, rooms_max: int = 15, corri
     cw = float(rng.uniform(1.9, 2.4))  # corridor width
     d_top, d_bot, d_side = (float(v) for v in rng.uniform(4.0, 5.2, 3))
     widths = [float(rng.uniform(*_WIDTH_M[c])) for c in categories]
-    n1 = math.ceil(n * 0.6) if two else n
-    slots: list[_Slot] = []
-    # corridor 1 along +x, rooms above (top) and below (bottom), alternating
-    top_x, bot_x = 0.0, 0.0
-    for i in range(n1):
-        w = widths[i]
-        if top_x <= bot_x:
-            slots.append(_Slot(categories[i], (top_x, cw / 2, top_x + w, cw / 2 + d_top), (0.0, 1.0), 0))
-            top_x += w
-        else:
-            slots.append(_Slot(categories[i], (bot_x, -cw / 2 - d_bot, bot_x + w, -cw / 2), (0.0, -1.0), 0))
-            bot_x += w
-    length1 = max(top_x, bot_x)
-    corridors_rects = []
-    if two:
-        # corridor 2 along +y from the end of corridor 1; rooms on its left above the top row, on its right
-        x_c2 = length1
-        left_y, right_y = cw / 2 + d_top, -cw / 2
-        for i in range(n1, n):
-            w = widths[i]
-            if left_y - (cw / 2 + d_top) <= right_y - (-cw / 2):
-                slots.append(_Slot(categories[i], (x_c2 - d_side, left_y, x_c2, left_y + w), (-1.0, 0.0), 1))
-                left_y += w
-            else:
-                slots.append(_Slot(categories[i], (x_c2 + cw, right_y, x_c2 + cw + d_side, right_y + w),
-                                   (1.0, 0.0), 1))
-                right_y += w
-        end_y = max(left_y, right_y)
-        corridors_rects.append((0.0, -cw / 2, x_c2 + cw, cw / 2))
-        corridors_rects.append((x_c2, cw / 2, x_c2 + cw, end_y))
-    else:
-        corridors_rects.append((0.0, -cw / 2, length1, cw / 2))
-    wt = 0.15  # wall thickness (m)
-    all_rects = [s.rect for s in slots] + corridors_rects
-    xs = [r[0] for r in all_rects] + [r[2] for r in all_rects]
-    ys = [r[1] for r in all_rects] + [r[3] for r in all_rects]
-    margin = 1.0
-    grid = _Grid(min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin, resolution_m)
-    for rect in all_rects:
-        grid.solid((rect[0] - wt / 2, rect[1] - wt / 2, rect[2] + wt / 2, rect[3] + wt / 2), Material.WALL,
-                   wall_height_m)
-    for rect in all_rects:
-        grid.free((rect[0] + wt / 2, rect[1] + wt / 2, rect[2] - wt / 2, rect[3] - wt / 2))
-    if two:  # open junction between the corridors
-        c1, c2 = corridors_rects
-        grid.free((c2[0] + wt / 2, c1[3] - wt, c2[2] - wt / 2, c1[3] + wt))
+    slots, corridors_rects = _lay_out(categories, widths, two, cw, d_top, d_bot, d_side)
+    grid = _walled_grid([s.rect for s in slots] + corridors_rects, corridors_rects, resolution_m, wall_height_m)
 
-    door_w = 0.9
-    rooms: list[OfficeRoom] = []
-    doorway_boxes: list[Room] = []
-    outline_list: list[tuple[str, str]] = [(f"1-CR-{i + 1}", "CR") for i in range(len(corridors_rects))]
-    room_ids = []
-    counters: dict[str, int] = {}
-    for slot in slots:
-        counters[slot.category] = counters.get(slot.category, 0) + 1
-        room_ids.append(f"1-{slot.category}-{counters[slot.category]}")
+    room_ids = _room_ids(slots)
+    outline_list = [(f"1-CR-{i + 1}", "CR") for i in range(len(corridors_rects))]
     outline_list += [(rid, s.category) for rid, s in zip(room_ids, slots, strict=True)]
     names = place_names_for(outline_list)
+    rooms: list[OfficeRoom] = []
+    doorway_boxes: list[Room] = []
     objects: list[SceneObject] = []
     obj_rng = np.random.default_rng(stable_hash("objects", seed))
+    wt = _WALL_M
     for slot, rid in zip(slots, room_ids, strict=True):
-        x0, y0, x1, y1 = slot.rect
-        inward = slot.inward
-        horizontal_door = inward[1] != 0  # door in a wall of constant y
-        if horizontal_door:
-            wall_y = y0 if inward[1] > 0 else y1
-            lo, hi = x0 + 0.35 + door_w / 2, x1 - 0.35 - door_w / 2
-            along = float(rng.uniform(lo, hi)) if hi > lo else (x0 + x1) / 2
-            door = (along, wall_y)
-            gap = (along - door_w / 2, wall_y - wt, along + door_w / 2, wall_y + wt)
-            lintel = (along - door_w / 2, wall_y - wt / 2, along + door_w / 2, wall_y + wt / 2)
-        else:
-            wall_x = x0 if inward[0] > 0 else x1
-            lo, hi = y0 + 0.35 + door_w / 2, y1 - 0.35 - door_w / 2
-            along = float(rng.uniform(lo, hi)) if hi > lo else (y0 + y1) / 2
-            door = (wall_x, along)
-            gap = (wall_x - wt, along - door_w / 2, wall_x + wt, along + door_w / 2)
-            lintel = (wall_x - wt / 2, along - door_w / 2, wall_x + wt / 2, along + door_w / 2)
-        # frame: the wall ends either side of the opening
-        fw = 0.08
-        if horizontal_door:
-            grid.solid((gap[0] - fw, door[1] - wt / 2 - 0.02, gap[0], door[1] + wt / 2 + 0.02), Material.FRAME,
-                       wall_height_m)
-            grid.solid((gap[2], door[1] - wt / 2 - 0.02, gap[2] + fw, door[1] + wt / 2 + 0.02), Material.FRAME,
-                       wall_height_m)
-        else:
-            grid.solid((door[0] - wt / 2 - 0.02, gap[1] - fw, door[0] + wt / 2 + 0.02, gap[1]), Material.FRAME,
-                       wall_height_m)
-            grid.solid((door[0] - wt / 2 - 0.02, gap[3], door[0] + wt / 2 + 0.02, gap[3] + fw), Material.FRAME,
-                       wall_height_m)
-        grid.free(gap)
-        sl = grid.slices(*lintel)
-        grid.lintel[sl] = True
-        # the open door leaf lies against the inside of the door wall, on the hinge side
-        hinge = 1 if rng.random() < 0.5 else -1
-        inner = wt / 2
-        leaf_t = 0.05
-        if horizontal_door:
-            y_in = door[1] + inward[1] * inner
-            leaf_x0 = door[0] + hinge * door_w / 2
-            leaf = (min(leaf_x0, leaf_x0 + hinge * 0.85), min(y_in, y_in + inward[1] * leaf_t),
-                    max(leaf_x0, leaf_x0 + hinge * 0.85), max(y_in, y_in + inward[1] * leaf_t))
-        else:
-            x_in = door[0] + inward[0] * inner
-            leaf_y0 = door[1] + hinge * door_w / 2
-            leaf = (min(x_in, x_in + inward[0] * leaf_t), min(leaf_y0, leaf_y0 + hinge * 0.85),
-                    max(x_in, x_in + inward[0] * leaf_t), max(leaf_y0, leaf_y0 + hinge * 0.85))
-        grid.solid(leaf, Material.DOOR, door_height_m)
-        # doorway box of rooms.json, COLD style: across the wall, a little wider than the opening
-        depth = 0.5
-        if horizontal_door:
-            box = np.array([[door[0] - 0.55, door[1] - depth], [door[0] + 0.55, door[1] - depth],
-                            [door[0] + 0.55, door[1] + depth], [door[0] - 0.55, door[1] + depth]])
-        else:
-            box = np.array([[door[0] - depth, door[1] - 0.55], [door[0] + depth, door[1] - 0.55],
-                            [door[0] + depth, door[1] + 0.55], [door[0] - depth, door[1] + 0.55]])
-        doorway_boxes.append(Room(f"1-DW-{len(doorway_boxes) + 1}", "DW", box))
-        # corridor approach point and the tour inside
+        door = _place_door(slot, rng)
+        _cut_door(grid, door, slot.inward, rng, wall_height_m, door_height_m)
+        doorway_boxes.append(Room(f"1-DW-{len(doorway_boxes) + 1}", "DW", _doorway_box(door)))
         cor = corridors_rects[slot.corridor]
-        approach = (door[0], (cor[1] + cor[3]) / 2) if horizontal_door else ((cor[0] + cor[2]) / 2, door[1])
-        inward_v = np.asarray(inward)
-        door_v = np.asarray(door)
-        room_depth = (y1 - y0) if horizontal_door else (x1 - x0)
-        lateral = np.array([abs(inward[1]), abs(inward[0])])  # unit vector along the door wall
-        a0, a1 = (x0, x1) if horizontal_door else (y0, y1)
-        a_door = float(door_v @ lateral)
-        tour_depth = min(1.8, 0.42 * room_depth)
-        if slot.category == "ST":
-            tour_depth = min(1.3, 0.3 * room_depth)
-        a_main = (a_door + (a0 + a1) / 2) / 2
-        p_main = door_v + inward_v * tour_depth + lateral * (a_main - a_door)
-        tour = [door_v + inward_v * 0.7, p_main]
-        if (a1 - a0) > 4.4 and slot.category not in ("ST", "TL"):
-            a_far = a0 + 1.1 if abs(a0 + 1.1 - a_main) > abs(a1 - 1.1 - a_main) else a1 - 1.1
-            tour.append(door_v + inward_v * tour_depth + lateral * (a_far - a_door))
+        x, y = door.position
+        approach = (x, (cor[1] + cor[3]) / 2) if door.horizontal else ((cor[0] + cor[2]) / 2, y)
+        tour = _room_tour(slot, door)
+        x0, y0, x1, y1 = slot.rect
         inner_rect = (x0 + wt / 2, y0 + wt / 2, x1 - wt / 2, y1 - wt / 2)
-        furniture = _place_furniture(slot.category, inner_rect, inward, door_v, tour, rng, wall_height_m)
+        door_v = np.asarray(door.position)
+        furniture = _place_furniture(slot.category, inner_rect, slot.inward, door_v, tour, rng, wall_height_m)
         for _name, frect, fheight, fmat in furniture:
             grid.solid(frect, fmat, fheight)
-        objects += _room_objects(slot.category, names[rid], inner_rect, inward, door_v, furniture, tour, obj_rng)
-        rooms.append(OfficeRoom(rid, names[rid], slot.category, slot.rect, (float(door[0]), float(door[1])),
-                                inward, (float(approach[0]), float(approach[1])),
+        objects += _room_objects(slot.category, names[rid], inner_rect, slot.inward, door_v, furniture, tour, obj_rng)
+        rooms.append(OfficeRoom(rid, names[rid], slot.category, slot.rect, (float(x), float(y)), slot.inward,
+                                (float(approach[0]), float(approach[1])),
                                 tuple((float(p[0]), float(p[1])) for p in tour), slot.corridor))
     corridors = []
     for i, rect in enumerate(corridors_rects):
-        horizontal = (rect[2] - rect[0]) >= (rect[3] - rect[1])
-        if horizontal:
-            ymid = (rect[1] + rect[3]) / 2
-            line = ((rect[0] + 0.8, ymid), (rect[2] - 0.8, ymid))
-        else:
-            xmid = (rect[0] + rect[2]) / 2
-            line = ((xmid, rect[1] - cw / 2), (xmid, rect[3] - 0.8))
+        horizontal, line = _corridor_line(rect, cw)
         corridors.append(Corridor(f"1-CR-{i + 1}", names[f"1-CR-{i + 1}"], rect, line))
         objects += _corridor_objects(rect, names[f"1-CR-{i + 1}"], rooms, i, horizontal, wt, obj_rng)
     _mark_windows(grid, wt)
