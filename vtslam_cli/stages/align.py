@@ -622,6 +622,106 @@ def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[in
     return sorted(out, key=lambda d: d.segment)
 
 
+def _checked_inputs(graph_dirs: Sequence[Path], out_dir: Path, expand: bool
+                    ) -> tuple[list[Path], tuple[Expansion, ...]]:
+    """The input folders, resolved and expanded; refuses fewer than two, repeats, and ``out_dir`` among them."""
+    dirs = [Path(d).resolve() for d in graph_dirs]
+    if len(dirs) < 2:
+        raise InputError(f"align needs at least two graphs, got {len(dirs)}")
+    if len(set(dirs)) != len(dirs):
+        raise InputError("the same graph was given twice: " + ", ".join(sorted({str(d) for d in dirs
+                                                                                if dirs.count(d) > 1})))
+    if out_dir.resolve() in dirs:
+        raise InputError(f"output folder {out_dir} is one of the inputs; choose another -o")
+    for d in dirs:
+        if not d.is_dir():
+            raise InputError(f"{d}: not a run folder")
+    dirs, expansions = expand_inputs(dirs, expand)
+    repeated = sorted({str(d) for d in dirs if dirs.count(d) > 1})
+    if repeated:
+        raise InputError(f"recording {repeated[0]} is in more than one input graph")
+    if out_dir.resolve() in dirs:
+        raise InputError(f"output folder {out_dir} is a source of an input map; choose another -o")
+    return dirs, expansions
+
+
+def _items(dirs: Sequence[Path], manifests: Sequence[Manifest], graphs: Sequence[Graph],
+           frames_tables: Sequence[pa.Table | None], segments_tables: Sequence[pa.Table | None],
+           gt_frames: Sequence[_GroundTruthFrame | None]) -> tuple[list[_Input], list[RecordingInfo]]:
+    """Every input with its recordings, its frame and segment offsets in the fused numbering, and the transform
+    of its ground truth into the first input's (when both lie on one floor plan)."""
+    items: list[_Input] = []
+    recordings: list[RecordingInfo] = []
+    frame_offset = segment_offset = 0
+    for k, (d, m, g) in enumerate(zip(dirs, manifests, graphs, strict=True)):
+        own = recordings_of(d, m, g)
+        clash = {r.run_dir for r in own} & {r.run_dir for r in recordings}
+        if clash:
+            raise InputError(f"recording {sorted(clash)[0]} is in more than one input graph")
+        recordings.extend(RecordingInfo(r.run_dir, r.sequence, frame_offset + r.frame_offset, r.frames) for r in own)
+        gt_transform = None
+        ref, own_frame = gt_frames[0], gt_frames[k]
+        if k > 0 and ref is not None and own_frame is not None and ref.map_sha256 == own_frame.map_sha256:
+            gt_transform = compose_se2(inverse_se2(np.asarray(ref.traj_to_map)), np.asarray(own_frame.traj_to_map))
+        n_segments = _segment_count(g, segments_tables[k], m)
+        items.append(_Input(d, m, _absolute_images(g, frames_tables[k]), own, frame_offset, segment_offset,
+                            n_segments, gt_transform))
+        frame_offset += sum(r.frames for r in own)
+        segment_offset += n_segments
+    return items, recordings
+
+
+def _fuse(items: Sequence[_Input], segments_tables: Sequence[pa.Table | None], conf: AlignConfig,
+          assume_same_frame: bool, with_trajectory: bool, progress: ProgressFn) -> AlignResult:
+    """:func:`align_graphs` on the inputs moved into the fused numbering (and ground-truth frame), with their
+    keyframe poses, odometry chains and views where the inputs carry trajectories."""
+    shifted = []
+    for item in items:
+        moved = offset_frames(item.graph, item.frame_offset, item.segment_offset)
+        if item.gt_transform is not None:
+            moved = dataclasses.replace(moved, gt_xy=apply_se2(item.gt_transform, moved.gt_xy))
+        shifted.append(moved)
+    keyframe_pose = [_keyframe_pose(item) if with_trajectory else None for item in items]
+    chains = [_chain(item, table) if with_trajectory and table is not None else None
+              for item, table in zip(items, segments_tables, strict=True)]
+    groups = [_descriptor_groups(item) for item in items]
+    views = None
+    if conf.match_views is MatchViews.FRAMES and with_trajectory:
+        views = [_views(item, table) if table is not None else None
+                 for item, table in zip(items, segments_tables, strict=True)]
+    return align_graphs(shifted, conf, assume_same_frame=assume_same_frame, keyframe_pose=keyframe_pose,
+                        chains=chains, descriptor_groups=groups, views=views, progress=progress)
+
+
+def _manifest_extra(dirs: Sequence[Path], manifests: Sequence[Manifest], items: Sequence[_Input],
+                    recordings: Sequence[RecordingInfo], summaries: Sequence[InputSummary], result: AlignResult,
+                    expansions: Sequence[Expansion], assume_same_frame: bool, gt_frame: _GroundTruthFrame | None
+                    ) -> dict[str, Any]:
+    """What the fused graph's manifest records: the recordings and their offsets, the inputs, the fusion."""
+    extra: dict[str, Any] = {
+        "recordings": [r.run_dir for r in recordings],
+        "recording_sequences": [r.sequence for r in recordings],
+        "frame_offsets": [r.frame_offset for r in recordings],
+        "frame_counts": [r.frames for r in recordings],
+        "segment_offsets": [item.segment_offset for item in items],
+        "segment_count": items[-1].segment_offset + items[-1].segments,
+        "aligned_from": [str(d) for d in dirs],
+        "inputs": [dataclasses.asdict(s) for s in summaries],
+        "floorplan": _floorplan_of(dirs[0], manifests[0]),
+        "gt_traj_to_map": None if gt_frame is None else list(gt_frame.traj_to_map),
+        "gt_map_sha256": None if gt_frame is None else gt_frame.map_sha256,
+        "assume_same_frame": bool(assume_same_frame),
+        "fused_nodes": result.fused_nodes,
+        "merged_input_nodes": result.merged_input_nodes,
+        "rerouted_edges": result.rerouted_edges,
+    }
+    if expansions:
+        extra["incremental"] = (Incremental.FALLBACK if any(e.mode is Incremental.FALLBACK for e in expansions)
+                                else Incremental.EXPANDED).value
+        extra["expanded_from"] = [{**dataclasses.asdict(e), "mode": e.mode.value} for e in expansions]
+    return extra
+
+
 def run(
     conf: AlignConfig,
     graph_dirs: Sequence[Path],
@@ -641,24 +741,8 @@ def run(
     :class:`NoMatchError` when a recording cannot be registered.
     """
     progress = progress or no_progress
-    dirs = [Path(d).resolve() for d in graph_dirs]
     out_dir = Path(out_dir)
-    if len(dirs) < 2:
-        raise InputError(f"align needs at least two graphs, got {len(dirs)}")
-    if len(set(dirs)) != len(dirs):
-        raise InputError("the same graph was given twice: " + ", ".join(sorted({str(d) for d in dirs
-                                                                                if dirs.count(d) > 1})))
-    if out_dir.resolve() in dirs:
-        raise InputError(f"output folder {out_dir} is one of the inputs; choose another -o")
-    for d in dirs:
-        if not d.is_dir():
-            raise InputError(f"{d}: not a run folder")
-    dirs, expansions = expand_inputs(dirs, expand)
-    repeated = sorted({str(d) for d in dirs if dirs.count(d) > 1})
-    if repeated:
-        raise InputError(f"recording {repeated[0]} is in more than one input graph")
-    if out_dir.resolve() in dirs:
-        raise InputError(f"output folder {out_dir} is a source of an input map; choose another -o")
+    dirs, expansions = _checked_inputs(graph_dirs, out_dir, expand)
     manifests = [read_graph_manifest(d) for d in dirs]
     inputs: dict[str, str] = {}
     present = {spec.name: True for spec in PER_FRAME}
@@ -692,64 +776,12 @@ def run(
     frames_tables = [_read_optional(d, FRAMES) for d in dirs]
     segments_tables = [_read_optional(d, SEGMENTS) for d in dirs]
     gt_frames = [_gt_frame(d, m) for d, m in zip(dirs, manifests, strict=True)]
-    items: list[_Input] = []
-    recordings: list[RecordingInfo] = []
-    frame_offset = segment_offset = 0
-    for k, (d, m, g) in enumerate(zip(dirs, manifests, graphs, strict=True)):
-        own = recordings_of(d, m, g)
-        clash = {r.run_dir for r in own} & {r.run_dir for r in recordings}
-        if clash:
-            raise InputError(f"recording {sorted(clash)[0]} is in more than one input graph")
-        recordings.extend(RecordingInfo(r.run_dir, r.sequence, frame_offset + r.frame_offset, r.frames) for r in own)
-        gt_transform = None
-        ref, own_frame = gt_frames[0], gt_frames[k]
-        if k > 0 and ref is not None and own_frame is not None and ref.map_sha256 == own_frame.map_sha256:
-            gt_transform = compose_se2(inverse_se2(np.asarray(ref.traj_to_map)), np.asarray(own_frame.traj_to_map))
-        n_segments = _segment_count(g, segments_tables[k], m)
-        items.append(_Input(d, m, _absolute_images(g, frames_tables[k]), own, frame_offset, segment_offset,
-                            n_segments, gt_transform))
-        frame_offset += sum(r.frames for r in own)
-        segment_offset += n_segments
-
-    shifted = []
-    for item in items:
-        moved = offset_frames(item.graph, item.frame_offset, item.segment_offset)
-        if item.gt_transform is not None:
-            moved = dataclasses.replace(moved, gt_xy=apply_se2(item.gt_transform, moved.gt_xy))
-        shifted.append(moved)
-    keyframe_pose = [_keyframe_pose(item) if present[TRAJECTORY.name] else None for item in items]
-    chains = [_chain(item, table) if present[TRAJECTORY.name] and table is not None else None
-              for item, table in zip(items, segments_tables, strict=True)]
-    groups = [_descriptor_groups(item) for item in items]
-    views = None
-    if conf.match_views is MatchViews.FRAMES and present[TRAJECTORY.name]:
-        views = [_views(item, table) if table is not None else None
-                 for item, table in zip(items, segments_tables, strict=True)]
-    result = align_graphs(shifted, conf, assume_same_frame=assume_same_frame, keyframe_pose=keyframe_pose,
-                          chains=chains, descriptor_groups=groups, views=views, progress=progress)
+    items, recordings = _items(dirs, manifests, graphs, frames_tables, segments_tables, gt_frames)
+    result = _fuse(items, segments_tables, conf, assume_same_frame, present[TRAJECTORY.name], progress)
     summaries = _summaries(dirs, graphs, result)
     fused_of = _fused_id_maps(items, result)
-    extra: dict[str, Any] = {
-        "recordings": [r.run_dir for r in recordings],
-        "recording_sequences": [r.sequence for r in recordings],
-        "frame_offsets": [r.frame_offset for r in recordings],
-        "frame_counts": [r.frames for r in recordings],
-        "segment_offsets": [item.segment_offset for item in items],
-        "segment_count": segment_offset,
-        "aligned_from": [str(d) for d in dirs],
-        "inputs": [dataclasses.asdict(s) for s in summaries],
-        "floorplan": _floorplan_of(dirs[0], manifests[0]),
-        "gt_traj_to_map": None if gt_frames[0] is None else list(gt_frames[0].traj_to_map),
-        "gt_map_sha256": None if gt_frames[0] is None else gt_frames[0].map_sha256,
-        "assume_same_frame": bool(assume_same_frame),
-        "fused_nodes": result.fused_nodes,
-        "merged_input_nodes": result.merged_input_nodes,
-        "rerouted_edges": result.rerouted_edges,
-    }
-    if expansions:
-        extra["incremental"] = (Incremental.FALLBACK if any(e.mode is Incremental.FALLBACK for e in expansions)
-                                else Incremental.EXPANDED).value
-        extra["expanded_from"] = [{**dataclasses.asdict(e), "mode": e.mode.value} for e in expansions]
+    extra = _manifest_extra(dirs, manifests, items, recordings, summaries, result, expansions, assume_same_frame,
+                            gt_frames[0])
     frames_out = None
     if present[FRAMES.name]:
         frames_out, shifts = _frames_table(items, [t for t in frames_tables if t is not None])
