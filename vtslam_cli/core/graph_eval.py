@@ -245,6 +245,110 @@ def _ratio(num: float, den: float) -> float | None:
     return float(num) / float(den) if den else None
 
 
+@dataclasses.dataclass(frozen=True)
+class _RevisitTruth:
+    """Which segments revisit which earlier ones in ground truth, and how many of them face the same way."""
+
+    have_gt: bool  # the trajectory has ground-truth positions
+    revisits: set[tuple[int, int]]  # (segment, earlier segment it revisits)
+    revisiting: set[int]  # segments that revisit any earlier one
+    same_facing: int | None  # revisiting segments with a same-facing frame pair (None: no headings or rooms)
+    same_facing_share: float | None
+
+
+def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, frame_segment: np.ndarray,
+                   frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float, revisit_min_path_m: float,
+                   same_facing_dtheta_rad: float) -> _RevisitTruth:
+    """Ground-truth revisits from ``revisits.parquet`` when given, else from the poses and rooms."""
+    gt_xy_frames = trajectory.gt[:, :2]
+    have_gt = bool(np.isfinite(gt_xy_frames).any())
+    gt_theta = trajectory.gt[:, 2]
+    with_facing = have_gt and room_arr is not None and bool(np.isfinite(gt_theta).any())
+    frame_pairs = None
+    if have_gt and room_arr is not None and (frame_revisits is None or with_facing):
+        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room_arr, _arc_length_m(gt_xy_frames), frame_segment,
+                                           revisit_radius_m, revisit_min_path_m, _MAX_REVISIT_POINTS)
+    if frame_revisits is not None:
+        revisits = revisits_of_segments(frame_revisits, frame_segment)
+    elif frame_pairs is not None:
+        revisits = _segment_pairs(*frame_pairs, frame_segment)
+    else:
+        revisits = set()
+    revisiting = {s for s, _ in revisits}
+    same_facing = share = None
+    if with_facing and frame_pairs is not None:
+        fa, fb = frame_pairs
+        same = _same_facing(fa, fb, gt_theta, same_facing_dtheta_rad)
+        facing = _segment_pairs(fa[same], fb[same], frame_segment)
+        same_facing = len({s for s, t in facing if (s, t) in revisits})
+        share = _ratio(same_facing, len(revisiting))
+    return _RevisitTruth(have_gt, revisits, revisiting, same_facing, share)
+
+
+@dataclasses.dataclass(frozen=True)
+class _JudgedClosures:
+    """The accepted closures judged against ground truth, by their frame pair and at segment level."""
+
+    true_positives: int  # the frame pair revisits (or, unpaired, the segments do)
+    true_positives_segments: int  # some earlier segment of the node is revisited by the closing one
+    unpaired: int  # closures without a frame pair
+    false_merges: int  # the closing segment's room differs from the node's first segment's
+    recalled: set[int]  # closing segments of true positives
+    recalled_segments: set[int]
+    pair_dist_m: list[float]  # ground-truth distance between the frames of each pair
+
+
+def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitTruth, gt_xy_frames: np.ndarray,
+                    room_arr: np.ndarray | None, seg_room: Sequence[str | None],
+                    frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float, revisit_min_path_m: float
+                    ) -> _JudgedClosures:
+    """Judge each accepted closure: its frame pair within ``revisit_radius_m`` in one room after travel (or listed
+    in ``revisits.parquet``), and at segment level."""
+    n = len(gt_xy_frames)
+    rows = {int(node): row for row, node in enumerate(graph.node_id)}
+    arc = _arc_length_m(gt_xy_frames)
+    tp = tp_seg = unpaired = false_merges = 0
+    recalled: set[int] = set()
+    recalled_seg: set[int] = set()
+    pair_dist: list[float] = []
+    for d in accepted:
+        members = graph.segments[rows[d.node]] if d.node in rows else ()
+        segment_ok = any((d.segment, m) in truth.revisits for m in members if m < d.segment)
+        paired = 0 <= d.frame_new < n and 0 <= d.frame_old < n
+        if paired:
+            dist = float(np.linalg.norm(gt_xy_frames[d.frame_new] - gt_xy_frames[d.frame_old]))
+            if math.isfinite(dist):
+                pair_dist.append(dist)
+            if frame_revisits is not None:
+                pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
+            else:
+                pair_ok = (room_arr is not None and dist <= revisit_radius_m
+                           and bool(_one_room_after_travel(np.array([d.frame_new]), np.array([d.frame_old]),
+                                                           room_arr, arc, revisit_min_path_m)[0]))
+        else:
+            unpaired += 1
+            pair_ok = segment_ok
+        if pair_ok:
+            tp += 1
+            recalled.add(d.segment)
+        if segment_ok:
+            tp_seg += 1
+            recalled_seg.add(d.segment)
+        first = min(members) if members else None
+        if room_arr is not None and first is not None and seg_room[d.segment] != seg_room[first]:
+            false_merges += 1
+    return _JudgedClosures(tp, tp_seg, unpaired, false_merges, recalled, recalled_seg, pair_dist)
+
+
+def _node_ate(graph: Graph, trajectory: Trajectory, seg_rep: np.ndarray, finite: np.ndarray
+              ) -> tuple[float | None, float | None]:
+    """Node ATE (m) of the raw odometry (mean over a node's segment representatives) and of the map's poses."""
+    if finite.sum() < 2:
+        return None, None
+    raw_nodes = np.array([trajectory.odom[seg_rep[list(segs)], :2].mean(axis=0) for segs in graph.segments])
+    return ate_m(raw_nodes[finite], graph.gt_xy[finite]), ate_m(graph.pose[finite, :2], graph.gt_xy[finite])
+
+
 def evaluate_map(
     graph: Graph,
     decisions: Sequence[Decision],
@@ -287,7 +391,6 @@ def evaluate_map(
     frame_segment = np.full(n, -1, dtype=np.int64)
     for s, (a, b) in enumerate(zip(seg_start, seg_end, strict=True)):
         frame_segment[a: b + 1] = s
-    rows = {int(node): row for row, node in enumerate(graph.node_id)}
     gt_xy_frames = trajectory.gt[:, :2]
     labelled = bool(len(room)) and any(r is not None for r in room)
     room_arr = _room_instances(room) if labelled else None  # (N,) room instance per frame, "" unknown
@@ -297,83 +400,28 @@ def evaluate_map(
     if labelled:
         rooms_covered, node_purity, nodes_per_room = _room_measures(graph, trajectory.node, room_arr, rooms_visited)
 
-    # loop closures against ground-truth revisits
-    have_gt = bool(np.isfinite(gt_xy_frames).any())
-    gt_theta = trajectory.gt[:, 2]
-    with_facing = have_gt and labelled and bool(np.isfinite(gt_theta).any())
-    arc = _arc_length_m(gt_xy_frames)
-    frame_pairs = None
-    if have_gt and room_arr is not None and (frame_revisits is None or with_facing):
-        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room_arr, arc, frame_segment, revisit_radius_m,
-                                           revisit_min_path_m, _MAX_REVISIT_POINTS)
-    if frame_revisits is not None:
-        revisits = revisits_of_segments(frame_revisits, frame_segment)
-    elif frame_pairs is not None:
-        revisits = _segment_pairs(*frame_pairs, frame_segment)
-    else:
-        revisits = set()
-    revisiting = {s for s, _ in revisits}
-    same_facing = share = None
-    if with_facing and frame_pairs is not None:
-        fa, fb = frame_pairs
-        same = _same_facing(fa, fb, gt_theta, same_facing_dtheta_rad)
-        facing = _segment_pairs(fa[same], fb[same], frame_segment)
-        same_facing = len({s for s, t in facing if (s, t) in revisits})
-        share = _ratio(same_facing, len(revisiting))
+    truth = _revisit_truth(trajectory, room_arr, frame_segment, frame_revisits, revisit_radius_m,
+                           revisit_min_path_m, same_facing_dtheta_rad)
     accepted = [d for d in decisions if d.accepted]
-    tp = tp_seg = unpaired = 0
-    false_merges = 0
-    recalled: set[int] = set()
-    recalled_seg: set[int] = set()
-    pair_dist: list[float] = []
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    for d in accepted:
-        members = graph.segments[rows[d.node]] if d.node in rows else ()
-        segment_ok = any((d.segment, m) in revisits for m in members if m < d.segment)
-        paired = 0 <= d.frame_new < n and 0 <= d.frame_old < n
-        if paired:
-            dist = float(np.linalg.norm(gt_xy_frames[d.frame_new] - gt_xy_frames[d.frame_old]))
-            if math.isfinite(dist):
-                pair_dist.append(dist)
-            if frame_revisits is not None:
-                pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
-            else:
-                pair_ok = (room_arr is not None and dist <= revisit_radius_m
-                           and bool(_one_room_after_travel(np.array([d.frame_new]), np.array([d.frame_old]),
-                                                           room_arr, arc, revisit_min_path_m)[0]))
-        else:
-            unpaired += 1
-            pair_ok = segment_ok
-        if pair_ok:
-            tp += 1
-            recalled.add(d.segment)
-        if segment_ok:
-            tp_seg += 1
-            recalled_seg.add(d.segment)
-        first = min(members) if members else None
-        if labelled and first is not None and seg_room[d.segment] != seg_room[first]:
-            false_merges += 1
-    gt_ready = (have_gt and labelled) or frame_revisits is not None
-    precision = _ratio(tp, len(accepted)) if gt_ready else None
-    recall = _ratio(len(recalled & revisiting), len(revisiting)) if gt_ready else None
-    precision_seg = _ratio(tp_seg, len(accepted)) if gt_ready else None
-    recall_seg = _ratio(len(recalled_seg & revisiting), len(revisiting)) if gt_ready else None
+    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, room_arr, seg_room, frame_revisits,
+                             revisit_radius_m, revisit_min_path_m)
+    revisiting = truth.revisiting
+    gt_ready = (truth.have_gt and labelled) or frame_revisits is not None
+    precision = _ratio(judged.true_positives, len(accepted)) if gt_ready else None
+    recall = _ratio(len(judged.recalled & revisiting), len(revisiting)) if gt_ready else None
+    precision_seg = _ratio(judged.true_positives_segments, len(accepted)) if gt_ready else None
+    recall_seg = _ratio(len(judged.recalled_segments & revisiting), len(revisiting)) if gt_ready else None
     f1 = None
     if precision is not None and recall is not None:
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
-    false_merge_rate = _ratio(false_merges, len(accepted)) if labelled else None
+    false_merge_rate = _ratio(judged.false_merges, len(accepted)) if labelled else None
 
-    # node ATE, raw and optimised
-    ate_raw = ate_opt = None
     node_gt = graph.gt_xy
     finite = np.isfinite(node_gt).all(axis=1)
-    if finite.sum() >= 2:
-        raw_nodes = np.array([trajectory.odom[seg_rep[list(segs)], :2].mean(axis=0) for segs in graph.segments])
-        ate_raw = ate_m(raw_nodes[finite], node_gt[finite])
-        ate_opt = ate_m(graph.pose[finite, :2], node_gt[finite])
-
+    ate_raw, ate_opt = _node_ate(graph, trajectory, seg_rep, finite)
     doorways_traversed, doorway_coverage = 0, None
-    if have_gt:
+    if truth.have_gt:
         doorways_traversed, doorway_coverage = _doorway_measures(node_gt[finite], gt_xy_frames, floorplan, in_doorway,
                                                                  doorway_radius_m)
     walls = None
@@ -384,16 +432,16 @@ def evaluate_map(
         nodes=graph.num_nodes, edges=graph.num_edges, segments=n_seg, rooms_visited=len(rooms_visited),
         rooms_covered=rooms_covered, node_purity=node_purity, nodes_per_room_instance=nodes_per_room,
         doorways_traversed=doorways_traversed, doorway_coverage=doorway_coverage,
-        loop_closures=len(accepted), revisit_segments=len(revisiting), lc_true_positives=tp,
+        loop_closures=len(accepted), revisit_segments=len(revisiting), lc_true_positives=judged.true_positives,
         lc_precision=precision, lc_recall=recall, lc_f1=f1, false_merge_rate=false_merge_rate,
         ate_raw_m=ate_raw, ate_opt_m=ate_opt, edges_through_walls=walls, map_bytes=int(map_bytes),
         pose_frame=graph.pose_frame.value,
         revisit_truth="revisits.parquet" if frame_revisits is not None else "computed",
-        revisit_segments_same_facing=same_facing, same_facing_share=share,
-        lc_true_positives_segments=tp_seg, lc_precision_segments=precision_seg, lc_recall_segments=recall_seg,
-        loop_closures_unpaired=unpaired,
-        lc_pair_gt_distance_median_m=float(np.median(pair_dist)) if pair_dist else None,
-        lc_pair_gt_distance_max_m=max(pair_dist) if pair_dist else None,
+        revisit_segments_same_facing=truth.same_facing, same_facing_share=truth.same_facing_share,
+        lc_true_positives_segments=judged.true_positives_segments, lc_precision_segments=precision_seg,
+        lc_recall_segments=recall_seg, loop_closures_unpaired=judged.unpaired,
+        lc_pair_gt_distance_median_m=float(np.median(judged.pair_dist_m)) if judged.pair_dist_m else None,
+        lc_pair_gt_distance_max_m=max(judged.pair_dist_m) if judged.pair_dist_m else None,
     )
 
 
