@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +47,19 @@ def test_query_rejected_exits_1(labelled: Path, capsys: pytest.CaptureFixture[st
     assert len(lines) == 1 and "no place in this map matches" in lines[0]
     as_json = run_cli(capsys, ["query", labelled, "go to the swimming pool", "--json"])
     assert as_json.code == 1 and json.loads(as_json.out)["accepted"] is False
+
+
+def test_a_cold_query_loads_no_heavy_library(labelled: Path) -> None:
+    """The cold ``vtslam query`` budget (3 s) has no room for torch, OpenCV or scipy (0.4 s for scipy.sparse alone)."""
+    snippet = (
+        "import sys\n"
+        "from vtslam_cli.cli.main import main\n"
+        "code = main(['query', sys.argv[1], 'take me to the toilet', '--json'])\n"
+        "heavy = sorted(m for m in ('torch', 'cv2', 'scipy') if m in sys.modules)\n"
+        "print(code, ','.join(heavy) or '-', file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", snippet, str(labelled)], capture_output=True, text=True, check=False)
+    assert done.stderr.strip().splitlines()[-1] == "0 -", done.stderr[-500:]
 
 
 def test_route_json_and_plot(labelled: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -9,7 +9,6 @@ import typer
 from rich.table import Table
 
 from vtslam_cli.cli.app import JsonFlag, Overwrite, app, console, print_json
-from vtslam_cli.stages import frames as frames_stage
 
 
 @app.command("frames")
@@ -20,6 +19,8 @@ def frames_command(
     as_json: JsonFlag = False,
 ) -> None:
     """Read a dataset into the frames table and summarise it (frames, duration, path length, rooms)."""
+    from vtslam_cli.stages import frames as frames_stage
+
     result = frames_stage.run(dataset, out, overwrite=overwrite)
     summary = result.summary
     if as_json:

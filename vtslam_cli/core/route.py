@@ -7,8 +7,6 @@ import itertools
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from vtslam_cli.errors import NoMatchError, ShapeError
 
@@ -72,6 +70,9 @@ def shortest_route(
         key = (min(a, b), max(a, b))
         pairs[key] = min(w, pairs.get(key, np.inf))
     ends = np.array(list(pairs), dtype=np.int64).reshape(-1, 2)
+    from scipy.sparse import coo_matrix  # imported here: 0.4 s that every cold `vtslam query` would pay
+    from scipy.sparse.csgraph import dijkstra
+
     matrix = coo_matrix((list(pairs.values()), (ends[:, 0], ends[:, 1])), shape=(k, k)).tocsr()
     dist, pred = dijkstra(matrix, directed=False, indices=row[int(start)], return_predecessors=True)
     goal_rows = [row[int(g)] for g in goals]
