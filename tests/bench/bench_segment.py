@@ -6,8 +6,10 @@ resemble the default encoder's: a walk through rooms whose descriptors share a c
 cosines between rooms are about 0.5 and λ2 spans 0.63–1.03 as on rendered COLD (0.71–1.03). A second
 figure uses the plain walk (rooms orthogonal), where a tenth of the windows span two rooms joined by
 floor affinities only (λ2 ≈ 1e-12) and are solved densely so that the order of such values stays exact.
-Both paths run with one BLAS thread (the vectorised path parallelises over its own worker processes; BLAS
-threads on these small products only contend). Each figure reports the 1-minute load average when it was
+Each side runs three times, interleaved, and its best run counts (as ``timeit`` reports): on a shared
+virtual machine one run of either side was seen to vary by ±25 %. Both paths run with one BLAS thread
+(the vectorised path parallelises over its own worker processes; BLAS threads on these small products
+only contend). Each figure reports the 1-minute load average when it was
 taken and the CPU time per frame (all threads and workers), which a busy machine inflates less than the
 wall-clock rate.
 Memory: peak traced allocation of the vectorised path for 10,000 vs 40,000 frames (it must stay flat:
@@ -36,6 +38,7 @@ from vtslam_cli.core.segment import (
 WINDOW = 30
 ENCODER_DIM = 2688  # efficientnet-lite0-spp, the default encoder
 REFERENCE_FRAMES = 600
+REPEATS = 3  # each side's best of this many runs is reported
 
 
 def encoder_like_sequence(seed: int, n_frames: int, dim: int) -> np.ndarray:
@@ -59,13 +62,17 @@ def _speed(report: Callable[..., None], desc: np.ndarray, label: str, targets: b
     frames = len(desc)
     window_lambda2(desc[:2000], WINDOW, mapping, width, workers=conf.workers)  # warm caches and threads
     load = os.getloadavg()[0]
-    start, cpu = time.perf_counter(), _cpu_seconds()
-    fast, stats = window_lambda2(desc, WINDOW, mapping, width, chunk_frames=conf.chunk_frames, workers=conf.workers)
-    fast_s, fast_cpu = time.perf_counter() - start, _cpu_seconds() - cpu
-    with threadpool_limits(limits=1, user_api="blas"):  # as the vectorised path: tiny products, no BLAS threads
-        start, cpu = time.perf_counter(), time.process_time()
-        ref = window_lambda2_reference(desc[:REFERENCE_FRAMES], WINDOW, mapping, width)
-        ref_s, ref_cpu = time.perf_counter() - start, time.process_time() - cpu
+    fast_runs, ref_runs = [], []
+    for _ in range(REPEATS):  # interleaved, so that a slow spell of the machine hits both alike
+        start, cpu = time.perf_counter(), _cpu_seconds()
+        fast, stats = window_lambda2(desc, WINDOW, mapping, width, chunk_frames=conf.chunk_frames,
+                                     workers=conf.workers)
+        fast_runs.append((time.perf_counter() - start, _cpu_seconds() - cpu))
+        with threadpool_limits(limits=1, user_api="blas"):  # as the vectorised path: tiny products, no BLAS threads
+            start, cpu = time.perf_counter(), time.process_time()
+            ref = window_lambda2_reference(desc[:REFERENCE_FRAMES], WINDOW, mapping, width)
+            ref_runs.append((time.perf_counter() - start, time.process_time() - cpu))
+    (fast_s, fast_cpu), (ref_s, ref_cpu) = min(fast_runs), min(ref_runs)
     fast_rate = frames / fast_s
     ref_rate = REFERENCE_FRAMES / ref_s
     err = float(np.nanmax(np.abs(fast[:REFERENCE_FRAMES] - ref)))
