@@ -5,8 +5,8 @@ A forward pass of the default encoder on a batch of 16 images at 256 px allocate
 only as large blocks are freed) with fresh ``mmap`` calls, and returns the free top of its heap to the
 kernel beyond the trim threshold; every batch then faults its pages in again, each zeroed by the kernel.
 On the 2-core development machine that was half of ``vtslam embed``'s CPU time (22 s of system time
-beside 22 s of user time on 240 frames); raising both thresholds made the stage 2.5× faster for
-about 0.15 GB more peak memory. PyTorch's own CPU-performance guidance makes the same point with
+beside 22 s of user time on 240 frames); raising both thresholds made the stage 2–2.5× faster for
+about 0.2 GB more peak memory. PyTorch's own CPU-performance guidance makes the same point with
 jemalloc or tcmalloc; this needs neither.
 """
 
