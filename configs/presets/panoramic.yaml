@@ -6,6 +6,11 @@
 # from its match, under the truth's 3 m, where the odometry measured 3.3 m), node ATE
 # 2.12->1.57, 5.13->1.96, 10.51->4.48, 5.89->4.47 m; the perspective defaults on the forward camera
 # close no loop on these recordings. The settings below replace defaults that do not suit panoramas.
+# Places (vtslam evaluate segments, 12 rendered part-A recordings: 4 routes x cloudy/sunny/night): boundary
+# F1 0.64 (min 0.49), purity 0.96, rooms covered 0.99, 1.81 segments per room visit; the forward camera with
+# the defaults reaches F1 0.39, its turns on the spot making valleys as deep as doorways. delta 0.015 gives
+# F1 0.76 (min 0.50) and 1.31 segments per visit, but the maps then cover fewer rooms (0.96; Freiburg seq2
+# cloudy 0.75) and doorways (0.92 against 0.94), and that recording's 8 closures fall to 2.
 
 simulate:
   # Render cylindrical 360° panoramas instead of the forward camera's 320×240 views.
