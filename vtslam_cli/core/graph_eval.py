@@ -256,7 +256,7 @@ class _RevisitTruth:
     same_facing_share: float | None
 
 
-def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, frame_segment: np.ndarray,
+def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, arc: np.ndarray, frame_segment: np.ndarray,
                    frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float, revisit_min_path_m: float,
                    same_facing_dtheta_rad: float) -> _RevisitTruth:
     """Ground-truth revisits from ``revisits.parquet`` when given, else from the poses and rooms."""
@@ -266,8 +266,8 @@ def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, frame_se
     with_facing = have_gt and room_arr is not None and bool(np.isfinite(gt_theta).any())
     frame_pairs = None
     if have_gt and room_arr is not None and (frame_revisits is None or with_facing):
-        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room_arr, _arc_length_m(gt_xy_frames), frame_segment,
-                                           revisit_radius_m, revisit_min_path_m, _MAX_REVISIT_POINTS)
+        frame_pairs = _revisit_frame_pairs(gt_xy_frames, room_arr, arc, frame_segment, revisit_radius_m,
+                                           revisit_min_path_m, _MAX_REVISIT_POINTS)
     if frame_revisits is not None:
         revisits = revisits_of_segments(frame_revisits, frame_segment)
     elif frame_pairs is not None:
@@ -299,14 +299,13 @@ class _JudgedClosures:
 
 
 def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitTruth, gt_xy_frames: np.ndarray,
-                    room_arr: np.ndarray | None, seg_room: Sequence[str | None],
+                    arc: np.ndarray, room_arr: np.ndarray | None, seg_room: Sequence[str | None],
                     frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float, revisit_min_path_m: float
                     ) -> _JudgedClosures:
     """Judge each accepted closure: its frame pair within ``revisit_radius_m`` in one room after travel (or listed
     in ``revisits.parquet``), and at segment level."""
     n = len(gt_xy_frames)
     rows = {int(node): row for row, node in enumerate(graph.node_id)}
-    arc = _arc_length_m(gt_xy_frames)
     tp = tp_seg = unpaired = false_merges = 0
     recalled: set[int] = set()
     recalled_seg: set[int] = set()
@@ -400,11 +399,12 @@ def evaluate_map(
     if labelled:
         rooms_covered, node_purity, nodes_per_room = _room_measures(graph, trajectory.node, room_arr, rooms_visited)
 
-    truth = _revisit_truth(trajectory, room_arr, frame_segment, frame_revisits, revisit_radius_m,
+    arc = _arc_length_m(gt_xy_frames)
+    truth = _revisit_truth(trajectory, room_arr, arc, frame_segment, frame_revisits, revisit_radius_m,
                            revisit_min_path_m, same_facing_dtheta_rad)
     accepted = [d for d in decisions if d.accepted]
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, room_arr, seg_room, frame_revisits,
+    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, arc, room_arr, seg_room, frame_revisits,
                              revisit_radius_m, revisit_min_path_m)
     revisiting = truth.revisiting
     gt_ready = (truth.have_gt and labelled) or frame_revisits is not None
