@@ -272,10 +272,9 @@ def _accuracy_by_sequence(seqs: _Sequences, predicted: np.ndarray, truth: np.nda
 
 
 def _write_tables(out_dir: Path, common: dict[str, Any], conf: TrainConfig, result: FitResult, seqs: _Sequences,
-                  probabilities: np.ndarray, truth: np.ndarray, matrix: np.ndarray) -> None:
+                  probabilities: np.ndarray, predicted: np.ndarray, truth: np.ndarray, matrix: np.ndarray) -> None:
     """``epochs.parquet`` (the learning curve), ``predictions.parquet`` and ``confusion.parquet`` (the test)."""
     classes = seqs.classes
-    predicted = probabilities.argmax(axis=1)
     history = {field.name: [getattr(r, field.name) for r in result.history]
                for field in dataclasses.fields(result.history[0])}
     history["kept"] = [r.epoch == result.kept_epoch for r in result.history]
@@ -422,6 +421,6 @@ def run(
         train_seconds=time.perf_counter() - started,
     )
     common = {"stage": "train", "config": config, "inputs": inputs}
-    _write_tables(out_dir, common, conf, result, seqs, probabilities, truth, matrix)
+    _write_tables(out_dir, common, conf, result, seqs, probabilities, predicted, truth, matrix)
     _write_model(model_path, common, conf, backbone, head, input_size, summary)
     return _outputs(out_dir, summary, skipped=False)
