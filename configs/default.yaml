@@ -182,19 +182,22 @@ align:
   pose_weight: 0.8
   # Weight of the visual term (1 − best keyframe cosine) of the association score (thesis: 0.2).
   visual_weight: 0.2
-  # Association gate (m): counterparts farther than this never fuse; also the largest extent of a fused place
-  # (3.0 let places straddle doorways once the maps agree, so small rooms vanished into the corridor).
-  match_distance_m: 2.5
+  # Association gate (m): counterparts farther than this never fuse; also the largest extent of a fused place.
+  # Loose, because the shared views below say which places are one: after the joint optimisation, places
+  # within 1 m of each other still sit a median 1-2 m apart on rendered COLD, and a tight gate left them
+  # unfused (without the view gate, 3.0 let places straddle doorways, so small rooms vanished into the corridor).
+  match_distance_m: 5.0
   # Least place similarity (best keyframe cosine) for two nodes to fuse.
   match_min_similarity: 0.5
   # Largest association score (weighted sum above, divided by the sum of the weights) for two nodes to fuse.
   match_max_score: 0.7
   # Least views (frames or keyframes) two places must share — mutual nearest neighbours with at least
-  # appearance_min_similarity — for them to fuse; 0: position and place similarity alone decide. On the
-  # rendered COLD combinations 1 raised the share of fusions that tie frames of one spot from 0.47 to 0.63
-  # and 3 to 0.74, but left more nodes per room and a larger node ATE: fewer places are merged, and wrong
-  # merges no longer average the recordings' errors away.
-  match_min_views: 0
+  # appearance_min_similarity — for them to fuse; 0: position and place similarity alone decide. On the 10
+  # rendered part-A combinations × 3 independent odometry draws, 1 (with match_distance_m 5.0) against 0 (with
+  # 2.5): share of fusions that tie frames of one spot 0.55 against 0.39; fused maps that cover every room and
+  # doorway the best single recording covers, with fewer nodes per room than it, 16 of 30 against 6; fused
+  # node ATE below the recordings' mean 18 of 30 against 17. With 2 or 3, more nodes per room.
+  match_min_views: 1
   # Association rounds: each after the first associates again at the jointly optimised positions.
   association_rounds: 2
   # Least place similarity of a mutual-nearest-neighbour match used for registration.

@@ -416,6 +416,20 @@ def test_fusion_can_require_shared_views(three):
     assert align_graphs(graphs, AlignConfig(match_min_views=10**6)).fused_nodes == 0
 
 
+def test_shared_views_fuse_places_that_drift_put_apart(world):
+    """The default (a loose 5 m gate, one shared view) against position alone (2.5 m) on strongly drifting maps."""
+    recs = [make_recording(world, snake_route(world, "rows") + loop_route(world, 1), seed=1, sequence="a", drift_m=0.3),
+            make_recording(world, snake_route(world, "cols") + loop_route(world, 1), seed=2, sequence="b", drift_m=0.3,
+                           world_from_frame=(1.0, 5.0, -3.0)),
+            make_recording(world, loop_route(world), seed=3, sequence="c", drift_m=0.3,
+                           world_from_frame=(-2.5, -4.0, 7.0))]
+    graphs = _graphs(recs)
+    by_position = align_graphs(graphs, AlignConfig(match_distance_m=2.5, match_min_views=0))
+    by_views = align_graphs(graphs, AlignConfig())
+    assert _duplicates_per_room(by_views.graph) < _duplicates_per_room(by_position.graph)
+    assert _ate_m(by_views.graph) < _ate_m(by_position.graph)
+
+
 def test_config_is_checked():
     with pytest.raises(ConfigError, match="k_nearest"):
         AlignConfig(k_nearest=0)

@@ -12,7 +12,11 @@ becomes the fused map's ``aligned`` frame, by a rigid fit of its optimised nodes
    tree and scores them as the thesis does, ``pose_weight · d / match_distance + visual_weight ·
    (1 − sim)``. The best passing counterpart of each node (in both directions, so the result does
    not depend on which map is "new") links the two; linked nodes fuse (complete linkage: a fused
-   place never spans more than ``match_distance_m``), the others are inserted.
+   place never spans more than ``match_distance_m``), the others are inserted. A counterpart is a
+   candidate only when the two places share at least ``match_min_views`` views (mutual
+   nearest-neighbour frame matches that look alike): the maps still disagree by a metre or two
+   after the joint optimisation, and by position alone 6 of 10 fusions tied frames more than
+   1.5 m apart or in different rooms.
 3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors, Huber by default): with an
    input's odometry chain (:class:`OdometryChain`), one ``Pose2`` per visit, raw-odometry factors
    between consecutive visits and the input's loop closures as robust "same place" factors between
@@ -87,10 +91,10 @@ class AlignConfig:
     k_nearest: int = 5
     pose_weight: float = 0.8
     visual_weight: float = 0.2
-    match_distance_m: float = 2.5
+    match_distance_m: float = 5.0
     match_min_similarity: float = 0.5
     match_max_score: float = 0.7
-    match_min_views: int = 0
+    match_min_views: int = 1
     association_rounds: int = 2
     registration_min_similarity: float = 0.6
     ransac_iterations: int = 2000
