@@ -65,15 +65,20 @@ def world():
     return make_world()
 
 
+def _three_recordings(world, drift_m: float):
+    """Three recordings of one world, each in its own odometry frame."""
+    a = make_recording(world, snake_route(world, "rows") + loop_route(world, 1), seed=1, sequence="a", drift_m=drift_m)
+    b = make_recording(world, snake_route(world, "cols") + loop_route(world, 1), seed=2, sequence="b",
+                       drift_m=drift_m, world_from_frame=(1.0, 5.0, -3.0))
+    c = make_recording(world, loop_route(world), seed=3, sequence="c", drift_m=drift_m,
+                       world_from_frame=(-2.5, -4.0, 7.0))
+    return a, b, c
+
+
 @pytest.fixture(scope="module")
 def three(world):
     """Three recordings of one world, each in its own odometry frame, frames made unique."""
-    a = make_recording(world, snake_route(world, "rows") + loop_route(world, 1), seed=1, sequence="a", drift_m=0.1)
-    b = make_recording(world, snake_route(world, "cols") + loop_route(world, 1), seed=2, sequence="b", drift_m=0.1,
-                       world_from_frame=(1.0, 5.0, -3.0))
-    c = make_recording(world, loop_route(world), seed=3, sequence="c", drift_m=0.1,
-                       world_from_frame=(-2.5, -4.0, 7.0))
-    return a, b, c
+    return _three_recordings(world, 0.1)
 
 
 def _graphs(recordings) -> list[Graph]:
@@ -418,12 +423,7 @@ def test_fusion_can_require_shared_views(three):
 
 def test_shared_views_fuse_places_that_drift_put_apart(world):
     """The default (a loose 5 m gate, one shared view) against position alone (2.5 m) on strongly drifting maps."""
-    recs = [make_recording(world, snake_route(world, "rows") + loop_route(world, 1), seed=1, sequence="a", drift_m=0.3),
-            make_recording(world, snake_route(world, "cols") + loop_route(world, 1), seed=2, sequence="b", drift_m=0.3,
-                           world_from_frame=(1.0, 5.0, -3.0)),
-            make_recording(world, loop_route(world), seed=3, sequence="c", drift_m=0.3,
-                           world_from_frame=(-2.5, -4.0, 7.0))]
-    graphs = _graphs(recs)
+    graphs = _graphs(_three_recordings(world, 0.3))
     by_position = align_graphs(graphs, AlignConfig(match_distance_m=2.5, match_min_views=0))
     by_views = align_graphs(graphs, AlignConfig())
     assert _duplicates_per_room(by_views.graph) < _duplicates_per_room(by_position.graph)
