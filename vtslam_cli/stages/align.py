@@ -413,9 +413,8 @@ def _read_optional(run_dir: Path, spec: Any) -> pa.Table | None:
         return None
 
 
-def _keyframe_pose(item: _Input) -> np.ndarray:
+def _keyframe_pose(item: _Input, traj: Trajectory) -> np.ndarray:
     """The camera pose at each descriptor row (M, 3): the input's optimised trajectory, else its node's pose."""
-    traj = read_trajectory(item.run_dir)
     row_of = {int(f): r for r, f in enumerate(traj.frame)}
     graph = item.graph
     out = graph.pose[graph.rows_of(graph.descriptor_node)].copy()
@@ -426,7 +425,7 @@ def _keyframe_pose(item: _Input) -> np.ndarray:
     return out
 
 
-def _views(item: _Input, segments: pa.Table) -> Views | None:
+def _views(item: _Input, traj: Trajectory, segments: pa.Table) -> Views | None:
     """Every frame of a single recording's segments with its descriptor, node and estimated camera pose.
 
     None for an aligned input (its recordings' frames are not kept together) or a folder without
@@ -438,7 +437,6 @@ def _views(item: _Input, segments: pa.Table) -> Views | None:
         frames = read_descriptors(item.run_dir)
     except ArtefactError:
         return None
-    traj = read_trajectory(item.run_dir)
     row_of = {int(f): r for r, f in enumerate(traj.frame)}
     node_of = {int(s): int(n) for n, segs in zip(item.graph.node_id.tolist(), item.graph.segments, strict=True)
                for s in segs}
@@ -469,9 +467,8 @@ def _descriptor_groups(item: _Input) -> np.ndarray | None:
     return np.searchsorted(start, item.graph.descriptor_frame, side="right").astype(np.int64) - 1
 
 
-def _chain(item: _Input, segments: pa.Table) -> OdometryChain | None:
+def _chain(item: _Input, traj: Trajectory, segments: pa.Table) -> OdometryChain | None:
     """The input's visits (segments) in time order with raw odometry and its estimate at each representative."""
-    traj = read_trajectory(item.run_dir)
     row_of = {int(f): r for r, f in enumerate(traj.frame)}
     rep = dict(zip(segments.column("segment").to_pylist(), segments.column("representative").to_pylist(),
                    strict=True))
@@ -537,11 +534,11 @@ def _fused_id_maps(inputs: list[_Input], result: AlignResult) -> list[dict[int, 
     return maps
 
 
-def _trajectory(inputs: list[_Input], result: AlignResult, fused_of: list[dict[int, int]]) -> Trajectory:
+def _trajectory(inputs: list[_Input], trajectories: Sequence[Trajectory], result: AlignResult,
+                fused_of: list[dict[int, int]]) -> Trajectory:
     """Each input's trajectory in the aligned frame, every frame moved with its node's correction."""
     frame, odom, opt, gt, node = [], [], [], [], []
-    for k, item in enumerate(inputs):
-        traj = read_trajectory(item.run_dir)
+    for k, (item, traj) in enumerate(zip(inputs, trajectories, strict=True)):
         transform = result.registrations[k].transform
         registered = result.registered[k]
         rows = {int(n): r for r, n in enumerate(registered.node_id)}
@@ -671,24 +668,28 @@ def _items(dirs: Sequence[Path], manifests: Sequence[Manifest], graphs: Sequence
     return items, recordings
 
 
-def _fuse(items: Sequence[_Input], segments_tables: Sequence[pa.Table | None], conf: AlignConfig,
-          assume_same_frame: bool, with_trajectory: bool, progress: ProgressFn) -> AlignResult:
+def _fuse(items: Sequence[_Input], trajectories: Sequence[Trajectory] | None,
+          segments_tables: Sequence[pa.Table | None], conf: AlignConfig, assume_same_frame: bool,
+          progress: ProgressFn) -> AlignResult:
     """:func:`align_graphs` on the inputs moved into the fused numbering (and ground-truth frame), with their
-    keyframe poses, odometry chains and views where the inputs carry trajectories."""
+    keyframe poses, odometry chains and views where the inputs carry ``trajectories``."""
     shifted = []
     for item in items:
         moved = offset_frames(item.graph, item.frame_offset, item.segment_offset)
         if item.gt_transform is not None:
             moved = dataclasses.replace(moved, gt_xy=apply_se2(item.gt_transform, moved.gt_xy))
         shifted.append(moved)
-    keyframe_pose = [_keyframe_pose(item) if with_trajectory else None for item in items]
-    chains = [_chain(item, table) if with_trajectory and table is not None else None
-              for item, table in zip(items, segments_tables, strict=True)]
     groups = [_descriptor_groups(item) for item in items]
-    views = None
-    if conf.match_views is MatchViews.FRAMES and with_trajectory:
-        views = [_views(item, table) if table is not None else None
-                 for item, table in zip(items, segments_tables, strict=True)]
+    keyframe_pose: list[np.ndarray | None] | None = None
+    chains: list[OdometryChain | None] | None = None
+    views: list[Views | None] | None = None
+    if trajectories is not None:
+        keyframe_pose = [_keyframe_pose(item, traj) for item, traj in zip(items, trajectories, strict=True)]
+        chains = [_chain(item, traj, table) if table is not None else None
+                  for item, traj, table in zip(items, trajectories, segments_tables, strict=True)]
+        if conf.match_views is MatchViews.FRAMES:
+            views = [_views(item, traj, table) if table is not None else None
+                     for item, traj, table in zip(items, trajectories, segments_tables, strict=True)]
     return align_graphs(shifted, conf, assume_same_frame=assume_same_frame, keyframe_pose=keyframe_pose,
                         chains=chains, descriptor_groups=groups, views=views, progress=progress)
 
@@ -777,7 +778,9 @@ def run(
     segments_tables = [_read_optional(d, SEGMENTS) for d in dirs]
     gt_frames = [_gt_frame(d, m) for d, m in zip(dirs, manifests, strict=True)]
     items, recordings = _items(dirs, manifests, graphs, frames_tables, segments_tables, gt_frames)
-    result = _fuse(items, segments_tables, conf, assume_same_frame, present[TRAJECTORY.name], progress)
+    # Each input's trajectory, read once for the keyframe poses, chains and views and the fused trajectory.
+    trajectories = [read_trajectory(d) for d in dirs] if present[TRAJECTORY.name] else None
+    result = _fuse(items, trajectories, segments_tables, conf, assume_same_frame, progress)
     summaries = _summaries(dirs, graphs, result)
     fused_of = _fused_id_maps(items, result)
     extra = _manifest_extra(dirs, manifests, items, recordings, summaries, result, expansions, assume_same_frame,
@@ -789,7 +792,7 @@ def run(
     paths = write_graph(
         out_dir, result.graph, stage=STAGE, config=config, inputs=inputs, extra=extra,
         decisions=_decisions(items, result, fused_of, segments_tables) if present[DECISIONS.name] else None,
-        trajectory=_trajectory(items, result, fused_of) if present[TRAJECTORY.name] else None,
+        trajectory=_trajectory(items, trajectories, result, fused_of) if trajectories is not None else None,
     )
     linked = {**inputs, NODES.name: read_graph_manifest(out_dir).sha256}
     common = {"pose_frame": result.graph.pose_frame.value, "sequence": result.graph.sequence, **extra}
