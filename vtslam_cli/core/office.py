@@ -279,21 +279,22 @@ class _Door:
     position: tuple[float, float]
     horizontal: bool
 
+    def _span(self, across: float) -> Rect:
+        """The opening's width along the wall and ``across`` either side of the wall's middle line."""
+        x, y = self.position
+        if self.horizontal:
+            return (x - _DOOR_M / 2, y - across, x + _DOOR_M / 2, y + across)
+        return (x - across, y - _DOOR_M / 2, x + across, y + _DOOR_M / 2)
+
     @property
     def gap(self) -> Rect:
         """The opening cut through the wall (a wall's thickness either side of it)."""
-        x, y = self.position
-        if self.horizontal:
-            return (x - _DOOR_M / 2, y - _WALL_M, x + _DOOR_M / 2, y + _WALL_M)
-        return (x - _WALL_M, y - _DOOR_M / 2, x + _WALL_M, y + _DOOR_M / 2)
+        return self._span(_WALL_M)
 
     @property
     def lintel(self) -> Rect:
         """The wall above the opening."""
-        x, y = self.position
-        if self.horizontal:
-            return (x - _DOOR_M / 2, y - _WALL_M / 2, x + _DOOR_M / 2, y + _WALL_M / 2)
-        return (x - _WALL_M / 2, y - _DOOR_M / 2, x + _WALL_M / 2, y + _DOOR_M / 2)
+        return self._span(_WALL_M / 2)
 
 
 def _lay_out(categories: Sequence[str], widths: Sequence[float], two: bool, cw: float, d_top: float, d_bot: float,
