@@ -77,7 +77,7 @@ def _three_recordings(world, drift_m: float):
 
 @pytest.fixture(scope="module")
 def three(world):
-    """Three recordings of one world, each in its own odometry frame, frames made unique."""
+    """The three recordings at a drift of 0.1 m a step (``_graphs`` makes their frames unique)."""
     return _three_recordings(world, 0.1)
 
 
