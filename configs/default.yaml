@@ -308,7 +308,7 @@ label:
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
   # weighted Jaccard index between its objects and each list. The lists follow the built-in simulator's
-  # rooms (core/office.py ROOM_OBJECTS); edit them for your building. A layer replaces the whole list.
+  # rooms (core/simulation/office.py ROOM_OBJECTS); edit them for your building. A layer replaces the whole list.
   rooms:
     - {name: corridor, also: [hallway, hall, passage], objects: [potted plant, bench, clock]}
     - {name: kitchen, also: [kitchenette, coffee kitchen, break room],
@@ -336,7 +336,7 @@ label:
 
 query:
   # Scoring: concepts (p(concept | query) from the embedding × the concept's presence at the node, see
-  # core/semantic.py) or sentence (the thesis: cosine between query and node sentence; for comparison).
+  # core/semantics/semantic.py) or sentence (the thesis: cosine between query and node sentence; for comparison).
   method: concepts
   # Nodes listed per query.
   top_k: 3

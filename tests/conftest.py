@@ -52,7 +52,7 @@ def sim_office_revisit(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def sim_office_run(sim_office: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A run folder of ``sim_office``: ``frames.parquet`` + ``descriptors.npz`` of the default ``embed:`` config."""
-    from vtslam_cli.core.embed import EmbedConfig
+    from vtslam_cli.core.appearance.embed import EmbedConfig
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.stages import embed, frames
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from vtslam_cli.core.dead_reckoning import MotionNoise, rtr_from_increment
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import compose, relative, wrap_angle
-from vtslam_cli.core.graph import PoseFrame
-from vtslam_cli.core.graph_build import GraphInputs
+from vtslam_cli.core.mapping.dead_reckoning import MotionNoise, rtr_from_increment
+from vtslam_cli.core.mapping.graph import PoseFrame
+from vtslam_cli.core.mapping.graph_build import GraphInputs
 from vtslam_cli.io.artefacts import write_arrays, write_table
 from vtslam_cli.io.frames_table import frames_to_table
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENTS

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from vtslam_cli.core.frames import Frames
-from vtslam_cli.core.graph import EdgeKind, Graph, PoseFrame
+from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.frames_table import frames_to_table
 from vtslam_cli.io.graph_store import write_graph

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vtslam_cli.core.simulation import SimulateConfig
+from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.stages import simulate
 

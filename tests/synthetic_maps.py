@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from vtslam_cli.core.align import apply_se2
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import wrap_angle
-from vtslam_cli.core.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.align import apply_se2
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.floorplan import write_floorplan
 from vtslam_cli.io.frames_table import frames_to_table

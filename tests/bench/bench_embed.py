@@ -28,7 +28,7 @@ import numpy as np
 from tests.embed_data import textured_image
 from tests.io.test_datasets import cold_name
 from vtslam_cli.allocator import retain_freed_memory
-from vtslam_cli.core.embed import EmbedConfig
+from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.models.encoders import load_encoder
 from vtslam_cli.stages import embed as embed_stage

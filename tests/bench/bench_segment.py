@@ -26,8 +26,8 @@ from collections.abc import Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from tests.core.test_segment import rooms_sequence
-from vtslam_cli.core.segment import (
+from tests.core.mapping.test_segment import rooms_sequence
+from vtslam_cli.core.mapping.segment import (
     LAMBDA2_TOLERANCE,
     SegmentConfig,
     SimilarityMapping,

@@ -23,10 +23,10 @@ from pathlib import Path
 import cv2
 
 from tests.simdata import sim_config
-from vtslam_cli.core.office import generate_office
-from vtslam_cli.core.render import Renderer
-from vtslam_cli.core.scene import scene_from_office
-from vtslam_cli.core.trajectory import generate_route
+from vtslam_cli.core.simulation.office import generate_office
+from vtslam_cli.core.simulation.render import Renderer
+from vtslam_cli.core.simulation.scene import scene_from_office
+from vtslam_cli.core.simulation.trajectory import generate_route
 from vtslam_cli.stages.simulate import render_frames
 
 SPEED_TARGETS = {(160, 120): 100.0, (320, 240): 30.0}

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from vtslam_cli.core.training import HeadKind, TrainConfig
+from vtslam_cli.core.appearance.training import HeadKind, TrainConfig
 from vtslam_cli.models.heads import build_head
 from vtslam_cli.models.training import FeatureData, fit
 

@@ -10,7 +10,7 @@ import pytest
 
 from tests.helpers import count_process_pools, run_cli
 from tests.stages.test_segment import make_segment_run
-from vtslam_cli.core.segment import _PARALLEL_FROM
+from vtslam_cli.core.mapping.segment import _PARALLEL_FROM
 from vtslam_cli.io.segments_table import read_segments
 
 SETTINGS = ["--set", "segment.window=12", "--set", "segment.delta=0.03", "--set", "segment.similarity=gaussian",

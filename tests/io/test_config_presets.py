@@ -6,10 +6,10 @@ import math
 import pytest
 
 from tests.io.test_config_sections import SECTIONS
-from vtslam_cli.core.graph_build import Evidence, GraphConfig, LoopHeading
-from vtslam_cli.core.render import Projection
-from vtslam_cli.core.segment import SegmentConfig
-from vtslam_cli.core.simulation import SimulateConfig
+from vtslam_cli.core.mapping.graph_build import Evidence, GraphConfig, LoopHeading
+from vtslam_cli.core.mapping.segment import SegmentConfig
+from vtslam_cli.core.simulation.render import Projection
+from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import ConfigError
 from vtslam_cli.io.config import bundled_config_dir, load_config, section
 

@@ -11,15 +11,15 @@ from vtslam_cli.io.config import load_config, section
 
 #: (section name, "module:Class") of every stage configuration. Add yours here.
 SECTIONS: list[tuple[str, str]] = [
-    ("train", "vtslam_cli.core.training:TrainConfig"),
-    ("embed", "vtslam_cli.core.embed:EmbedConfig"),
-    ("vpr", "vtslam_cli.core.vpr:VprConfig"),
-    ("align", "vtslam_cli.core.align:AlignConfig"),
-    ("label", "vtslam_cli.core.semantic:LabelConfig"),
-    ("query", "vtslam_cli.core.semantic:QueryConfig"),
-    ("graph", "vtslam_cli.core.graph_build:GraphConfig"),
-    ("simulate", "vtslam_cli.core.simulation:SimulateConfig"),
-    ("segment", "vtslam_cli.core.segment:SegmentConfig"),
+    ("train", "vtslam_cli.core.appearance.training:TrainConfig"),
+    ("embed", "vtslam_cli.core.appearance.embed:EmbedConfig"),
+    ("vpr", "vtslam_cli.core.evaluation.vpr:VprConfig"),
+    ("align", "vtslam_cli.core.mapping.align:AlignConfig"),
+    ("label", "vtslam_cli.core.semantics.semantic:LabelConfig"),
+    ("query", "vtslam_cli.core.semantics.semantic:QueryConfig"),
+    ("graph", "vtslam_cli.core.mapping.graph_build:GraphConfig"),
+    ("simulate", "vtslam_cli.core.simulation.simulation:SimulateConfig"),
+    ("segment", "vtslam_cli.core.mapping.segment:SegmentConfig"),
 ]
 
 

@@ -7,7 +7,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from vtslam_cli.core.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ArtefactError, ShapeError
 from vtslam_cli.io.graph_store import (
     graph_is_fresh,

@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtslam_cli.core.semantic import NodeObjects, RoomType, build_vocabulary
+from vtslam_cli.core.semantics.semantic import NodeObjects, RoomType, build_vocabulary
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.labels_store import (
     LabelEmbeddings,

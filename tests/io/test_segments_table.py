@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from vtslam_cli.core.segment import Segments
+from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.schemas import SEGMENT_FRAMES, SEGMENTS

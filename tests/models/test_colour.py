@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.embed_data import textured_image
-from vtslam_cli.core.segment import SegmentConfig, segment_descriptors
-from vtslam_cli.core.segment_eval import evaluate_segments
+from vtslam_cli.core.evaluation.segment_eval import evaluate_segments
+from vtslam_cli.core.mapping.segment import SegmentConfig, segment_descriptors
 from vtslam_cli.errors import ShapeError
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tests.embed_data import save_tiny_torchscript, textured_image
-from vtslam_cli.core.embed import Pooling, l2_normalise, pool_feature_map
+from vtslam_cli.core.appearance.embed import Pooling, l2_normalise, pool_feature_map
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models import encoders
 from vtslam_cli.models.encoders import (

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from vtslam_cli.core.training import HeadKind
+from vtslam_cli.core.appearance.training import HeadKind
 from vtslam_cli.errors import ShapeError
 from vtslam_cli.models.heads import AutoEncoderHead, CnnHead, DescriptorNet, build_head, head_loss
 

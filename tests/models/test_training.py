@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from tests.synthetic_rooms import make_labelled_sequence, tiny_backbone
-from vtslam_cli.core.training import HeadKind, TrainConfig
+from vtslam_cli.core.appearance.training import HeadKind, TrainConfig
 from vtslam_cli.errors import InputError, ModelUnavailableError
 from vtslam_cli.io.datasets import read_dataset
 from vtslam_cli.models.heads import build_head

@@ -9,9 +9,9 @@ import pytest
 
 from tests import graph_world
 from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
-from vtslam_cli.core.align import AlignConfig, apply_se2, fit_se2
-from vtslam_cli.core.graph import PoseFrame
-from vtslam_cli.core.graph_build import GraphConfig
+from vtslam_cli.core.mapping.align import AlignConfig, apply_se2, fit_se2
+from vtslam_cli.core.mapping.graph import PoseFrame
+from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import read_table
 from vtslam_cli.io.frames_table import read_frames
@@ -331,7 +331,7 @@ def _write_frame_descriptors(run_dir: Path, nudge: float = 0.0) -> None:
 def test_frame_descriptors_are_matched_and_checked(runs_per_frame, tmp_path):
     """With descriptors.npz the recordings' frames are matched (here they are the keyframes, so the map is the
     one keyframes give); the descriptors are an input: changing them reruns."""
-    from vtslam_cli.core.align import MatchViews
+    from vtslam_cli.core.mapping.align import MatchViews
 
     copies = []
     for d in runs_per_frame:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tests.graph_world import World, make_world, write_run
-from vtslam_cli.core.graph import PoseFrame
-from vtslam_cli.core.graph_build import GraphConfig, PoseSource
+from vtslam_cli.core.mapping.graph import PoseFrame
+from vtslam_cli.core.mapping.graph_build import GraphConfig, PoseSource
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.frames_table import frames_to_table
@@ -109,7 +109,7 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
     """
     import shutil
 
-    from vtslam_cli.core.segment import SegmentConfig
+    from vtslam_cli.core.mapping.segment import SegmentConfig
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.stages import segment
 
@@ -159,7 +159,7 @@ class TestLoopHeading:
         assert not stage.recording_is_panoramic(*manifests(None, spp))
 
     def test_auto_and_explicit_rules(self, world: World) -> None:
-        from vtslam_cli.core.graph_build import LoopHeading
+        from vtslam_cli.core.mapping.graph_build import LoopHeading
 
         has_images = dataclasses.replace(world.frames, image_path=["x.png"] * len(world.frames))
         no_images = dataclasses.replace(world.frames, image_path=[None] * len(world.frames))
@@ -193,8 +193,8 @@ class TestLoopHeading:
     def test_panorama_heading_on_a_rendered_run(self, sim_office_run: Path, tmp_path: Path) -> None:
         import shutil
 
-        from vtslam_cli.core.graph_build import LoopHeading
-        from vtslam_cli.core.segment import SegmentConfig
+        from vtslam_cli.core.mapping.graph_build import LoopHeading
+        from vtslam_cli.core.mapping.segment import SegmentConfig
         from vtslam_cli.io.config import load_config, section
         from vtslam_cli.stages import segment
 
@@ -220,10 +220,10 @@ def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
     """
     import shutil
 
-    from vtslam_cli.core.embed import EmbedConfig
-    from vtslam_cli.core.graph_build import LoopHeading
-    from vtslam_cli.core.segment import SegmentConfig
-    from vtslam_cli.core.simulation import SimulateConfig
+    from vtslam_cli.core.appearance.embed import EmbedConfig
+    from vtslam_cli.core.mapping.graph_build import LoopHeading
+    from vtslam_cli.core.mapping.segment import SegmentConfig
+    from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.stages import embed, frames, segment, simulate
 

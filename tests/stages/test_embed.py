@@ -6,8 +6,8 @@ import pytest
 
 from tests.embed_data import make_image_cold, make_vpr_dataset, save_tiny_torchscript
 from tests.io.test_datasets import make_cold
-from vtslam_cli.core.embed import EmbedConfig
-from vtslam_cli.core.vpr import VprConfig
+from vtslam_cli.core.appearance.embed import EmbedConfig
+from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.images import read_image_bgr

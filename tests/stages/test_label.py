@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from tests.semantic_maps import make_world_graph, write_world
-from vtslam_cli.core.segment import Segments
-from vtslam_cli.core.semantic import FrameSource, LabelConfig
+from vtslam_cli.core.mapping.segment import Segments
+from vtslam_cli.core.semantics.semantic import FrameSource, LabelConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import read_manifest, write_table
 from vtslam_cli.io.config import load_config, section

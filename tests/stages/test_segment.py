@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.core.test_segment import rooms_sequence
+from tests.core.mapping.test_segment import rooms_sequence
 from tests.io.test_datasets import cold_name
-from vtslam_cli.core.segment import BoundaryPlacement, SegmentConfig, SimilarityMapping
+from vtslam_cli.core.mapping.segment import BoundaryPlacement, SegmentConfig, SimilarityMapping
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.descriptors import write_descriptors
@@ -122,8 +122,8 @@ def test_rendered_office_holds_its_level(request: pytest.FixtureRequest) -> None
         run = request.getfixturevalue("sim_office_run")
     except pytest.FixtureLookupError:
         pytest.skip("fixture sim_office_run (frames + descriptors of sim_office) is not available")
-    from vtslam_cli.core.segment import segment_descriptors
-    from vtslam_cli.core.segment_eval import evaluate_segments
+    from vtslam_cli.core.evaluation.segment_eval import evaluate_segments
+    from vtslam_cli.core.mapping.segment import segment_descriptors
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.io.descriptors import read_descriptors
     from vtslam_cli.io.frames_table import read_frames

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from tests.synthetic_rooms import make_labelled_sequence, tiny_backbone
-from vtslam_cli.core.training import HeadKind, TrainConfig
+from vtslam_cli.core.appearance.training import HeadKind, TrainConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import read_manifest, read_table
 from vtslam_cli.io.schemas import TRAIN_CONFUSION, TRAIN_EPOCHS, TRAIN_PREDICTIONS, TRAINED_MODEL

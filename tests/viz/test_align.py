@@ -1,8 +1,8 @@
 import numpy as np
 
 from tests.synthetic_maps import make_recording, make_world, snake_route, write_recording
-from vtslam_cli.core.align import AlignConfig
 from vtslam_cli.core.floorplan import Floorplan
+from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.stages import align as align_stage
 from vtslam_cli.viz.align import save_alignment_figure
 

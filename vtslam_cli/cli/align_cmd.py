@@ -47,7 +47,7 @@ def align_command(
     Adding a recording to an aligned map re-aligns from the map's recordings when they are unchanged, so the
     result is the one of aligning all at once; otherwise (or with --no-expand) the map is one input, with a
     warning."""
-    from vtslam_cli.core.align import AlignConfig
+    from vtslam_cli.core.mapping.align import AlignConfig
     from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import align as align_stage

@@ -23,7 +23,7 @@ from vtslam_cli.cli.app import (
 )
 
 if TYPE_CHECKING:
-    from vtslam_cli.core.embed import EmbedConfig
+    from vtslam_cli.core.appearance.embed import EmbedConfig
 
 EncoderOption = Annotated[
     str | None,
@@ -38,7 +38,7 @@ WorkersOption = Annotated[int | None, typer.Option("--workers", "-w", help="Imag
 def embed_config(config: list[str] | None, overrides: list[str] | None, encoder: str | None,
                  batch_size: int | None, workers: int | None) -> EmbedConfig:
     """The ``embed:`` section with the command-line flags on top."""
-    from vtslam_cli.core.embed import EmbedConfig
+    from vtslam_cli.core.appearance.embed import EmbedConfig
     from vtslam_cli.io.config import section
 
     conf = section(resolve_config(config, overrides), "embed", EmbedConfig)

@@ -26,7 +26,7 @@ from vtslam_cli.cli.app import (
     progress_bar,
     resolve_config,
 )
-from vtslam_cli.core.graph import Decision
+from vtslam_cli.core.mapping.graph import Decision
 from vtslam_cli.core.progress import ProgressFn
 
 PosesOption = Annotated[
@@ -71,7 +71,7 @@ def build_graph_command(
 ) -> None:
     """Turn segments into the topological map: loop closures from odometry and appearance, a GTSAM pose graph,
     rewiring. Writes nodes, edges, node descriptors, the decision log and the per-frame trajectory."""
-    from vtslam_cli.core.graph_build import GraphConfig
+    from vtslam_cli.core.mapping.graph_build import GraphConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import build_graph as stage
 

@@ -57,7 +57,7 @@ def segment_command(
     as_json: JsonFlag = False,
 ) -> None:
     """Cut the recording into places at the valleys of λ2 (algebraic connectivity of the last n frames)."""
-    from vtslam_cli.core.segment import SegmentConfig
+    from vtslam_cli.core.mapping.segment import SegmentConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import segment as stage
 

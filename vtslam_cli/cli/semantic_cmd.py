@@ -35,7 +35,7 @@ QueryText = Annotated[str, typer.Argument(help='What to look for, in any languag
 
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
-    from vtslam_cli.core.semantic import QueryConfig
+    from vtslam_cli.core.semantics.semantic import QueryConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
@@ -93,7 +93,7 @@ def label_command(
 ) -> None:
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
     types, describe it in a sentence and embed it."""
-    from vtslam_cli.core.semantic import LabelConfig
+    from vtslam_cli.core.semantics.semantic import LabelConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import label as label_stage
 

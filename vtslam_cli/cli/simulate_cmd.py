@@ -26,14 +26,14 @@ from vtslam_cli.cli.app import (
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
-    from vtslam_cli.core.simulation import SimulateConfig
+    from vtslam_cli.core.simulation.simulation import SimulateConfig
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
 def _with_size(conf: SimulateConfig, size: str) -> SimulateConfig:
     """``conf`` with the --size image size, a panorama's when the projection is panoramic."""
-    from vtslam_cli.core.render import Projection
+    from vtslam_cli.core.simulation.render import Projection
 
     match = _SIZE.match(size)
     if match is None:
@@ -67,7 +67,7 @@ def simulate_command(
     """Render first-person images by ray casting through a floor plan, with odometry and full ground truth
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
     from vtslam_cli.core.progress import ProgressFn
-    from vtslam_cli.core.simulation import SimulateConfig
+    from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import simulate as simulate_stage
 
@@ -147,7 +147,7 @@ def plot_floorplan_command(
         "--out", "-o", help="PNG path (default FOLDER_floorplan.png beside FOLDER).")] = None,
 ) -> None:
     """The occupancy map with room outlines (by category, named by place), doorway boxes and a trajectory."""
-    from vtslam_cli.core.simulation import majority_places
+    from vtslam_cli.core.simulation.simulation import majority_places
     from vtslam_cli.io.datasets import find_floorplan, read_dataset
     from vtslam_cli.io.floorplan import read_floorplan
     from vtslam_cli.io.simulated import read_place_names

@@ -47,8 +47,8 @@ def train_command(
 
     Each folder is one sequence in one set: the arguments train, --val validates (learning curve, kept epoch), --test measures accuracy and the confusion matrix. Embed with the result as encoder trained:MODEL_DIR.
     """  # noqa: E501  (typer keeps the line breaks of a help paragraph)
+    from vtslam_cli.core.appearance.training import TrainConfig
     from vtslam_cli.core.progress import ProgressFn
-    from vtslam_cli.core.training import TrainConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import train as train_stage
     from vtslam_cli.viz.train import CONFUSION_PNG, LEARNING_CURVE_PNG, write_figures

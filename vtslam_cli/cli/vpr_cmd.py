@@ -32,7 +32,7 @@ def vpr_command(
 ) -> None:
     """Match every query image against every reference image and report place-recognition figures."""
     from vtslam_cli.cli.app import resolve_config
-    from vtslam_cli.core.vpr import VprConfig
+    from vtslam_cli.core.evaluation.vpr import VprConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages.vpr import VPR_BENCH_CORRIDOR, evaluate
 

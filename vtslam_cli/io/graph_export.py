@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-from vtslam_cli.core.graph import Graph
+from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.io.artefacts import atomic_path
 
 __all__ = ["ExportFormat", "export_graph", "graph_to_node_link"]

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from vtslam_cli.core.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import (
     Manifest,

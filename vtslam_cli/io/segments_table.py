@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from vtslam_cli.core.segment import Segments
+from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import Manifest, read_table
 from vtslam_cli.io.schemas import SEGMENT_FRAMES, SEGMENTS

@@ -19,7 +19,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from vtslam_cli.core.embed import l2_normalise
+from vtslam_cli.core.appearance.embed import l2_normalise
 from vtslam_cli.errors import ShapeError
 
 __all__ = [

@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from vtslam_cli.core.embed import GEM_P, Pooling
+from vtslam_cli.core.appearance.embed import GEM_P, Pooling
 from vtslam_cli.errors import ModelUnavailableError
 
 __all__ = ["HEAD", "EfficientNetLite0", "PoolLayer", "fuse_for_inference", "load_efficientnet_lite0"]
@@ -29,7 +29,7 @@ CODE_PACKAGE = "efficientnet-lite-pytorch"
 
 
 class PoolLayer(nn.Module):
-    """(B, C, H, W) → (B, D) pooled features, the torch twin of ``core.embed.pool_feature_map``.
+    """(B, C, H, W) → (B, D) pooled features, the torch twin of ``core.appearance.embed.pool_feature_map``.
 
     Pyramid cells are L2-normalised, the whole vector is not: callers normalise it (the encoder) or
     learn on it (a trained head).

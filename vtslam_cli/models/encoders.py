@@ -42,8 +42,8 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
-from vtslam_cli.core.embed import Pooling, l2_normalise, pooled_dim
-from vtslam_cli.core.panorama import PANORAMA_ENCODER
+from vtslam_cli.core.appearance.embed import Pooling, l2_normalise, pooled_dim
+from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models import colour
 from vtslam_cli.models.ssd_files import package_dir, ssd_mobilenet_files

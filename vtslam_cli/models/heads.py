@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from vtslam_cli.core.training import HeadKind
+from vtslam_cli.core.appearance.training import HeadKind
 from vtslam_cli.errors import ShapeError
 
 __all__ = ["AutoEncoderHead", "CnnHead", "DescriptorNet", "HeadLoss", "build_head", "head_loss"]

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from vtslam_cli.core.embed import Pooling, pool_feature_map
+from vtslam_cli.core.appearance.embed import Pooling, pool_feature_map
 from vtslam_cli.errors import ModelUnavailableError
 from vtslam_cli.models.ssd_files import ssd_mobilenet_files
 

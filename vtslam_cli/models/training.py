@@ -26,8 +26,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from vtslam_cli.core.appearance.training import TrainConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.training import TrainConfig
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models.heads import CnnHead, DescriptorNet, head_loss
 

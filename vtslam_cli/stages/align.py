@@ -45,7 +45,9 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from vtslam_cli.core.align import (
+from vtslam_cli.core.floorplan import Floorplan
+from vtslam_cli.core.geometry import compose, relative
+from vtslam_cli.core.mapping.align import (
     AlignConfig,
     AlignResult,
     MatchViews,
@@ -58,9 +60,7 @@ from vtslam_cli.core.align import (
     offset_frames,
     transform_graph,
 )
-from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.geometry import compose, relative
-from vtslam_cli.core.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, read_manifest, read_table, write_table

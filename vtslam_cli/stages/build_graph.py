@@ -7,7 +7,7 @@ evaluation (``vtslam evaluate map``) and the per-node explanation (``vtslam expl
 
 With 360° panoramas (``graph.loop_heading``: ``auto`` finds them in the simulator's manifest or the
 encoder's name) the builder asks the heading difference of each pair of frames a loop factor ties; the
-stage answers from the two images by the visual compass (:mod:`vtslam_cli.core.panorama`), reading
+stage answers from the two images by the visual compass (:mod:`vtslam_cli.core.mapping.panorama`), reading
 only the frames asked (a few dozen per run) and each once.
 """
 
@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
-from vtslam_cli.core.graph import Decision, Graph, PoseFrame
-from vtslam_cli.core.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
-from vtslam_cli.core.graph_eval import MapEvaluation, evaluate_map
-from vtslam_cli.core.panorama import PANORAMA_ENCODER, column_signature, compass
+from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame
+from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
+from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
@@ -152,7 +152,7 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) 
 
 def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[float, float]]:
     """``yaw(a, b)``: heading (rad) of panorama ``a``'s view minus ``b``'s (frame indices) and the two
-    images' agreement at that turn (:func:`vtslam_cli.core.panorama.compass`).
+    images' agreement at that turn (:func:`vtslam_cli.core.mapping.panorama.compass`).
 
     Each image is read once, when first asked, and kept as its column signature (3·3 × W float32).
     """

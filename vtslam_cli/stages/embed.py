@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vtslam_cli.core.embed import EmbedConfig
+from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest

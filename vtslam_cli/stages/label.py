@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from vtslam_cli.core.graph import Graph
+from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.semantic import (
+from vtslam_cli.core.semantics.semantic import (
     FrameSource,
     LabelConfig,
     NodeAreas,

@@ -13,11 +13,11 @@ from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
-from vtslam_cli.core.embed import EmbedConfig
-from vtslam_cli.core.graph_build import GraphConfig
+from vtslam_cli.core.appearance.embed import EmbedConfig
+from vtslam_cli.core.mapping.graph_build import GraphConfig
+from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.segment import SegmentConfig
-from vtslam_cli.core.semantic import LabelConfig
+from vtslam_cli.core.semantics.semantic import LabelConfig
 from vtslam_cli.io.config import section
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage

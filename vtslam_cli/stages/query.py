@@ -13,9 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vtslam_cli.core.graph import Graph
-from vtslam_cli.core.route import Route, nearest_node, shortest_route
-from vtslam_cli.core.semantic import (
+from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery, QueryEvaluation, evaluate_queries
+from vtslam_cli.core.mapping.graph import Graph
+from vtslam_cli.core.mapping.route import Route, nearest_node, shortest_route
+from vtslam_cli.core.semantics.semantic import (
     LabelConfig,
     QueryConfig,
     QueryMethod,
@@ -24,7 +25,6 @@ from vtslam_cli.core.semantic import (
     rank_nodes,
     score_queries,
 )
-from vtslam_cli.core.semantic_eval import LabelledQuery, QueryEvaluation, evaluate_queries
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_label_embeddings, read_labels

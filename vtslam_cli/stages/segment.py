@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
 from vtslam_cli.core.floorplan import Floorplan
+from vtslam_cli.core.mapping.segment import SegmentConfig, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.segment import SegmentConfig, lambda2_max, segment_descriptors
-from vtslam_cli.core.segment_eval import SegmentScores, evaluate_segments
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
 from vtslam_cli.io.descriptors import read_descriptors

@@ -25,9 +25,7 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from vtslam_cli.core.frames import Frames
-from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.training import (
+from vtslam_cli.core.appearance.training import (
     Role,
     SequenceRef,
     TrainConfig,
@@ -36,6 +34,8 @@ from vtslam_cli.core.training import (
     class_metrics,
     confusion_matrix,
 )
+from vtslam_cli.core.frames import Frames
+from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import (
     atomic_path,

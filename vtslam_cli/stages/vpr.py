@@ -3,7 +3,7 @@
 Reference and query images go through the encoder (the same streaming as ``vtslam embed``); every
 query is matched by cosine similarity against every reference, optionally after PCA-whitening
 fitted on the references only, optionally over sequences; then Recall@K, PR-AUC and recall at 100 %
-precision (:mod:`vtslam_cli.core.vpr`).
+precision (:mod:`vtslam_cli.core.evaluation.vpr`).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vtslam_cli.core.embed import EmbedConfig
+from vtslam_cli.core.appearance.embed import EmbedConfig
+from vtslam_cli.core.evaluation.vpr import VprConfig, VprMetrics, fit_whitening, sequence_similarity, vpr_metrics
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.vpr import VprConfig, VprMetrics, fit_whitening, sequence_similarity, vpr_metrics
 from vtslam_cli.io.vpr_dataset import read_vpr_dataset
 from vtslam_cli.models.encoders import Encoder, load_encoder
 from vtslam_cli.stages.embed import encode_images

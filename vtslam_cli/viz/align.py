@@ -19,7 +19,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.lines import Line2D
 
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.graph import Graph
+from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.io.artefacts import atomic_path
 from vtslam_cli.viz.graph import display_transform, plot_map
 from vtslam_cli.viz.semantic import annotate_objects

@@ -21,10 +21,10 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 
+from vtslam_cli.core.evaluation.graph_eval import fit_se2
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.geometry import se2_apply
-from vtslam_cli.core.graph import EdgeKind, Graph, PoseFrame, Trajectory
-from vtslam_cli.core.graph_eval import fit_se2
+from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.io.artefacts import atomic_path
 from vtslam_cli.viz.semantic import annotate_objects
 

@@ -9,9 +9,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 
+from vtslam_cli.core.evaluation.segment_eval import true_boundaries
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.segment import lambda2_max
-from vtslam_cli.core.segment_eval import true_boundaries
+from vtslam_cli.core.mapping.segment import lambda2_max
 from vtslam_cli.io.artefacts import atomic_path
 
 __all__ = ["save_lambda2_figure", "save_segments_figure"]

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 
-from vtslam_cli.core.graph import Graph
+from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.io.artefacts import atomic_path
 
 if TYPE_CHECKING:

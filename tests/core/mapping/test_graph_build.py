@@ -1,0 +1,368 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tests.graph_world import World, make_world
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.geometry import relative
+from vtslam_cli.core.mapping.graph import DecisionKind, EdgeKind, PoseFrame
+from vtslam_cli.core.mapping.graph_build import (
+    BuildResult,
+    Evidence,
+    GraphConfig,
+    GraphInputs,
+    build_graph,
+    combined_score,
+    visual_similarity,
+)
+from vtslam_cli.core.mapping.pose_graph import Solver
+from vtslam_cli.errors import ShapeError
+
+
+def build_and_score(world: World, pose_frame: PoseFrame, conf: GraphConfig | None = None
+                    ) -> tuple[BuildResult, MapEvaluation]:
+    result = build_graph(world.inputs(pose_frame), conf or GraphConfig())
+    ev = evaluate_map(result.graph, result.decisions, result.trajectory, world.seg_start, world.seg_end,
+                      world.seg_rep, world.frames.room, in_doorway=world.frames.in_doorway)
+    return result, ev
+
+
+@pytest.fixture(scope="module")
+def world() -> World:
+    return make_world(rooms_per_side=3, laps=3, seed=1)
+
+
+@pytest.fixture(scope="module")
+def odometry_build(world: World) -> tuple[BuildResult, MapEvaluation]:
+    return build_and_score(world, PoseFrame.ODOMETRY)
+
+
+class TestQuality:
+    """The levels the issue asks for, held on a seeded synthetic building with drifting odometry."""
+
+    def test_odometry_loop_closure_precision_recall(self, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        _, ev = odometry_build
+        assert ev.lc_precision is not None and ev.lc_precision >= 0.95, ev
+        assert ev.lc_recall is not None and ev.lc_recall >= 0.6, ev
+        assert ev.false_merge_rate == 0.0
+
+    def test_rooms_and_purity(self, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        _, ev = odometry_build
+        assert ev.rooms_covered is not None and ev.rooms_covered >= 0.9
+        assert ev.node_purity is not None and ev.node_purity >= 0.9
+
+    def test_optimisation_halves_the_drift(self, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        _, ev = odometry_build
+        assert ev.ate_raw_m is not None and ev.ate_opt_m is not None
+        assert ev.ate_raw_m > 0.5  # the odometry did drift
+        assert ev.ate_opt_m <= 0.5 * ev.ate_raw_m, ev
+
+    def test_ground_truth_poses(self, world: World) -> None:
+        result, ev = build_and_score(world, PoseFrame.GT)
+        assert result.graph.pose_frame is PoseFrame.GT
+        assert ev.lc_precision is not None and ev.lc_precision >= 0.95
+        assert ev.lc_recall is not None and ev.lc_recall >= 0.6
+        for d in result.decisions:
+            assert np.isnan(d.mahalanobis)
+            assert all(dist <= GraphConfig().fusion_distance_m for dist in [d.distance_m] if np.isfinite(dist))
+
+    def test_lm_solver_reaches_the_same_level(self, world: World,
+                                              odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        _, ev = build_and_score(world, PoseFrame.ODOMETRY, GraphConfig(solver=Solver.LM))
+        assert ev.lc_precision is not None and ev.lc_precision >= 0.95
+        assert ev.ate_opt_m is not None and ev.ate_opt_m <= 0.5 * ev.ate_raw_m
+
+
+
+class TestDecisionsAndEdges:
+    def test_one_decision_per_segment(self, world: World, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        result, _ = odometry_build
+        assert [d.segment for d in result.decisions] == list(range(len(world.seg_start)))
+        assert result.decisions[0].kind is DecisionKind.FIRST
+        for d in result.decisions:
+            assert d.accepted == (d.kind is DecisionKind.LOOP)
+            assert len(d.candidate_similarity) == len(d.candidates) == len(d.candidate_score)
+            if d.accepted:
+                assert d.visual_similarity >= GraphConfig().min_similarity and d.node == d.best_candidate
+                assert np.isnan(d.margin) or d.margin >= GraphConfig().min_margin
+                assert d.mahalanobis ** 2 <= GraphConfig().gate_chi2
+            assert d.reason
+        assert result.loop_closures == sum(d.accepted for d in result.decisions)
+
+    def test_every_segment_belongs_to_its_decision_node(self, odometry_build: tuple[BuildResult, MapEvaluation]
+                                                        ) -> None:
+        result, _ = odometry_build
+        graph = result.graph
+        for d in result.decisions:
+            assert d.segment in graph.segments[graph.index_of(d.node)]
+        fused = [s for s in graph.segments if len(s) > 1]
+        assert fused  # some places were revisited and kept every visit's keyframes
+        for row in range(graph.num_nodes):
+            assert len(graph.descriptors_of(int(graph.node_id[row]))) == len(graph.keyframes[row])
+
+    def test_edges_are_simple_and_measured(self, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        graph = odometry_build[0].graph
+        pairs = {(min(u, v), max(u, v)) for u, v in zip(graph.edge_u.tolist(), graph.edge_v.tolist(), strict=True)}
+        assert len(pairs) == graph.num_edges and all(u != v for u, v in pairs)
+        rows_u, rows_v = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
+        np.testing.assert_allclose(graph.edge_length_m, np.linalg.norm(graph.pose[rows_u, :2] - graph.pose[rows_v, :2],
+                                                                       axis=1))
+        assert EdgeKind.LOOP in graph.edge_kind or EdgeKind.REWIRED in graph.edge_kind
+
+    def test_trajectory_passes_through_the_optimised_representatives(
+            self, world: World, odometry_build: tuple[BuildResult, MapEvaluation]) -> None:
+        result, _ = odometry_build
+        np.testing.assert_allclose(result.trajectory.opt[world.seg_rep], result.segment_pose_opt, atol=1e-9)
+        np.testing.assert_array_equal(result.trajectory.odom, world.frames.pose_odom)
+
+    def test_inputs_are_not_mutated(self, world: World) -> None:
+        inputs = world.inputs(PoseFrame.ODOMETRY)
+        poses, desc = inputs.poses.copy(), inputs.descriptors.copy()
+        build_graph(inputs, GraphConfig())
+        np.testing.assert_array_equal(inputs.poses, poses)
+        np.testing.assert_array_equal(inputs.descriptors, desc)
+
+    def test_progress_reaches_the_end(self, world: World) -> None:
+        seen: list[tuple[int, int | None]] = []
+        build_graph(world.inputs(PoseFrame.GT), GraphConfig(), progress=lambda d, t, note="": seen.append((d, t)))
+        assert seen[-1] == (len(world.seg_start), len(world.seg_start))
+
+
+def hand_made(positions: list[tuple[float, float]], frames_per_segment: int = 10,
+              path: dict[int, np.ndarray] | None = None) -> GraphInputs:
+    """Segments standing at ``positions`` (ground-truth poses), each with its own orthogonal descriptor.
+
+    ``path`` replaces the frames of a segment with a walk (F, 2)."""
+    poses, start, keyframes = [], [], []
+    for s, (x, y) in enumerate(positions):
+        walk = path.get(s) if path else None
+        pts = walk if walk is not None else np.tile([x, y], (frames_per_segment, 1))
+        start.append(len(poses))
+        poses.extend([[px, py, 0.0] for px, py in pts])
+    start_arr = np.array(start)
+    end = np.append(start_arr[1:] - 1, len(poses) - 1)
+    rep = (start_arr + end) // 2
+    seg_of = np.repeat(np.arange(len(positions)), np.diff(np.append(start_arr, len(poses))))
+    desc = np.eye(max(len(positions), 2), dtype=np.float32)[seg_of]
+    keyframes = tuple(np.array([r]) for r in rep)
+    return GraphInputs(poses=np.array(poses), pose_frame=PoseFrame.GT, descriptors=desc, seg_start=start_arr,
+                       seg_end=end, seg_representative=rep, seg_keyframes=keyframes)
+
+
+class TestRules:
+    def test_rewiring_splits_an_edge_a_new_place_lies_on(self) -> None:
+        result = build_graph(hand_made([(0.0, 0.0), (6.0, 0.0), (3.0, 0.5)]), GraphConfig())
+        graph = result.graph
+        kinds = {(min(u, v), max(u, v)): k for u, v, k in zip(graph.edge_u.tolist(), graph.edge_v.tolist(),
+                                                              graph.edge_kind, strict=True)}
+        assert (0, 1) not in kinds
+        assert kinds[(0, 2)] is EdgeKind.REWIRED and (1, 2) in kinds
+
+    def test_no_rewiring_when_the_detour_is_long(self) -> None:
+        conf = GraphConfig(rewire_max_detour=1.01)
+        graph = build_graph(hand_made([(0.0, 0.0), (6.0, 0.0), (3.0, 1.5)]), conf).graph
+        assert EdgeKind.REWIRED not in graph.edge_kind
+
+    def test_passing_close_links_to_an_existing_place(self) -> None:
+        walk = np.vstack([np.linspace([4.0, 3.0], [0.3, 0.3], 10), np.linspace([0.3, 0.3], [-6.0, 4.0], 30)])
+        inputs = hand_made([(0.0, 0.0), (5.0, 0.0), (-4.0, 3.0)], path={2: walk})
+        graph = build_graph(inputs, GraphConfig()).graph
+        kinds = {(min(u, v), max(u, v)): k for u, v, k in zip(graph.edge_u.tolist(), graph.edge_v.tolist(),
+                                                              graph.edge_kind, strict=True)}
+        assert kinds.get((0, 2)) is EdgeKind.PROXIMITY
+
+    def test_two_look_alike_places_make_the_match_ambiguous(self) -> None:
+        inputs = hand_made([(0.0, 0.0), (3.0, -3.0), (6.0, 0.0), (3.0, 3.0), (3.0, 0.3)])
+        desc = inputs.descriptors.copy()
+        seg_of = np.repeat(np.arange(5), 10)
+        desc[seg_of == 2] = desc[seg_of == 0]  # places 0 and 2 look the same
+        desc[seg_of == 4] = desc[seg_of == 0]  # and so does the new place between them
+        result = build_graph(dataclasses.replace(inputs, descriptors=desc), GraphConfig())
+        last = result.decisions[-1]
+        assert set(last.candidates) >= {0, 2}
+        assert not last.accepted and "ambiguous" in last.reason and last.margin == pytest.approx(0.0, abs=1e-6)
+
+    def test_a_closure_the_pose_graph_disagrees_with_is_undone(self) -> None:
+        inputs = hand_made([(0.0, 0.0), (3.0, 0.0), (0.0, 3.0)])  # the last place is 3 m from the first
+        desc = inputs.descriptors.copy()
+        seg_of = np.repeat(np.arange(3), 10)
+        desc[seg_of == 2] = desc[seg_of == 0]  # ... but looks exactly like it
+        inputs = dataclasses.replace(inputs, descriptors=desc)
+        result = build_graph(inputs, GraphConfig())
+        last = result.decisions[-1]
+        assert not last.accepted and "rejected by the pose graph" in last.reason
+        assert result.loop_closures == 0 and result.graph.num_nodes == 3
+        np.testing.assert_allclose(result.segment_pose_opt[:, :2], [[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]], atol=1e-3)
+        kept = build_graph(inputs, GraphConfig(min_loop_weight=0.0))  # without the check it is fused
+        assert kept.decisions[-1].accepted and kept.graph.num_nodes == 2
+
+    def test_a_different_looking_place_in_the_gate_is_a_new_node(self) -> None:
+        result = build_graph(hand_made([(0.0, 0.0), (5.0, 0.0), (0.5, 0.0)]), GraphConfig())
+        last = result.decisions[-1]
+        assert last.candidates and not last.accepted and "looks alike" in last.reason
+        assert result.graph.num_nodes == 3
+
+
+class TestScore:
+    def test_heading_difference_is_wrapped(self) -> None:
+        near_pi = combined_score(1.0, 0.5, np.deg2rad(179.0))
+        assert combined_score(1.0, 0.5, np.deg2rad(-179.0)) == pytest.approx(near_pi)
+        assert combined_score(1.0, 0.5, np.deg2rad(358.0)) == pytest.approx(combined_score(1.0, 0.5, np.deg2rad(2.0)))
+
+    def test_weights(self) -> None:
+        assert combined_score(2.0, 0.1, np.pi) == pytest.approx(2.0)  # w = 0: position only
+        assert combined_score(2.0, 0.1, 0.0) == pytest.approx(0.5 * 2.0 + 0.5 * 0.9)  # w = 0.5
+        assert combined_score(2.0, 0.1, 0.0, position_scale_m=2.0) == pytest.approx(0.5 + 0.45)
+
+    def test_visual_similarity_best_match_per_query(self) -> None:
+        place = np.eye(3, dtype=np.float32)
+        query = np.array([[1.0, 0.0, 0.0], [0.0, 0.6, 0.8]], dtype=np.float32)
+        sim, qi, pj = visual_similarity(query, place)
+        assert sim == pytest.approx((1.0 + 0.8) / 2) and (qi, pj) == (0, 0)
+
+
+class TestChecks:
+    def test_segments_out_of_order(self, world: World) -> None:
+        inputs = world.inputs(PoseFrame.GT)
+        with pytest.raises(ShapeError, match="time order"):
+            dataclasses.replace(inputs, seg_start=inputs.seg_start[::-1].copy(), seg_end=inputs.seg_end[::-1].copy(),
+                                seg_representative=inputs.seg_representative[::-1].copy())
+
+    def test_keyframe_outside_its_segment(self, world: World) -> None:
+        inputs = world.inputs(PoseFrame.GT)
+        keyframes = list(inputs.seg_keyframes)
+        keyframes[3] = np.array([int(inputs.seg_end[3]) + 5])
+        with pytest.raises(ShapeError, match="segment 3"):
+            dataclasses.replace(inputs, seg_keyframes=tuple(keyframes))
+
+    def test_descriptor_rows(self, world: World) -> None:
+        inputs = world.inputs(PoseFrame.GT)
+        with pytest.raises(ShapeError, match="descriptors"):
+            dataclasses.replace(inputs, descriptors=inputs.descriptors[:-1])
+
+    def test_config_values(self) -> None:
+        with pytest.raises(ShapeError, match="gate_chi2"):
+            GraphConfig(gate_chi2=0.0)
+        with pytest.raises(ShapeError, match="rewire_max_detour"):
+            GraphConfig(rewire_max_detour=0.9)
+        with pytest.raises(ShapeError, match="sequence_frames"):
+            GraphConfig(sequence_frames=4)
+        with pytest.raises(ShapeError, match="evidence_gate_m"):
+            GraphConfig(evidence_gate_m=0.0)
+
+
+def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
+    """Ground-truth walk along a 6 m corridor, one segment per pass: +1 faces +x, -1 faces -x.
+
+    A frame's descriptor depends on where it is and which way it faces (a forward camera): the
+    two travel directions look unalike, the same spot seen the same way looks alike.
+    """
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(2, 13, 32))  # (direction, 0.5 m cell, D)
+    poses, desc, bounds = [], [], []
+    for direction in passes:
+        x = np.linspace(0.0, 6.0, 61) if direction > 0 else np.linspace(6.0, 0.0, 61)
+        theta = 0.0 if direction > 0 else np.pi
+        bounds.append(len(poses))
+        for xi in x:
+            poses.append((xi, 0.0, theta))
+            desc.append(codes[int(direction < 0), round(xi * 2)] + 0.1 * rng.normal(size=32))
+    d = np.asarray(desc, dtype=np.float32)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    start = np.array(bounds, dtype=np.int64)
+    end = np.append(start[1:] - 1, len(poses) - 1)
+    p = np.asarray(poses)
+    return GraphInputs(poses=p, pose_frame=PoseFrame.GT, descriptors=d, seg_start=start, seg_end=end,
+                       seg_representative=(start + end) // 2,
+                       seg_keyframes=tuple(np.array([a, (a + b) // 2, b]) for a, b in zip(start, end, strict=True)),
+                       gt=p)
+
+
+class TestFrameEvidence:
+    def test_same_facing_revisit_closes_opposite_does_not(self) -> None:
+        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0)
+        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        kinds = [d.kind for d in result.decisions]
+        assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.LOOP], [d.reason for d in result.decisions]
+        assert result.decisions[2].node == 0 and result.graph.num_nodes == 2
+        assert "same-facing" in result.decisions[1].reason
+
+    def test_previous_place_once_left(self) -> None:
+        # a second pass the same way round revisits the previous place (6 m of travel between the frames)
+        result = build_graph(corridor_walk([1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        assert result.decisions[1].kind is DecisionKind.LOOP and result.decisions[1].node == 0
+
+    def test_segments_never_compare_the_previous_place(self) -> None:
+        gt = corridor_walk([1, 1])
+        assert build_graph(gt, GraphConfig()).loop_closures == 0  # the default compares segments
+        odo = dataclasses.replace(gt, pose_frame=PoseFrame.ODOMETRY)
+        frames = build_graph(odo, GraphConfig(evidence=Evidence.FRAMES))
+        assert frames.loop_closures == 1 and frames.decisions[1].node == 0
+
+
+def panoramic_walk(seed: int = 0) -> tuple[GraphInputs, np.ndarray]:
+    """Odometry walk out along a 6 m corridor facing +x and back facing −x, one segment per pass.
+
+    A frame's descriptor depends only on where it is (a rotation-invariant panorama descriptor),
+    so the way back matches the way out frame for frame, facing the opposite way. Returns the
+    inputs and the true heading (rad) of every frame.
+    """
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(61, 32))  # (0.1 m step, D)
+    x = np.concatenate([np.linspace(0.0, 6.0, 61), np.linspace(6.0, 0.0, 61)])
+    theta = np.concatenate([np.zeros(61), np.full(61, np.pi)])
+    poses = np.column_stack([x, np.full(len(x), 0.5), theta])
+    desc = (codes[np.round(x * 10).astype(int)] + 0.01 * rng.normal(size=(len(x), 32))).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    start, end = np.array([0, 61]), np.array([60, 121])
+    inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc, seg_start=start,
+                         seg_end=end, seg_representative=np.array([20, 90]),
+                         seg_keyframes=(np.array([10, 20, 30]), np.array([80, 90, 100])))
+    return inputs, theta
+
+
+class TestPanoramaHeading:
+    """A panorama matches a revisit facing the other way; the loop factor must carry that turn."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, evidence_max_dtheta_rad=np.pi, sequence_frames=1)
+
+    def test_opposite_facing_revisit_closes_with_the_true_relative_pose(self) -> None:
+        inputs, theta = panoramic_walk()
+        asked: list[tuple[int, int]] = []
+
+        def compass(a: int, b: int) -> tuple[float, float]:
+            asked.append((a, b))
+            return float(np.angle(np.exp(1j * (theta[a] - theta[b])))), 0.9
+
+        result = build_graph(dataclasses.replace(inputs, compass=compass), self.conf)
+        last = result.decisions[1]
+        assert last.kind is DecisionKind.LOOP, last.reason
+        assert asked == [(last.frame_new, last.frame_old)]
+        assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
+        assert "heading from the images +180° (compass agreement 0.90)" in last.reason
+        # the odometry was exact: the closed graph keeps the true relative pose of the two visits
+        opt, raw = result.segment_pose_opt, inputs.poses[inputs.seg_representative]
+        np.testing.assert_allclose(relative(opt[0], opt[1]), relative(raw[0], raw[1]), atol=1e-4)
+
+    def test_taken_as_same_facing_the_pose_graph_rejects_it(self) -> None:
+        inputs, _ = panoramic_walk()
+        result = build_graph(inputs, self.conf)
+        last = result.decisions[1]
+        assert not last.accepted and "rejected by the pose graph" in last.reason, last.reason
+        assert "heading" not in last.reason and result.loop_closures == 0
+
+    def test_panoramas_that_line_up_at_no_turn_are_refused(self) -> None:
+        inputs, theta = panoramic_walk()
+        inputs = dataclasses.replace(inputs, compass=lambda a, b: (float(theta[a] - theta[b]), 0.3))
+        last = build_graph(inputs, self.conf).decisions[1]
+        assert last.kind is DecisionKind.NEW and "compass agreement 0.30 < 0.36" in last.reason, last.reason
+        kept = build_graph(inputs, dataclasses.replace(self.conf, min_compass_agreement=0.2)).decisions[1]
+        assert kept.kind is DecisionKind.LOOP
+
+    def test_a_turn_that_is_not_a_number_is_refused(self) -> None:
+        inputs, _ = panoramic_walk()
+        with pytest.raises(ShapeError, match="compass"):
+            build_graph(dataclasses.replace(inputs, compass=lambda a, b: (float("nan"), 1.0)), self.conf)
+        with pytest.raises(ShapeError, match="min_compass_agreement"):
+            GraphConfig(min_compass_agreement=1.5)

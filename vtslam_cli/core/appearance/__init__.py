@@ -1,0 +1,1 @@
+"""Appearance: image-descriptor configuration, pooling, and the training of descriptor models."""

@@ -1,0 +1,1 @@
+"""Evaluation against ground truth: segments, maps, place recognition and natural-language goals."""

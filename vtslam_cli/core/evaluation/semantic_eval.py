@@ -1,0 +1,223 @@
+"""Measures of natural-language goals: Recall@k, MRR, rejection AUROC, accepted-precision/coverage, threshold fit.
+
+A labelled query either expects one of a set of room categories (a *positive*: some node of the map
+has one of them) or a place the map does not hold (a *negative*, ``none``). Ranking measures use the
+positives; rejection measures use the best node score of every query as the statistic that should be
+high for positives and low for negatives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from vtslam_cli.core.places import normalise_category
+from vtslam_cli.core.semantics.semantic import rank_nodes
+from vtslam_cli.errors import ShapeError
+
+__all__ = [
+    "CurvePoint",
+    "LabelledQuery",
+    "QueryEvaluation",
+    "RankingResult",
+    "auroc",
+    "evaluate_queries",
+    "fit_threshold",
+    "precision_coverage",
+    "ranking_measures",
+]
+
+
+@dataclasses.dataclass(frozen=True)
+class LabelledQuery:
+    """A query with its language and the room categories that answer it (empty: no such place)."""
+
+    text: str
+    lang: str
+    expect: tuple[str, ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class RankingResult:
+    """Recall@1, Recall@3 and mean reciprocal rank over the positive queries (NaN when there are none)."""
+
+    recall_at_1: float
+    recall_at_3: float
+    mrr: float
+    queries: int
+    first_relevant_rank: tuple[int, ...]  # 1-based rank of the first relevant node per query (0: none in map)
+
+
+def ranking_measures(ranked_relevance: Sequence[Sequence[bool]]) -> RankingResult:
+    """Measures from each positive query's full ranking, given as relevance flags in rank order."""
+    ranks = []
+    for flags in ranked_relevance:
+        hits = np.flatnonzero(np.asarray(flags, dtype=bool))
+        ranks.append(int(hits[0]) + 1 if len(hits) else 0)
+    r = np.asarray(ranks, dtype=np.int64)
+    if len(r) == 0:
+        return RankingResult(float("nan"), float("nan"), float("nan"), 0, ())
+    found = r > 0
+    return RankingResult(
+        recall_at_1=float(np.mean(found & (r <= 1))),
+        recall_at_3=float(np.mean(found & (r <= 3))),
+        mrr=float(np.mean(np.where(found, 1.0 / np.maximum(r, 1), 0.0))),
+        queries=len(r),
+        first_relevant_rank=tuple(ranks),
+    )
+
+
+def auroc(positive: np.ndarray, negative: np.ndarray) -> float:
+    """Area under the ROC curve of a score meant to be higher for positives (ties count half).
+
+    NaN when either side is empty.
+    """
+    pos = np.asarray(positive, dtype=np.float64).reshape(-1)
+    neg = np.asarray(negative, dtype=np.float64).reshape(-1)
+    if len(pos) == 0 or len(neg) == 0:
+        return float("nan")
+    greater = (pos[:, None] > neg[None, :]).mean()
+    ties = (pos[:, None] == neg[None, :]).mean()
+    return float(greater + 0.5 * ties)
+
+
+@dataclasses.dataclass(frozen=True)
+class CurvePoint:
+    """At ``threshold``: share of all queries answered, and share of the answered that were right."""
+
+    threshold: float
+    coverage: float
+    accepted_precision: float
+
+
+def precision_coverage(best_score: np.ndarray, correct: np.ndarray) -> list[CurvePoint]:
+    """Accepted-precision/coverage curve, one point per distinct score, highest threshold first.
+
+    ``best_score`` (Q,) is each query's best node score; ``correct`` (Q,) is True when answering that
+    query (not rejecting it) gives a right top-1 node — always False for a ``none`` query.
+    """
+    score = np.asarray(best_score, dtype=np.float64).reshape(-1)
+    ok = np.asarray(correct, dtype=bool).reshape(-1)
+    if score.shape != ok.shape:
+        raise ShapeError(f"best_score {score.shape} and correct {ok.shape} must have one entry per query")
+    points = []
+    for threshold in np.unique(score)[::-1]:
+        accepted = score >= threshold
+        points.append(CurvePoint(float(threshold), float(accepted.mean()), float(ok[accepted].mean())))
+    return points
+
+
+def fit_threshold(positive: np.ndarray, negative: np.ndarray) -> float:
+    """Threshold maximising Youden's J (true-accept rate − false-accept rate); midpoint between scores.
+
+    Of the first run of thresholds reaching the best J the middle is taken, so that the fit does not
+    sit on a training score.
+    """
+    pos = np.asarray(positive, dtype=np.float64).reshape(-1)
+    neg = np.asarray(negative, dtype=np.float64).reshape(-1)
+    if len(pos) == 0 or len(neg) == 0:
+        raise ShapeError(f"fit_threshold needs positives and negatives, got {len(pos)} and {len(neg)}")
+    values = np.unique(np.concatenate([pos, neg]))
+    mid = (values[:-1] + values[1:]) / 2
+    mid = np.where(mid > values[:-1], mid, values[1:])  # scores too close to have a float between them
+    below = min(values[0] - 1e-6, np.nextafter(values[0], -np.inf))
+    above = max(values[-1] + 1e-6, np.nextafter(values[-1], np.inf))
+    candidates = np.concatenate([[below], mid, [above]])
+    j = np.array([(pos >= t).mean() - (neg >= t).mean() for t in candidates])
+    best = np.isclose(j, j.max())
+    first = int(np.argmax(best))
+    last = first
+    while last + 1 < len(best) and best[last + 1]:
+        last += 1
+    return float((candidates[first] + candidates[last]) / 2)
+
+
+@dataclasses.dataclass(frozen=True)
+class QueryEvaluation:
+    """Every measure of one language (or ``all``) at the configured threshold ``min_score``.
+
+    ``positives`` are queries whose expected category is in the map; the others (``none`` queries and
+    queries for categories the map lacks) are ``negatives``. ``coverage`` is the share of all queries
+    answered and ``accepted_precision`` the share of answered ones whose top-1 node is right.
+    """
+
+    language: str
+    queries: int
+    positives: int
+    negatives: int
+    recall_at_1: float
+    recall_at_3: float
+    mrr: float
+    rejection_auroc: float
+    min_score: float
+    true_accept_rate: float
+    false_accept_rate: float
+    coverage: float
+    accepted_precision: float
+    fitted_min_score: float  # Youden's J optimum on these queries (NaN without both kinds)
+    curve: tuple[CurvePoint, ...]
+
+
+def evaluate_queries(
+    queries: Sequence[LabelledQuery],
+    scores: np.ndarray,
+    tiebreak: np.ndarray,
+    node_id: np.ndarray,
+    node_category: Sequence[str | None],
+    min_score: float,
+    second: np.ndarray | None = None,
+) -> dict[str, QueryEvaluation]:
+    """Measures per language and over ``all`` from query scores (Q, K) against a map's K nodes.
+
+    Nodes are ranked by score, then ``tiebreak`` (Q, K), then ``second`` (Q, K), then id, exactly as
+    ``vtslam query`` ranks them (:func:`vtslam_cli.core.semantics.semantic.rank_nodes`).
+    """
+    scores = np.asarray(scores, dtype=np.float64)
+    tiebreak = np.asarray(tiebreak, dtype=np.float64)
+    if scores.shape != (len(queries), len(node_category)) or tiebreak.shape != scores.shape:
+        raise ShapeError(f"scores and tiebreak must be ({len(queries)}, {len(node_category)}), got {scores.shape} "
+                         f"and {tiebreak.shape}")
+    categories = np.array([normalise_category(c) if c else "" for c in node_category], dtype=object)
+    present = set(categories.tolist()) - {""}
+    best = scores.max(axis=1) if scores.shape[1] else np.full(len(queries), -np.inf)
+    positive = np.zeros(len(queries), dtype=bool)
+    top1_right = np.zeros(len(queries), dtype=bool)
+    relevance: list[np.ndarray] = []
+    for i, query in enumerate(queries):
+        wanted = {normalise_category(c) for c in query.expect}
+        positive[i] = bool(wanted & present)
+        order = rank_nodes(scores[i], tiebreak[i], node_id, second=None if second is None else second[i])
+        flags = np.array([categories[r] in wanted for r in order], dtype=bool)
+        relevance.append(flags)
+        top1_right[i] = positive[i] and len(flags) > 0 and bool(flags[0])
+    langs = sorted({q.lang for q in queries})
+    out: dict[str, QueryEvaluation] = {}
+    for lang in [*langs, "all"]:
+        sel = np.array([lang in ("all", q.lang) for q in queries], dtype=bool)
+        pos, neg = sel & positive, sel & ~positive
+        ranking = ranking_measures([relevance[i] for i in np.flatnonzero(pos)])
+        accepted = sel & (best >= min_score)
+        try:
+            fitted = fit_threshold(best[pos], best[neg])
+        except ShapeError:
+            fitted = float("nan")
+        out[lang] = QueryEvaluation(
+            language=lang,
+            queries=int(sel.sum()),
+            positives=int(pos.sum()),
+            negatives=int(neg.sum()),
+            recall_at_1=ranking.recall_at_1,
+            recall_at_3=ranking.recall_at_3,
+            mrr=ranking.mrr,
+            rejection_auroc=auroc(best[pos], best[neg]),
+            min_score=float(min_score),
+            true_accept_rate=float(accepted[pos].mean()) if pos.any() else float("nan"),
+            false_accept_rate=float(accepted[neg].mean()) if neg.any() else float("nan"),
+            coverage=float(accepted[sel].mean()) if sel.any() else float("nan"),
+            accepted_precision=float(top1_right[accepted].mean()) if accepted.any() else float("nan"),
+            fitted_min_score=fitted,
+            curve=tuple(precision_coverage(best[sel], top1_right[sel])),
+        )
+    return out

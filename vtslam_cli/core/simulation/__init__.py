@@ -1,0 +1,1 @@
+"""The simulator: procedural offices, COLD scenes, routes, ray-cast rendering and simulated odometry."""
