@@ -18,8 +18,7 @@ import pyarrow as pa
 
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
-from vtslam_cli.core.geometry import wrap_angle
-from vtslam_cli.core.mapping.align import apply_se2
+from vtslam_cli.core.geometry import apply_se2, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.floorplan import write_floorplan

@@ -9,7 +9,8 @@ import pytest
 
 from tests import graph_world
 from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
-from vtslam_cli.core.mapping.align import AlignConfig, apply_se2, fit_se2
+from vtslam_cli.core.geometry import apply_se2, fit_se2
+from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.errors import ArtefactError, InputError

@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from vtslam_cli.core.geometry import se2_apply
+from vtslam_cli.core.geometry import transform_points
 from vtslam_cli.core.places import normalise_category
 from vtslam_cli.errors import ShapeError
 
@@ -77,8 +77,7 @@ class Floorplan:
 
     def to_map(self, xy_traj: np.ndarray) -> np.ndarray:
         """Trajectory-frame points (N, 2) → floor-plan frame."""
-        theta, tx, ty = self.traj_to_map
-        return se2_apply(theta, tx, ty, xy_traj)
+        return transform_points(np.asarray(self.traj_to_map, dtype=float), xy_traj)
 
     def to_pixels(self, xy_map: np.ndarray) -> np.ndarray:
         """Floor-plan points (N, 2) → (row, col) float pixel coordinates (N, 2)."""

@@ -46,7 +46,7 @@ import numpy as np
 import pyarrow as pa
 
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.geometry import compose, relative
+from vtslam_cli.core.geometry import apply_se2, compose, compose_se2, inverse_se2, relative
 from vtslam_cli.core.mapping.align import (
     AlignConfig,
     AlignResult,
@@ -54,9 +54,6 @@ from vtslam_cli.core.mapping.align import (
     OdometryChain,
     Views,
     align_graphs,
-    apply_se2,
-    compose_se2,
-    inverse_se2,
     offset_frames,
     transform_graph,
 )

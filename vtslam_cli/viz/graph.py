@@ -21,9 +21,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
 
-from vtslam_cli.core.evaluation.graph_eval import fit_se2
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.geometry import se2_apply
+from vtslam_cli.core.geometry import fit_se2_svd, transform_points
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.io.artefacts import atomic_path
 from vtslam_cli.viz.semantic import annotate_objects
@@ -60,8 +59,8 @@ def display_transform(graph: Graph, floorplan: Floorplan | None) -> tuple[Callab
     finite = np.isfinite(graph.gt_xy).all(axis=1)
     if finite.sum() < 2:
         return (lambda xy: np.asarray(xy, float)), graph.pose_frame.value
-    theta, tx, ty = fit_se2(graph.pose[finite, :2], graph.gt_xy[finite])
-    return (lambda xy: floorplan.to_map(se2_apply(theta, tx, ty, xy))), "floor plan"
+    to_gt = fit_se2_svd(graph.pose[finite, :2], graph.gt_xy[finite])
+    return (lambda xy: floorplan.to_map(transform_points(to_gt, xy))), "floor plan"
 
 
 def _draw_floorplan(ax: Axes, plan: Floorplan, lo: np.ndarray, hi: np.ndarray) -> None:

@@ -1,44 +1,26 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from tests.graph_world import make_world
 from vtslam_cli.core.evaluation.graph_eval import (
     ate_m,
     evaluate_map,
-    fit_se2,
     point_polygon_distance,
     room_visits,
     segment_revisits,
 )
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, Floorplan, Room
-from vtslam_cli.core.geometry import se2_apply
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.graph_build import GraphConfig, build_graph
 from vtslam_cli.errors import ShapeError
 
 
-class TestFitSE2:
-    @settings(max_examples=30, deadline=None)
-    @given(st.floats(-np.pi, np.pi), st.floats(-20, 20), st.floats(-20, 20), st.integers(0, 1000))
-    def test_recovers_a_rigid_motion_and_its_inverse(self, theta: float, tx: float, ty: float, seed: int) -> None:
-        src = np.random.default_rng(seed).uniform(-10, 10, (12, 2))
-        dst = se2_apply(theta, tx, ty, src)
-        got = fit_se2(src, dst)
-        np.testing.assert_allclose(se2_apply(*got, src), dst, atol=1e-8)
-        back = fit_se2(dst, src)
-        np.testing.assert_allclose(se2_apply(*back, dst), src, atol=1e-8)
+class TestAte:
+    def test_ate_of_a_rigid_motion_is_zero(self) -> None:
+        src = np.random.default_rng(4).uniform(-10, 10, (12, 2))
+        c, s = np.cos(0.7), np.sin(0.7)
+        dst = src @ np.array([[c, -s], [s, c]]).T + np.array([3.0, -2.0])
         assert ate_m(src, dst) == pytest.approx(0.0, abs=1e-8)
-
-    def test_no_reflection(self) -> None:
-        src = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-        theta, _, _ = fit_se2(src, src * np.array([1.0, -1.0]))  # a mirror image is not a rotation
-        assert np.isfinite(theta)
-
-    def test_shapes(self) -> None:
-        with pytest.raises(ShapeError, match=r"\(N, 2\)"):
-            fit_se2(np.zeros((3, 2)), np.zeros((4, 2)))
 
     def test_ate_of_an_offset(self) -> None:
         src = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 3.0]])

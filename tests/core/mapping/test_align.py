@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.synthetic_maps import SPACING_M, loop_route, make_recording, make_world, snake_route
+from vtslam_cli.core.geometry import apply_se2, fit_se2
 from vtslam_cli.core.mapping.align import (
     AlignConfig,
     AlignResult,
@@ -13,11 +14,6 @@ from vtslam_cli.core.mapping.align import (
     Views,
     _pair_match,
     align_graphs,
-    apply_se2,
-    circular_mean,
-    compose_se2,
-    fit_se2,
-    inverse_se2,
     mutual_descriptor_matches,
     mutual_matches,
     node_similarity,
@@ -83,52 +79,6 @@ def three(world):
 
 def _graphs(recordings) -> list[Graph]:
     return [offset_frames(r.graph, 100_000 * i) for i, r in enumerate(recordings)]
-
-
-class TestCircularMean:
-    def test_wraps_around_pi(self):
-        assert abs(circular_mean(np.radians([179.0, -179.0]))) == pytest.approx(np.pi)
-
-    def test_near_zero(self):
-        assert circular_mean(np.radians([10.0, -10.0, 0.0])) == pytest.approx(0.0, abs=1e-12)
-
-    def test_cancelling_angles_keep_the_first(self):
-        assert circular_mean(np.array([0.5, 0.5 + np.pi])) == pytest.approx(0.5)
-
-    def test_empty_is_refused(self):
-        with pytest.raises(ShapeError, match="at least one"):
-            circular_mean(np.zeros(0))
-
-    @given(st.lists(st.floats(-0.4, 0.4), min_size=1, max_size=8), angles)
-    def test_rotating_the_angles_rotates_the_mean(self, offsets, shift):
-        theta = np.array(offsets)
-        base = circular_mean(theta)
-        moved = circular_mean(theta + shift)
-        assert -np.pi < moved <= np.pi
-        assert abs(np.angle(np.exp(1j * (moved - base - shift)))) < 1e-9
-
-
-@given(angles, st.floats(-50, 50), st.floats(-50, 50), angles, st.floats(-50, 50), st.floats(-50, 50))
-@settings(max_examples=50)
-def test_compose_and_inverse_se2_act_on_points_as_maps(ta, xa, ya, tb, xb, yb):
-    a, b = np.array([ta, xa, ya]), np.array([tb, xb, yb])
-    points = np.random.default_rng(0).uniform(-20, 20, size=(5, 2))
-    np.testing.assert_allclose(apply_se2(compose_se2(a, b), points), apply_se2(a, apply_se2(b, points)), atol=1e-8)
-    np.testing.assert_allclose(apply_se2(inverse_se2(a), apply_se2(a, points)), points, atol=1e-8)
-
-
-class TestFitSe2:
-    @given(angles, st.floats(-50, 50), st.floats(-50, 50), st.integers(0, 1000))
-    @settings(max_examples=50)
-    def test_recovers_a_known_transform(self, theta, tx, ty, seed):
-        src = np.random.default_rng(seed).uniform(-20, 20, size=(12, 2))
-        dst = apply_se2(np.array([theta, tx, ty]), src)
-        got = fit_se2(src, dst)
-        assert np.allclose(apply_se2(got, src), dst, atol=1e-8)
-
-    def test_needs_two_points(self):
-        with pytest.raises(ShapeError, match=r"\(1, 2\)"):
-            fit_se2(np.zeros((1, 2)), np.zeros((1, 2)))
 
 
 class TestRansacSe2:

@@ -40,7 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vtslam_cli.core.floorplan import Floorplan, points_in_polygon
-from vtslam_cli.core.geometry import se2_apply, wrap_angle
+from vtslam_cli.core.geometry import fit_se2_svd, transform_points, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
@@ -48,7 +48,6 @@ __all__ = [
     "MapEvaluation",
     "ate_m",
     "evaluate_map",
-    "fit_se2",
     "point_polygon_distance",
     "revisits_of_segments",
     "room_visits",
@@ -95,28 +94,9 @@ class MapEvaluation:
         return dataclasses.asdict(self)
 
 
-def fit_se2(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares rotation + translation (Umeyama, no scale) mapping ``src`` (N, 2) onto ``dst`` (N, 2).
-
-    Returns (theta_rad, tx_m, ty_m) with dst ≈ R(theta) src + t.
-    """
-    src, dst = np.asarray(src, float), np.asarray(dst, float)
-    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 2 or len(src) < 1:
-        raise ShapeError(f"fit_se2 needs two (N, 2) arrays with N >= 1, got {src.shape} and {dst.shape}")
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    cov = (dst - mu_d).T @ (src - mu_s)  # (2, 2)
-    u, _, vt = np.linalg.svd(cov)
-    d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    rot = u @ np.diag([1.0, d]) @ vt
-    theta = math.atan2(rot[1, 0], rot[0, 0])
-    t = mu_d - rot @ mu_s
-    return theta, float(t[0]), float(t[1])
-
-
 def ate_m(est_xy: np.ndarray, gt_xy: np.ndarray) -> float:
     """RMS position error (m) of ``est_xy`` (N, 2) against ``gt_xy`` after an SE(2) fit."""
-    theta, tx, ty = fit_se2(est_xy, gt_xy)
-    err = se2_apply(theta, tx, ty, est_xy) - gt_xy
+    err = transform_points(fit_se2_svd(est_xy, gt_xy), est_xy) - gt_xy
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
@@ -491,8 +471,7 @@ def _wall_share(graph: Graph, floorplan: Floorplan) -> float:
     if graph.pose_frame is PoseFrame.GT:
         node_traj = graph.pose[:, :2]
     else:
-        theta, tx, ty = fit_se2(graph.pose[finite, :2], node_gt[finite])
-        node_traj = se2_apply(theta, tx, ty, graph.pose[:, :2])
+        node_traj = transform_points(fit_se2_svd(graph.pose[finite, :2], node_gt[finite]), graph.pose[:, :2])
     node_map = floorplan.to_map(node_traj)
     ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
     return float(np.mean(floorplan.segment_hits_wall(node_map[ru], node_map[rv])))

@@ -45,7 +45,17 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
+from vtslam_cli.core.geometry import (
+    apply_se2,
+    circular_mean,
+    compose,
+    compose_se2,
+    fit_se2,
+    inverse_se2,
+    pose_rotation,
+    relative,
+    wrap_angle,
+)
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
 from vtslam_cli.core.mapping.pose_graph import PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -59,11 +69,6 @@ __all__ = [
     "Registration",
     "Views",
     "align_graphs",
-    "apply_se2",
-    "circular_mean",
-    "compose_se2",
-    "fit_se2",
-    "inverse_se2",
     "mutual_descriptor_matches",
     "mutual_matches",
     "node_similarity",
@@ -234,76 +239,6 @@ class AlignResult:
 
 
 # ---------------------------------------------------------------- geometry
-
-
-def circular_mean(theta_rad: np.ndarray, weights: np.ndarray | None = None) -> float:
-    """Mean heading (rad, in (−π, π]) of angles on the circle: 179° and −179° average to 180°.
-
-    When the angles cancel out (no mean direction) the first angle is returned.
-    """
-    theta = np.asarray(theta_rad, dtype=float).reshape(-1)
-    if theta.size == 0:
-        raise ShapeError("circular_mean needs at least one angle, got none")
-    w = np.ones_like(theta) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    if w.shape != theta.shape:
-        raise ShapeError(f"weights must have the shape of the angles {theta.shape}, got {w.shape}")
-    s, c = float(np.sum(w * np.sin(theta))), float(np.sum(w * np.cos(theta)))
-    if np.hypot(s, c) < 1e-9 * max(float(np.sum(np.abs(w))), 1.0):
-        return float(wrap_angle(theta[0]))
-    return float(wrap_angle(np.arctan2(s, c)))
-
-
-def apply_se2(transform: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Apply (theta_rad, tx_m, ty_m) to poses (N, 3) or points (N, 2); returns a new array."""
-    pose = np.asarray(pose, dtype=float)
-    if pose.ndim != 2 or pose.shape[1] not in (2, 3):
-        raise ShapeError(f"poses must be (N, 2) or (N, 3), got {pose.shape}")
-    theta, tx, ty = (float(v) for v in np.asarray(transform, dtype=float).reshape(3))
-    c, s = np.cos(theta), np.sin(theta)
-    out = pose.copy()
-    out[:, 0] = c * pose[:, 0] - s * pose[:, 1] + tx
-    out[:, 1] = s * pose[:, 0] + c * pose[:, 1] + ty
-    if pose.shape[1] == 3:
-        out[:, 2] = wrap_angle(pose[:, 2] + theta)
-    return out
-
-
-def inverse_se2(transform: np.ndarray) -> np.ndarray:
-    """(theta, tx, ty) of the inverse transform: p = R(−theta) (q − t)."""
-    return _transform_of(relative(_pose_of(transform), np.zeros(3)))
-
-
-def compose_se2(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
-    """(theta, tx, ty) of ``outer`` after ``inner``: p ↦ outer(inner(p))."""
-    return _transform_of(compose(_pose_of(outer), _pose_of(inner)))
-
-
-def _pose_of(transform: np.ndarray) -> np.ndarray:
-    """A transform (theta, tx, ty) as the pose (x, y, theta) of the frame it maps onto."""
-    theta, tx, ty = (float(v) for v in np.asarray(transform, dtype=float).reshape(3))
-    return np.array([tx, ty, theta])
-
-
-def _transform_of(pose: np.ndarray) -> np.ndarray:
-    """The pose (x, y, theta) of a frame as the transform (theta, tx, ty) into it."""
-    return np.array([float(pose[2]), float(pose[0]), float(pose[1])])
-
-
-def fit_se2(src_xy: np.ndarray, dst_xy: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
-    """Least-squares SE(2) (theta_rad, tx_m, ty_m) with dst ≈ R src + t, for points (N, 2), N ≥ 2."""
-    src, dst = np.asarray(src_xy, dtype=float), np.asarray(dst_xy, dtype=float)
-    if src.ndim != 2 or src.shape[1] != 2 or src.shape != dst.shape or len(src) < 2:
-        raise ShapeError(f"fit_se2 needs two (N, 2) point sets with N ≥ 2, got {src.shape} and {dst.shape}")
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
-    w = w / np.sum(w)
-    src_mean, dst_mean = w @ src, w @ dst
-    a, b = src - src_mean, dst - dst_mean
-    cross = float(np.sum(w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])))
-    dot = float(np.sum(w * (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])))
-    theta = float(np.arctan2(cross, dot))
-    c, s = np.cos(theta), np.sin(theta)
-    t = dst_mean - np.array([c * src_mean[0] - s * src_mean[1], s * src_mean[0] + c * src_mean[1]])
-    return np.array([theta, t[0], t[1]])
 
 
 def ransac_se2(
