@@ -49,11 +49,11 @@ def align_command(
     warning."""
     from vtslam_cli.core.mapping.align import AlignConfig
     from vtslam_cli.core.progress import ProgressFn
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import align as align_stage
     from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
 
-    conf = section(resolve_config(config, overrides), "align", AlignConfig)
+    conf = stage_config(resolve_config(config, overrides), AlignConfig)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 

@@ -28,7 +28,7 @@ def demo_command(
     from vtslam_cli.core.semantics.semantic import QueryConfig
     from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.errors import NoMatchError
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.datasets import read_dataset
     from vtslam_cli.io.floorplan import read_floorplan
     from vtslam_cli.io.simulated import read_place_names
@@ -45,7 +45,7 @@ def demo_command(
     sequence, run_dir = out / "office", out / "run"
     rows: list[tuple[str, bool, str, str]] = []
     with lazy_progress_bar("simulate") as bar:
-        simulated = simulate_stage.run(section(resolved, "simulate", SimulateConfig), sequence, overwrite=overwrite,
+        simulated = simulate_stage.run(stage_config(resolved, SimulateConfig), sequence, overwrite=overwrite,
                                        progress=bar)
     summary = simulated.summary
     rows.append(("simulate", simulated.skipped, str(sequence),
@@ -67,7 +67,7 @@ def demo_command(
     for step, skipped, path, what in rows:
         table.add_row(step + (" (up to date)" if skipped else ""), path, what)
     console.print(table)
-    engine = QueryEngine(load_semantic_map(run_dir), section(resolved, "query", QueryConfig))
+    engine = QueryEngine(load_semantic_map(run_dir), stage_config(resolved, QueryConfig))
     answers = Table(title="vtslam query: what the map answers")
     for column in ("request", "answer", "score", "node", "x, y (m)", "objects"):
         answers.add_column(column)

@@ -39,9 +39,9 @@ def embed_config(config: list[str] | None, overrides: list[str] | None, encoder:
                  batch_size: int | None, workers: int | None) -> EmbedConfig:
     """The ``embed:`` section with the command-line flags on top."""
     from vtslam_cli.core.appearance.embed import EmbedConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
 
-    conf = section(resolve_config(config, overrides), "embed", EmbedConfig)
+    conf = stage_config(resolve_config(config, overrides), EmbedConfig)
     changes = {k: v for k, v in (("encoder", encoder), ("batch_size", batch_size), ("workers", workers))
                if v is not None}
     return dataclasses.replace(conf, **changes)

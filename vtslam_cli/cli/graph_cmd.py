@@ -72,11 +72,11 @@ def build_graph_command(
     """Turn segments into the topological map: loop closures from odometry and appearance, a GTSAM pose graph,
     rewiring. Writes nodes, edges, node descriptors, the decision log and the per-frame trajectory."""
     from vtslam_cli.core.mapping.graph_build import GraphConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import build_graph as stage
 
     extra = [f"graph.poses={poses}"] if poses is not None else []
-    conf = section(resolve_config(config, [*(overrides or []), *extra]), "graph", GraphConfig)
+    conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), GraphConfig)
     with lazy_progress("build-graph", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:

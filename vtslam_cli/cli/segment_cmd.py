@@ -58,10 +58,10 @@ def segment_command(
 ) -> None:
     """Cut the recording into places at the valleys of λ2 (algebraic connectivity of the last n frames)."""
     from vtslam_cli.core.mapping.segment import SegmentConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import segment as stage
 
-    conf = section(resolve_config(config, overrides), "segment", SegmentConfig)
+    conf = stage_config(resolve_config(config, overrides), SegmentConfig)
     with _lazy_progress("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:

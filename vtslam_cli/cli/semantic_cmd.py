@@ -36,10 +36,10 @@ QueryText = Annotated[str, typer.Argument(help='What to look for, in any languag
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
     from vtslam_cli.core.semantics.semantic import QueryConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
-    conf = section(resolve_config(config, overrides), "query", QueryConfig)
+    conf = stage_config(resolve_config(config, overrides), QueryConfig)
     return QueryEngine(load_semantic_map(graph), conf)
 
 
@@ -94,11 +94,11 @@ def label_command(
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
     types, describe it in a sentence and embed it."""
     from vtslam_cli.core.semantics.semantic import LabelConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import label as label_stage
 
     extra = [f"label.detector={detector}"] if detector else []
-    conf = section(resolve_config(config, [*(overrides or []), *extra]), "label", LabelConfig)
+    conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), LabelConfig)
     label_stage.check_config(conf)
     with progress_bar("label", enabled=not as_json) as progress:
         result = label_stage.run(conf, graph, overwrite=overwrite, progress=progress)

@@ -68,7 +68,7 @@ def simulate_command(
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
     from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.core.simulation.simulation import SimulateConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import simulate as simulate_stage
 
     if trajectory is not None and (layout is not None or frames is not None):
@@ -84,7 +84,7 @@ def simulate_command(
         extra.append(f"simulate.frames={frames}")
     if projection is not None:
         extra.append(f"simulate.projection={projection}")
-    conf = section(resolve_config(config, extra), "simulate", SimulateConfig)
+    conf = stage_config(resolve_config(config, extra), SimulateConfig)
     if size is not None:
         conf = _with_size(conf, size)
     with contextlib.ExitStack() as stack:

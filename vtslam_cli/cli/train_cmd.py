@@ -49,7 +49,7 @@ def train_command(
     """  # noqa: E501  (typer keeps the line breaks of a help paragraph)
     from vtslam_cli.core.appearance.training import TrainConfig
     from vtslam_cli.core.progress import ProgressFn
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import train as train_stage
     from vtslam_cli.viz.train import CONFUSION_PNG, LEARNING_CURVE_PNG, write_figures
 
@@ -57,7 +57,7 @@ def train_command(
                  (("head", head), ("backbone", backbone), ("epochs", epochs)) if value is not None]
     if frozen_backbone:
         shortcuts.append("train.frozen_backbone=true")
-    conf = section(resolve_config(config, [*shortcuts, *(overrides or [])]), "train", TrainConfig)
+    conf = stage_config(resolve_config(config, [*shortcuts, *(overrides or [])]), TrainConfig)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 

@@ -33,11 +33,11 @@ def vpr_command(
     """Match every query image against every reference image and report place-recognition figures."""
     from vtslam_cli.cli.app import resolve_config
     from vtslam_cli.core.evaluation.vpr import VprConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages.vpr import VPR_BENCH_CORRIDOR, evaluate
 
     embed_conf = embed_config(config, overrides, encoder, batch_size, workers)
-    vpr_conf = section(resolve_config(config, overrides), "vpr", VprConfig)
+    vpr_conf = stage_config(resolve_config(config, overrides), VprConfig)
     changes = {k: v for k, v in (("sequence_length", sequence_length), ("whitening_dims", whitening_dims))
                if v is not None}
     vpr_conf = dataclasses.replace(vpr_conf, **changes)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import enum
+import importlib
 import math
 import types
 import typing
@@ -22,13 +23,30 @@ import yaml
 from vtslam_cli.errors import ConfigError
 
 __all__ = [
+    "SECTIONS",
     "bundled_config_dir",
     "load_config",
     "parse_override",
     "section",
+    "section_class",
+    "stage_config",
 ]
 
 T = TypeVar("T")
+
+#: every section of ``configs/default.yaml`` and the frozen dataclass it fills, as "module:Class" (imported
+#: on first use, so that reading the config does not import every stage's dependencies)
+SECTIONS: dict[str, str] = {
+    "train": "vtslam_cli.core.appearance.training:TrainConfig",
+    "embed": "vtslam_cli.core.appearance.embed:EmbedConfig",
+    "vpr": "vtslam_cli.core.evaluation.vpr:VprConfig",
+    "align": "vtslam_cli.core.mapping.align:AlignConfig",
+    "label": "vtslam_cli.core.semantics.semantic:LabelConfig",
+    "query": "vtslam_cli.core.semantics.semantic:QueryConfig",
+    "graph": "vtslam_cli.core.mapping.graph_build:GraphConfig",
+    "simulate": "vtslam_cli.core.simulation.simulation:SimulateConfig",
+    "segment": "vtslam_cli.core.mapping.segment:SegmentConfig",
+}
 
 
 def bundled_config_dir() -> Path:
@@ -211,3 +229,20 @@ def section(config: Mapping[str, Mapping[str, Any]], name: str, cls: type[T]) ->
         raise ConfigError(f"unknown config key(s) in section {name!r}: {', '.join(unknown)}")
     kwargs = {key: _coerce(f"{name}.{key}", value, hints[key]) for key, value in values.items()}
     return cls(**kwargs)
+
+
+def section_class(name: str) -> type:
+    """The config dataclass that section ``name`` fills."""
+    if name not in SECTIONS:
+        raise ConfigError(f"config has no section {name!r} (known: {', '.join(sorted(SECTIONS))})")
+    module, cls_name = SECTIONS[name].split(":")
+    return getattr(importlib.import_module(module), cls_name)
+
+
+def stage_config(config: Mapping[str, Mapping[str, Any]], cls: type[T]) -> T:
+    """Build ``cls`` from the section :data:`SECTIONS` assigns to it."""
+    target = f"{cls.__module__}:{cls.__qualname__}"
+    names = [name for name, path in SECTIONS.items() if path == target]
+    if not names:
+        raise ConfigError(f"no config section fills {cls.__qualname__}")
+    return section(config, names[0], cls)

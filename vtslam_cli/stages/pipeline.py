@@ -18,7 +18,7 @@ from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
-from vtslam_cli.io.config import section
+from vtslam_cli.io.config import stage_config
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage
 from vtslam_cli.stages import frames as frames_stage
@@ -75,10 +75,10 @@ def run(
     wanted = order[: order.index(until) + 1]
     # Check every section first, so that a bad key fails before any work is done.
     confs = {
-        Step.EMBED: section(config, "embed", EmbedConfig),
-        Step.SEGMENT: section(config, "segment", SegmentConfig),
-        Step.BUILD_GRAPH: section(config, "graph", GraphConfig),
-        Step.LABEL: section(config, "label", LabelConfig),
+        Step.EMBED: stage_config(config, EmbedConfig),
+        Step.SEGMENT: stage_config(config, SegmentConfig),
+        Step.BUILD_GRAPH: stage_config(config, GraphConfig),
+        Step.LABEL: stage_config(config, LabelConfig),
     }
     if Step.LABEL in wanted:
         label_stage.check_config(confs[Step.LABEL])

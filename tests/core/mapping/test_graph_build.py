@@ -17,7 +17,7 @@ from vtslam_cli.core.mapping.graph_build import (
     visual_similarity,
 )
 from vtslam_cli.core.mapping.pose_graph import Solver
-from vtslam_cli.errors import ShapeError
+from vtslam_cli.errors import ConfigError, ShapeError
 
 
 def build_and_score(world: World, pose_frame: PoseFrame, conf: GraphConfig | None = None
@@ -242,13 +242,13 @@ class TestChecks:
             dataclasses.replace(inputs, descriptors=inputs.descriptors[:-1])
 
     def test_config_values(self) -> None:
-        with pytest.raises(ShapeError, match="gate_chi2"):
+        with pytest.raises(ConfigError, match="gate_chi2"):
             GraphConfig(gate_chi2=0.0)
-        with pytest.raises(ShapeError, match="rewire_max_detour"):
+        with pytest.raises(ConfigError, match="rewire_max_detour"):
             GraphConfig(rewire_max_detour=0.9)
-        with pytest.raises(ShapeError, match="sequence_frames"):
+        with pytest.raises(ConfigError, match="sequence_frames"):
             GraphConfig(sequence_frames=4)
-        with pytest.raises(ShapeError, match="evidence_gate_m"):
+        with pytest.raises(ConfigError, match="evidence_gate_m"):
             GraphConfig(evidence_gate_m=0.0)
 
 
@@ -364,5 +364,5 @@ class TestPanoramaHeading:
         inputs, _ = panoramic_walk()
         with pytest.raises(ShapeError, match="compass"):
             build_graph(dataclasses.replace(inputs, compass=lambda a, b: (float("nan"), 1.0)), self.conf)
-        with pytest.raises(ShapeError, match="min_compass_agreement"):
+        with pytest.raises(ConfigError, match="min_compass_agreement"):
             GraphConfig(min_compass_agreement=1.5)

@@ -48,7 +48,7 @@ from vtslam_cli.core.mapping.dead_reckoning import DeadReckoning, MotionNoise
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.errors import ShapeError
+from vtslam_cli.errors import ConfigError, ShapeError
 
 __all__ = [
     "BuildResult",
@@ -129,26 +129,26 @@ class GraphConfig:
                     "loop_sigma_m", "loop_sigma_rad", "robust_k", "gt_sigma_m", "gt_sigma_rad")
         for name in positive:
             if not getattr(self, name) > 0:
-                raise ShapeError(f"graph.{name} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"graph.{name} must be > 0, got {getattr(self, name)}")
         for name in ("rewire_distance_loop_m", "rewire_distance_m", "passing_close_m", "rival_distance_m",
                      "min_revisit_path_m"):
             if getattr(self, name) < 0:
-                raise ShapeError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
+                raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
         if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
-            raise ShapeError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
+            raise ConfigError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
                              f"(0, π], got {self.evidence_gate_m}, {self.evidence_spacing_m}, "
                              f"{self.evidence_max_dtheta_rad}")
         if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
-            raise ShapeError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
+            raise ConfigError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
                              f"{self.sequence_frames}, {self.sequence_stride_frames}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
-            raise ShapeError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+            raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
         if self.window_segments < 2:
-            raise ShapeError(f"graph.window_segments must be >= 2, got {self.window_segments}")
+            raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
-            raise ShapeError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
+            raise ConfigError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
         if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
-            raise ShapeError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
+            raise ConfigError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
 
 
 @dataclasses.dataclass(frozen=True)

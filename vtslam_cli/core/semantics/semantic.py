@@ -228,7 +228,7 @@ class QueryConfig:
     method: QueryMethod = QueryMethod.CONCEPTS
     top_k: int = 3
     temperature: float = 0.03
-    min_score: float = 0.85
+    min_score: float = 0.59
     route_margin: float = 0.05
     background: tuple[str, ...] = ()
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from vtslam_cli.core.simulation.render import Camera, Condition, Projection
 from vtslam_cli.core.simulation.trajectory import Motion
-from vtslam_cli.errors import ShapeError
+from vtslam_cli.errors import ConfigError
 
 __all__ = [
     "PANORAMA_KEYS",
@@ -73,18 +73,18 @@ class SimulateConfig:
 
     def __post_init__(self) -> None:
         if self.frames < 0 or self.frames == 1:  # one frame has no odometry step: no later stage could read it
-            raise ShapeError(f"simulate.frames must be 0 (the whole route) or >= 2, got {self.frames}")
+            raise ConfigError(f"simulate.frames must be 0 (the whole route) or >= 2, got {self.frames}")
         if not 1 <= self.jpeg_quality <= 100:
-            raise ShapeError(f"simulate.jpeg_quality must be within [1, 100], got {self.jpeg_quality}")
+            raise ConfigError(f"simulate.jpeg_quality must be within [1, 100], got {self.jpeg_quality}")
         if self.workers < 1:
-            raise ShapeError(f"simulate.workers must be >= 1, got {self.workers}")
+            raise ConfigError(f"simulate.workers must be >= 1, got {self.workers}")
         if self.revisit_radius_m <= 0:
-            raise ShapeError(f"simulate.revisit_radius_m must be positive, got {self.revisit_radius_m}")
+            raise ConfigError(f"simulate.revisit_radius_m must be positive, got {self.revisit_radius_m}")
         if min(self.panorama_width, self.panorama_height) < 8:
-            raise ShapeError(f"simulate.panorama_width and panorama_height must be >= 8 px, "
+            raise ConfigError(f"simulate.panorama_width and panorama_height must be >= 8 px, "
                              f"got {self.panorama_width}×{self.panorama_height}")
         if not 10.0 <= self.panorama_vfov_deg <= 170.0:
-            raise ShapeError(f"simulate.panorama_vfov_deg must be within [10, 170], got {self.panorama_vfov_deg}")
+            raise ConfigError(f"simulate.panorama_vfov_deg must be within [10, 170], got {self.panorama_vfov_deg}")
 
     @property
     def camera(self) -> Camera:
