@@ -6,13 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.support.shared_data import COLD, SHARED
 from vtslam_cli.allocator import retain_freed_memory
-
-REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-COLD = SHARED / "data" / "cold"
-COLD_SEQUENCES = sorted(p.name for p in COLD.iterdir()) if COLD.is_dir() else []
-COLD_PART_A_WITH_FLOORPLAN = [s for s in COLD_SEQUENCES if (COLD / s / "floorplan").is_dir()]
 
 retain_freed_memory()  # as every vtslam command does: the torch-heavy tests run twice as fast
 
@@ -35,16 +30,16 @@ def cold_dir(shared_dir: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def sim_office(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small rendered office sequence (COLD layout, ~600 frames, 160×120, cloudy; see tests/simdata.py)."""
-    from tests.simdata import render_sim_office
+    """A small rendered office sequence (COLD layout, ~600 frames, 160×120, cloudy; see tests/support/simdata.py)."""
+    from tests.support.simdata import render_sim_office
 
     return render_sim_office(tmp_path_factory.mktemp("sim") / "office_cloudy")
 
 
 @pytest.fixture(scope="session")
 def sim_office_revisit(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The same office on another route, sunny, with independent odometry noise (tests/simdata.py)."""
-    from tests.simdata import SIM_REVISIT_SETTINGS, render_sim_office
+    """The same office on another route, sunny, with independent odometry noise (tests/support/simdata.py)."""
+    from tests.support.simdata import SIM_REVISIT_SETTINGS, render_sim_office
 
     return render_sim_office(tmp_path_factory.mktemp("sim") / "office_sunny", *SIM_REVISIT_SETTINGS)
 

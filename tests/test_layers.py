@@ -39,3 +39,12 @@ def test_layer_imports_point_inwards(layer: str) -> None:
 def test_no_pickle_anywhere() -> None:
     offenders = [str(p) for p in PACKAGE.rglob("*.py") if {"pickle", "dill", "joblib"} & _imports(p)]
     assert not offenders
+
+
+def test_tests_share_builders_only_through_support() -> None:
+    """A test module imports builders from tests.support, never from another test module or conftest."""
+    tests_dir = PACKAGE.parent / "tests"
+    offenders = [f"{path.relative_to(tests_dir)} imports {name}" for path in sorted(tests_dir.rglob("*.py"))
+                 for name in _imports(path)
+                 if name.startswith("tests.") and not name.startswith("tests.support")]
+    assert not offenders, "\n".join(offenders)

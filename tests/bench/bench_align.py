@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 
-from tests.synthetic_maps import make_recording, make_world, snake_route
+from tests.support.synthetic_maps import make_recording, make_world, snake_route
 from vtslam_cli.core.mapping.align import AlignConfig, align_graphs, offset_frames
 
 TARGET_S = 10.0

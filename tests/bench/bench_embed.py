@@ -25,8 +25,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tests.embed_data import textured_image
-from tests.io.test_datasets import cold_name
+from tests.support.datasets import cold_name
+from tests.support.embed_data import textured_image
 from vtslam_cli.allocator import retain_freed_memory
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.io.images import read_image_bgr

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from tests.graph_world import make_world, write_run
+from tests.support.graph_world import make_world, write_run
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.stages import build_graph as stage
 

@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tests.semantic_maps import write_world
+from tests.support.semantic_maps import write_world
 from vtslam_cli.core.semantics.semantic import LabelConfig, QueryConfig
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.stages import label as label_stage

@@ -26,7 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from tests.core.mapping.test_segment import rooms_sequence
+from tests.support.segment_data import rooms_sequence
 from vtslam_cli.core.mapping.segment import (
     LAMBDA2_TOLERANCE,
     SegmentConfig,

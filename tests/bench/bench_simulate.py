@@ -22,7 +22,7 @@ from pathlib import Path
 
 import cv2
 
-from tests.simdata import sim_config
+from tests.support.simdata import sim_config
 from vtslam_cli.core.simulation.office import generate_office
 from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.scene import scene_from_office
@@ -34,7 +34,7 @@ LONG_FRAMES, SHORT_FRAMES = 20_000, 300
 RSS_SCRIPT = """
 import resource, sys
 from pathlib import Path
-from tests.simdata import sim_config
+from tests.support.simdata import sim_config
 from vtslam_cli.stages import simulate
 frames, out = int(sys.argv[1]), Path(sys.argv[2])
 simulate.run(sim_config(f"simulate.frames={frames}", "simulate.width=160", "simulate.height=120"), out)

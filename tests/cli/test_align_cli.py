@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
-from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
+from tests.support.helpers import run_cli
+from tests.support.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.io.graph_store import read_graph
 
 

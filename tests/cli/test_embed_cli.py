@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.embed_data import make_image_cold
-from tests.helpers import run_cli
-from tests.io.test_datasets import make_cold
+from tests.support.datasets import make_cold
+from tests.support.embed_data import make_image_cold
+from tests.support.helpers import run_cli
 
 FAST = ["--set", "embed.short_side_px=48", "--set", "embed.checkpoint_frames=2"]
 

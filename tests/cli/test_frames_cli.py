@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
-from tests.io.test_datasets import make_cold
+from tests.support.datasets import make_cold
+from tests.support.helpers import run_cli
 
 
 def test_frames_json_then_skip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

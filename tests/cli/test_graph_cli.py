@@ -4,8 +4,8 @@ from pathlib import Path
 import networkx as nx
 import pytest
 
-from tests.graph_world import make_world, write_run
-from tests.helpers import run_cli
+from tests.support.graph_world import make_world, write_run
+from tests.support.helpers import run_cli
 from vtslam_cli.io.graph_store import read_decisions
 from vtslam_cli.io.schemas import NODES, SEGMENTS
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
+from tests.support.helpers import run_cli
 from vtslam_cli.cli.run_cmd import STEPS
 from vtslam_cli.stages.pipeline import Step
 

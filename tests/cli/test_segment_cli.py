@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers import count_process_pools, run_cli
-from tests.stages.test_segment import make_segment_run
+from tests.support.helpers import count_process_pools, run_cli
+from tests.support.segment_data import make_segment_run
 from vtslam_cli.core.mapping.segment import _PARALLEL_FROM
 from vtslam_cli.io.segments_table import read_segments
 

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers import run_cli
-from tests.semantic_maps import write_world
+from tests.support.helpers import run_cli
+from tests.support.semantic_maps import write_world
 
 QUERIES = Path(__file__).resolve().parents[1] / "data" / "queries.yaml"
 

@@ -4,8 +4,8 @@ from pathlib import Path
 import cv2
 import pytest
 
-from tests.helpers import run_cli
-from tests.simdata import SIM_OFFICE_SETTINGS
+from tests.support.helpers import run_cli
+from tests.support.simdata import SIM_OFFICE_SETTINGS
 
 SMALL = [arg for setting in SIM_OFFICE_SETTINGS for arg in ("--set", setting)]
 

@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
-from tests.synthetic_rooms import make_labelled_sequence, tiny_backbone
+from tests.support.helpers import run_cli
+from tests.support.synthetic_rooms import make_labelled_sequence, tiny_backbone
 
 
 @pytest.fixture(scope="module")

@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.embed_data import make_vpr_dataset, save_tiny_torchscript
-from tests.helpers import run_cli
+from tests.support.embed_data import make_vpr_dataset, save_tiny_torchscript
+from tests.support.helpers import run_cli
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.io.config import load_config, section

@@ -1,17 +1,15 @@
 """The bundled camera presets (configs/presets/*.yaml): found by bare name, valid, every key explained."""
 
-import importlib
 import math
 
 import pytest
 
-from tests.io.test_config_sections import SECTIONS
 from vtslam_cli.core.mapping.graph_build import Evidence, GraphConfig, LoopHeading
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.simulation.render import Projection
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import ConfigError
-from vtslam_cli.io.config import bundled_config_dir, load_config, section
+from vtslam_cli.io.config import SECTIONS, bundled_config_dir, load_config, section, section_class
 
 PRESETS = sorted(p.stem for p in (bundled_config_dir() / "presets").glob("*.yaml"))
 
@@ -23,9 +21,8 @@ def test_the_panoramic_preset_is_bundled() -> None:
 @pytest.mark.parametrize("name", PRESETS)
 def test_every_section_of_a_preset_validates(name: str) -> None:
     config = load_config([name])
-    for section_name, target in SECTIONS:
-        module, cls_name = target.split(":")
-        section(config, section_name, getattr(importlib.import_module(module), cls_name))
+    for section_name in SECTIONS:
+        section(config, section_name, section_class(section_name))
 
 
 @pytest.mark.parametrize("name", PRESETS)

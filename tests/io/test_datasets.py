@@ -6,34 +6,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from tests.conftest import COLD_SEQUENCES
+from tests.support.datasets import make_cold
+from tests.support.shared_data import COLD_SEQUENCES
 from vtslam_cli.core.places import parse_place
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.datasets import parse_cold_name, read_dataset
 
 KNOWN_CATEGORIES = {"CR", "PA", "KT", "TL", "ST", "1PO", "2PO", "LO", "CNR", "LAB", "TR", "RL"}
-
-
-def cold_name(t: float, x: float, y: float, a: float) -> str:
-    return f"t{t:.6f}_x{x:g}_y{y:g}_a{a:g}.jpeg"
-
-
-def make_cold(root: Path, n: int = 6, *, odometry: bool = True) -> Path:
-    cam = root / "std_cam"
-    cam.mkdir(parents=True)
-    image = np.full((12, 16, 3), 128, np.uint8)
-    lines = []
-    for i in range(n):
-        name = cold_name(1000.0 + 0.2 * i, 0.1 * i, -0.05 * i, -1.375319 + 0.01 * i)
-        cv2.imwrite(str(cam / name), image)
-        lines.append(f"{name} {'CR-A' if i < n // 2 else '1PO-A'}")
-    (root / "localization").mkdir()
-    (root / "localization" / "places.lst").write_text("\n".join(lines) + "\n")
-    if odometry:
-        (root / "odom_scans").mkdir()
-        rows = [f"{1000.0 + 0.1 * k:.6f} {0.05 * k:.4f} 0.0 0.0" for k in range(2 * n + 2)]
-        (root / "odom_scans" / "odom.tdf").write_text("# t x y theta\n" + "\n".join(rows) + "\n")
-    return root
 
 
 class TestParseColdName:

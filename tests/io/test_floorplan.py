@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import COLD_PART_A_WITH_FLOORPLAN
+from tests.support.shared_data import COLD_PART_A_WITH_FLOORPLAN
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, Floorplan, Room, points_in_polygon
 from vtslam_cli.io.datasets import read_dataset
 from vtslam_cli.io.floorplan import read_floorplan, write_floorplan

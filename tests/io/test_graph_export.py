@@ -5,7 +5,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from tests.io.test_graph_store import small_graph
+from tests.support.graphs import small_graph
 from vtslam_cli.io.graph_export import ExportFormat, export_graph
 
 

@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.embed_data import textured_image
+from tests.support.embed_data import textured_image
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.images import read_image_bgr
 

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.embed_data import make_vpr_dataset
+from tests.support.embed_data import make_vpr_dataset
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.vpr_dataset import read_vpr_dataset
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.embed_data import textured_image
+from tests.support.embed_data import textured_image
 from vtslam_cli.core.evaluation.segment_eval import evaluate_segments
 from vtslam_cli.core.mapping.segment import SegmentConfig, segment_descriptors
 from vtslam_cli.errors import ShapeError

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.embed_data import save_tiny_torchscript, textured_image
+from tests.support.embed_data import save_tiny_torchscript, textured_image
 from vtslam_cli.core.appearance.embed import Pooling, l2_normalise, pool_feature_map
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models import encoders

@@ -7,8 +7,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests import graph_world
-from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
+from tests.support import graph_world
+from tests.support.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.core.geometry import apply_se2, fit_se2
 from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph import PoseFrame

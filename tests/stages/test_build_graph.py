@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.graph_world import World, make_world, write_run
+from tests.support.graph_world import World, make_world, write_run
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, PoseSource
 from vtslam_cli.errors import ArtefactError, InputError

@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.embed_data import make_image_cold, make_vpr_dataset, save_tiny_torchscript
-from tests.io.test_datasets import make_cold
+from tests.support.datasets import make_cold
+from tests.support.embed_data import make_image_cold, make_vpr_dataset, save_tiny_torchscript
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.errors import ArtefactError, InputError

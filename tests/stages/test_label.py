@@ -4,7 +4,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.semantic_maps import make_world_graph, write_world
+from tests.support.semantic_maps import make_world_graph, write_world
 from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.core.semantics.semantic import FrameSource, LabelConfig
 from vtslam_cli.errors import ArtefactError, InputError

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.semantic_maps import write_world
+from tests.support.semantic_maps import write_world
 from vtslam_cli.core.semantics.semantic import LabelConfig, QueryConfig, QueryMethod
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.config import load_config, section

@@ -9,37 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.core.mapping.test_segment import rooms_sequence
-from tests.io.test_datasets import cold_name
+from tests.support.segment_data import make_segment_run
 from vtslam_cli.core.mapping.segment import BoundaryPlacement, SegmentConfig, SimilarityMapping
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.descriptors import write_descriptors
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segment_frames, read_segments
-from vtslam_cli.stages import frames as frames_stage
 from vtslam_cli.stages import segment as stage
 
-ROOM_NAMES = ["CR-A", "KT-A", "1PO-A", "2PO-A", "TL-A"]
 CONF = SegmentConfig(window=12, gamma=0.5, delta=0.03, similarity=SimilarityMapping.GAUSSIAN,
                      boundary=BoundaryPlacement.NCUT)
-
-
-def make_segment_run(root: Path, n_frames: int = 240, seed: int = 0) -> Path:
-    """A run folder: frames.parquet of a COLD places.lst (rooms from the synthetic walk) + descriptors.npz."""
-    desc, room = rooms_sequence(seed, n_frames, rooms=len(ROOM_NAMES))
-    seq = root / "seq"
-    (seq / "localization").mkdir(parents=True)
-    lines = [f"{cold_name(100.0 + 0.5 * i, 0.1 * i, float(room[i]), 0.0)} {ROOM_NAMES[room[i]]}"
-             for i in range(n_frames)]
-    (seq / "localization" / "places.lst").write_text("\n".join(lines) + "\n")
-    run = root / "run"
-    frames_stage.run(seq, run)
-    frames_sha = read_manifest(FRAMES.path(run)).sha256
-    write_descriptors(DESCRIPTORS.path(run), [desc], count=n_frames, dim=desc.shape[1],
-                      frame=np.arange(n_frames), stage="embed", config={"encoder": "synthetic"},
-                      inputs={FRAMES.name: frames_sha}, extra={"encoder": "synthetic"})
-    return run
 
 
 def test_writes_both_artefacts_then_skips(tmp_path: Path) -> None:

@@ -8,8 +8,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import COLD_PART_A_WITH_FLOORPLAN
-from tests.simdata import sim_config
+from tests.support.shared_data import COLD_PART_A_WITH_FLOORPLAN
+from tests.support.simdata import sim_config
 from vtslam_cli.core.places import parse_place
 from vtslam_cli.core.simulation.render import Condition
 from vtslam_cli.errors import InputError

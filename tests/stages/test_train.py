@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.synthetic_rooms import make_labelled_sequence, tiny_backbone
+from tests.support.synthetic_rooms import make_labelled_sequence, tiny_backbone
 from vtslam_cli.core.appearance.training import HeadKind, TrainConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import read_manifest, read_table

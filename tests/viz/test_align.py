@@ -1,6 +1,6 @@
 import numpy as np
 
-from tests.synthetic_maps import make_recording, make_world, snake_route, write_recording
+from tests.support.synthetic_maps import make_recording, make_world, snake_route, write_recording
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.stages import align as align_stage

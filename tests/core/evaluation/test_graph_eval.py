@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from tests.graph_world import make_world
+from tests.support.graph_world import make_world
 from vtslam_cli.core.evaluation.graph_eval import (
     ate_m,
     evaluate_map,

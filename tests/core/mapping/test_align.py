@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.synthetic_maps import SPACING_M, loop_route, make_recording, make_world, snake_route
+from tests.support.synthetic_maps import SPACING_M, loop_route, make_recording, make_world, snake_route
 from vtslam_cli.core.geometry import apply_se2, fit_se2
 from vtslam_cli.core.mapping.align import (
     AlignConfig,

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.graph_world import sample_odometry
+from tests.support.graph_world import sample_odometry
 from vtslam_cli.core.geometry import compose, wrap_angle
 from vtslam_cli.core.mapping.dead_reckoning import (
     DeadReckoning,

@@ -3,7 +3,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from tests.graph_world import World, make_world
+from tests.support.graph_world import World, make_world
 from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
 from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.graph import DecisionKind, EdgeKind, PoseFrame

@@ -5,14 +5,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.core.simulation.test_render import TestObjects, box_scene
+from tests.support.scenes import box_scene, chair
 from vtslam_cli.core.mapping.panorama import column_signature, compass
 from vtslam_cli.core.simulation.render import Camera, Condition, Projection, Renderer
 from vtslam_cli.errors import ShapeError
 
 
 def _panorama_renderer() -> Renderer:
-    scene = box_scene((TestObjects.chair(1.2, 0.3), TestObjects.chair(-0.8, -1.1)), inner_wall_x=1.6)
+    scene = box_scene((chair(1.2, 0.3), chair(-0.8, -1.1)), inner_wall_x=1.6)
     return Renderer(scene, Camera(128, 40, projection=Projection.PANORAMIC), Condition.CLOUDY, seed=1)
 
 

@@ -9,28 +9,10 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from tests.helpers import count_process_pools
+from tests.support.helpers import count_process_pools
+from tests.support.segment_data import rooms_sequence
 from vtslam_cli.core.mapping import segment as sg
 from vtslam_cli.errors import ConfigError, ShapeError
-
-
-def rooms_sequence(seed: int, n_frames: int = 400, dim: int = 24, rooms: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """Descriptors of a walk through rooms: a random-walk drift around each room's centre, plus noise."""
-    rng = np.random.default_rng(seed)
-    centres = rng.standard_normal((rooms, dim))
-    out = np.empty((n_frames, dim))
-    room = np.empty(n_frames, dtype=np.int64)
-    t = 0
-    while t < n_frames:
-        r = int(rng.integers(rooms))
-        length = min(int(rng.integers(30, 90)), n_frames - t)
-        drift = np.cumsum(rng.standard_normal((length, dim)), axis=0) * 0.03
-        out[t:t + length] = centres[r] + drift + 0.25 * rng.standard_normal((length, dim))
-        room[t:t + length] = r
-        t += length
-    out /= np.linalg.norm(out, axis=1, keepdims=True)
-    return out.astype(np.float32), room
-
 
 MAPPINGS = list(sg.SimilarityMapping)
 

@@ -5,36 +5,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.support.scenes import HALF, RES, box_scene, chair
 from vtslam_cli.core.simulation.render import (
     Camera,
     Condition,
-    Material,
     Projection,
     Renderer,
     Scene,
-    SceneObject,
-    Shape,
     room_look,
     stable_hash,
 )
 from vtslam_cli.errors import ShapeError
-
-RES = 0.05
-HALF = 2.0  # the test room spans [-2, 2] m in x and y (inside faces of its walls)
-
-
-def box_scene(objects: tuple[SceneObject, ...] = (), *, inner_wall_x: float | None = None) -> Scene:
-    """A 4 m × 4 m room walled by one-cell walls, centred on the origin; optionally a wall at x."""
-    n = round(2 * HALF / RES) + 2  # one wall cell each side
-    material = np.full((n, n), Material.WALL, np.uint8)
-    material[1:-1, 1:-1] = Material.FREE
-    if inner_wall_x is not None:
-        col = math.floor((inner_wall_x + HALF + RES) / RES)
-        material[1:-1, col] = Material.WALL
-    top = np.where(material != Material.FREE, 2.6, 0.0).astype(np.float32)
-    room = np.zeros((n, n), np.int16)
-    look = room_look("1PO", "1PO-A", 0)
-    return Scene(RES, (-HALF - RES, -HALF - RES), material, top, np.zeros((n, n), bool), room, (look,), objects)
 
 
 def ray_box(x: float, y: float, angle: float) -> float:
@@ -106,20 +87,16 @@ class TestRender:
 
 
 class TestObjects:
-    @staticmethod
-    def chair(x: float, y: float) -> SceneObject:
-        return SceneObject("chair", x, y, 0.0, 0.9, 0.5, (0.9, 0.1, 0.1), Shape.CHAIR, "1PO-A")
-
     def test_in_front_is_visible_and_drawn(self) -> None:
         cam = Camera(64, 48)
-        with_chair = Renderer(box_scene((self.chair(1.0, 0.0),)), cam, Condition.CLOUDY, noise_scale=0.0)
+        with_chair = Renderer(box_scene((chair(1.0, 0.0),)), cam, Condition.CLOUDY, noise_scale=0.0)
         without = Renderer(box_scene(), cam, Condition.CLOUDY, noise_scale=0.0)
         frame = with_chair.render((-1.0, 0.0, 0.0))
         assert frame.visible == (0,)
         assert not np.array_equal(frame.image, without.render((-1.0, 0.0, 0.0)).image)
 
     def test_area_is_the_drawn_box_share_and_grows_as_the_camera_nears(self) -> None:
-        renderer = Renderer(box_scene((self.chair(1.0, 0.0),)), Camera(64, 48), Condition.CLOUDY, noise_scale=0.0)
+        renderer = Renderer(box_scene((chair(1.0, 0.0),)), Camera(64, 48), Condition.CLOUDY, noise_scale=0.0)
         far, near = renderer.render((-1.5, 0.0, 0.0)), renderer.render((0.0, 0.0, 0.0))
         assert far.visible == near.visible == (0,)
         assert 0.0 < far.visible_area[0] < near.visible_area[0] <= 1.0
@@ -131,13 +108,13 @@ class TestObjects:
 
     def test_behind_the_camera_or_a_wall_is_not(self) -> None:
         cam = Camera(64, 48)
-        behind = Renderer(box_scene((self.chair(-1.5, 0.0),)), cam, Condition.CLOUDY)
+        behind = Renderer(box_scene((chair(-1.5, 0.0),)), cam, Condition.CLOUDY)
         assert behind.render((0.0, 0.0, 0.0)).visible == ()
-        walled = Renderer(box_scene((self.chair(1.6, 0.0),), inner_wall_x=1.0), cam, Condition.CLOUDY)
+        walled = Renderer(box_scene((chair(1.6, 0.0),), inner_wall_x=1.0), cam, Condition.CLOUDY)
         assert walled.render((0.0, 0.0, 0.0)).visible == ()
 
     def test_out_of_range_is_not(self) -> None:
-        renderer = Renderer(box_scene((self.chair(1.5, 0.0),)), Camera(64, 48), Condition.CLOUDY,
+        renderer = Renderer(box_scene((chair(1.5, 0.0),)), Camera(64, 48), Condition.CLOUDY,
                             object_range_m=1.0)
         assert renderer.render((-1.5, 0.0, 0.0)).visible == ()
 
@@ -189,8 +166,8 @@ class TestPanorama:
         np.testing.assert_allclose(renderer.depths((x, y, theta)), expected, atol=1e-6)
 
     def test_turning_by_k_columns_shifts_the_image_by_k(self) -> None:
-        chair = TestObjects.chair(1.2, 0.3)
-        renderer = Renderer(box_scene((chair,)), self.CAM, Condition.CLOUDY, noise_scale=0.0)
+        red_chair = chair(1.2, 0.3)
+        renderer = Renderer(box_scene((red_chair,)), self.CAM, Condition.CLOUDY, noise_scale=0.0)
         a = renderer.render((0.2, -0.4, 0.3)).image.astype(int)
         for k in (5, 16, 40):
             b = renderer.render((0.2, -0.4, 0.3 + 2 * math.pi * k / 64)).image.astype(int)
@@ -198,7 +175,7 @@ class TestPanorama:
             assert same.mean() > 0.97, k
 
     def test_sees_behind_and_across_the_seam_counted_once(self) -> None:
-        behind = box_scene((TestObjects.chair(-1.5, 0.0),))
+        behind = box_scene((chair(-1.5, 0.0),))
         assert Renderer(behind, Camera(64, 48), Condition.CLOUDY).render((0.0, 0.0, 0.0)).visible == ()
         with_chair = Renderer(behind, self.CAM, Condition.CLOUDY, noise_scale=0.0)
         without = Renderer(box_scene(), self.CAM, Condition.CLOUDY, noise_scale=0.0)

@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import COLD_PART_A_WITH_FLOORPLAN
+from tests.support.shared_data import COLD_PART_A_WITH_FLOORPLAN
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, UNKNOWN, Floorplan, Room
 from vtslam_cli.core.places import normalise_category, parse_place
 from vtslam_cli.core.simulation.office import ROOM_OBJECTS

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from tests.io.test_datasets import cold_name
+from tests.support.datasets import cold_name
 
 
 def textured_image(seed: int, size_hw: tuple[int, int] = (48, 64)) -> np.ndarray:
