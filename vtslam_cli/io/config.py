@@ -40,7 +40,7 @@ SECTIONS: dict[str, str] = {
     "train": "vtslam_cli.core.appearance.training:TrainConfig",
     "embed": "vtslam_cli.core.appearance.embed:EmbedConfig",
     "vpr": "vtslam_cli.core.evaluation.vpr:VprConfig",
-    "align": "vtslam_cli.core.mapping.align:AlignConfig",
+    "align": "vtslam_cli.core.mapping.align.types:AlignConfig",
     "label": "vtslam_cli.core.semantics.semantic:LabelConfig",
     "query": "vtslam_cli.core.semantics.semantic:QueryConfig",
     "graph": "vtslam_cli.core.mapping.graph_build:GraphConfig",

@@ -12,7 +12,6 @@ from vtslam_cli.core.mapping.align import (
     AlignResult,
     OdometryChain,
     Views,
-    _pair_match,
     align_graphs,
     mutual_descriptor_matches,
     mutual_matches,
@@ -23,6 +22,7 @@ from vtslam_cli.core.mapping.align import (
     shared_views,
     transform_graph,
 )
+from vtslam_cli.core.mapping.align.register import _pair_match
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
 from vtslam_cli.errors import ConfigError, NoMatchError, ShapeError
 
@@ -547,7 +547,7 @@ class TestProcessingOrder:
     def test_the_best_connected_input_comes_first_whatever_the_order_given(self, three):
         import itertools
 
-        from vtslam_cli.core.mapping.align import _grouped_pair_match
+        from vtslam_cli.core.mapping.align.register import _grouped_pair_match
 
         def order_of(graphs):
             owner = [g.rows_of(g.descriptor_node) for g in graphs]
