@@ -10,10 +10,11 @@ import numpy as np
 import yaml
 
 from vtslam_cli.core.floorplan import Floorplan, Room
-from vtslam_cli.errors import InputError
-from vtslam_cli.io.artefacts import atomic_path, write_json
+from vtslam_cli.errors import ArtefactError, InputError
+from vtslam_cli.io.artefacts import atomic_path, read_manifest, write_json
+from vtslam_cli.io.schemas import FRAMES, NODES
 
-__all__ = ["read_floorplan", "write_floorplan"]
+__all__ = ["read_floorplan", "recorded_floorplan", "recorded_floorplan_dir", "write_floorplan"]
 
 
 def _yaml(path: Path) -> dict:
@@ -96,3 +97,27 @@ def write_floorplan(folder: str | Path, plan: Floorplan) -> Path:
     with atomic_path(folder / "traj_to_map.yaml") as tmp:
         tmp.write_text(yaml.safe_dump({"theta": theta, "tx": tx, "ty": ty}), encoding="utf-8")
     return folder
+
+
+def recorded_floorplan_dir(run_dir: str | Path) -> str | None:
+    """The floor-plan folder a run's artefacts recorded: its graph's manifest, else its frames table's."""
+    for spec in (NODES, FRAMES):
+        path = spec.path(Path(run_dir))
+        if not path.is_file():
+            continue
+        try:
+            folder = read_manifest(path).extra.get("floorplan")
+        except ArtefactError:
+            folder = None
+        if folder is not None:
+            return str(folder)
+    return None
+
+
+def recorded_floorplan(run_dir: str | Path, override: str | Path | None = None) -> Floorplan | None:
+    """The floor plan of a run: ``override`` when given, else the one its artefacts recorded (when that
+    folder still exists), else None."""
+    if override is not None:
+        return read_floorplan(override)
+    folder = recorded_floorplan_dir(run_dir)
+    return read_floorplan(folder) if folder and Path(folder).is_dir() else None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -12,9 +13,12 @@ from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import Manifest, read_table
 from vtslam_cli.io.schemas import SEGMENT_FRAMES, SEGMENTS
+from vtslam_cli.io.tables import replace_columns
 
 __all__ = [
     "SegmentFrames",
+    "concat_segments_tables",
+    "offset_segments_table",
     "read_segment_frames",
     "read_segments",
     "segment_frames_table",
@@ -90,3 +94,24 @@ def read_segment_frames(run_dir: Path) -> tuple[SegmentFrames, Manifest]:
         table.column("is_valley").to_numpy(zero_copy_only=False).astype(bool),
         table.column("segment").to_numpy().astype(np.int64),
     ), manifest
+
+
+def offset_segments_table(table: pa.Table, *, segment_offset: int, frame_offset: int) -> pa.Table:
+    """``table`` with its segment ids offset by ``segment_offset`` and its frames (start, end, representative,
+    keyframes) by ``frame_offset``, as when recordings are numbered one after another."""
+    f = frame_offset
+    return replace_columns(table, {
+        "segment": table.column("segment").to_numpy().astype(np.int64) + segment_offset,
+        "start": table.column("start").to_numpy().astype(np.int64) + f,
+        "end": table.column("end").to_numpy().astype(np.int64) + f,
+        "representative": table.column("representative").to_numpy().astype(np.int64) + f,
+        "keyframes": [[int(k) + f for k in row or []] for row in table.column("keyframes").to_pylist()],
+    })
+
+
+def concat_segments_tables(tables: Sequence[pa.Table], segment_offsets: Sequence[int],
+                           frame_offsets: Sequence[int]) -> pa.Table:
+    """Several recordings' segments tables as one, each offset by :func:`offset_segments_table`."""
+    return pa.concat_tables([offset_segments_table(t, segment_offset=s, frame_offset=f)
+                             for t, s, f in zip(tables, segment_offsets, frame_offsets, strict=True)],
+                            promote_options="default")

@@ -37,7 +37,6 @@ changed (or with ``expand=False``), the aligned map enters whole, as one input (
 from __future__ import annotations
 
 import dataclasses
-import enum
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -60,9 +59,10 @@ from vtslam_cli.core.mapping.align import (
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, read_manifest, read_table, write_table
+from vtslam_cli.io.artefacts import Manifest, file_sha256, read_manifest, read_table, write_table
 from vtslam_cli.io.descriptors import read_descriptors
-from vtslam_cli.io.floorplan import read_floorplan
+from vtslam_cli.io.floorplan import read_floorplan, recorded_floorplan, recorded_floorplan_dir
+from vtslam_cli.io.frames_table import concat_frames_tables
 from vtslam_cli.io.graph_store import (
     GraphPaths,
     graph_is_fresh,
@@ -74,13 +74,22 @@ from vtslam_cli.io.graph_store import (
 )
 from vtslam_cli.io.schemas import (
     DECISIONS,
-    DESCRIPTORS,
     EDGES,
     FRAMES,
     NODE_DESCRIPTORS,
     NODES,
     SEGMENTS,
     TRAJECTORY,
+)
+from vtslam_cli.io.segments_table import concat_segments_tables
+from vtslam_cli.stages.align_inputs import (
+    PER_FRAME,
+    Expansion,
+    Incremental,
+    check_input_lineage,
+    expand_inputs,
+    input_checksums,
+    input_manifests_of,
 )
 
 __all__ = [
@@ -97,9 +106,6 @@ __all__ = [
 ]
 
 STAGE = "align"
-
-
-PER_FRAME = (FRAMES, SEGMENTS, DECISIONS, TRAJECTORY)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,23 +131,6 @@ class InputSummary:
     inliers: int
     rms_m: float | None  # None for the first input and with --assume-same-frame
     estimated: bool
-
-
-class Incremental(str, enum.Enum):
-    """How an aligned map given as input entered the alignment."""
-
-    EXPANDED = "expanded"  # replaced by its (unchanged) sources: the result is the all-at-once one
-    FALLBACK = "fallback"  # aligned whole, as one input (a source is missing or changed, or expansion is off)
-
-
-@dataclasses.dataclass(frozen=True)
-class Expansion:
-    """One aligned map among the inputs and what was aligned in its place."""
-
-    map_dir: str
-    mode: Incremental
-    sources: tuple[str, ...]  # the run folders aligned in its place (itself for the fallback)
-    reasons: tuple[str, ...]  # why it (or an aligned map among its sources) was not expanded
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,96 +186,6 @@ def recordings_of(run_dir: Path, manifest: Manifest, graph: Graph) -> list[Recor
     return [RecordingInfo(str(run_dir.resolve()), graph.sequence, 0, count)]
 
 
-def _input_manifests(run_dir: Path) -> tuple[dict[str, Manifest], set[str]]:
-    """The manifests of the artefacts ``run_dir`` contributes as an input, and the per-frame artefacts it lacks."""
-    manifests = {NODES.name: read_graph_manifest(run_dir)}
-    for spec in (EDGES, NODE_DESCRIPTORS):
-        manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
-    missing: set[str] = set()
-    for spec in (*PER_FRAME, DESCRIPTORS):
-        try:
-            manifests[spec.name] = read_manifest(spec.path(run_dir), spec.name, spec.schema_version)
-        except ArtefactError:
-            missing.add(spec.name)
-    return manifests, missing
-
-
-def _checksums(manifests: dict[str, Manifest], index: int) -> dict[str, str]:
-    """The artefact checksums an input contributes as input ``index``."""
-    return {f"{name}[{index}]": manifest.sha256 for name, manifest in manifests.items()}
-
-
-def _check_lineage_of(run_dir: Path, manifests: dict[str, Manifest]) -> None:
-    """Refuse an input whose graph was built from segments or frames that have since been recomputed: its
-    segment ids would no longer name the segments (and representatives) present."""
-    try:
-        check_lineage({name: manifests[name] for name in (NODES.name, SEGMENTS.name, FRAMES.name) if name in manifests})
-    except ArtefactError as exc:
-        raise ArtefactError(f"{run_dir}: {exc}") from None
-
-
-def _is_aligned(manifest: Manifest) -> bool:
-    return manifest.extra.get("pose_frame") == PoseFrame.ALIGNED.value and "aligned_from" in manifest.extra
-
-
-def _sources(map_dir: Path, manifest: Manifest, visiting: tuple[Path, ...]) -> tuple[list[Path], list[str]]:
-    """The run folders an aligned map was made from, recursively, when all are unchanged; else [map_dir] and why.
-
-    A source is unchanged when every checksum the map's manifest recorded for it (graph and per-frame
-    artefacts) is the current one and it has gained no artefact the alignment would have read.
-    """
-    sources = [Path(s) for s in manifest.extra["aligned_from"]]
-    whole = "aligned whole, as one input"
-    for i, source in enumerate(sources):
-        recorded = {k: v for k, v in manifest.inputs.items() if k.endswith(f"[{i}]")}
-        if not source.is_dir():
-            return [map_dir], [f"its source {source} is missing ({whole})"]
-        try:
-            current = _checksums(_input_manifests(source)[0], i)
-        except ArtefactError:
-            return [map_dir], [f"its source {source} no longer holds a readable graph ({whole})"]
-        if current != recorded:
-            return [map_dir], [f"its source {source} changed since the map was aligned ({whole})"]
-        if source in visiting:
-            return [map_dir], [f"its source {source} is one of its own sources ({whole})"]
-    out: list[Path] = []
-    reasons: list[str] = []
-    for source in sources:
-        source_manifest = read_graph_manifest(source)
-        if _is_aligned(source_manifest):
-            inner, why = _sources(source, source_manifest, (*visiting, source))
-            out.extend(inner)
-            reasons.extend(f"{source}: {w}" for w in why)
-        else:
-            out.append(source)
-    return out, reasons
-
-
-def expand_inputs(graph_dirs: Sequence[Path], expand: bool = True) -> tuple[list[Path], tuple[Expansion, ...]]:
-    """The run folders to align for ``graph_dirs`` (resolved paths), and what replaced each aligned map.
-
-    With ``expand``, an aligned map whose sources are all unchanged is replaced by them (recursively),
-    so that the result is the all-at-once alignment; otherwise it stays one input. Aligned maps come
-    first (in the order given; an existing map keeps its frame), then the other inputs as given.
-    """
-    first: list[Path] = []
-    rest: list[Path] = []
-    expansions: list[Expansion] = []
-    for d in graph_dirs:
-        manifest = read_graph_manifest(d)
-        if not _is_aligned(manifest):
-            rest.append(d)
-            continue
-        if expand:
-            sources, reasons = _sources(d, manifest, (d,))
-        else:
-            sources, reasons = [d], ["expansion turned off: aligned whole, as one input"]
-        mode = Incremental.FALLBACK if sources == [d] else Incremental.EXPANDED
-        first.extend(sources)
-        expansions.append(Expansion(str(d), mode, tuple(str(p) for p in sources), tuple(reasons)))
-    return first + rest, tuple(expansions)
-
-
 @dataclasses.dataclass(frozen=True)
 class _GroundTruthFrame:
     """Which floor plan a recording's ground truth refers to, and its trajectory-to-map transform."""
@@ -302,7 +201,7 @@ def _gt_frame(run_dir: Path, manifest: Manifest) -> _GroundTruthFrame | None:
         if value is None or sha is None:
             return None
         return _GroundTruthFrame(str(sha), (float(value[0]), float(value[1]), float(value[2])))
-    folder = _floorplan_of(run_dir, manifest)
+    folder = recorded_floorplan_dir(run_dir)
     if folder is None or not (Path(folder) / "traj_to_map.yaml").is_file():
         return None
     image = Path(folder) / "map.png"
@@ -310,14 +209,6 @@ def _gt_frame(run_dir: Path, manifest: Manifest) -> _GroundTruthFrame | None:
         return None
     theta, tx, ty = read_floorplan(folder).traj_to_map
     return _GroundTruthFrame(file_sha256(image), (float(theta), float(tx), float(ty)))
-
-
-def _floorplan_of(run_dir: Path, manifest: Manifest) -> str | None:
-    folder = manifest.extra.get("floorplan")
-    if folder is None:
-        frames = _frames_manifest(run_dir)
-        folder = frames.extra.get("floorplan") if frames is not None else None
-    return None if folder is None else str(folder)
 
 
 def _summaries(dirs: Sequence[Path], graphs: Sequence[Graph], result: AlignResult) -> tuple[InputSummary, ...]:
@@ -362,22 +253,6 @@ def _absolute_images(graph: Graph, frames: pa.Table | None) -> Graph:
             for f, image in zip(row_frames, row_images, strict=True)
         ))
     return dataclasses.replace(graph, keyframe_images=tuple(out))
-
-
-def _gt_columns(table: pa.Table, transform: np.ndarray | None, prefix: str = "gt") -> dict[str, np.ndarray]:
-    """Ground-truth x, y, theta columns of a table, moved by ``transform`` when given."""
-    xyt = np.column_stack([table.column(f"{prefix}_{a}").to_numpy(zero_copy_only=False).astype(float)
-                           for a in ("x", "y", "theta")]).reshape(table.num_rows, 3)
-    if transform is not None and table.num_rows:
-        xyt = apply_se2(transform, xyt)
-    return {f"{prefix}_{a}": xyt[:, i] for i, a in enumerate(("x", "y", "theta"))}
-
-
-def _replace_columns(table: pa.Table, columns: dict[str, Any]) -> pa.Table:
-    for name, values in columns.items():
-        field = table.schema.field(name)
-        table = table.set_column(table.schema.get_field_index(name), name, pa.array(values, field.type))
-    return table
 
 
 @dataclasses.dataclass(frozen=True)
@@ -489,37 +364,6 @@ def _chain(item: _Input, traj: Trajectory, segments: pa.Table) -> OdometryChain 
     if not node:
         return None
     return OdometryChain(np.array(node), np.array(odom), np.array(pose), np.array(start))
-
-
-def _frames_table(inputs: list[_Input], tables: list[pa.Table]) -> tuple[pa.Table, list[float]]:
-    """The inputs' frames tables as one: frames renumbered, ground truth moved, one timeline."""
-    parts, shifts = [], []
-    end = -np.inf
-    for item, table in zip(inputs, tables, strict=True):
-        t = table.column("timestamp").to_numpy().astype(float)
-        shift = 0.0 if not len(t) or t[0] > end else float(end + 1.0 - t[0])
-        shifts.append(shift)
-        end = float(t[-1] + shift) if len(t) else end
-        parts.append(_replace_columns(table, {
-            "frame": table.column("frame").to_numpy().astype(np.int64) + item.frame_offset,
-            "timestamp": t + shift,
-            **_gt_columns(table, item.gt_transform),
-        }))
-    return pa.concat_tables(parts, promote_options="default"), shifts
-
-
-def _segments_table(inputs: list[_Input], tables: list[pa.Table]) -> pa.Table:
-    parts = []
-    for item, table in zip(inputs, tables, strict=True):
-        f = item.frame_offset
-        parts.append(_replace_columns(table, {
-            "segment": table.column("segment").to_numpy().astype(np.int64) + item.segment_offset,
-            "start": table.column("start").to_numpy().astype(np.int64) + f,
-            "end": table.column("end").to_numpy().astype(np.int64) + f,
-            "representative": table.column("representative").to_numpy().astype(np.int64) + f,
-            "keyframes": [[int(k) + f for k in row or []] for row in table.column("keyframes").to_pylist()],
-        }))
-    return pa.concat_tables(parts, promote_options="default")
 
 
 def _fused_id_maps(inputs: list[_Input], result: AlignResult) -> list[dict[int, int]]:
@@ -705,7 +549,7 @@ def _manifest_extra(dirs: Sequence[Path], manifests: Sequence[Manifest], items: 
         "segment_count": items[-1].segment_offset + items[-1].segments,
         "aligned_from": [str(d) for d in dirs],
         "inputs": [dataclasses.asdict(s) for s in summaries],
-        "floorplan": _floorplan_of(dirs[0], manifests[0]),
+        "floorplan": recorded_floorplan_dir(dirs[0]),
         "gt_traj_to_map": None if gt_frame is None else list(gt_frame.traj_to_map),
         "gt_map_sha256": None if gt_frame is None else gt_frame.map_sha256,
         "assume_same_frame": bool(assume_same_frame),
@@ -745,9 +589,9 @@ def run(
     inputs: dict[str, str] = {}
     present = {spec.name: True for spec in PER_FRAME}
     for i, d in enumerate(dirs):
-        input_manifests, missing = _input_manifests(d)
-        _check_lineage_of(d, input_manifests)
-        inputs.update(_checksums(input_manifests, i))
+        input_manifests, missing = input_manifests_of(d)
+        check_input_lineage(d, input_manifests)
+        inputs.update(input_checksums(input_manifests, i))
         for name in missing:
             present[name] = False
     config = _config_dict(conf, dirs, assume_same_frame)
@@ -784,7 +628,9 @@ def run(
                             gt_frames[0])
     frames_out = None
     if present[FRAMES.name]:
-        frames_out, shifts = _frames_table(items, [t for t in frames_tables if t is not None])
+        frames_out, shifts = concat_frames_tables([t for t in frames_tables if t is not None],
+                                                  [item.frame_offset for item in items],
+                                                  [item.gt_transform for item in items])
         extra["timestamp_shifts_s"] = shifts
     paths = write_graph(
         out_dir, result.graph, stage=STAGE, config=config, inputs=inputs, extra=extra,
@@ -798,7 +644,10 @@ def run(
                     stage=STAGE, config=config, inputs=linked,
                     extra={**common, "frames": frames_out.num_rows, "dataset_root": None})
     if present[SEGMENTS.name]:
-        write_table(SEGMENTS.path(out_dir), _segments_table(items, [t for t in segments_tables if t is not None]),
+        segments_out = concat_segments_tables([t for t in segments_tables if t is not None],
+                                              [item.segment_offset for item in items],
+                                              [item.frame_offset for item in items])
+        write_table(SEGMENTS.path(out_dir), segments_out,
                     artefact=SEGMENTS.name, schema_version=SEGMENTS.schema_version, stage=STAGE, config=config,
                     inputs=linked, extra=common)
     return AlignOutputs(paths, per_frame_paths, summaries, tuple(recordings), result.graph.num_nodes,
@@ -834,6 +683,5 @@ def alignment_view(run_dir: Path, floorplan_dir: Path | None = None) -> Alignmen
     offsets = np.array(manifest.extra["frame_offsets"], dtype=np.int64)
     shared = np.array([len({int(np.searchsorted(offsets, f, side="right")) for f in row}) > 1
                        for row in fused.keyframes], dtype=bool)
-    folder = floorplan_dir if floorplan_dir is not None else manifest.extra.get("floorplan")
-    floorplan = read_floorplan(folder) if folder is not None else None
+    floorplan = recorded_floorplan(run_dir, floorplan_dir)
     return AlignmentView(fused, tuple(inputs), shared, floorplan)
