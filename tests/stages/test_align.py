@@ -19,7 +19,7 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.schemas import SEGMENTS
 from vtslam_cli.stages import align as align_stage
-from vtslam_cli.stages import build_graph
+from vtslam_cli.stages import build_graph, evaluate_map
 from vtslam_cli.stages.align import Incremental
 
 
@@ -244,7 +244,7 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     first_visit = {int(n): min(row) for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
     assert fused and all(d.frame_new == representative[d.segment] for d in fused)
     assert all(d.frame_old == representative[first_visit[d.node]] and d.frame_old < d.frame_new for d in fused)
-    assert build_graph.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
+    assert evaluate_map.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
     # Matched frames are renumbered into the fused folder's frames, like its keyframes.
     own_a, own_b = (read_decisions(run) for run in runs)

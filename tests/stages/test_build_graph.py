@@ -14,6 +14,8 @@ from vtslam_cli.io.frames_table import frames_to_table
 from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.schemas import FRAMES, NODES
 from vtslam_cli.stages import build_graph as stage
+from vtslam_cli.stages.evaluate_map import evaluate
+from vtslam_cli.stages.explain import explain
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +66,11 @@ def test_descriptors_of_other_frames_are_refused(run_dir: Path, world: World) ->
 
 def test_evaluating_a_map_whose_segments_were_recomputed_is_refused(run_dir: Path, world: World) -> None:
     stage.run(GraphConfig(), run_dir)
-    stage.evaluate(run_dir)
+    evaluate(run_dir)
     moved = np.clip(world.seg_rep + 1, world.seg_start, world.seg_end)  # segment again: other representatives
     write_run(dataclasses.replace(world, seg_rep=moved), run_dir)
     with pytest.raises(ArtefactError, match="nodes is stale"):
-        stage.evaluate(run_dir)
+        evaluate(run_dir)
 
 
 def test_segments_that_do_not_fit_the_frames(tmp_path: Path, world: World) -> None:
@@ -81,16 +83,16 @@ def test_segments_that_do_not_fit_the_frames(tmp_path: Path, world: World) -> No
 
 def test_evaluate_and_explain(run_dir: Path) -> None:
     stage.run(GraphConfig(), run_dir)
-    ev = stage.evaluate(run_dir)
+    ev = evaluate(run_dir)
     assert ev.map_bytes > 0 and ev.rooms_covered is not None and ev.lc_recall is not None
     json.dumps(ev.as_dict())  # every figure is JSON-serialisable
     graph = read_graph(run_dir)
     fused = next(int(n) for n, s in zip(graph.node_id, graph.segments, strict=True) if len(s) > 1)
-    why = stage.explain(run_dir, fused)
+    why = explain(run_dir, fused)
     assert [d.segment for d in why.own] == sorted(graph.segments[graph.index_of(fused)])
     assert any(d.accepted for d in why.own)
     with pytest.raises(InputError, match="not in the graph"):
-        stage.explain(run_dir, 10_000)
+        explain(run_dir, 10_000)
 
 
 def test_missing_run_folder(tmp_path: Path) -> None:
@@ -118,7 +120,7 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
     segment.run(section(load_config(), "segment", SegmentConfig), run)
     out = stage.run(section(load_config(), "graph", GraphConfig), run)
     assert out.pose_frame is PoseFrame.ODOMETRY
-    ev = stage.evaluate(run)
+    ev = evaluate(run)
     assert ev.revisit_truth == "revisits.parquet"
     assert ev.rooms_covered is not None and ev.rooms_covered >= 0.9
     assert ev.loop_closures >= 1 and ev.lc_precision is not None and ev.lc_precision >= 0.95
@@ -237,7 +239,7 @@ def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
     conf = section(config, "graph", GraphConfig)
     stage.run(conf, run)
     assert read_graph_manifest(run).config["loop_heading"] == "panorama"
-    ev = stage.evaluate(run)
+    ev = evaluate(run)
     assert ev.loop_closures >= 1 and ev.lc_precision == 1.0
     assert ev.ate_raw_m is not None and ev.ate_opt_m is not None and ev.ate_opt_m <= 0.5 * ev.ate_raw_m, ev
     same_facing = tmp_path / "same_facing"
@@ -246,5 +248,5 @@ def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
         if path.name.split(".")[0] in ("frames", "descriptors", "segments"):
             shutil.copy(path, same_facing / path.name)
     stage.run(dataclasses.replace(conf, loop_heading=LoopHeading.ODOMETRY), same_facing)
-    worse = stage.evaluate(same_facing)
+    worse = evaluate(same_facing)
     assert worse.ate_opt_m is not None and worse.ate_opt_m > 2 * ev.ate_opt_m, (worse, ev)

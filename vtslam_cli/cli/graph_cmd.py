@@ -100,9 +100,9 @@ def explain_command(
 ) -> None:
     """Why a place did or did not close a loop: its segments' decisions with their numbers, and the later places
     that had it as a candidate but went elsewhere."""
-    from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages.explain import explain
 
-    why = stage.explain(run_dir, node)
+    why = explain(run_dir, node)
     graph = why.graph
     row = graph.index_of(node)
 
@@ -175,8 +175,8 @@ def plot_map_command(
                                                             "objects (needs vtslam label).")] = False,
 ) -> None:
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
+    from vtslam_cli.io.floorplan import recorded_floorplan
     from vtslam_cli.io.graph_store import read_graph, read_trajectory
-    from vtslam_cli.stages.build_graph import floorplan_for
     from vtslam_cli.viz.graph import save_map_figure
 
     graph = read_graph(run_dir)
@@ -197,7 +197,7 @@ def plot_map_command(
         console.print(f"wrote {path}")
         return
     trajectory = read_trajectory(run_dir) if (Path(run_dir) / "trajectory.parquet").exists() else None
-    plan = floorplan_for(run_dir, floorplan)
+    plan = recorded_floorplan(run_dir, floorplan)
     save_map_figure(path, graph, trajectory=trajectory, floorplan=plan, labels=labels)
     console.print(f"wrote {path}")
 
@@ -210,9 +210,9 @@ def evaluate_map_command(
 ) -> None:
     """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits, false merges, node ATE
     (raw vs optimised, SE(2)-aligned), edges through walls and map size."""
-    from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages.evaluate_map import evaluate
 
-    result = stage.evaluate(run_dir, floorplan)
+    result = evaluate(run_dir, floorplan)
     payload = result.as_dict()
     if as_json:
         print_json(payload)

@@ -150,9 +150,9 @@ def plot_segments_command(
     import numpy as np
 
     from vtslam_cli.errors import InputError
+    from vtslam_cli.io.floorplan import recorded_floorplan
     from vtslam_cli.io.frames_table import read_frames
     from vtslam_cli.io.segments_table import read_segment_frames, read_segments
-    from vtslam_cli.stages.segment import floorplan_of
     from vtslam_cli.viz.segment import save_segments_figure
 
     frames, _ = read_frames(run_dir)
@@ -164,7 +164,7 @@ def plot_segments_command(
         xy, pose_frame = frames.pose_odom[:, :2], "odometry"
     else:
         raise InputError(f"{run_dir}: the frames have neither ground-truth nor odometry poses to draw")
-    plan = floorplan_of(run_dir, floorplan) if frames.has_gt else None
+    plan = recorded_floorplan(run_dir, floorplan) if frames.has_gt else None
     path = save_segments_figure(
         out or Path(run_dir) / "segments.png", xy, per_frame.segment, np.asarray(segments.representative),
         floorplan=plan, pose_frame=pose_frame, title=f"{frames.sequence}: {len(segments)} segments",

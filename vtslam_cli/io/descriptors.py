@@ -23,7 +23,7 @@ from vtslam_cli.errors import ArtefactError, ShapeError
 from vtslam_cli.io.artefacts import Manifest, atomic_path, file_sha256, read_arrays, write_json, write_manifest
 from vtslam_cli.io.schemas import DESCRIPTORS
 
-__all__ = ["ChunkStore", "Descriptors", "read_descriptors", "write_descriptors"]
+__all__ = ["ChunkStore", "Descriptors", "read_descriptors", "read_frame_descriptors", "write_descriptors"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,6 +98,20 @@ def read_descriptors(run_dir: Path) -> Descriptors:
         raise ArtefactError(f"{path}: descriptors {desc.shape} {desc.dtype} and frame {frame.shape} {frame.dtype} "
                             "do not form (N, D) float32 and (N,) int64")
     return Descriptors(desc, frame, manifest)
+
+
+def read_frame_descriptors(run_dir: Path, n_frames: int | None = None) -> np.ndarray:
+    """``RUN/descriptors.npz``'s (N, D) rows in frame order, checked to cover frames 0 … ``n_frames`` − 1 once
+    (``n_frames`` None: as many frames as there are rows)."""
+    found = read_descriptors(run_dir)
+    n_frames = len(found.frame) if n_frames is None else n_frames
+    frames = np.arange(n_frames)
+    if len(found.frame) == n_frames and np.array_equal(found.frame, frames):
+        return found.descriptors
+    if len(found.frame) == n_frames and np.array_equal(np.sort(found.frame), frames):
+        return found.descriptors[np.argsort(found.frame)]
+    raise ArtefactError(f"{DESCRIPTORS.path(run_dir)}: descriptors cover {len(found.frame)} frames, the frames "
+                        f"table has {n_frames}; rerun vtslam embed")
 
 
 class ChunkStore:

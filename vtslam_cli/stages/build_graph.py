@@ -2,8 +2,9 @@
 
 Reads ``RUN/frames.parquet``, ``RUN/descriptors.npz`` and ``RUN/segments.parquet``; writes
 ``nodes.parquet``, ``edges.parquet``, ``node_descriptors.npz``, ``decisions.parquet`` and
-``trajectory.parquet`` with ``extra.pose_frame`` = ``odometry`` or ``gt``. Also holds the
-evaluation (``vtslam evaluate map``) and the per-node explanation (``vtslam explain``).
+``trajectory.parquet`` with ``extra.pose_frame`` = ``odometry`` or ``gt``. The map's evaluation
+(``vtslam evaluate map``) is :mod:`vtslam_cli.stages.evaluate_map`, the per-node explanation (``vtslam
+explain``) :mod:`vtslam_cli.stages.explain`.
 
 With 360° panoramas (``graph.loop_heading``: ``auto`` finds them in the simulator's manifest or the
 encoder's name) the builder asks the heading difference of each pair of frames a loop factor ties; the
@@ -21,40 +22,30 @@ from typing import Any
 
 import numpy as np
 
-from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
-from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
-from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame
+from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
-from vtslam_cli.io.floorplan import read_floorplan
+from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest
+from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import (
     GraphPaths,
     graph_is_fresh,
-    read_decisions,
-    read_graph,
     read_graph_manifest,
-    read_trajectory,
     write_graph,
 )
 from vtslam_cli.io.images import read_image_bgr
-from vtslam_cli.io.schemas import DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS
-from vtslam_cli.io.simulated import GROUNDTRUTH, REVISITS, read_revisits
+from vtslam_cli.io.schemas import DECISIONS, DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS, TRAJECTORY
+from vtslam_cli.io.segments_table import read_segments
+from vtslam_cli.io.simulated import GROUNDTRUTH
 
 __all__ = [
     "STAGE",
     "BuildGraphOutputs",
-    "NodeExplanation",
-    "Segments",
-    "evaluate",
-    "explain",
-    "floorplan_for",
     "image_compass",
-    "read_segments",
     "recording_is_panoramic",
     "resolve_loop_heading",
     "resolve_pose_source",
@@ -62,19 +53,6 @@ __all__ = [
 ]
 
 STAGE = "build-graph"
-
-
-@dataclasses.dataclass(frozen=True)
-class Segments:
-    """The segments table as arrays."""
-
-    start: np.ndarray  # (S,) int64 first frame
-    end: np.ndarray  # (S,) int64 last frame (inclusive)
-    representative: np.ndarray  # (S,) int64
-    keyframes: tuple[np.ndarray, ...]  # (S,) int64 arrays
-
-    def __len__(self) -> int:
-        return len(self.start)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,21 +66,6 @@ class BuildGraphOutputs:
     edges: int
     loop_closures: int
     skipped: bool
-
-
-def read_segments(run_dir: Path) -> tuple[Segments, Manifest]:
-    """Read ``RUN/segments.parquet`` (segment, start, end, representative, keyframes)."""
-    table, manifest = read_table(SEGMENTS.path(run_dir), SEGMENTS.name, SEGMENTS.schema_version)
-    missing = {"segment", "start", "end", "representative", "keyframes"} - set(table.column_names)
-    if missing:
-        raise ArtefactError(f"{SEGMENTS.path(run_dir)}: missing columns {sorted(missing)}")
-    table = table.sort_by("segment")
-
-    def ints(name: str) -> np.ndarray:
-        return table.column(name).to_numpy().astype(np.int64)
-
-    keyframes = tuple(np.asarray(k or [], dtype=np.int64) for k in table.column("keyframes").to_pylist())
-    return Segments(ints("start"), ints("end"), ints("representative"), keyframes), manifest
 
 
 def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
@@ -167,17 +130,6 @@ def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[fl
     return yaw
 
 
-def _frame_descriptors(arrays: dict[str, np.ndarray], n: int, path: Path) -> np.ndarray:
-    desc, frame = arrays.get("descriptors"), arrays.get("frame")
-    if desc is None or frame is None or desc.ndim != 2 or len(desc) != len(frame):
-        raise ArtefactError(f"{path}: expected arrays descriptors (N, D) and frame (N,)")
-    if len(frame) != n or not np.array_equal(frame, np.arange(n)):
-        if len(frame) == n and np.array_equal(np.sort(frame), np.arange(n)):
-            return desc[np.argsort(frame)]
-        raise ArtefactError(f"{path}: descriptors cover {len(frame)} frames, the frames table has {n}; rerun embed")
-    return desc
-
-
 def run(
     conf: GraphConfig,
     run_dir: Path,
@@ -207,12 +159,11 @@ def run(
     if not overwrite and graph_is_fresh(out_dir, config, inputs):
         manifest = read_graph_manifest(out_dir)
         paths = GraphPaths(NODES.path(out_dir), EDGES.path(out_dir), NODE_DESCRIPTORS.path(out_dir),
-                           out_dir / "decisions.parquet", out_dir / "trajectory.parquet")
+                           DECISIONS.path(out_dir), TRAJECTORY.path(out_dir))
         return BuildGraphOutputs(paths, pose_frame, len(segments), int(manifest.extra.get("nodes", 0)),
                                  int(manifest.extra.get("edges", 0)), int(manifest.extra.get("loop_closures", 0)),
                                  skipped=True)
-    arrays, _ = read_arrays(DESCRIPTORS.path(run_dir), DESCRIPTORS.name, DESCRIPTORS.schema_version)
-    descriptors = _frame_descriptors(arrays, len(frames), DESCRIPTORS.path(run_dir))
+    descriptors = read_frame_descriptors(run_dir, len(frames))
     poses = frames.pose_odom if pose_frame is PoseFrame.ODOMETRY else frames.pose_gt
     try:
         graph_inputs = GraphInputs(
@@ -235,73 +186,3 @@ def run(
                              result.loop_closures, skipped=False)
 
 
-def floorplan_for(run_dir: Path, floorplan_dir: Path | None) -> Floorplan | None:
-    """The floor plan ``floorplan_dir``, else the one recorded for the graph's dataset, else None."""
-    if floorplan_dir is not None:
-        return read_floorplan(floorplan_dir)
-    recorded = read_graph_manifest(run_dir).extra.get("floorplan")
-    if recorded and Path(recorded).is_dir():
-        return read_floorplan(recorded)
-    return None
-
-
-def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
-    """``vtslam evaluate map``: score the graph of ``run_dir`` against its recording's ground truth.
-
-    The floor plan is ``floorplan_dir`` when given, else the one the frames stage found.
-    """
-    run_dir = Path(run_dir)
-    graph = read_graph(run_dir)
-    decisions = read_decisions(run_dir)
-    trajectory = read_trajectory(run_dir)
-    frames, frames_manifest = read_frames(run_dir)
-    segments, segments_manifest = read_segments(run_dir)
-    # a map built from segments or frames that have since been recomputed would be scored against the wrong ones
-    check_lineage({NODES.name: read_graph_manifest(run_dir), SEGMENTS.name: segments_manifest,
-                   FRAMES.name: frames_manifest})
-    if len(frames) != len(trajectory.frame):
-        raise ArtefactError(f"{run_dir}: trajectory has {len(trajectory.frame)} frames, frames table {len(frames)}")
-    floorplan = floorplan_for(run_dir, floorplan_dir)
-    map_bytes = sum(p.stat().st_size for p in (NODES.path(run_dir), EDGES.path(run_dir),
-                                                NODE_DESCRIPTORS.path(run_dir)))
-    return evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
-                        frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
-                        frame_revisits=_simulated_revisits(frames_manifest, frames))
-
-
-def _simulated_revisits(frames_manifest: Manifest, frames: Frames) -> list[np.ndarray] | None:
-    """The simulator's ``groundtruth/revisits.parquet``, re-indexed to the frames table; None without one."""
-    root = frames_manifest.extra.get("dataset_root")
-    if not root or not (Path(root) / REVISITS).is_file():
-        return None
-    names, lists = read_revisits(root)
-    index = {name: i for i, name in enumerate(frames.image_name)}
-    if any(name not in index for name in names):
-        return None  # another recording's ground truth
-    to_frame = np.array([index[name] for name in names], dtype=np.int64)
-    out = [np.zeros(0, np.int64)] * len(frames)
-    for row, earlier in enumerate(lists):
-        out[to_frame[row]] = to_frame[earlier]
-    return out
-
-
-@dataclasses.dataclass(frozen=True)
-class NodeExplanation:
-    """Why a place is what it is: its own decisions, and the decisions where it was passed over."""
-
-    graph: Graph
-    node: int
-    own: list[Decision]  # decisions of the segments fused into the node (first visit first)
-    considered: list[Decision]  # other segments' decisions that had the node among their candidates
-
-
-def explain(run_dir: Path, node: int) -> NodeExplanation:
-    """Collect the decisions that made (or passed over) node ``node`` of ``run_dir``'s graph."""
-    graph = read_graph(run_dir)
-    if node not in set(graph.node_id.tolist()):
-        raise InputError(f"node {node} is not in the graph of {run_dir} (ids {int(graph.node_id.min())}…"
-                         f"{int(graph.node_id.max())})")
-    decisions = read_decisions(run_dir)
-    own = [d for d in decisions if d.node == node]
-    considered = [d for d in decisions if d.node != node and node in d.candidates]
-    return NodeExplanation(graph, node, own, considered)

@@ -33,6 +33,7 @@ from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
+from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
 from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments
@@ -159,8 +160,6 @@ def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list
 def _image_detections(conf: LabelConfig, images: list[list[str | None]],
                       progress: ProgressFn) -> tuple[NodeDetections, NodeAreas, str]:
     """Per node, per listed frame: the detector's classes and confidences, and their box areas."""
-    import cv2
-
     detector = load_detector(parse_detector(conf.detector), min_confidence=conf.min_confidence,
                              nms_iou=conf.nms_iou)
     total = sum(len(row) for row in images)
@@ -173,10 +172,7 @@ def _image_detections(conf: LabelConfig, images: list[list[str | None]],
             if path is None:
                 raise InputError("a frame has no image path (the dataset has no images); use "
                                  "--detector groundtruth on simulated data")
-            image = cv2.imread(path, cv2.IMREAD_COLOR)
-            if image is None:
-                raise InputError(f"cannot read frame image {path}")
-            found = detector.detect(image)
+            found = detector.detect(read_image_bgr(path))
             node_dets.append([(d.label, d.confidence) for d in found])
             node_areas.append([max(0.0, d.box[2] - d.box[0]) * max(0.0, d.box[3] - d.box[1]) for d in found])
             done += 1

@@ -12,21 +12,17 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
-from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.mapping.segment import SegmentConfig, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
-from vtslam_cli.io.descriptors import read_descriptors
-from vtslam_cli.io.floorplan import read_floorplan
+from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENT_FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments, segment_frames_table, segments_table
 
-__all__ = ["SegmentOutputs", "evaluate", "floorplan_of", "run"]
+__all__ = ["SegmentOutputs", "evaluate", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,15 +67,8 @@ def run(
         return SegmentOutputs(frames_path, segments_path, int(extra.get("frames", 0)), int(extra.get("segments", 0)),
                               int(extra.get("valleys", 0)), None, int(extra.get("dense_windows", 0)), skipped=True)
 
-    descriptors = read_descriptors(run_dir)
-    n_frames = int(frames_manifest.extra.get("frames", len(descriptors.frame)))
-    desc = descriptors.descriptors
-    if len(desc) != n_frames or not np.array_equal(descriptors.frame, np.arange(n_frames)):
-        if len(desc) == n_frames and np.array_equal(np.sort(descriptors.frame), np.arange(n_frames)):
-            desc = desc[np.argsort(descriptors.frame)]
-        else:
-            raise ArtefactError(f"{DESCRIPTORS.path(run_dir)}: descriptors cover {len(desc)} frames, the frames "
-                                f"table has {n_frames}; rerun vtslam embed")
+    desc = read_frame_descriptors(run_dir, frames_manifest.extra.get("frames"))
+    n_frames = len(desc)
     start = time.perf_counter()
     result = segment_descriptors(desc, conf, progress)
     elapsed = max(time.perf_counter() - start, 1e-9)
@@ -92,7 +81,7 @@ def run(
         "lambda2_max": lambda2_max(conf.window),
         "certified_windows": result.stats.certified,
         "dense_windows": result.stats.dense,
-        "encoder": descriptors.encoder,
+        "encoder": str(desc_manifest.extra.get("encoder", "")),
     }
     common = {"schema_version": 1, "stage": "segment", "config": config, "inputs": inputs, "extra": extra}
     write_table(frames_path, segment_frames_table(result.lambda2, result.is_valley, segments.labels(n_frames)),
@@ -117,10 +106,3 @@ def evaluate(run_dir: Path, *, tolerance: int = 5) -> SegmentScores:
     return evaluate_segments(segments.start, segments.representative, frames.room, tolerance=tolerance,
                              in_doorway=frames.in_doorway)
 
-
-def floorplan_of(run_dir: Path, override: Path | None = None) -> Floorplan | None:
-    """The floor plan to draw under a run's figures: ``override``, else the dataset's own (if any)."""
-    if override is not None:
-        return read_floorplan(override)
-    recorded = read_manifest(FRAMES.path(run_dir)).extra.get("floorplan")
-    return read_floorplan(recorded) if recorded and Path(recorded).is_dir() else None

@@ -1,0 +1,61 @@
+"""``vtslam evaluate map``: a run's graph scored against its recording's ground truth (rooms, doorways,
+loop closures, ATE, edges through walls) by :func:`vtslam_cli.core.evaluation.graph_eval.evaluate_map`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.frames import Frames
+from vtslam_cli.errors import ArtefactError
+from vtslam_cli.io.artefacts import Manifest, check_lineage
+from vtslam_cli.io.floorplan import recorded_floorplan
+from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
+from vtslam_cli.io.schemas import EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS
+from vtslam_cli.io.segments_table import read_segments
+from vtslam_cli.io.simulated import REVISITS, read_revisits
+
+__all__ = ["evaluate"]
+
+
+def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
+    """``vtslam evaluate map``: score the graph of ``run_dir`` against its recording's ground truth.
+
+    The floor plan is ``floorplan_dir`` when given, else the one the frames stage found.
+    """
+    run_dir = Path(run_dir)
+    graph = read_graph(run_dir)
+    decisions = read_decisions(run_dir)
+    trajectory = read_trajectory(run_dir)
+    frames, frames_manifest = read_frames(run_dir)
+    segments, segments_manifest = read_segments(run_dir)
+    # a map built from segments or frames that have since been recomputed would be scored against the wrong ones
+    check_lineage({NODES.name: read_graph_manifest(run_dir), SEGMENTS.name: segments_manifest,
+                   FRAMES.name: frames_manifest})
+    if len(frames) != len(trajectory.frame):
+        raise ArtefactError(f"{run_dir}: trajectory has {len(trajectory.frame)} frames, frames table {len(frames)}")
+    floorplan = recorded_floorplan(run_dir, floorplan_dir)
+    map_bytes = sum(p.stat().st_size for p in (NODES.path(run_dir), EDGES.path(run_dir),
+                                                NODE_DESCRIPTORS.path(run_dir)))
+    return evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
+                        frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
+                        frame_revisits=_simulated_revisits(frames_manifest, frames))
+
+
+def _simulated_revisits(frames_manifest: Manifest, frames: Frames) -> list[np.ndarray] | None:
+    """The simulator's ``groundtruth/revisits.parquet``, re-indexed to the frames table; None without one."""
+    root = frames_manifest.extra.get("dataset_root")
+    if not root or not (Path(root) / REVISITS).is_file():
+        return None
+    names, lists = read_revisits(root)
+    index = {name: i for i, name in enumerate(frames.image_name)}
+    if any(name not in index for name in names):
+        return None  # another recording's ground truth
+    to_frame = np.array([index[name] for name in names], dtype=np.int64)
+    out = [np.zeros(0, np.int64)] * len(frames)
+    for row, earlier in enumerate(lists):
+        out[to_frame[row]] = to_frame[earlier]
+    return out
