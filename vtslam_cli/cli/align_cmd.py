@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 from pathlib import Path
@@ -18,8 +17,8 @@ from vtslam_cli.cli.app import (
     Overwrite,
     app,
     console,
+    lazy_progress_bar,
     print_json,
-    progress_bar,
     resolve_config,
 )
 
@@ -48,20 +47,12 @@ def align_command(
     result is the one of aligning all at once; otherwise (or with --no-expand) the map is one input, with a
     warning."""
     from vtslam_cli.core.mapping.align import AlignConfig
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import align as align_stage
     from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
 
     conf = stage_config(resolve_config(config, overrides), AlignConfig)
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:  # opened on the first report, so that refused input prints only its error line
-                bar.append(stack.enter_context(progress_bar("align", enabled=not as_json)))
-            bar[0](done, total, note)
-
+    with lazy_progress_bar("align", enabled=not as_json) as progress:
         result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
                                  overwrite=overwrite, progress=progress)
     figure = out / ALIGN_PNG

@@ -32,6 +32,7 @@ __all__ = [
     "console",
     "err_console",
     "evaluate_app",
+    "flag_overrides",
     "lazy_progress_bar",
     "plot_app",
     "print_json",
@@ -75,6 +76,13 @@ def resolve_config(config: list[str] | None, overrides: list[str] | None) -> dic
     return load_config(config or (), overrides or ())
 
 
+def flag_overrides(section_name: str, **flags: Any) -> list[str]:
+    """``--set`` strings for the command-line flags that were given (None: not given), so that every flag
+    reaches the configuration one way, as ``--set`` does: checked against the key's type, then recorded in
+    the manifest. Values are written as JSON (a YAML subset), so a string stays a string."""
+    return [f"{section_name}.{key}={json.dumps(value)}" for key, value in flags.items() if value is not None]
+
+
 @app.callback()
 def _global(
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks for errors.")] = False,
@@ -111,15 +119,16 @@ def progress_bar(description: str, *, enabled: bool = True) -> Iterator[Progress
 
 
 @contextlib.contextmanager
-def lazy_progress_bar(description: str) -> Iterator[ProgressFn]:
+def lazy_progress_bar(description: str, *, enabled: bool = True) -> Iterator[ProgressFn]:
     """A progress bar opened on the first report, so that a stage that skips, or that starts worker
-    processes first, shows nothing until it has something to show."""
+    processes first, shows nothing until it has something to show, and refused input prints only its
+    one-line error. Every command's progress goes through this one helper."""
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 
         def report(done: int, total: int | None, note: str = "") -> None:
             if not bar:
-                bar.append(stack.enter_context(progress_bar(description)))
+                bar.append(stack.enter_context(progress_bar(description, enabled=enabled)))
             bar[0](done, total, note)
 
         yield report

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -17,6 +16,7 @@ from vtslam_cli.cli.app import (
     RunDir,
     app,
     console,
+    flag_overrides,
     print_json,
     progress_bar,
     resolve_config,
@@ -41,10 +41,8 @@ def embed_config(config: list[str] | None, overrides: list[str] | None, encoder:
     from vtslam_cli.core.appearance.embed import EmbedConfig
     from vtslam_cli.io.config import stage_config
 
-    conf = stage_config(resolve_config(config, overrides), EmbedConfig)
-    changes = {k: v for k, v in (("encoder", encoder), ("batch_size", batch_size), ("workers", workers))
-               if v is not None}
-    return dataclasses.replace(conf, **changes)
+    flags = flag_overrides("embed", encoder=encoder, batch_size=batch_size, workers=workers)
+    return stage_config(resolve_config(config, [*(overrides or []), *flags]), EmbedConfig)
 
 
 @app.command("embed")

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -21,13 +19,13 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    flag_overrides,
+    lazy_progress_bar,
     plot_app,
     print_json,
-    progress_bar,
     resolve_config,
 )
-from vtslam_cli.core.mapping.graph import Decision
-from vtslam_cli.core.progress import ProgressFn
+from vtslam_cli.core.mapping.graph import Decision, PoseFrame
 
 PosesOption = Annotated[
     str | None,
@@ -38,20 +36,6 @@ FloorplanOption = Annotated[
     Path | None,
     typer.Option("--floorplan", help="Floor-plan folder (map.png + map.yaml …); default: the dataset's own."),
 ]
-
-
-@contextlib.contextmanager
-def lazy_progress(description: str, *, enabled: bool) -> Iterator[ProgressFn]:
-    """A progress callback whose bar opens on the first report (refused input prints only its error)."""
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:
-                bar.append(stack.enter_context(progress_bar(description, enabled=enabled)))
-            bar[0](done, total, note)
-
-        yield progress
 
 
 def _fmt(value: float | None, digits: int = 3, unit: str = "") -> str:
@@ -75,9 +59,9 @@ def build_graph_command(
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import build_graph as stage
 
-    extra = [f"graph.poses={poses}"] if poses is not None else []
+    extra = flag_overrides("graph", poses=poses)
     conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), GraphConfig)
-    with lazy_progress("build-graph", enabled=not as_json) as progress:
+    with lazy_progress_bar("build-graph", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:
         print_json({"run": str(run_dir), "pose_frame": result.pose_frame.value, "segments": result.segments,
@@ -177,6 +161,7 @@ def plot_map_command(
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
     from vtslam_cli.io.floorplan import recorded_floorplan
     from vtslam_cli.io.graph_store import read_graph, read_trajectory
+    from vtslam_cli.io.schemas import TRAJECTORY
     from vtslam_cli.viz.graph import save_map_figure
 
     graph = read_graph(run_dir)
@@ -187,7 +172,7 @@ def plot_map_command(
         semantic = load_semantic_map(run_dir)  # refuses labels of another graph
         labels = semantic.labels
     path = out or Path(run_dir) / "map.png"
-    if graph.pose_frame.value == "aligned":  # vtslam align: the recordings before fusion, the fused map after
+    if graph.pose_frame is PoseFrame.ALIGNED:  # vtslam align: the recordings before fusion, the fused map after
         from vtslam_cli.stages.align import alignment_view
         from vtslam_cli.viz.align import save_alignment_figure
 
@@ -196,7 +181,7 @@ def plot_map_command(
                               labels=labels)
         console.print(f"wrote {path}")
         return
-    trajectory = read_trajectory(run_dir) if (Path(run_dir) / "trajectory.parquet").exists() else None
+    trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).exists() else None
     plan = recorded_floorplan(run_dir, floorplan)
     save_map_figure(path, graph, trajectory=trajectory, floorplan=plan, labels=labels)
     console.print(f"wrote {path}")

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -20,28 +18,13 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    lazy_progress_bar,
     plot_app,
     print_json,
-    progress_bar,
     resolve_config,
 )
-from vtslam_cli.core.progress import ProgressFn
 
 OutOption = Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write (default: in the run folder).")]
-
-
-@contextlib.contextmanager
-def _lazy_progress(description: str, *, enabled: bool) -> Iterator[ProgressFn]:
-    """A progress bar that opens on the first report, so refused input prints only its one-line error."""
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:
-                bar.append(stack.enter_context(progress_bar(description, enabled=enabled)))
-            bar[0](done, total, note)
-
-        yield progress
 
 
 def _fmt(value: float, digits: int = 3) -> str:
@@ -62,7 +45,7 @@ def segment_command(
     from vtslam_cli.stages import segment as stage
 
     conf = stage_config(resolve_config(config, overrides), SegmentConfig)
-    with _lazy_progress("λ2 of every window", enabled=not as_json) as progress:
+    with lazy_progress_bar("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:
         print_json({

@@ -21,6 +21,7 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    flag_overrides,
     print_json,
     progress_bar,
     resolve_config,
@@ -97,7 +98,7 @@ def label_command(
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import label as label_stage
 
-    extra = [f"label.detector={detector}"] if detector else []
+    extra = flag_overrides("label", detector=detector or None)
     conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), LabelConfig)
     label_stage.check_config(conf)
     with progress_bar("label", enabled=not as_json) as progress:

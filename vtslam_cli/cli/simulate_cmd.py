@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import re
 from pathlib import Path
@@ -18,28 +17,29 @@ from vtslam_cli.cli.app import (
     Overwrite,
     app,
     console,
+    flag_overrides,
+    lazy_progress_bar,
     plot_app,
     print_json,
-    progress_bar,
     resolve_config,
 )
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
-    from vtslam_cli.core.simulation.simulation import SimulateConfig
+    from vtslam_cli.core.simulation.render import Projection
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
-def _with_size(conf: SimulateConfig, size: str) -> SimulateConfig:
-    """``conf`` with the --size image size, a panorama's when the projection is panoramic."""
+def _size_overrides(projection: Projection, size: str) -> list[str]:
+    """The --size image size as overrides: a panorama's size when the projection is panoramic."""
     from vtslam_cli.core.simulation.render import Projection
 
     match = _SIZE.match(size)
     if match is None:
         raise InputError(f"--size expects WIDTHxHEIGHT, e.g. 320x240, got {size!r}")
-    keys = ("panorama_width", "panorama_height") if conf.projection is Projection.PANORAMIC else ("width", "height")
-    return dataclasses.replace(conf, **{keys[0]: int(match[1]), keys[1]: int(match[2])})
+    keys = ("panorama_width", "panorama_height") if projection is Projection.PANORAMIC else ("width", "height")
+    return flag_overrides("simulate", **{keys[0]: int(match[1]), keys[1]: int(match[2])})
 
 
 @app.command("simulate")
@@ -66,35 +66,18 @@ def simulate_command(
 ) -> None:
     """Render first-person images by ray casting through a floor plan, with odometry and full ground truth
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import simulate as simulate_stage
 
     if trajectory is not None and (layout is not None or frames is not None):
         raise InputError("--trajectory renders a real trajectory: it takes neither --layout nor --frames")
-    extra = list(overrides or [])
-    if layout is not None:
-        extra.append(f"simulate.layout={layout}")
-    if seed is not None:
-        extra.append(f"simulate.seed={seed}")
-    if condition is not None:
-        extra.append(f"simulate.condition={condition}")
-    if frames is not None:
-        extra.append(f"simulate.frames={frames}")
-    if projection is not None:
-        extra.append(f"simulate.projection={projection}")
+    extra = [*(overrides or []), *flag_overrides("simulate", layout=layout, seed=seed, condition=condition,
+                                                      frames=frames, projection=projection)]
     conf = stage_config(resolve_config(config, extra), SimulateConfig)
-    if size is not None:
-        conf = _with_size(conf, size)
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:  # opened on the first frame: refused input prints only its error line, workers start first
-                bar.append(stack.enter_context(progress_bar("simulate", enabled=not as_json)))
-            bar[0](done, total, note)
-
+    if size is not None:  # the keys --size sets depend on the projection the configuration resolved to
+        conf = stage_config(resolve_config(config, [*extra, *_size_overrides(conf.projection, size)]), SimulateConfig)
+    with lazy_progress_bar("simulate", enabled=not as_json) as progress:
         result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
     summary = result.summary
     if as_json:

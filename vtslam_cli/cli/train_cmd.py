@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 from pathlib import Path
@@ -18,8 +17,9 @@ from vtslam_cli.cli.app import (
     Overwrite,
     app,
     console,
+    flag_overrides,
+    lazy_progress_bar,
     print_json,
-    progress_bar,
     resolve_config,
 )
 
@@ -48,24 +48,14 @@ def train_command(
     Each folder is one sequence in one set: the arguments train, --val validates (learning curve, kept epoch), --test measures accuracy and the confusion matrix. Embed with the result as encoder trained:MODEL_DIR.
     """  # noqa: E501  (typer keeps the line breaks of a help paragraph)
     from vtslam_cli.core.appearance.training import TrainConfig
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import train as train_stage
     from vtslam_cli.viz.train import CONFUSION_PNG, LEARNING_CURVE_PNG, write_figures
 
-    shortcuts = [f"train.{key}={value}" for key, value in
-                 (("head", head), ("backbone", backbone), ("epochs", epochs)) if value is not None]
-    if frozen_backbone:
-        shortcuts.append("train.frozen_backbone=true")
+    shortcuts = flag_overrides("train", head=head, backbone=backbone, epochs=epochs,
+                               frozen_backbone=True if frozen_backbone else None)
     conf = stage_config(resolve_config(config, [*shortcuts, *(overrides or [])]), TrainConfig)
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:  # opened on the first report, so that refused input prints only its error line
-                bar.append(stack.enter_context(progress_bar("train", enabled=not as_json)))
-            bar[0](done, total, note)
-
+    with lazy_progress_bar("train", enabled=not as_json) as progress:
         result = train_stage.run(conf, datasets, out, val=val or [], test=test or [], overwrite=overwrite,
                                  progress=progress)
     figures = [out / LEARNING_CURVE_PNG, out / CONFUSION_PNG]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Annotated
 
@@ -31,16 +30,14 @@ def vpr_command(
     as_json: JsonFlag = False,
 ) -> None:
     """Match every query image against every reference image and report place-recognition figures."""
-    from vtslam_cli.cli.app import resolve_config
+    from vtslam_cli.cli.app import flag_overrides, resolve_config
     from vtslam_cli.core.evaluation.vpr import VprConfig
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages.vpr import VPR_BENCH_CORRIDOR, evaluate
 
     embed_conf = embed_config(config, overrides, encoder, batch_size, workers)
-    vpr_conf = stage_config(resolve_config(config, overrides), VprConfig)
-    changes = {k: v for k, v in (("sequence_length", sequence_length), ("whitening_dims", whitening_dims))
-               if v is not None}
-    vpr_conf = dataclasses.replace(vpr_conf, **changes)
+    flags = flag_overrides("vpr", sequence_length=sequence_length, whitening_dims=whitening_dims)
+    vpr_conf = stage_config(resolve_config(config, [*(overrides or []), *flags]), VprConfig)
     with progress_bar("embed", enabled=not as_json) as bar:
         result = evaluate(embed_conf, vpr_conf, dataset, progress=bar)
     metrics = result.metrics
