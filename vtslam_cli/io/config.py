@@ -98,37 +98,35 @@ def _type_name(value: Any) -> str:
     return "null" if value is None else type(value).__name__
 
 
+#: the YAML value types a default can have, most specific first (bool is an int, so it comes before it)
+_VALUE_TYPES = (bool, float, int, str, list, dict)
+
+
+def _has_type(value: Any, kind: type) -> bool:
+    """Whether ``value`` may stand where a default of type ``kind`` stands (an int where a float does)."""
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
+
 def _check_value(key: str, value: Any, default: Any) -> Any:
     """Return ``value`` if it has the default's type (int widens to float), else raise."""
-    if default is None or value is None:
+    kind = next((t for t in _VALUE_TYPES if isinstance(default, t)), None)
+    if default is None or value is None or kind is None:
         return value
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-    elif isinstance(default, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if math.isnan(value):
-                raise ConfigError(f"config key {key!r} expects a number, got nan")
-            return float(value)
-    elif isinstance(default, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif isinstance(default, str):
-        if isinstance(value, str):
-            return value
-    elif isinstance(default, list):
-        if isinstance(value, list):
-            if default and value:
-                return [_check_value(f"{key}[{i}]", v, default[0]) for i, v in enumerate(value)]
-            return value
-    elif isinstance(default, dict):
-        if isinstance(value, dict):
-            return value
-    else:
-        return value
-    raise ConfigError(
-        f"config key {key!r} expects {_type_name(default)}, got {_type_name(value)} ({value!r})"
-    )
+    if not _has_type(value, kind):
+        raise ConfigError(
+            f"config key {key!r} expects {_type_name(default)}, got {_type_name(value)} ({value!r})"
+        )
+    if kind is float:
+        if math.isnan(value):
+            raise ConfigError(f"config key {key!r} expects a number, got nan")
+        return float(value)
+    if kind is list and default and value:
+        return [_check_value(f"{key}[{i}]", v, default[0]) for i, v in enumerate(value)]
+    return value
 
 
 def _layer(base: dict[str, Any], layer: Mapping[str, Any], origin: str) -> None:
@@ -199,13 +197,23 @@ def _coerce(key: str, value: Any, annotation: Any) -> Any:
             choices = ", ".join(str(m.value) for m in annotation)
             raise ConfigError(f"config key {key!r} must be one of {choices}, got {value!r}") from None
     if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"config key {key!r} expects a list, got {_type_name(value)}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(key, v, args[0]) for v in value)
-        if len(args) != len(value):
-            raise ConfigError(f"config key {key!r} expects {len(args)} values, got {len(value)}")
-        return tuple(_coerce(key, v, a) for v, a in zip(value, args, strict=True))
+        return _coerce_tuple(key, value, args)
+    return _coerce_scalar(key, value, annotation)
+
+
+def _coerce_tuple(key: str, value: Any, args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """A YAML list as a ``tuple[T, ...]`` or fixed-length ``tuple[A, B, …]`` field."""
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(f"config key {key!r} expects a list, got {_type_name(value)}")
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(_coerce(key, v, args[0]) for v in value)
+    if len(args) != len(value):
+        raise ConfigError(f"config key {key!r} expects {len(args)} values, got {len(value)}")
+    return tuple(_coerce(key, v, a) for v, a in zip(value, args, strict=True))
+
+
+def _coerce_scalar(key: str, value: Any, annotation: Any) -> Any:
+    """A YAML scalar checked against an ``int``, ``float``, ``str`` or ``bool`` field (int widens to float)."""
     if annotation is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)
     if annotation is float and isinstance(value, float) and math.isnan(value):

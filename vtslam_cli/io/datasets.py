@@ -201,7 +201,8 @@ def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[order, 0], data[order, 1:]
 
 
-def _read_generic(root: Path) -> Frames:
+# complexity: one branch per pose-file layout (poses.csv, TUM-style poses.txt), each with its own checks
+def _read_generic(root: Path) -> Frames:  # noqa: C901
     images_dir = root / "images" if (root / "images").is_dir() else root
     csv_file = root / "poses.csv"
     tum_file = next((root / n for n in ("poses.txt", "groundtruth.txt", "poses.tum") if (root / n).exists()), None)

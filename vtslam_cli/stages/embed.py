@@ -102,7 +102,8 @@ def _chunks(count: int, size: int) -> list[tuple[int, int]]:
     return [(start, min(start + size, count)) for start in range(0, count, size)]
 
 
-def run(
+# complexity: a stage's steps in order (inputs, skip, resume, encode, write), as STYLE.md's stages read
+def run(  # noqa: C901
     conf: EmbedConfig,
     run_dir: Path,
     out_dir: Path | None = None,

@@ -174,7 +174,8 @@ def _check_target(out_dir: Path) -> None:
         raise InputError(f"{out_dir}: exists and is not a sequence written by vtslam simulate; choose another -o")
 
 
-def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, overwrite: bool = False,
+# complexity: a stage's steps in order (layout or trajectory, skip, render, write), as STYLE.md's stages read
+def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, overwrite: bool = False,  # noqa: C901
         progress: ProgressFn | None = None) -> SimulateOutputs:
     """Render a sequence into ``out_dir``; skip when it is already up to date.
 

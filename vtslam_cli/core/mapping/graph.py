@@ -84,7 +84,8 @@ class Graph:
     pose_frame: PoseFrame = PoseFrame.ODOMETRY
     sequence: str = ""
 
-    def __post_init__(self) -> None:
+    # complexity: one independent shape check per array field: split up, the graph's invariants would scatter
+    def __post_init__(self) -> None:  # noqa: C901
         set_ = object.__setattr__
         node_id = np.asarray(self.node_id, dtype=np.int64).reshape(-1)
         k = len(node_id)

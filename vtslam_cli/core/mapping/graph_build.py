@@ -124,7 +124,8 @@ class GraphConfig:
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
 
-    def __post_init__(self) -> None:
+    # complexity: one independent range check per field, read top to bottom like the YAML section
+    def __post_init__(self) -> None:  # noqa: C901
         positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
                     "loop_sigma_m", "loop_sigma_rad", "robust_k", "gt_sigma_m", "gt_sigma_rad")
         for name in positive:
@@ -172,7 +173,8 @@ class GraphInputs:
     #: same way. Asked once per loop-closure attempt.
     compass: Callable[[int, int], tuple[float, float]] | None = None
 
-    def __post_init__(self) -> None:
+    # complexity: one independent shape check per input array, each with its own message
+    def __post_init__(self) -> None:  # noqa: C901
         n = len(self.poses)
         if np.shape(self.poses) != (n, 3) or not np.all(np.isfinite(self.poses)):
             raise ShapeError(f"poses must be finite (N, 3), got {np.shape(self.poses)}")

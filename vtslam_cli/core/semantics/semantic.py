@@ -173,7 +173,8 @@ class LabelConfig:
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
-    def __post_init__(self) -> None:
+    # complexity: one independent check per field, read top to bottom like the YAML section
+    def __post_init__(self) -> None:  # noqa: C901
         rooms = _tuple_of(RoomType, self.rooms, "label.rooms")
         object_names = _tuple_of(ObjectNames, self.object_names, "label.object_names")
         object.__setattr__(self, "rooms", rooms)
@@ -525,7 +526,8 @@ NodeDetections = Sequence[Sequence[Sequence[tuple[str, float]]]]
 NodeAreas = Sequence[Sequence[Sequence[float]]]
 
 
-def prominence_weights(detections: NodeDetections, areas: NodeAreas, *, quantile: float = 0.75,
+# complexity: two passes over the node × frame × detection nesting; its loops are the data's shape
+def prominence_weights(detections: NodeDetections, areas: NodeAreas, *, quantile: float = 0.75,  # noqa: C901
                        exponent: float = 0.25, min_confidence: float = 0.0, floor: float = 0.01
                        ) -> list[list[list[tuple[str, float]]]]:
     """Detections re-weighted by how large each shows: ``confidence × min(1, area / reference) ** exponent``.

@@ -510,7 +510,8 @@ def _rect_polygon(rect: tuple[float, float, float, float]) -> np.ndarray:
     return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float)
 
 
-def _place_furniture(category: str, inner: tuple[float, float, float, float], inward: tuple[float, float],
+# complexity: one branch per placement (stairs, centre, against a wall), each with its clearance checks
+def _place_furniture(category: str, inner: tuple[float, float, float, float], inward: tuple[float, float],  # noqa: C901
                      door: np.ndarray, tour: list[np.ndarray], rng: np.random.Generator,
                      wall_height_m: float) -> list[tuple[str, tuple[float, float, float, float], float, Material]]:
     """Furniture rectangles inside ``inner`` that keep the doorway and the route clear."""
@@ -597,7 +598,8 @@ def _front_point(rect: tuple[float, float, float, float], inner: tuple[float, fl
     return centre + normal * (np.abs(normal) @ half + offset), normal
 
 
-def _room_objects(category: str, place: str, inner: tuple[float, float, float, float], inward: tuple[float, float],
+# complexity: one rule per kind of object (on furniture, by appliances, on the floor or walls), side by side
+def _room_objects(category: str, place: str, inner: tuple[float, float, float, float], inward: tuple[float, float],  # noqa: C901
                   door: np.ndarray, furniture: list, tour: list[np.ndarray],
                   rng: np.random.Generator) -> list[SceneObject]:
     """COCO objects of a room: on and by its furniture, against its walls, on its walls."""

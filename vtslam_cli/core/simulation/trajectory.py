@@ -67,7 +67,8 @@ class Trajectory:
         return len(self.timestamp_s)
 
 
-def _corridor_graph(office: Office) -> tuple[np.ndarray, csr_matrix, dict[int, int]]:
+# complexity: gathers three kinds of nodes (centreline ends, junctions, room approaches), then chains them
+def _corridor_graph(office: Office) -> tuple[np.ndarray, csr_matrix, dict[int, int]]:  # noqa: C901
     """Nodes (K, 2) along the corridor centrelines, their graph, and room index → approach node."""
     points: list[tuple[float, float]] = []
 
