@@ -44,7 +44,7 @@ def test_no_pickle_anywhere() -> None:
 def test_tests_share_builders_only_through_support() -> None:
     """A test module imports builders from tests.support, never from another test module or conftest."""
     tests_dir = PACKAGE.parent / "tests"
-    offenders = [f"{path.relative_to(tests_dir)} imports {name}" for path in sorted(tests_dir.rglob("*.py"))
-                 for name in _imports(path)
+    modules = [p for p in sorted(tests_dir.rglob("*.py")) if p.name.startswith("test_") or p.name == "conftest.py"]
+    offenders = [f"{path.relative_to(tests_dir)} imports {name}" for path in modules for name in _imports(path)
                  if name.startswith("tests.") and not name.startswith("tests.support")]
     assert not offenders, "\n".join(offenders)
