@@ -4,8 +4,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= demo-output
+EVAL_DIR ?= eval
+SUITES := configs/suites
 
-.PHONY: install test lint bench demo clean
+.PHONY: install test lint bench demo eval ci-suite ci-baseline clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,5 +30,19 @@ bench: install
 demo: install
 	$(BIN)/vtslam demo --out $(DEMO_DIR)
 
+# The part-A suite (the numbers the issues quote) into $(EVAL_DIR)/part-a; renders cached in $(EVAL_DIR)/.vtslam-cache.
+eval: install
+	$(BIN)/vtslam evaluate suite $(SUITES)/part-a.yaml -o $(EVAL_DIR)/part-a
+
+# The CI suite against its committed baseline (what .ci/run runs after make test).
+ci-suite: install
+	$(BIN)/vtslam evaluate suite $(SUITES)/ci.yaml -o $(EVAL_DIR)/ci --baseline $(SUITES)/ci-baseline.json \
+		--tolerance $(SUITES)/ci-tolerance.yaml
+
+# Regenerate the CI baseline after a change meant to move the figures (review the diff before committing).
+ci-baseline: install
+	$(BIN)/vtslam evaluate suite $(SUITES)/ci.yaml -o $(EVAL_DIR)/ci
+	cp $(EVAL_DIR)/ci/suite.json $(SUITES)/ci-baseline.json
+
 clean:
-	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(DEMO_DIR) $(EVAL_DIR) .pytest_cache .ruff_cache

@@ -96,6 +96,21 @@ class Floorplan:
         values[inside] = self.occupancy[rc[inside, 0], rc[inside, 1]]
         return values
 
+    def bounds_m(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Lower-left and upper-right corners (floor-plan frame, m) of everything the plan shows: its known
+        cells and its room outlines (None for a plan of unknown cells only); figures show the plan in full."""
+        rows, cols = np.nonzero(self.occupancy != UNKNOWN)
+        corners = [room.polygon_m for room in self.rooms]
+        if rows.size:
+            h, res = self.occupancy.shape[0], self.resolution_m
+            x0, y0 = self.origin_m
+            corners.append(np.array([[x0 + cols.min() * res, y0 + (h - rows.max() - 1) * res],
+                                     [x0 + (cols.max() + 1) * res, y0 + (h - rows.min()) * res]]))
+        if not corners:
+            return None
+        points = np.vstack(corners)
+        return points.min(axis=0), points.max(axis=0)
+
     def room_of(self, xy_map: np.ndarray) -> list[str | None]:
         """Id of the (non-doorway) outline holding each floor-plan point, None outside every room."""
         xy_map = np.asarray(xy_map, float)

@@ -78,6 +78,15 @@ def _draw_floorplan(ax: Axes, plan: Floorplan, lo: np.ndarray, hi: np.ndarray) -
               zorder=0, interpolation="nearest")
 
 
+def _with_floorplan(plan: Floorplan, lo: np.ndarray, hi: np.ndarray, margin_m: float = 0.5
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The window [lo, hi] grown to hold the whole floor plan (plus a margin), so no outline runs off it."""
+    bounds = plan.bounds_m()
+    if bounds is None:
+        return lo, hi
+    return np.minimum(lo, bounds[0] - margin_m), np.maximum(hi, bounds[1] + margin_m)
+
+
 def plot_map(
     ax: Axes,
     graph: Graph,
@@ -113,6 +122,7 @@ def plot_map(
     if points is not None:
         lo, hi = points.min(axis=0) - 1.5, points.max(axis=0) + 1.5
         if on_plan:
+            lo, hi = _with_floorplan(floorplan, lo, hi)
             _draw_floorplan(ax, floorplan, lo, hi)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])

@@ -122,7 +122,11 @@ def save_segments_figure(
     fig, ax = plt.subplots(figsize=(9, 8))
     if floorplan is not None and finite.any():
         margin = 1.0
-        _draw_floorplan(ax, floorplan, shown[finite].min(axis=0) - margin, shown[finite].max(axis=0) + margin)
+        lo, hi = shown[finite].min(axis=0) - margin, shown[finite].max(axis=0) + margin
+        bounds = floorplan.bounds_m()  # the floor plan in full, not cropped to the trajectory
+        if bounds is not None:
+            lo, hi = np.minimum(lo, bounds[0] - 0.5), np.maximum(hi, bounds[1] + 0.5)
+        _draw_floorplan(ax, floorplan, lo, hi)
     count = int(segment.max()) + 1 if len(segment) else 0
     cmap = plt.get_cmap("tab20")
     colours = cmap(np.asarray(segment) % 20)

@@ -1,0 +1,15 @@
+# The CI suite: one short recording (Saarbrücken part A seq1, 997 frames, cloudy) with both cameras and
+# one odometry draw; a few minutes on a 2-core machine. `.ci/run` runs it after `make test` against
+# ci-baseline.json with ci-tolerance.yaml; regenerate the baseline (after a change meant to move the
+# figures) with:  make ci-baseline
+name: ci
+data_root: ../../../shared/data/cold
+recordings:
+  - cold-saarbruecken_part_a_seq1_cloudy1
+conditions: [cloudy]
+cameras: [forward, panoramic]
+odometry_noise: [protocol]
+draws: [17]
+set: [label.detector=groundtruth]
+queries: ../../tests/data/queries_cold_a.yaml
+vpr: [../../../shared/data/vpr-corridor]

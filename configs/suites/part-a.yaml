@@ -1,0 +1,22 @@
+# The part-A suite: the numbers the issues quote. 4 COLD part-A routes (Freiburg and Saarbrücken, seq1-2)
+# rendered under 3 lighting conditions = the 12 part-A recordings, each with the forward and the
+# panoramic camera and 3 independent odometry draws (72 runs). `make eval` runs it:
+#   vtslam evaluate suite configs/suites/part-a.yaml -o eval/part-a
+# Paths are relative to this file; data_root is ../shared/data/cold of the repository.
+name: part-a
+data_root: ../../../shared/data/cold
+recordings:
+  - cold-freiburg_part_a_seq1_cloudy1
+  - cold-freiburg_part_a_seq2_cloudy1
+  - cold-saarbruecken_part_a_seq1_cloudy1
+  - cold-saarbruecken_part_a_seq2_cloudy1
+conditions: [cloudy, sunny, night]
+cameras: [forward, panoramic]
+# simulate.odometry_noise levels; "protocol" is the TopoSIGMA odometry model (alpha 0.025, 0.005, 0.01, 0.0025)
+odometry_noise: [protocol]
+# seeds of the odometry noise (simulate.odometry_seed); 17 is the protocol's own
+draws: [17, 18, 19]
+# the simulator knows what each frame shows: label with its ground truth, not the SSD detector
+set: [label.detector=groundtruth]
+queries: ../../tests/data/queries_cold_a.yaml
+vpr: [../../../shared/data/vpr-corridor]

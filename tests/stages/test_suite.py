@@ -1,0 +1,135 @@
+"""``vtslam evaluate suite`` end to end on the small simulated office: spec validation, the render cache,
+resuming, the baseline comparison and the report files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.helpers import run_cli
+from vtslam_cli.errors import InputError
+from vtslam_cli.stages import suite
+
+REPO = Path(__file__).resolve().parents[2]
+#: small and fast: the test office at 160×120, the colour histogram instead of the CNN
+FAST = ["label.detector=groundtruth", "embed.encoder=colour-logchroma", "simulate.width=160",
+        "simulate.height=120"]
+
+
+def _write_spec(folder: Path, trajectory: Path, **changes: object) -> Path:
+    spec = {"name": "office", "recordings": [{"name": "office", "trajectory": str(trajectory)}],
+            "conditions": ["cloudy"], "cameras": ["forward"], "odometry_noise": ["protocol"], "draws": [17],
+            "set": FAST, "queries": str(REPO / "tests" / "data" / "queries.yaml"), "cache": "cache"}
+    spec.update(changes)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec, allow_unicode=True), encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def suite_report(sim_office: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A spec and its report folder after one complete run."""
+    folder = tmp_path_factory.mktemp("suite")
+    spec = _write_spec(folder, sim_office)
+    report = folder / "report"
+    suite.run(suite.load_spec(spec), report)
+    return spec, report
+
+
+def test_unknown_key_missing_recording_and_bad_level_are_one_line_and_write_nothing(
+    sim_office: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report"
+    cases = {
+        "unknown key 'colour'": _write_spec(tmp_path / "a", sim_office, colour="red"),
+        "does not exist": _write_spec(tmp_path / "b", tmp_path / "nowhere"),
+        "'dusk' is not one of": _write_spec(tmp_path / "c", sim_office, conditions=["dusk"]),
+    }
+    for expected, spec in cases.items():
+        result = run_cli(capsys, ["evaluate", "suite", spec, "-o", out])
+        assert result.code == 2 and expected in result.err and len(result.err.strip().splitlines()) == 1
+        assert not out.exists()
+
+
+def test_odometry_levels_map_to_the_config_key_when_it_exists(sim_office: Path, tmp_path: Path) -> None:
+    spec_path = _write_spec(tmp_path, sim_office, odometry_noise=["2x"])
+    if "odometry_noise" in suite.load_config()["simulate"]:
+        plans = suite.plan_runs(suite.load_spec(spec_path))
+        assert plans[0].config["simulate"]["odometry_noise"] == "2x"
+    else:
+        with pytest.raises(InputError, match=r"simulate\.odometry_noise"):
+            suite.load_spec(spec_path)
+        protocol = suite.load_spec(_write_spec(tmp_path / "p", sim_office))
+        assert suite.plan_runs(protocol)[0].config["simulate"]["odometry_seed"] == 17
+
+
+def test_suite_writes_figures_per_run_mean_and_worst_and_the_report_files(suite_report: tuple[Path, Path]) -> None:
+    _, report = suite_report
+    payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
+    (record,) = payload["runs"]
+    assert record["id"] == "office-cloudy-forward-protocol-17"
+    for figure in ("segments.boundary_f1", "map.lc_recall", "map.ate_opt_m", "query.all.recall_at_1"):
+        assert figure in record["figures"]
+    assert set(payload["groups"]) == {"all forward", "cloudy forward"}
+    stats = payload["recordings"]["office cloudy forward"]["segments.boundary_f1"]
+    assert stats["mean"] == record["figures"]["segments.boundary_f1"] == stats["worst"]
+    assert "| segments.boundary_f1 | higher |" in (report / "suite.md").read_text(encoding="utf-8")
+    assert (report / record["run_dir"] / "evaluation.json").is_file()
+
+
+def test_rerun_reuses_completed_runs_and_an_interrupted_run_is_redone(suite_report: tuple[Path, Path]) -> None:
+    spec_path, report = suite_report
+    spec = suite.load_spec(spec_path)
+    renders = sorted((spec.cache_dir(report) / "renders").iterdir())
+    assert len(renders) == 1
+    stamp = renders[0].stat().st_mtime_ns
+    assert suite.run(spec, report).ran == 0
+    (report / "runs" / "office-cloudy-forward-protocol-17" / ".suite-done.json").unlink()  # as if killed
+    again = suite.run(spec, report)
+    assert again.ran == 1
+    assert renders[0].stat().st_mtime_ns == stamp  # the render came from the cache
+
+
+def test_render_cache_is_shared_across_reports(suite_report: tuple[Path, Path], tmp_path: Path) -> None:
+    spec_path, report = suite_report
+    spec = suite.load_spec(spec_path)
+    before = sorted((spec.cache_dir(report) / "renders").iterdir())
+    suite.run(spec, tmp_path / "another")
+    assert sorted((spec.cache_dir(tmp_path / "another") / "renders").iterdir()) == before
+
+
+def test_baseline_comparison_exits_3_per_regression_and_refuses_another_spec(
+    suite_report: tuple[Path, Path], sim_office: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec_path, report = suite_report
+    baseline = json.loads((report / "suite.json").read_text(encoding="utf-8"))
+    same = run_cli(capsys, ["evaluate", "suite", spec_path, "-o", report, "--baseline", report / "suite.json"])
+    assert same.code == 0 and "no regression" in same.out
+    better = json.loads(json.dumps(baseline))
+    row = better["recordings"]["office cloudy forward"]
+    row["segments.purity"]["mean"] = row["segments.purity"]["mean"] + 0.5
+    row["map.ate_opt_m"]["mean"] = row["map.ate_opt_m"]["mean"] + 5.0
+    doctored = tmp_path / "baseline.json"
+    doctored.write_text(json.dumps(better), encoding="utf-8")
+    tolerance = tmp_path / "tolerance.yaml"
+    tolerance.write_text("default: 0.05\nmeasures: {ate_opt_m: 0.5}\n", encoding="utf-8")
+    regressed = run_cli(capsys, ["evaluate", "suite", spec_path, "-o", report, "--baseline", doctored,
+                                 "--tolerance", tolerance])
+    assert regressed.code == 3
+    lines = [line for line in regressed.err.splitlines() if line.startswith("regression:")]
+    assert len(lines) == 1 and "office cloudy forward: segments.purity" in lines[0]
+    assert "(tolerance 0.05)" in lines[0]
+    assert any("improvement: office cloudy forward: map.ate_opt_m" in line for line in regressed.out.splitlines())
+    other = shutil.copy(spec_path, tmp_path / "other.yaml")
+    other_spec = yaml.safe_load(Path(other).read_text(encoding="utf-8"))
+    other_spec["draws"] = [17, 18]
+    other_spec["cache"] = str(suite.load_spec(spec_path).cache_dir(report))
+    Path(other).write_text(yaml.safe_dump(other_spec), encoding="utf-8")
+    out = tmp_path / "fresh"
+    refused = run_cli(capsys, ["evaluate", "suite", other, "-o", out, "--baseline", report / "suite.json"])
+    assert refused.code == 2 and "another spec" in refused.err and not out.exists()

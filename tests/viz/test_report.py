@@ -1,0 +1,87 @@
+"""``vtslam report``: the page parses, embeds every image as a PNG and holds every figure and table of the run."""
+
+from __future__ import annotations
+
+import base64
+import shutil
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from tests.helpers import run_cli
+from vtslam_cli.io.config import load_config
+from vtslam_cli.io.graph_store import read_graph
+from vtslam_cli.stages import pipeline
+
+REPO = Path(__file__).resolve().parents[2]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+class _Page(HTMLParser):
+    """What a reader sees: figures, tables, node strips, images and whether a script is needed."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.figures: list[str] = []
+        self.tables: list[str] = []
+        self.nodes: list[int] = []
+        self.images: list[str] = []
+        self.scripts = 0
+        self.viewport = False
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = dict(attrs)
+        if "data-figure" in a:
+            self.figures.append(str(a["data-figure"]))
+        if tag == "table":
+            self.tables.append(str(a.get("data-table")))
+        if "data-node" in a:
+            self.nodes.append(int(str(a["data-node"])))
+        if tag == "img":
+            self.images.append(str(a.get("src")))
+        if tag == "script":
+            self.scripts += 1
+        if tag == "meta" and a.get("name") == "viewport":
+            self.viewport = True
+
+
+@pytest.fixture(scope="module")
+def labelled_run(sim_office: Path, sim_office_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    run = tmp_path_factory.mktemp("report") / "run"
+    shutil.copytree(sim_office_run, run)  # the descriptors: embedding is the slow step
+    pipeline.run(load_config((), ("label.detector=groundtruth",)), sim_office, run)
+    return run
+
+
+def test_report_holds_every_figure_and_table_of_the_run(
+    labelled_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report.html"
+    result = run_cli(capsys, ["report", labelled_run, "-o", out, "--queries", REPO / "tests/data/queries.yaml"])
+    assert result.code == 0, result.err
+    page = _Page()
+    page.feed(out.read_text(encoding="utf-8"))
+    assert {"map", "lambda2", "segments", "keyframes"} <= set(page.figures)
+    assert {"labels", "evaluate segments", "evaluate map", "evaluate query"} <= set(page.tables)
+    graph = read_graph(labelled_run)
+    assert sorted(page.nodes) == sorted(graph.node_id.tolist())  # a keyframe strip per node
+    assert page.images and page.scripts == 0 and page.viewport
+    for src in page.images:  # every image embedded, none broken
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1]).startswith(PNG)
+
+
+def test_report_of_a_partial_run_says_what_is_missing(sim_office_run: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    shutil.copytree(sim_office_run, run)
+    result = run_cli(capsys, ["report", run])
+    assert result.code == 0, result.err
+    text = (run / "report.html").read_text(encoding="utf-8")
+    assert "not in this run" in text and "vtslam build-graph" in text
+
+
+def test_report_of_a_folder_that_is_no_run_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    result = run_cli(capsys, ["report", tmp_path, "-o", tmp_path / "r.html"])
+    assert result.code == 2 and "not a run folder" in result.err and not (tmp_path / "r.html").exists()

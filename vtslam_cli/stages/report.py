@@ -1,0 +1,192 @@
+"""What ``vtslam report RUN`` shows of a run folder: its artefacts and every ``evaluate`` table.
+
+This module gathers (reads artefacts, runs the evaluations the run supports); ``viz.report`` draws
+the figures and writes the page. A run folder holds whatever stages ran: the report shows what is
+there and says which parts are missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vtslam_cli.core.floorplan import Floorplan
+from vtslam_cli.core.frames import Frames
+from vtslam_cli.core.mapping.graph import Graph, Trajectory
+from vtslam_cli.core.semantics.semantic import QueryConfig
+from vtslam_cli.errors import InputError
+from vtslam_cli.io.artefacts import read_manifest
+from vtslam_cli.io.config import load_config, section
+from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.graph_store import read_graph, read_trajectory
+from vtslam_cli.io.labels_store import NodeLabel, read_queries
+from vtslam_cli.io.schemas import FRAMES, LABELS, NODES, SEGMENTS, TRAJECTORY
+from vtslam_cli.io.segments_table import read_segment_frames, read_segments
+from vtslam_cli.stages import build_graph as graph_stage
+from vtslam_cli.stages import segment as segment_stage
+
+__all__ = ["EVALUATION_FILE", "Lambda2Series", "ReportTable", "RunContent", "collect", "evaluation_tables",
+           "keyframe_paths"]
+
+#: where ``vtslam evaluate suite`` leaves a run's evaluations (read instead of recomputing them)
+EVALUATION_FILE = "evaluation.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class ReportTable:
+    """One table of the page: a title, column names and rows of text."""
+
+    title: str
+    columns: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class Lambda2Series:
+    """λ2 per frame with what the λ2 figure marks."""
+
+    lambda2: np.ndarray
+    window: int
+    gamma: float
+    delta: float
+    valleys: np.ndarray
+    boundaries: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class RunContent:
+    """Everything the report of one run folder shows (None: the stage did not run)."""
+
+    run_dir: Path
+    frames: Frames
+    floorplan: Floorplan | None
+    lambda2: Lambda2Series | None
+    segment_of_frame: np.ndarray | None  # (N,) segment per frame
+    representatives: np.ndarray | None
+    graph: Graph | None
+    trajectory: Trajectory | None
+    labels: tuple[NodeLabel, ...] | None
+    tables: tuple[ReportTable, ...]
+    missing: tuple[str, ...]  # parts the run does not have, in words
+
+    @property
+    def title(self) -> str:
+        return f"{self.frames.sequence} — {self.run_dir.name}"
+
+
+def _fmt(value: object) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return "—" if not math.isfinite(value) else f"{value:.3f}"
+    return str(value)
+
+
+def evaluation_tables(evaluation: Mapping[str, Any]) -> tuple[ReportTable, ...]:
+    """The tables of ``evaluate segments``, ``evaluate map`` and ``evaluate query`` from their JSON payloads."""
+    tables: list[ReportTable] = []
+    for stage, title in (("segments", "evaluate segments"), ("map", "evaluate map")):
+        payload = evaluation.get(stage)
+        if payload:
+            rows = tuple((key.replace("_", " "), _fmt(value)) for key, value in payload.items()
+                         if not isinstance(value, (list, dict)))
+            tables.append(ReportTable(title, ("measure", "value"), rows))
+    queries = evaluation.get("query")
+    if queries:
+        measures = [k for k in next(iter(queries.values())) if k not in ("language", "curve")]
+        rows = tuple((lang, *(_fmt(r.get(m)) for m in measures)) for lang, r in queries.items())
+        tables.append(ReportTable("evaluate query", ("language", *(m.replace("_", " ") for m in measures)), rows))
+    return tuple(tables)
+
+
+def _evaluate(run_dir: Path, queries: Path | None, has_segments: bool, has_graph: bool, has_labels: bool
+              ) -> dict[str, Any]:
+    """The evaluations this run supports, computed now (a run without ground truth has none)."""
+    out: dict[str, Any] = {}
+    try:
+        if has_segments:
+            out["segments"] = segment_stage.evaluate(run_dir).as_dict()
+        if has_graph:
+            out["map"] = graph_stage.evaluate(run_dir).as_dict()
+    except InputError:
+        pass  # no ground truth to evaluate against: the page shows the figures only
+    if queries is not None and has_labels:
+        from vtslam_cli.stages.query import QueryEngine, load_semantic_map
+
+        engine = QueryEngine(load_semantic_map(run_dir), section(load_config(), "query", QueryConfig))
+        out["query"] = {lang: {k: v for k, v in dataclasses.asdict(r).items() if k != "curve"}
+                        for lang, r in engine.evaluate(read_queries(queries)).items()}
+    return out
+
+
+def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
+    """Read what ``run_dir`` holds. ``queries``: a query file to evaluate (else ``evaluation.json``'s, if any)."""
+    run_dir = Path(run_dir)
+    if not FRAMES.path(run_dir).is_file():
+        raise InputError(f"{run_dir}: not a run folder (no {FRAMES.path(run_dir).name}); run vtslam run first")
+    frames, _ = read_frames(run_dir)
+    missing: list[str] = []
+    floorplan = segment_stage.floorplan_of(run_dir) if frames.has_gt else None
+    lambda2 = segment_of_frame = representatives = None
+    has_segments = SEGMENTS.path(run_dir).is_file()
+    if has_segments:
+        per_frame, manifest = read_segment_frames(run_dir)
+        segments, _ = read_segments(run_dir)
+        conf = read_manifest(SEGMENTS.path(run_dir)).config
+        lambda2 = Lambda2Series(per_frame.lambda2, int(manifest.extra["window"]), float(conf["gamma"]),
+                                float(conf["delta"]), per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
+        segment_of_frame, representatives = per_frame.segment, np.asarray(segments.representative)
+    else:
+        missing.append("segments (vtslam segment)")
+    graph = trajectory = None
+    has_graph = NODES.path(run_dir).is_file()
+    if has_graph:
+        graph = read_graph(run_dir)
+        trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).is_file() else None
+        if floorplan is None:
+            floorplan = graph_stage.floorplan_for(run_dir, None)
+    else:
+        missing.append("map (vtslam build-graph)")
+    labels = None
+    has_labels = has_graph and LABELS.path(run_dir).is_file()
+    if has_labels:
+        from vtslam_cli.stages.query import load_semantic_map
+
+        labels = load_semantic_map(run_dir).labels
+    else:
+        missing.append("labels (vtslam label)")
+    saved = run_dir / EVALUATION_FILE
+    if saved.is_file() and queries is None:
+        try:
+            evaluation = json.loads(saved.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise InputError(f"{saved}: unreadable; delete it or rerun the suite") from None
+    else:
+        evaluation = _evaluate(run_dir, queries, has_segments, has_graph, has_labels)
+    return RunContent(run_dir, frames, floorplan, lambda2, segment_of_frame, representatives, graph, trajectory,
+                      labels, evaluation_tables(evaluation), tuple(missing))
+
+
+def keyframe_paths(content: RunContent, per_node: int = 4) -> list[tuple[int, list[Path]]]:
+    """Up to ``per_node`` keyframe image paths of each node (spread over its keyframes), in node order."""
+    if content.graph is None:
+        return []
+    out: list[tuple[int, list[Path]]] = []
+    paths = content.frames.image_path
+    for node, frames in zip(content.graph.node_id.tolist(), content.graph.keyframes, strict=True):
+        chosen: Sequence[int] = frames
+        if len(frames) > per_node:
+            picks = np.linspace(0, len(frames) - 1, per_node).round().astype(int)
+            chosen = [frames[i] for i in picks]
+        out.append((int(node), [Path(p) for p in (paths[i] for i in chosen if 0 <= i < len(paths)) if p]))
+    return out
