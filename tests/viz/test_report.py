@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import base64
-import shutil
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -46,11 +45,14 @@ class _Page(HTMLParser):
             self.viewport = True
 
 
+#: the colour histogram instead of the CNN: the page, not the descriptor, is under test
+FAST = ("label.detector=groundtruth", "embed.encoder=colour-logchroma")
+
+
 @pytest.fixture(scope="module")
-def labelled_run(sim_office: Path, sim_office_run: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def labelled_run(sim_office: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     run = tmp_path_factory.mktemp("report") / "run"
-    shutil.copytree(sim_office_run, run)  # the descriptors: embedding is the slow step
-    pipeline.run(load_config((), ("label.detector=groundtruth",)), sim_office, run)
+    pipeline.run(load_config((), FAST), sim_office, run)
     return run
 
 
@@ -72,14 +74,14 @@ def test_report_holds_every_figure_and_table_of_the_run(
         assert base64.b64decode(src.split(",", 1)[1]).startswith(PNG)
 
 
-def test_report_of_a_partial_run_says_what_is_missing(sim_office_run: Path, tmp_path: Path,
+def test_report_of_a_partial_run_says_what_is_missing(sim_office: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run"
-    shutil.copytree(sim_office_run, run)
+    pipeline.run(load_config((), FAST), sim_office, run, until=pipeline.Step.SEGMENT)
     result = run_cli(capsys, ["report", run])
     assert result.code == 0, result.err
     text = (run / "report.html").read_text(encoding="utf-8")
-    assert "not in this run" in text and "vtslam build-graph" in text
+    assert "not in this run" in text and "vtslam build-graph" in text and "lambda2" in text
 
 
 def test_report_of_a_folder_that_is_no_run_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -37,7 +37,7 @@ def evaluate_suite_command(
     allowed = stage.load_tolerance(tolerance) if tolerance is not None else Tolerance(0.05)
     total = len(stage.plan_runs(spec))
 
-    def announce(done: int, count: int, note: str) -> None:
+    def announce(done: int, count: int, note: str = "") -> None:
         if note and done < count:
             console.print(f"[{done + 1}/{count}] {note}", highlight=False)
 

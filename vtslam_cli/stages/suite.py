@@ -456,7 +456,10 @@ def run(
                      "run_dir": f"runs/{plan.run_id}", "seconds": seconds, "figures": _figures(evaluation)})
         run_dirs.append(run_dir)
     progress(len(plans), len(plans), "")
-    vpr = _vpr(spec, report_dir, progress) if spec.vpr else {}
+    vpr: dict[str, dict[str, float | None]] = {}
+    if spec.vpr:
+        with nullcontext(no_progress) if step_progress is None else step_progress("evaluate vpr") as bar:
+            vpr = _vpr(spec, report_dir, bar)
     payload = _payload(spec, plans, runs, vpr, time.perf_counter() - started)
     json_path = write_json(report_dir / "suite.json", payload)
     markdown_path = report_dir / "suite.md"
@@ -484,7 +487,8 @@ def _payload(spec: SuiteSpec, plans: Sequence[RunPlan], runs: Sequence[Mapping[s
     return {
         "format": _FORMAT,
         "spec": {"name": spec.name, "id": spec.spec_id, "path": str(spec.path)},
-        "wall_s": wall_s,
+        "wall_s": wall_s,  # of this invocation (completed runs are reused)
+        "run_seconds_total": sum(r["seconds"] or 0.0 for r in runs),  # every run's own time, when it ran
         "runs": list(runs),
         "recordings": {cell: summarise(figures) for cell, figures in cells.items()},
         "groups": {group: summarise(figures) for group, figures in groups.items()},
@@ -505,7 +509,8 @@ def markdown(payload: Mapping[str, Any]) -> str:
     """``suite.md``: the group table (mean, worst in brackets), the recording table and VPR."""
     spec = payload["spec"]
     lines = [f"# Suite {spec['name']} ({spec['id']})", "",
-             f"{len(payload['runs'])} runs; wall time {payload['wall_s']:.0f} s (this invocation). "
+             f"{len(payload['runs'])} runs; {payload['run_seconds_total']:.0f} s of run time in all, "
+             f"{payload['wall_s']:.0f} s wall time for this invocation (completed runs are reused). "
              "Each cell: mean over the runs (worst in brackets; worst respects each measure's direction).", ""]
     for title, table in (("Groups (over recordings, conditions and draws)", payload["groups"]),
                          ("Recordings (over draws)", payload["recordings"])):
