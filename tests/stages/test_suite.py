@@ -3,6 +3,7 @@ resuming, the baseline comparison and the report files."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 import yaml
 
 from tests.helpers import run_cli
+from tests.viz.test_report import Page, assert_self_contained
 from vtslam_cli.errors import InputError
 from vtslam_cli.stages import suite
 
@@ -133,3 +135,69 @@ def test_baseline_comparison_exits_3_per_regression_and_refuses_another_spec(
     out = tmp_path / "fresh"
     refused = run_cli(capsys, ["evaluate", "suite", other, "-o", out, "--baseline", report / "suite.json"])
     assert refused.code == 2 and "another spec" in refused.err and not out.exists()
+
+
+class _Interrupt(Exception):
+    """Stands for the Ctrl-C or kill that stops a suite half-way."""
+
+
+def test_a_suite_interrupted_in_its_second_run_resumes_where_it_stopped(
+    suite_report: tuple[Path, Path], sim_office: Path, tmp_path: Path
+) -> None:
+    _, done = suite_report
+    report = tmp_path / "report"
+    shutil.copytree(done, report)  # the first draw is complete, as in the fixture
+    spec = suite.load_spec(_write_spec(tmp_path / "spec", sim_office, draws=[17, 18],
+                                       cache=str(suite.load_spec(suite_report[0]).cache_dir(done))))
+    steps: list[str] = []
+
+    def stop_in_segment(step: str) -> contextlib.AbstractContextManager[object]:
+        steps.append(step)
+        if step == "segment":
+            raise _Interrupt  # killed after the second run's frames and descriptors were written
+        return contextlib.nullcontext(lambda *_: None)
+
+    with pytest.raises(_Interrupt):
+        suite.run(spec, report, step_progress=stop_in_segment)
+    second = report / "runs" / "office-cloudy-forward-protocol-18"
+    assert (second / "descriptors.npz").is_file() and not (second / ".suite-done.json").exists()
+    assert "simulate" in steps  # the second draw was rendered (its odometry differs)
+    resumed = suite.run(spec, report)
+    assert resumed.ran == 1  # only the interrupted run; the first draw was reused
+    payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
+    assert [r["seed"] for r in payload["runs"]] == [17, 18]
+    assert payload["recordings"]["office cloudy forward"]["map.nodes"]["n"] == 2
+
+
+def test_the_cache_folder_comes_from_the_spec_then_the_environment(
+    suite_report: tuple[Path, Path], sim_office: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec_path, _ = suite_report
+    named = suite.load_spec(spec_path)
+    monkeypatch.setenv(suite.CACHE_ENV, str(tmp_path / "env-cache"))
+    assert named.cache_dir(tmp_path / "r") == named.cache
+    unnamed = suite.load_spec(_write_spec(tmp_path / "s", sim_office, cache=None))
+    assert unnamed.cache_dir(tmp_path / "r") == (tmp_path / "env-cache").resolve()
+    monkeypatch.delenv(suite.CACHE_ENV)
+    assert unnamed.cache_dir(tmp_path / "r") == (tmp_path / ".vtslam-cache").resolve()
+
+
+def test_index_links_one_report_per_run_holding_every_figure_and_table(
+    suite_report: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec_path, done = suite_report
+    report = tmp_path / "report"
+    shutil.copytree(done, report)  # complete runs written without a page (the stage API writes none)
+    result = run_cli(capsys, ["evaluate", "suite", spec_path, "-o", report])
+    assert result.code == 0, result.err
+    index = Page()
+    index.feed((report / "index.html").read_text(encoding="utf-8"))
+    assert {"groups", "runs"} <= set(index.tables) and index.scripts == 0 and index.viewport
+    payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
+    assert index.links == [f"{r['run_dir']}/report.html" for r in payload["runs"]]
+    for link in index.links:
+        page = Page()
+        page.feed((report / link).read_text(encoding="utf-8"))
+        assert {"map", "lambda2", "segments", "keyframes"} <= set(page.figures)
+        assert {"labels", "evaluate segments", "evaluate map", "evaluate query"} <= set(page.tables)
+        assert_self_contained(page)

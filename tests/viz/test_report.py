@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[2]
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
-class _Page(HTMLParser):
+class Page(HTMLParser):
     """What a reader sees: figures, tables, node strips, images and whether a script is needed."""
 
     def __init__(self) -> None:
@@ -26,6 +26,7 @@ class _Page(HTMLParser):
         self.tables: list[str] = []
         self.nodes: list[int] = []
         self.images: list[str] = []
+        self.links: list[str] = []
         self.scripts = 0
         self.viewport = False
 
@@ -39,6 +40,8 @@ class _Page(HTMLParser):
             self.nodes.append(int(str(a["data-node"])))
         if tag == "img":
             self.images.append(str(a.get("src")))
+        if tag == "a" and a.get("href"):
+            self.links.append(str(a["href"]))
         if tag == "script":
             self.scripts += 1
         if tag == "meta" and a.get("name") == "viewport":
@@ -62,14 +65,19 @@ def test_report_holds_every_figure_and_table_of_the_run(
     out = tmp_path / "report.html"
     result = run_cli(capsys, ["report", labelled_run, "-o", out, "--queries", REPO / "tests/data/queries.yaml"])
     assert result.code == 0, result.err
-    page = _Page()
+    page = Page()
     page.feed(out.read_text(encoding="utf-8"))
     assert {"map", "lambda2", "segments", "keyframes"} <= set(page.figures)
     assert {"labels", "evaluate segments", "evaluate map", "evaluate query"} <= set(page.tables)
     graph = read_graph(labelled_run)
     assert sorted(page.nodes) == sorted(graph.node_id.tolist())  # a keyframe strip per node
+    assert_self_contained(page)
+
+
+def assert_self_contained(page: Page) -> None:
+    """Every image embedded as a PNG that decodes (none broken), no script, a viewport for phones."""
     assert page.images and page.scripts == 0 and page.viewport
-    for src in page.images:  # every image embedded, none broken
+    for src in page.images:
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1]).startswith(PNG)
 

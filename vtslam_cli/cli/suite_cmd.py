@@ -43,6 +43,9 @@ def evaluate_suite_command(
 
     result = stage.run(spec, out, progress=announce, step_progress=lazy_progress_bar,
                        on_run_done=lambda run_dir: write_run_report(run_dir))
+    for run_dir in result.run_dirs:  # runs completed by an earlier invocation that wrote no page
+        if not (run_dir / "report.html").is_file():
+            write_run_report(run_dir)
     index = write_suite_index(out, result.payload, stage.HEADLINE)
     _print_groups(result.payload)
     console.print(f"{total} runs ({result.ran} computed now) in {result.payload['wall_s']:.0f} s → "

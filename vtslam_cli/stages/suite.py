@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import nullcontext
@@ -51,6 +52,7 @@ from vtslam_cli.stages import vpr as vpr_stage
 from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
 __all__ = [
+    "CACHE_ENV",
     "CAMERAS",
     "CONDITIONS",
     "HEADLINE",
@@ -66,6 +68,8 @@ __all__ = [
     "run",
 ]
 
+#: the render cache folder when the spec names none (a spec's ``cache`` wins)
+CACHE_ENV = "VTSLAM_SUITE_CACHE"
 CONDITIONS = ("cloudy", "sunny", "night")
 CAMERAS = ("forward", "panoramic")
 #: the agreed values of ``simulate.odometry_noise`` (the key may not exist yet in this version)
@@ -118,8 +122,14 @@ class SuiteSpec:
     spec_id: str  # hash of what the spec asks for: a baseline of another spec is refused
 
     def cache_dir(self, report_dir: Path) -> Path:
-        """Where renders are cached: the spec's ``cache`` or ``REPORT/../.vtslam-cache``."""
-        return self.cache if self.cache is not None else Path(report_dir).resolve().parent / ".vtslam-cache"
+        """Where renders are cached: the spec's ``cache``, else ``$VTSLAM_SUITE_CACHE``, else
+        ``REPORT/../.vtslam-cache`` (one cache for every report folder beside it)."""
+        if self.cache is not None:
+            return self.cache
+        from_env = os.environ.get(CACHE_ENV)
+        if from_env:
+            return Path(from_env).expanduser().resolve()
+        return Path(report_dir).resolve().parent / ".vtslam-cache"
 
 
 @dataclasses.dataclass(frozen=True)
