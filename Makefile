@@ -30,9 +30,11 @@ bench: install
 demo: install
 	$(BIN)/vtslam demo --out $(DEMO_DIR)
 
-# The part-A suite (the numbers the issues quote) into $(EVAL_DIR)/part-a; renders cached in $(EVAL_DIR)/.vtslam-cache.
+# The part-A suite (the numbers the issues quote) into $(EVAL_DIR)/part-a; renders cached in $(EVAL_DIR)/.vtslam-cache
+# (or $$VTSLAM_SUITE_CACHE). SUITE=part-a-cloudy runs its cloudy forward third.
+SUITE ?= part-a
 eval: install
-	$(BIN)/vtslam evaluate suite $(SUITES)/part-a.yaml -o $(EVAL_DIR)/part-a
+	$(BIN)/vtslam evaluate suite $(SUITES)/$(SUITE).yaml -o $(EVAL_DIR)/$(SUITE)
 
 # The CI suite against its committed baseline (what .ci/run runs after make test).
 ci-suite: install
@@ -40,9 +42,12 @@ ci-suite: install
 		--tolerance $(SUITES)/ci-tolerance.yaml
 
 # Regenerate the CI baseline after a change meant to move the figures (review the diff before committing).
+# Every run is recomputed (a run folder is fresh by its config, not by the code that made it); the renders
+# come from the cache unless VTSLAM_SUITE_CACHE points elsewhere.
 ci-baseline: install
-	$(BIN)/vtslam evaluate suite $(SUITES)/ci.yaml -o $(EVAL_DIR)/ci
-	cp $(EVAL_DIR)/ci/suite.json $(SUITES)/ci-baseline.json
+	rm -rf $(EVAL_DIR)/ci-baseline
+	$(BIN)/vtslam evaluate suite $(SUITES)/ci.yaml -o $(EVAL_DIR)/ci-baseline
+	cp $(EVAL_DIR)/ci-baseline/suite.json $(SUITES)/ci-baseline.json
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) $(EVAL_DIR) .pytest_cache .ruff_cache

@@ -77,7 +77,7 @@ class RunContent:
 
     @property
     def title(self) -> str:
-        return f"{self.frames.sequence} — {self.run_dir.name}"
+        return self.run_dir.name
 
 
 def _fmt(value: object) -> str:

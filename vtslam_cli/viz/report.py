@@ -28,18 +28,22 @@ _CSS = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 0 auto; max-width: 1200px;
        padding: 0.8rem; color: #222; line-height: 1.4; }
 h1 { font-size: 1.4rem; word-break: break-word; } h2 { font-size: 1.15rem; margin-top: 1.6rem; }
-figure { margin: 0.6rem 0; } figure img { max-width: 100%; height: auto; display: block; border: 1px solid #ddd; }
+figure { margin: 0.6rem 0; overflow-x: auto; -webkit-overflow-scrolling: touch; }
+figure img { max-width: 100%; height: auto; display: block; border: 1px solid #ddd; }
 figcaption { font-size: 0.85rem; color: #555; }
 .scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; margin: 0.4rem 0 1rem; }
 table { border-collapse: collapse; font-size: 0.85rem; }
 th, td { border: 1px solid #ccc; padding: 0.2rem 0.45rem; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
-.node { margin: 0.5rem 0; } .node p { margin: 0.1rem 0; font-size: 0.85rem; }
+.nodes { display: flex; flex-wrap: wrap; gap: 0.4rem 1.2rem; }
+.node { margin: 0.3rem 0; } .node p { margin: 0.1rem 0; font-size: 0.85rem; }
 .strip { display: flex; flex-wrap: wrap; gap: 4px; }
-.strip img { height: 72px; width: auto; max-width: 48%; border: 1px solid #ccc; }
+.strip img { height: 72px; width: auto; max-width: 30vw; border: 1px solid #ccc; }
+.sub { color: #555; font-size: 0.9rem; margin-top: -0.5rem; word-break: break-word; }
 .note { color: #8a5a00; font-size: 0.9rem; }
 nav a { margin-right: 0.8rem; }
-@media (max-width: 600px) { body { padding: 0.5rem; } h1 { font-size: 1.15rem; } table { font-size: 0.78rem; } }
+@media (max-width: 600px) { body { padding: 0.5rem; } h1 { font-size: 1.15rem; } table { font-size: 0.78rem; }
+  figure.wide img { max-width: none; width: 900px; } figure.plan img { max-width: none; width: 600px; } }
 """
 
 
@@ -47,12 +51,13 @@ def _png_data(png: bytes) -> str:
     return "data:image/png;base64," + base64.b64encode(png).decode("ascii")
 
 
-def page(title: str, body: str) -> str:
+def page(title: str, body: str, subtitle: str = "") -> str:
     """A whole HTML document around ``body``."""
+    sub = f"<p class=\"sub\">{html.escape(subtitle)}</p>\n" if subtitle else ""
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
             f"<title>{html.escape(title)}</title><style>{_CSS}</style></head>\n<body>\n"
-            f"<h1>{html.escape(title)}</h1>\n{body}\n</body></html>\n")
+            f"<h1>{html.escape(title)}</h1>\n{sub}{body}\n</body></html>\n")
 
 
 def _is_number(text: str) -> bool:
@@ -80,9 +85,15 @@ def table_html(table: ReportTable, *, links: Sequence[str] | None = None) -> str
             "</tbody></table></div>")
 
 
+#: how each figure is laid out on a phone: a wide series or a plan, both shown at a readable width that
+#: scrolls sideways rather than shrunk to the screen
+_SHAPE = {"map": "plan", "segments": "plan", "lambda2": "wide"}
+
+
 def _figure(name: str, png: bytes, caption: str) -> str:
-    return (f"<figure data-figure=\"{html.escape(name)}\"><img src=\"{_png_data(png)}\" alt=\"{html.escape(caption)}\">"
-            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    shape = _SHAPE.get(name, "plan")
+    return (f"<figure class=\"{shape}\" data-figure=\"{html.escape(name)}\"><img src=\"{_png_data(png)}\" "
+            f"alt=\"{html.escape(caption)}\"><figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
 def _thumbnail(path: Path, height: int = 72) -> bytes | None:
@@ -155,7 +166,8 @@ def _keyframe_strips(content: RunContent) -> str:
                       f"<div class=\"strip\">{''.join(images)}</div></div>")
     if not blocks:
         return ""
-    return "<h2>keyframes per node</h2>\n<section data-figure=\"keyframes\">" + "\n".join(blocks) + "</section>"
+    return ("<h2>keyframes per node</h2>\n<section class=\"nodes\" data-figure=\"keyframes\">" + "\n".join(blocks)
+            + "</section>")
 
 
 def run_report_html(content: RunContent) -> str:
@@ -171,7 +183,7 @@ def run_report_html(content: RunContent) -> str:
         parts.append(table_html(labels))
     parts.append(_keyframe_strips(content))
     parts += [table_html(t) for t in content.tables]
-    return page(content.title, "\n".join(p for p in parts if p))
+    return page(content.title, "\n".join(p for p in parts if p), subtitle=f"sequence {content.frames.sequence}")
 
 
 def write_run_report(run_dir: Path, out: Path | None = None, *, queries: Path | None = None) -> Path:

@@ -1,0 +1,18 @@
+# A third of part-a.yaml for a loaded 2-core machine: the 4 part-A routes, cloudy, forward camera,
+# the same 3 odometry draws (12 runs, about an hour there). The runs are the same as part-a.yaml's
+# cloudy forward runs, so the figures match that cell of the full suite.
+#   make eval SUITE=part-a-cloudy
+name: part-a-cloudy
+data_root: ../../../shared/data/cold
+recordings:
+  - cold-freiburg_part_a_seq1_cloudy1
+  - cold-freiburg_part_a_seq2_cloudy1
+  - cold-saarbruecken_part_a_seq1_cloudy1
+  - cold-saarbruecken_part_a_seq2_cloudy1
+conditions: [cloudy]
+cameras: [forward]
+odometry_noise: [protocol]
+draws: [17, 18, 19]
+set: [label.detector=groundtruth]
+queries: ../../tests/data/queries_cold_a.yaml
+vpr: [../../../shared/data/vpr-corridor]
