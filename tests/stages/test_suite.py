@@ -192,7 +192,8 @@ def test_index_links_one_report_per_run_holding_every_figure_and_table(
     assert result.code == 0, result.err
     index = Page()
     index.feed((report / "index.html").read_text(encoding="utf-8"))
-    assert {"groups", "runs"} <= set(index.tables) and index.scripts == 0 and index.viewport
+    assert {"groups", "recordings (over draws)", "runs"} <= set(index.tables) and index.scripts == 0
+    assert index.viewport
     payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
     assert index.links == [f"{r['run_dir']}/report.html" for r in payload["runs"]]
     for link in index.links:
@@ -201,3 +202,18 @@ def test_index_links_one_report_per_run_holding_every_figure_and_table(
         assert {"map", "lambda2", "segments", "keyframes"} <= set(page.figures)
         assert {"labels", "evaluate segments", "evaluate map", "evaluate query"} <= set(page.tables)
         assert_self_contained(page)
+
+
+@pytest.mark.parametrize("name", ["part-a", "part-a-cloudy", "ci"])
+def test_the_shipped_specs_load(name: str, cold_dir: Path) -> None:
+    spec = suite.load_spec(REPO / "configs" / "suites" / f"{name}.yaml")
+    assert spec.name == name and suite.plan_runs(spec)
+
+
+def test_the_committed_ci_baseline_is_of_the_ci_spec(cold_dir: Path) -> None:
+    """What .ci/run compares against: regenerate it with `make ci-baseline` whenever ci.yaml changes."""
+    folder = REPO / "configs" / "suites"
+    spec = suite.load_spec(folder / "ci.yaml")
+    baseline = suite.load_baseline(folder / "ci-baseline.json", spec)
+    assert [r["id"] for r in baseline["runs"]] == [p.run_id for p in suite.plan_runs(spec)]
+    suite.load_tolerance(folder / "ci-tolerance.yaml")

@@ -61,6 +61,9 @@ def page(title: str, body: str, subtitle: str = "") -> str:
 
 
 def _is_number(text: str) -> bool:
+    """Numbers (and the dash of a missing one) are right-aligned."""
+    if text == "—":
+        return True
     try:
         float(text.replace(",", ""))
     except ValueError:
@@ -213,8 +216,14 @@ def suite_index_html(payload: Mapping[str, Any], headline: Sequence[str]) -> str
     names = list(groups)
     group_rows = tuple((f, direction_of(f).value, *(_stat(groups[n].get(f)) for n in names))
                        for f in headline if any(f in groups[n] for n in names))
-    parts = [f"<p>{len(payload['runs'])} runs; each cell: mean over the runs, worst in brackets.</p>",
-             table_html(ReportTable("groups", ("figure", "better", *names), group_rows))]
+    cells = payload["recordings"]
+    cell_names = list(cells)
+    cell_rows = tuple((f, direction_of(f).value, *(_stat(cells[n].get(f)) for n in cell_names))
+                      for f in headline if any(f in cells[n] for n in cell_names))
+    parts = [f"<p>{len(payload['runs'])} runs, {payload['run_seconds_total']:.0f} s of run time in all. Each cell: "
+             "mean over the runs, worst in brackets (in the measure's bad direction).</p>",
+             table_html(ReportTable("groups", ("figure", "better", *names), group_rows)),
+             table_html(ReportTable("recordings (over draws)", ("figure", "better", *cell_names), cell_rows))]
     if payload.get("vpr"):
         vnames = list(payload["vpr"])
         figures = sorted({f for n in vnames for f in payload["vpr"][n]})
