@@ -1,5 +1,5 @@
 # A third of part-a.yaml for a loaded 2-core machine: the 4 part-A routes, cloudy, forward camera,
-# the same 3 odometry draws (12 runs, about an hour there). The runs are the same as part-a.yaml's
+# the same 3 odometry draws (12 runs; 10-20 min each on the loaded VM). The runs are the same as part-a.yaml's
 # cloudy forward runs, so the figures match that cell of the full suite.
 #   make eval SUITE=part-a-cloudy
 name: part-a-cloudy
