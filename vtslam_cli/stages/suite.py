@@ -195,34 +195,37 @@ def _recording_name(folder: Path) -> str:
     return name
 
 
+def _read_recording(spec_path: Path, entry: object, data_root: Path) -> Recording:
+    """One entry of ``recordings``: a trajectory path, or ``{trajectory|dataset: PATH, name: WORD}``."""
+    if isinstance(entry, str):
+        entry = {"trajectory": entry}
+    if not isinstance(entry, dict):
+        raise _fail(spec_path, f"a recording must be a path or a mapping, got {entry!r}")
+    unknown = sorted(set(entry) - _RECORDING_KEYS)
+    if unknown:
+        known = ", ".join(sorted(_RECORDING_KEYS))
+        raise _fail(spec_path, f"unknown key {unknown[0]!r} in a recording (known: {known})")
+    if ("trajectory" in entry) == ("dataset" in entry):
+        raise _fail(spec_path, f"a recording needs exactly one of trajectory or dataset, got {entry!r}")
+    rendered = "trajectory" in entry
+    raw = entry["trajectory" if rendered else "dataset"]
+    if not isinstance(raw, str):
+        raise _fail(spec_path, f"a recording's path must be text, got {raw!r}")
+    path = (data_root / raw).resolve()
+    present = (path / "localization" / "places.lst").is_file() if rendered else path.is_dir()
+    if not present:
+        why = f"{path}: no localization/places.lst" if rendered else str(path)
+        raise _fail(spec_path, f"recording {raw!r} does not exist ({why})")
+    name = entry.get("name", _recording_name(path))
+    if not isinstance(name, str) or not name or any(c in name for c in "/ \\"):
+        raise _fail(spec_path, f"a recording's name must be a word, got {name!r}")
+    return Recording(name, path, rendered)
+
+
 def _read_recordings(spec_path: Path, entries: object, data_root: Path) -> tuple[Recording, ...]:
     if not isinstance(entries, list) or not entries:
         raise _fail(spec_path, "recordings must be a non-empty list")
-    out: list[Recording] = []
-    for entry in entries:
-        if isinstance(entry, str):
-            entry = {"trajectory": entry}
-        if not isinstance(entry, dict):
-            raise _fail(spec_path, f"a recording must be a path or a mapping, got {entry!r}")
-        unknown = sorted(set(entry) - _RECORDING_KEYS)
-        if unknown:
-            raise _fail(spec_path, f"unknown key {unknown[0]!r} in a recording (known: "
-                                   f"{', '.join(sorted(_RECORDING_KEYS))})")
-        if ("trajectory" in entry) == ("dataset" in entry):
-            raise _fail(spec_path, f"a recording needs exactly one of trajectory or dataset, got {entry!r}")
-        rendered = "trajectory" in entry
-        raw = entry["trajectory" if rendered else "dataset"]
-        if not isinstance(raw, str):
-            raise _fail(spec_path, f"a recording's path must be text, got {raw!r}")
-        path = (data_root / raw).resolve()
-        if rendered and not (path / "localization" / "places.lst").is_file():
-            raise _fail(spec_path, f"recording {raw!r} does not exist ({path}: no localization/places.lst)")
-        if not rendered and not path.is_dir():
-            raise _fail(spec_path, f"recording {raw!r} does not exist ({path})")
-        name = entry.get("name", _recording_name(path))
-        if not isinstance(name, str) or not name or any(c in name for c in "/ \\"):
-            raise _fail(spec_path, f"a recording's name must be a word, got {name!r}")
-        out.append(Recording(name, path, rendered))
+    out = [_read_recording(spec_path, entry, data_root) for entry in entries]
     names = [r.name for r in out]
     duplicate = next((n for n in names if names.count(n) > 1), None)
     if duplicate is not None:
@@ -235,9 +238,7 @@ def _has_noise_key() -> bool:
     return "odometry_noise" in load_config()["simulate"]
 
 
-def load_spec(path: Path) -> SuiteSpec:
-    """Read and validate a suite spec: unknown keys, missing recordings and bad values are refused."""
-    path = Path(path)
+def _read_yaml(path: Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -249,11 +250,10 @@ def load_spec(path: Path) -> SuiteSpec:
     unknown = sorted(set(data) - _SPEC_KEYS)
     if unknown:
         raise _fail(path, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(_SPEC_KEYS))})")
-    here = path.resolve().parent
-    data_root = here / str(data.get("data_root", "."))
-    recordings = _read_recordings(path, data.get("recordings"), data_root)
-    conditions = _choices(path, "conditions", _list_of(path, data, "conditions", str, ["cloudy"]), CONDITIONS)
-    cameras = _choices(path, "cameras", _list_of(path, data, "cameras", str, ["forward"]), CAMERAS)
+    return data
+
+
+def _read_levels(path: Path, data: Mapping[str, Any]) -> tuple[str, ...]:
     levels = _choices(path, "odometry_noise", _list_of(path, data, "odometry_noise", str, [TODAYS_LEVEL]),
                       ODOMETRY_LEVELS)
     if not _has_noise_key():
@@ -261,9 +261,11 @@ def load_spec(path: Path) -> SuiteSpec:
         if other is not None:
             raise _fail(path, f"odometry_noise {other!r} needs simulate.odometry_noise, which this version does "
                               f"not have; only {TODAYS_LEVEL!r} (today's odometry model) runs here")
-    draws = _list_of(path, data, "draws", int, [17])
-    if not draws:
-        raise _fail(path, "draws is empty")
+    return levels
+
+
+def _read_evaluation_inputs(path: Path, data: Mapping[str, Any], here: Path) -> tuple[Path | None, tuple[Path, ...]]:
+    """The ``queries`` file and the ``vpr`` sets, which must exist."""
     queries = data.get("queries")
     if queries is not None:
         queries = (here / str(queries)).resolve()
@@ -273,12 +275,34 @@ def load_spec(path: Path) -> SuiteSpec:
     missing_vpr = next((p for p in vpr if not p.is_dir()), None)
     if missing_vpr is not None:
         raise _fail(path, f"VPR set {missing_vpr} does not exist")
-    tolerance = data.get("segments_tolerance", 5)
-    if not isinstance(tolerance, int) or isinstance(tolerance, bool) or tolerance < 0:
-        raise _fail(path, "segments_tolerance must be a whole number of frames ≥ 0")
+    return queries, vpr
+
+
+def _read_scalars(path: Path, data: Mapping[str, Any]) -> tuple[str, int, tuple[int, ...]]:
+    """``name``, ``segments_tolerance`` and ``draws``."""
     name = data.get("name", path.stem)
     if not isinstance(name, str):
         raise _fail(path, "name must be text")
+    tolerance = data.get("segments_tolerance", 5)
+    if not isinstance(tolerance, int) or isinstance(tolerance, bool) or tolerance < 0:
+        raise _fail(path, "segments_tolerance must be a whole number of frames ≥ 0")
+    draws = _list_of(path, data, "draws", int, [17])
+    if not draws:
+        raise _fail(path, "draws is empty")
+    return name, tolerance, draws
+
+
+def load_spec(path: Path) -> SuiteSpec:
+    """Read and validate a suite spec: unknown keys, missing recordings and bad values are refused."""
+    path = Path(path)
+    data = _read_yaml(path)
+    here = path.resolve().parent
+    recordings = _read_recordings(path, data.get("recordings"), here / str(data.get("data_root", ".")))
+    conditions = _choices(path, "conditions", _list_of(path, data, "conditions", str, ["cloudy"]), CONDITIONS)
+    cameras = _choices(path, "cameras", _list_of(path, data, "cameras", str, ["forward"]), CAMERAS)
+    levels = _read_levels(path, data)
+    name, tolerance, draws = _read_scalars(path, data)
+    queries, vpr = _read_evaluation_inputs(path, data, here)
     config = _list_of(path, data, "config", str)
     overrides = _list_of(path, data, "set", str)
     identity = {
