@@ -1,7 +1,7 @@
 # The CI suite: one short recording (Saarbrücken part A seq1, 997 frames, cloudy) with both cameras and
-# one odometry draw; a few minutes on a 2-core machine. `.ci/run` runs it after `make test` against
-# ci-baseline.json with ci-tolerance.yaml; regenerate the baseline (after a change meant to move the
-# figures) with:  make ci-baseline
+# one odometry draw: 2 runs, 20 min on the loaded shared 2-core VM (5 min forward, 12 min panoramic).
+# `.ci/run` runs it after `make test` against ci-baseline.json with ci-tolerance.yaml; regenerate the
+# baseline (after a change meant to move the figures) with:  make ci-baseline
 name: ci
 data_root: ../../../shared/data/cold
 recordings:
