@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tests.helpers import run_cli
-from tests.viz.test_report import Page, assert_self_contained
+from tests.support.helpers import run_cli
+from tests.support.html_page import Page, assert_self_contained
 from vtslam_cli.errors import InputError
 from vtslam_cli.stages import suite
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from tests.synthetic_maps import make_recording, make_world, snake_route
+from tests.support.synthetic_maps import make_recording, make_world, snake_route
 from vtslam_cli.core.floorplan import UNKNOWN, Floorplan, Room
 from vtslam_cli.viz.graph import plot_map
 

@@ -23,12 +23,13 @@ from vtslam_cli.core.semantics.semantic import QueryConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.config import load_config, section
+from vtslam_cli.io.floorplan import recorded_floorplan
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_trajectory
 from vtslam_cli.io.labels_store import NodeLabel, read_queries
 from vtslam_cli.io.schemas import FRAMES, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segment_frames, read_segments
-from vtslam_cli.stages import build_graph as graph_stage
+from vtslam_cli.stages import evaluate_map
 from vtslam_cli.stages import segment as segment_stage
 
 __all__ = ["EVALUATION_FILE", "Lambda2Series", "ReportTable", "RunContent", "collect", "evaluation_tables",
@@ -117,7 +118,7 @@ def _evaluate(run_dir: Path, queries: Path | None, has_segments: bool, has_graph
         if has_segments:
             out["segments"] = segment_stage.evaluate(run_dir).as_dict()
         if has_graph:
-            out["map"] = graph_stage.evaluate(run_dir).as_dict()
+            out["map"] = evaluate_map.evaluate(run_dir).as_dict()
     except InputError:
         pass  # no ground truth to evaluate against: the page shows the figures only
     if queries is not None and has_labels:
@@ -136,7 +137,7 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
         raise InputError(f"{run_dir}: not a run folder (no {FRAMES.path(run_dir).name}); run vtslam run first")
     frames, _ = read_frames(run_dir)
     missing: list[str] = []
-    floorplan = segment_stage.floorplan_of(run_dir) if frames.has_gt else None
+    floorplan = recorded_floorplan(run_dir)  # the graph's, else the dataset's
     lambda2 = segment_of_frame = representatives = None
     has_segments = SEGMENTS.path(run_dir).is_file()
     if has_segments:
@@ -153,8 +154,6 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
     if has_graph:
         graph = read_graph(run_dir)
         trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).is_file() else None
-        if floorplan is None:
-            floorplan = graph_stage.floorplan_for(run_dir, None)
     else:
         missing.append("map (vtslam build-graph)")
     labels = None

@@ -44,8 +44,7 @@ from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import atomic_path, file_sha256, write_json
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
-from vtslam_cli.stages import build_graph as graph_stage
-from vtslam_cli.stages import pipeline
+from vtslam_cli.stages import evaluate_map, pipeline
 from vtslam_cli.stages import segment as segment_stage
 from vtslam_cli.stages import simulate as simulate_stage
 from vtslam_cli.stages import vpr as vpr_stage
@@ -379,7 +378,7 @@ def _evaluate_run(plan: RunPlan, spec: SuiteSpec, run_dir: Path) -> dict[str, An
     """Every ``evaluate`` of one run: segments, map and (with a query file) queries, as JSON payloads."""
     out: dict[str, Any] = {
         "segments": segment_stage.evaluate(run_dir, tolerance=spec.segments_tolerance).as_dict(),
-        "map": graph_stage.evaluate(run_dir).as_dict(),
+        "map": evaluate_map.evaluate(run_dir).as_dict(),
     }
     if spec.queries is not None:
         engine = QueryEngine(load_semantic_map(run_dir), section(plan.config, "query", QueryConfig))
