@@ -34,7 +34,7 @@ figcaption { font-size: 0.85rem; color: #555; }
 .scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; margin: 0.4rem 0 1rem; }
 table { border-collapse: collapse; font-size: 0.85rem; }
 th, td { border: 1px solid #ccc; padding: 0.2rem 0.45rem; text-align: left; vertical-align: top; }
-th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 .nodes { display: flex; flex-wrap: wrap; gap: 0.4rem 1.2rem; }
 .node { margin: 0.3rem 0; } .node p { margin: 0.1rem 0; font-size: 0.85rem; }
 .strip { display: flex; flex-wrap: wrap; gap: 4px; }
@@ -61,11 +61,12 @@ def page(title: str, body: str, subtitle: str = "") -> str:
 
 
 def _is_number(text: str) -> bool:
-    """Numbers (and the dash of a missing one) are right-aligned."""
+    """Numbers, "mean (worst)" pairs and the dash of a missing one are right-aligned."""
     if text == "—":
         return True
     try:
-        float(text.replace(",", ""))
+        for part in text.replace(",", "").replace(" (", " ").removesuffix(")").split(" "):
+            float(part)
     except ValueError:
         return False
     return True
