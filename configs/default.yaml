@@ -407,7 +407,12 @@ simulate:
   motion_jitter: 0.1
   # Timestamp (s) of the first frame of a generated route.
   start_time_s: 1200000000.0
-  # Odometry motion model noise α1…α4 (Thrun, Burgard & Fox ch. 5): rot←rot², rot←trans², trans←trans², trans←rot².
+  # Simulated odometry: realistic (a real differential-drive robot's wheel odometry: smoothed path, per-recording
+  # wheel scale/base error and white noise; 1.2 %/1.2 °/m over 1 m), 2x (every spread doubled), protocol (the
+  # TopoSIGMA odometry motion model with odometry_alpha, 4–8× noisier than a real robot) or none (ground truth).
+  odometry_noise: realistic
+  # Odometry motion model noise α1…α4 of the protocol level (Thrun, Burgard & Fox ch. 5): rot←rot², rot←trans²,
+  # trans←trans², trans←rot².
   odometry_alpha: [0.025, 0.005, 0.01, 0.0025]
   # Seed of the odometry noise (17: the TopoSIGMA protocol; change it for independent noise on the same route).
   odometry_seed: 17

@@ -118,6 +118,30 @@ class TestRuns:
         for name in ("groundtruth/frames.parquet", "groundtruth/revisits.parquet", "odom_scans/odom.tdf"):
             assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
 
+    def test_another_odometry_draw_keeps_the_images_and_is_recorded_downstream(self, tmp_path: Path) -> None:
+        from vtslam_cli.stages import frames
+
+        first = simulate.run(sim_config("simulate.frames=30"), tmp_path / "a")
+        shutil.copytree(tmp_path / "a", tmp_path / "b", copy_function=lambda src, dst: Path(dst).hardlink_to(src))
+        image = next((tmp_path / "b" / "std_cam").iterdir())
+        inode = image.stat().st_ino
+        odom_a = (tmp_path / "a" / "odom_scans" / "odom.tdf").read_text()
+        second = simulate.run(sim_config("simulate.frames=30", "simulate.odometry_noise=2x",
+                                         "simulate.odometry_seed=5"), tmp_path / "b")
+        assert not second.skipped and second.summary == first.summary
+        assert image.stat().st_ino == inode  # not rendered again
+        odom_b = (tmp_path / "b" / "odom_scans" / "odom.tdf").read_text()
+        assert odom_b != odom_a and (tmp_path / "a" / "odom_scans" / "odom.tdf").read_text() == odom_a
+        assert odom_a.startswith("# t x y theta: wheel odometry, noise=realistic seed=17")
+        assert odom_b.startswith("# t x y theta: wheel odometry, noise=2x seed=5")
+        manifest = json.loads((tmp_path / "b" / "groundtruth" / "frames.manifest.json").read_text())
+        assert (manifest["config"]["odometry_noise"], manifest["config"]["odometry_seed"]) == ("2x", 5)
+        assert simulate.run(sim_config("simulate.frames=30", "simulate.odometry_noise=2x",
+                                       "simulate.odometry_seed=5"), tmp_path / "b").skipped
+        frames.run(tmp_path / "b", tmp_path / "run")
+        recorded = json.loads((tmp_path / "run" / "frames.manifest.json").read_text())["extra"]["odometry"]
+        assert recorded == {"noise": "2x", "seed": 5}
+
     def test_changed_config_rerenders_and_replaces(self, tmp_path: Path) -> None:
         simulate.run(sim_config("simulate.frames=30"), tmp_path / "a")
         result = simulate.run(sim_config("simulate.frames=20"), tmp_path / "a")

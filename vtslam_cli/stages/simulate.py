@@ -21,6 +21,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import hashlib
+import json
 import multiprocessing
 import os
 import shutil
@@ -41,7 +42,7 @@ from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.geometry import wrap_angle
 from vtslam_cli.core.places import parse_place, room_visits
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.simulation.odometry import sample_odometry
+from vtslam_cli.core.simulation.odometry import OdometryNoise, simulate_odometry
 from vtslam_cli.core.simulation.office import generate_office
 from vtslam_cli.core.simulation.render import Projection, Renderer, Scene
 from vtslam_cli.core.simulation.scene import scene_from_floorplan, scene_from_office
@@ -207,6 +208,9 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
         return SimulateOutputs(out_dir, gt_path, _summary_of(read_manifest(gt_path).extra), skipped=True)
     _check_target(out_dir)
     sequence = _office_sequence(conf) if trajectory is None else _cold_sequence(conf, trajectory)
+    if not overwrite and _images_fresh(gt_path, config, inputs):
+        return SimulateOutputs(out_dir, gt_path, _redraw_odometry(out_dir, sequence, conf, config, inputs),
+                               skipped=False)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
     if tmp.exists():
@@ -220,6 +224,44 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
         if tmp.exists():
             shutil.rmtree(tmp)
     return SimulateOutputs(out_dir, gt_path, summary, skipped=False)
+
+
+#: keys of ``simulate`` that change only ``odom.tdf``: a sequence differing in these alone keeps its images
+ODOMETRY_KEYS = ("odometry_noise", "odometry_alpha", "odometry_seed")
+
+
+def _images_fresh(gt_path: Path, config: dict[str, Any], inputs: dict[str, str]) -> bool:
+    """True when the sequence at ``gt_path`` differs from ``config`` in its odometry keys alone."""
+    try:
+        manifest = read_manifest(gt_path, _ARTEFACT, _SCHEMA_VERSION)
+    except ArtefactError:
+        return False
+    if manifest.stage != "simulate" or manifest.inputs != inputs or "odometry_noise" not in manifest.config:
+        return False
+    same = {k: v for k, v in config.items() if k not in ODOMETRY_KEYS}
+    stored = {k: v for k, v in manifest.config.items() if k not in ODOMETRY_KEYS}
+    return stored == json.loads(json.dumps(same, default=lambda v: getattr(v, "value", str(v))))
+
+
+def _redraw_odometry(out_dir: Path, seq: _Sequence, conf: SimulateConfig, config: dict[str, Any],
+                     inputs: dict[str, str]) -> SimulateSummary:
+    """Replace only ``odom.tdf`` (written beside it, then moved: a hard-linked copy's original stays) and the
+    manifest of a sequence whose images are up to date."""
+    gt_path = out_dir / GROUNDTRUTH
+    manifest = read_manifest(gt_path)
+    tmp = out_dir / f".odom-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        _write_odometry(tmp, seq, conf)
+        (out_dir / "odom_scans").mkdir(exist_ok=True)
+        os.replace(tmp / "odom_scans" / "odom.tdf", out_dir / "odom_scans" / "odom.tdf")
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    write_manifest(gt_path, artefact=_ARTEFACT, schema_version=_SCHEMA_VERSION, stage="simulate", config=config,
+                   inputs=inputs, extra=manifest.extra)
+    return _summary_of(manifest.extra)
 
 
 def _write_sequence(conf: SimulateConfig, seq: _Sequence, root: Path, config: dict[str, Any],
@@ -355,12 +397,21 @@ def _write_places(root: Path, seq: _Sequence) -> None:
                 handle.write(f"{name} {room}\n")
 
 
+def odometry_header(conf: SimulateConfig) -> str:
+    """The first line of ``odom.tdf``: which odometry model, level and seed made it."""
+    level = conf.odometry_noise
+    model = (f"odometry motion model, alpha={list(conf.odometry_alpha)}" if level is OdometryNoise.PROTOCOL
+             else "wheel odometry" if level is not OdometryNoise.NONE else "ground truth")
+    return (f"# t x y theta: {model}, noise={level.value} seed={conf.odometry_seed}, "
+            "odometry frame starting at the origin")
+
+
 def _write_odometry(root: Path, seq: _Sequence, conf: SimulateConfig) -> None:
-    odom = sample_odometry(seq.pose_traj, alpha=conf.odometry_alpha, seed=conf.odometry_seed)
-    (root / "odom_scans").mkdir()
+    odom = simulate_odometry(seq.pose_traj, seq.timestamp_s, conf.odometry_noise, seed=conf.odometry_seed,
+                             alpha=conf.odometry_alpha)
+    (root / "odom_scans").mkdir(parents=True, exist_ok=True)
     with open(root / "odom_scans" / "odom.tdf", "w", encoding="utf-8") as handle:
-        handle.write(f"# t x y theta: odometry motion model, alpha={list(conf.odometry_alpha)} "
-                     f"seed={conf.odometry_seed}, odometry frame starting at the origin\n")
+        handle.write(odometry_header(conf) + "\n")
         for t, (x, y, a) in zip(seq.timestamp_s, odom, strict=True):
             handle.write(f"{t:.6f} {x:.6f} {y:.6f} {a:.6f}\n")
 

@@ -8,6 +8,7 @@ from collections import Counter
 
 import numpy as np
 
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.render import Camera, Condition, Projection
 from vtslam_cli.core.simulation.trajectory import Motion
 from vtslam_cli.errors import ShapeError
@@ -60,6 +61,7 @@ class SimulateConfig:
     rate_hz: float = 5.0
     motion_jitter: float = 0.1
     start_time_s: float = 1_200_000_000.0
+    odometry_noise: OdometryNoise = OdometryNoise.REALISTIC
     odometry_alpha: tuple[float, float, float, float] = (0.025, 0.005, 0.01, 0.0025)
     odometry_seed: int = 17
     noise_scale: float = 1.0
