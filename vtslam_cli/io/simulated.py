@@ -15,7 +15,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from vtslam_cli.errors import InputError
+from vtslam_cli.errors import ArtefactError, InputError
+from vtslam_cli.io.artefacts import read_manifest
 
 __all__ = [
     "GROUNDTRUTH",
@@ -23,6 +24,7 @@ __all__ = [
     "REVISITS",
     "ground_truth_schema",
     "read_ground_truth",
+    "read_odometry_model",
     "read_place_names",
     "read_revisits",
     "revisits_schema",
@@ -100,3 +102,19 @@ def read_place_names(folder: str | Path) -> dict[str, str]:
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected an object of outline id → place name")
     return {str(k): str(v) for k, v in data.items()}
+
+
+def read_odometry_model(root: str | Path) -> dict[str, object] | None:
+    """The simulated odometry of the sequence at ``root``: ``{"noise": level, "seed": seed}`` from its
+    ground truth's manifest (sequences of an older vtslam: the protocol's model), None for a recording the
+    simulator did not write."""
+    path = Path(root) / GROUNDTRUTH
+    if not path.is_file():
+        return None
+    try:
+        manifest = read_manifest(path)
+    except ArtefactError:
+        return None
+    if manifest.stage != "simulate":
+        return None
+    return {"noise": manifest.config.get("odometry_noise", "protocol"), "seed": manifest.config.get("odometry_seed")}

@@ -229,7 +229,8 @@ def run(
         out_dir, result.graph, stage=STAGE, config=config, inputs=inputs, decisions=result.decisions,
         trajectory=result.trajectory,
         extra={"floorplan": frames_manifest.extra.get("floorplan"), "loop_closures": result.loop_closures,
-               "segments": len(segments), "run_dir": str(run_dir.resolve())},
+               "segments": len(segments), "run_dir": str(run_dir.resolve()),
+               "odometry": frames_manifest.extra.get("odometry")},
     )
     return BuildGraphOutputs(paths, pose_frame, len(segments), result.graph.num_nodes, result.graph.num_edges,
                              result.loop_closures, skipped=False)

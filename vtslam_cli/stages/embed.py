@@ -193,6 +193,7 @@ def run(
         "short_side_px": conf.short_side_px,
         "batch_size": conf.batch_size,
         "workers": conf.workers,
+        "odometry": frames_manifest.extra.get("odometry"),  # the recording's simulated odometry, carried along
     }
     write_descriptors(path, merged(), count=count, dim=dim, frame=np.arange(count, dtype=np.int64),
                       stage="embed", config=config, inputs=inputs, extra=extra)

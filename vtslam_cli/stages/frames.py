@@ -11,6 +11,7 @@ from vtslam_cli.io.artefacts import is_fresh, write_table
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
 from vtslam_cli.io.frames_table import frames_to_table, read_frames
 from vtslam_cli.io.schemas import FRAMES
+from vtslam_cli.io.simulated import read_odometry_model
 
 __all__ = ["FramesOutputs", "run"]
 
@@ -52,6 +53,7 @@ def run(dataset: Path, out_dir: Path, *, overwrite: bool = False) -> FramesOutpu
             "has_gt": frames.has_gt,
             "has_odometry": frames.has_odometry,
             "has_labels": frames.has_labels,
+            "odometry": read_odometry_model(dataset) if frames.has_odometry else None,
             "frames": len(frames),
         },
     )

@@ -291,6 +291,7 @@ def run(
     )
     extra = {"detector": detector_name, "text_encoder": encoder.name, "embedding_dim": int(encoder.dim),
              "pose_frame": graph.pose_frame.value, "nodes": graph.num_nodes, "frames": source.value,
-             "frames_labelled": sum(len(f) for f in frames_per_node)}
+             "frames_labelled": sum(len(f) for f in frames_per_node),
+             "odometry": nodes_manifest.extra.get("odometry")}
     write_labels(out_dir, labels, embeddings, config=config, inputs=inputs, extra=extra)
     return _summary(labels, out_dir, detector_name, encoder.name, source.value, False)

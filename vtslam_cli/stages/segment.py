@@ -93,6 +93,7 @@ def run(
         "certified_windows": result.stats.certified,
         "dense_windows": result.stats.dense,
         "encoder": descriptors.encoder,
+        "odometry": frames_manifest.extra.get("odometry"),  # the recording's simulated odometry, carried along
     }
     common = {"schema_version": 1, "stage": "segment", "config": config, "inputs": inputs, "extra": extra}
     write_table(frames_path, segment_frames_table(result.lambda2, result.is_valley, segments.labels(n_frames)),
