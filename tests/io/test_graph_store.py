@@ -9,6 +9,7 @@ import pytest
 
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ArtefactError, ShapeError
+from vtslam_cli.io.artefacts import file_sha256, manifest_path
 from vtslam_cli.io.graph_store import (
     graph_is_fresh,
     read_decisions,
@@ -75,6 +76,8 @@ def test_round_trip(tmp_path: Path) -> None:
         if isinstance(a, np.ndarray):
             np.testing.assert_array_equal(a, b)
             assert a.dtype == b.dtype, field.name
+        elif field.name == "edge_path":
+            assert len(a) == len(b) and all(np.array_equal(p, q) for p, q in zip(a, b, strict=True))
         else:
             assert a == b, field.name
     got = read_decisions(tmp_path)
@@ -85,6 +88,26 @@ def test_round_trip(tmp_path: Path) -> None:
     np.testing.assert_array_equal(traj.opt, trajectory().opt)
     np.testing.assert_array_equal(traj.node, [0, 0, 1, -1])
     assert read_graph_manifest(tmp_path).extra["pose_frame"] == "odometry"
+
+
+def test_edge_paths_round_trip_and_an_older_edge_table_reads_straight(tmp_path: Path) -> None:
+    paths = (np.array([[0.0, 0.0], [0.5, 0.6], [1.0, 0.5]]), np.zeros((0, 2)), np.array([[2.0, -1.0], [0.0, 0.0]]))
+    graph = dataclasses.replace(small_graph(), edge_path=paths)
+    write(tmp_path / "new", graph)
+    back = read_graph(tmp_path / "new")
+    assert all(np.array_equal(p, q) for p, q in zip(back.edge_path, paths, strict=True))
+    np.testing.assert_array_equal(back.path_of(1), graph.pose[[1, 2], :2])  # no path: the straight segment
+    assert back.edge_path_length_m[0] == pytest.approx(np.hypot(0.5, 0.6) + np.hypot(0.5, 0.1))
+    # an edge table of schema 1 (no path columns) is still read, with straight edges
+    old = write(tmp_path / "old", small_graph())
+    table = pq.read_table(EDGES.path(old)).drop_columns(["path_x", "path_y"])
+    pq.write_table(table, EDGES.path(old))
+    manifest_file = manifest_path(EDGES.path(old))
+    manifest = json.loads(manifest_file.read_text())
+    manifest.update(schema_version=1, sha256=file_sha256(EDGES.path(old)))
+    manifest_file.write_text(json.dumps(manifest))
+    back = read_graph(old)
+    assert all(len(p) == 0 for p in back.edge_path) and back.num_edges == 3
 
 
 def test_fresh_only_for_same_config_and_inputs(tmp_path: Path) -> None:

@@ -2,7 +2,9 @@
 
 ``nodes.parquet`` is written first; every other graph artefact lists the checksum of that nodes
 table among its inputs (as ``nodes``), so a reader refuses an edge list or a descriptor file left
-over from another build. The pose frame (``odometry``, ``gt`` or ``aligned``) is in every manifest's
+over from another build. ``edges.parquet`` (schema 2) holds each edge's driven path (``path_x``,
+``path_y``: a polyline u → v in the pose frame); an edge table of schema 1 (an older vtslam) is read
+with straight edges. The pose frame (``odometry``, ``gt`` or ``aligned``) is in every manifest's
 ``extra.pose_frame``.
 """
 
@@ -77,13 +79,25 @@ def nodes_to_table(graph: Graph) -> pa.Table:
 
 
 def edges_to_table(graph: Graph) -> pa.Table:
-    """Columns of ``edges.parquet``: u, v, kind, length_m."""
+    """Columns of ``edges.parquet``: u, v, kind, length_m, path_x, path_y (the driven path; empty: straight)."""
+    floats = pa.list_(pa.float64())
     return pa.table({
         "u": pa.array(graph.edge_u, pa.int64()),
         "v": pa.array(graph.edge_v, pa.int64()),
         "kind": pa.array([k.value for k in graph.edge_kind], pa.string()),
         "length_m": pa.array(graph.edge_length_m, pa.float64()),
+        "path_x": pa.array([p[:, 0] for p in graph.edge_path], floats),
+        "path_y": pa.array([p[:, 1] for p in graph.edge_path], floats),
     })
+
+
+def _edge_paths(edges: pa.Table) -> tuple[np.ndarray, ...]:
+    """The driven paths of an edge table ((P, 2) each; none in a schema-1 table)."""
+    if "path_x" not in edges.column_names:
+        return ()
+    xs, ys = edges.column("path_x").to_pylist(), edges.column("path_y").to_pylist()
+    return tuple(np.column_stack([np.asarray(x or [], float), np.asarray(y or [], float)]).reshape(-1, 2)
+                 for x, y in zip(xs, ys, strict=True))
 
 
 def decisions_to_table(decisions: list[Decision]) -> pa.Table:
@@ -166,6 +180,7 @@ def _graph_from_tables(nodes: pa.Table, edges: pa.Table, arrays: Mapping[str, np
             descriptor_frame=arrays["frame"],
             pose_frame=pose_frame,
             sequence=sequence,
+            edge_path=_edge_paths(edges),
         )
     except (KeyError, ValueError) as exc:
         raise ArtefactError(f"graph artefacts are inconsistent: {exc}") from None
@@ -230,7 +245,7 @@ def read_graph(run_dir: Path) -> Graph:
     """Read and check the graph of ``run_dir`` (nodes, edges, node descriptors; lineage checked)."""
     run_dir = Path(run_dir)
     nodes, nodes_manifest = read_table(NODES.path(run_dir), NODES.name, NODES.schema_version)
-    edges, edges_manifest = read_table(EDGES.path(run_dir), EDGES.name, EDGES.schema_version)
+    edges, edges_manifest = _read_edges(run_dir)
     arrays, desc_manifest = read_arrays(
         NODE_DESCRIPTORS.path(run_dir), NODE_DESCRIPTORS.name, NODE_DESCRIPTORS.schema_version
     )
@@ -244,6 +259,16 @@ def read_graph(run_dir: Path) -> Graph:
         raise ArtefactError(f"{NODES.path(run_dir)}: unknown pose frame {nodes_manifest.extra.get('pose_frame')!r}")\
             from None
     return _graph_from_tables(nodes, edges, arrays, pose_frame, str(nodes_manifest.extra.get("sequence", "")))
+
+
+def _read_edges(run_dir: Path) -> tuple[pa.Table, Manifest]:
+    """``edges.parquet`` of schema 2, or of schema 1 (no paths: an older vtslam's graph stays readable)."""
+    path = EDGES.path(run_dir)
+    try:
+        version = read_manifest(path, EDGES.name).schema_version
+    except ArtefactError:
+        version = EDGES.schema_version  # let read_table say what is wrong
+    return read_table(path, EDGES.name, 1 if version == 1 else EDGES.schema_version)
 
 
 def _read_linked_table(path: Path, name: str, version: int, run_dir: Path) -> pa.Table:

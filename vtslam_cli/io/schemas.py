@@ -35,8 +35,8 @@ SEGMENT_FRAMES = ArtefactSpec("segment_frames", "segment_frames.parquet", 1)
 SEGMENTS = ArtefactSpec("segments", "segments.parquet", 1)
 #: nodes.parquet — graph nodes with pose, covariance, keyframes and ground-truth room.
 NODES = ArtefactSpec("nodes", "nodes.parquet", 1)
-#: edges.parquet — graph edges u, v, kind, length_m.
-EDGES = ArtefactSpec("edges", "edges.parquet", 1)
+#: edges.parquet — graph edges u, v, kind, length_m, path_x, path_y (2: the driven path of each edge).
+EDGES = ArtefactSpec("edges", "edges.parquet", 2)
 #: node_descriptors.npz — per-keyframe descriptors of every node.
 NODE_DESCRIPTORS = ArtefactSpec("node_descriptors", "node_descriptors.npz", 1)
 #: decisions.parquet — every loop-closure accept/reject decision with its numbers.

@@ -3,13 +3,17 @@
 A :class:`Graph` is what ``vtslam build-graph`` writes and every later stage (align, label, query,
 route) reads. Poses are in the graph's :class:`PoseFrame`: the odometry frame, the ground-truth
 trajectory frame, or a common frame after alignment. Node ids are arbitrary unique integers; edges
-refer to them by id, not by row.
+refer to them by id, not by row. Each edge carries the path the robot drove between its two nodes
+(``edge_path``: a polyline in the graph's pose frame, from node u to node v), so a route follows
+the corridors and doorways the robot used, not a straight line through walls.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
+import itertools
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -22,6 +26,7 @@ __all__ = [
     "Graph",
     "PoseFrame",
     "Trajectory",
+    "path_lengths",
 ]
 
 
@@ -77,12 +82,13 @@ class Graph:
     edge_u: np.ndarray  # (E,) int64 node ids
     edge_v: np.ndarray  # (E,) int64 node ids
     edge_kind: tuple[EdgeKind, ...]  # (E,)
-    edge_length_m: np.ndarray  # (E,) float64 Euclidean length between the node poses
+    edge_length_m: np.ndarray  # (E,) float64 Euclidean length between the node poses (see edge_path_length_m)
     descriptors: np.ndarray  # (M, D) float32 L2-normalised, one per keyframe
     descriptor_node: np.ndarray  # (M,) int64 node id of each descriptor
     descriptor_frame: np.ndarray  # (M,) int64 frame of each descriptor
     pose_frame: PoseFrame = PoseFrame.ODOMETRY
     sequence: str = ""
+    edge_path: tuple[np.ndarray, ...] = ()  # (E,) (P, 2) float64 driven path u → v, pose frame; () or (0, 2): none
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -147,6 +153,7 @@ class Graph:
         set_(self, "descriptor_node", desc_node)
         set_(self, "descriptor_frame", desc_frame)
         set_(self, "pose_frame", PoseFrame(self.pose_frame))
+        set_(self, "edge_path", _edge_paths(self.edge_path, e))
 
     @property
     def num_nodes(self) -> int:
@@ -190,19 +197,93 @@ class Graph:
 
     def with_poses(self, pose: np.ndarray, cov: np.ndarray | None = None,
                    pose_frame: PoseFrame | None = None) -> Graph:
-        """A copy with new node poses (K, 3) (and covariances), edge lengths recomputed."""
+        """A copy with new node poses (K, 3) (and covariances), edge lengths recomputed.
+
+        Edge paths follow their nodes: a path point a fraction t along the path moves by the blend
+        (1 − t)·(move of u) + t·(move of v), each move the rigid motion of that node's pose.
+        """
         pose = np.asarray(pose, dtype=np.float64)
         if pose.shape != self.pose.shape:
             raise ShapeError(f"pose must be {self.pose.shape}, got {pose.shape}")
         rows_u, rows_v = self.rows_of(self.edge_u), self.rows_of(self.edge_v)
         length = np.linalg.norm(pose[rows_u, :2] - pose[rows_v, :2], axis=1) if self.num_edges else np.zeros(0)
+        paths = tuple(_follow(path, self.pose[u], pose[u], self.pose[v], pose[v]) if len(path) else path
+                      for path, u, v in zip(self.edge_path, rows_u.tolist(), rows_v.tolist(), strict=True))
         return dataclasses.replace(
             self,
             pose=pose,
             cov=self.cov if cov is None else np.asarray(cov, dtype=np.float64),
             edge_length_m=length,
             pose_frame=self.pose_frame if pose_frame is None else pose_frame,
+            edge_path=paths,
         )
+
+    @property
+    def edge_path_length_m(self) -> np.ndarray:
+        """Length (E,) of each edge along its driven path (the straight distance where it has none)."""
+        rows_u, rows_v = self.rows_of(self.edge_u), self.rows_of(self.edge_v)
+        return path_lengths(self.edge_path, self.pose[rows_u, :2], self.pose[rows_v, :2])
+
+    def route_path(self, nodes: Sequence[int]) -> np.ndarray:
+        """The polyline (P, 2) a route over ``nodes`` (ids, consecutive ones joined by an edge) follows: each
+        leg along the driven path of the shortest edge between its two nodes, oriented along the route."""
+        if len(nodes) == 0:
+            return np.zeros((0, 2))
+        lengths = self.edge_path_length_m
+        best: dict[tuple[int, int], int] = {}
+        for e, (a, b) in enumerate(zip(self.edge_u.tolist(), self.edge_v.tolist(), strict=True)):
+            key = (min(a, b), max(a, b))
+            if key not in best or lengths[e] < lengths[best[key]]:
+                best[key] = e
+        parts = [self.pose[[self.index_of(int(nodes[0]))], :2]]
+        for a, b in itertools.pairwise(nodes):
+            e = best.get((min(int(a), int(b)), max(int(a), int(b))))
+            if e is None:
+                raise ShapeError(f"route_path: no edge joins nodes {a} and {b}")
+            leg = self.path_of(e)
+            parts.append((leg if int(self.edge_u[e]) == int(a) else leg[::-1])[1:])
+        return np.vstack(parts)
+
+    def path_of(self, edge: int) -> np.ndarray:
+        """The driven path (P, 2) of edge row ``edge``, u → v; the straight segment where it has none."""
+        path = self.edge_path[edge]
+        if len(path) >= 2:
+            return path
+        return self.pose[[self.index_of(int(self.edge_u[edge])), self.index_of(int(self.edge_v[edge]))], :2]
+
+
+def _edge_paths(paths: object, e: int) -> tuple[np.ndarray, ...]:
+    """Edge paths as (P, 2) float64 arrays, one per edge (empty ones where none is given)."""
+    out = tuple(np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in paths)  # type: ignore[union-attr]
+    if not out:
+        return tuple(np.zeros((0, 2)) for _ in range(e))
+    if len(out) != e:
+        raise ShapeError(f"Graph.edge_path has {len(out)} paths, expected one per edge ({e})")
+    return out
+
+
+def path_lengths(paths: tuple[np.ndarray, ...], a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Length (E,) of each edge: along its path when it has one, else the straight distance a → b."""
+    straight = np.linalg.norm(np.asarray(a, float) - np.asarray(b, float), axis=1) if len(a) else np.zeros(0)
+    return np.array([float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) >= 2 else straight[i]
+                     for i, p in enumerate(paths)], dtype=np.float64)
+
+
+def _move(old: np.ndarray, new: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Points ``xy`` (P, 2) carried by the rigid motion that takes pose ``old`` to pose ``new``."""
+    turn = new[2] - old[2]
+    c, s = np.cos(turn), np.sin(turn)
+    d = xy - old[:2]
+    return new[:2] + np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]])
+
+
+def _follow(path: np.ndarray, old_u: np.ndarray, new_u: np.ndarray, old_v: np.ndarray, new_v: np.ndarray
+            ) -> np.ndarray:
+    """``path`` (P, 2) bent so that its ends follow nodes u and v from their old poses to their new ones."""
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    t = (arc / arc[-1] if arc[-1] > 0 else np.linspace(0.0, 1.0, len(path)))[:, None]
+    return (1.0 - t) * _move(old_u, new_u, path) + t * _move(old_v, new_v, path)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,7 +45,14 @@ from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.dead_reckoning import DeadReckoning, MotionNoise
-from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import (
+    Decision,
+    DecisionKind,
+    EdgeKind,
+    Graph,
+    PoseFrame,
+    Trajectory,
+)
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ShapeError
@@ -830,22 +837,156 @@ class _Builder:
             images = tuple(("",) * len(kf) for kf in keyframes)
         desc_frame = np.concatenate(self.node_desc_frame) if k else np.zeros(0, np.int64)
         desc_node = np.concatenate([np.full(len(f), n) for n, f in enumerate(self.node_desc_frame)])
-        edge_keys = sorted(self.edges, key=lambda e: (e[1], e[0]))
+        opt = _hang_frames(self.raw, self.rep, self.var_pose[: self.n_vars])
+        frame_rep = np.where(frame_seg >= 0, self.rep[np.maximum(frame_seg, 0)], -1)
+        edges, paths = traversal_paths(self.edges, self.var_node[: self.n_vars], self.rep[: self.n_vars],
+                                       frame_node, frame_rep, opt, pose, self.conf.passing_close_m)
+        edge_keys = sorted(edges, key=lambda e: (e[1], e[0]))
         eu = np.array([e[0] for e in edge_keys], dtype=np.int64)
         ev = np.array([e[1] for e in edge_keys], dtype=np.int64)
+        edge_path = tuple(paths[e] for e in edge_keys)
         length = np.linalg.norm(pose[eu, :2] - pose[ev, :2], axis=1) if len(eu) else np.zeros(0)
         graph = Graph(
             node_id=np.arange(k), pose=pose, cov=cov, keyframes=keyframes, keyframe_images=images,
             segments=tuple(tuple(m) for m in self.node_members), gt_xy=gt_xy, room=room, category=category,
-            edge_u=eu, edge_v=ev, edge_kind=tuple(self.edges[e] for e in edge_keys), edge_length_m=length,
+            edge_u=eu, edge_v=ev, edge_kind=tuple(edges[e] for e in edge_keys), edge_length_m=length,
             descriptors=self.desc[desc_frame], descriptor_node=desc_node, descriptor_frame=desc_frame,
-            pose_frame=inp.pose_frame, sequence=inp.sequence,
+            pose_frame=inp.pose_frame, sequence=inp.sequence, edge_path=edge_path,
         )
-        opt = _hang_frames(self.raw, self.rep, self.var_pose[: self.n_vars])
         trajectory = Trajectory(np.arange(n_frames), self.raw.copy(), opt, gt, frame_node)
         weights = np.array([r.weight for r in self.pg.loop_residuals()])
         return BuildResult(graph, self.decisions, trajectory, self.var_node.copy(), raw_seg,
                            self.var_pose.copy(), weights, self.loop_count)
+
+
+#: points of an edge path lie at least this far apart (m) along it (the ends are kept)
+_PATH_SPACING_M = 0.1
+
+
+def _thin(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
+    """``path`` (P, 2) with a point kept every ``spacing_m`` of its length, and both ends."""
+    if len(path) <= 2:
+        return path
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    _, first = np.unique(np.floor(arc / spacing_m), return_index=True)
+    keep = np.union1d(first, [0, len(path) - 1])
+    return path[keep]
+
+
+def _densify(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
+    """``path`` (P, 2) with points added so that consecutive ones lie at most ``spacing_m`` apart."""
+    if len(path) < 2:
+        return path
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    count = np.maximum(1, np.ceil(step / spacing_m).astype(np.int64))
+    seg = np.repeat(np.arange(len(step)), count)
+    frac = (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)) / np.repeat(count, count)
+    return np.vstack([path[seg] + frac[:, None] * (path[seg + 1] - path[seg]), path[-1:]])
+
+
+def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray, rep: np.ndarray,
+                    frame_node: np.ndarray, frame_rep: np.ndarray, opt: np.ndarray, node_pose: np.ndarray,
+                    hop_m: float) -> tuple[dict[tuple[int, int], EdgeKind], dict[tuple[int, int], np.ndarray]]:
+    """The edges a traversal supports, each with the path the robot drove between its nodes.
+
+    A *passage* is the robot going from one node straight to another (consecutive segments; its path
+    is the optimised poses ``opt`` from one segment's representative to the other's). An edge (u, v),
+    u < v, is supported by a passage between u and v (the shortest one is its path), else by the
+    robot coming within ``hop_m`` of v's frames on its way out of u (or of u's frames leaving v): along
+    a passage out of the one node, or among its own frames (each frame's path starting from its
+    segment's representative ``frame_rep``), to the closest point, across, and along the other node's
+    frames to their representative. Unsupported edges are dropped; where that leaves two consecutive
+    places unconnected, the passage between them becomes a sequential edge again. Paths run from node
+    u's pose to node v's.
+    """
+    xy = opt[:, :2]
+    passages: dict[tuple[int, int], tuple[int, int]] = {}  # key → (frame at u's side, frame at v's side)
+    for s in range(len(var_node) - 1):
+        a, b = int(var_node[s]), int(var_node[s + 1])
+        if a == b or a < 0 or b < 0:
+            continue
+        key = (min(a, b), max(a, b))
+        ends = (int(rep[s]), int(rep[s + 1])) if a < b else (int(rep[s + 1]), int(rep[s]))
+        best = passages.get(key)
+        if best is None or abs(ends[1] - ends[0]) < abs(best[1] - best[0]):
+            passages[key] = ends
+    leaving: dict[int, list[np.ndarray]] = {}  # node → frame sequences (F,) leaving it
+    for (u, v), (a, b) in passages.items():
+        leaving.setdefault(u, []).append(np.arange(a, b + 1) if a <= b else np.arange(a, b - 1, -1))
+        leaving.setdefault(v, []).append(np.arange(b, a + 1) if b <= a else np.arange(b, a - 1, -1))
+
+    def along(a: int, b: int) -> np.ndarray:
+        return xy[a: b + 1] if a <= b else xy[b: a + 1][::-1]
+
+    def framed(u: int, v: int, middle: np.ndarray) -> np.ndarray:
+        return _thin(np.vstack([node_pose[u, :2], middle, node_pose[v, :2]]))
+
+    order = np.argsort(frame_node, kind="stable")
+    bounds = np.searchsorted(frame_node[order], np.arange(len(node_pose) + 1))
+    trees: dict[int, tuple[cKDTree, np.ndarray]] = {}
+
+    def tree_of(node: int) -> tuple[cKDTree, np.ndarray] | None:
+        if node not in trees:
+            frames = order[bounds[node]: bounds[node + 1]]
+            if not len(frames):
+                return None
+            trees[node] = (cKDTree(xy[frames]), frames)
+        return trees[node]
+
+    def approach(side: int, other: int) -> tuple[float, np.ndarray] | None:
+        """Closest way from ``side`` to ``other``'s frames: (hop length, path side → other)."""
+        target = tree_of(other)
+        if target is None:
+            return None
+        tree, frames = target
+        best: tuple[float, np.ndarray] | None = None
+        own = order[bounds[side]: bounds[side + 1]]
+        if len(own):  # among its own frames
+            dist, idx = tree.query(xy[own], distance_upper_bound=hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]):
+                f, g = int(own[i]), int(frames[idx[i]])
+                best = (float(dist[i]), np.vstack([along(int(frame_rep[f]), f), along(g, int(frame_rep[g]))]))
+        for walk in leaving.get(side, []):  # along a passage out of it
+            points = _densify(xy[walk])
+            dist, idx = tree.query(points, distance_upper_bound=hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]) and (best is None or dist[i] < best[0]):
+                g = int(frames[idx[i]])
+                best = (float(dist[i]), np.vstack([points[: i + 1], along(g, int(frame_rep[g]))]))
+        return best
+
+    kept: dict[tuple[int, int], EdgeKind] = {}
+    paths: dict[tuple[int, int], np.ndarray] = {}
+    for key, kind in edges.items():
+        u, v = key
+        if key in passages:
+            kept[key], paths[key] = kind, framed(u, v, along(*passages[key]))
+            continue
+        forward, backward = approach(u, v), approach(v, u)
+        if forward is None and backward is None:
+            continue
+        if backward is None or (forward is not None and forward[0] <= backward[0]):
+            middle = forward[1]  # type: ignore[index]
+        else:
+            middle = backward[1][::-1]
+        kept[key], paths[key] = kind, framed(u, v, middle)
+    parent = list(range(len(node_pose)))
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for u, v in kept:
+        parent[root(u)] = root(v)
+    for key, (a, b) in sorted(passages.items(), key=lambda item: min(item[1])):
+        u, v = key
+        if root(u) != root(v):
+            parent[root(u)] = root(v)
+            kept[key], paths[key] = EdgeKind.SEQUENTIAL, framed(u, v, along(a, b))
+    return kept, paths
 
 
 def _frame_segments(start: np.ndarray, end: np.ndarray, n: int) -> np.ndarray:

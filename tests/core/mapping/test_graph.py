@@ -1,0 +1,81 @@
+"""Edge paths of the graph: built from the traversal, moved with their nodes, followed by routes."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
+from vtslam_cli.core.mapping.graph_build import traversal_paths
+from vtslam_cli.errors import ShapeError
+
+
+def l_shaped_run() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """30 frames along x (0…2.9 m), then 30 up y at x = 2.9; three segments of 20 frames, one node each."""
+    xy = np.vstack([np.column_stack([np.arange(30) * 0.1, np.zeros(30)]),
+                    np.column_stack([np.full(30, 2.9), np.arange(1, 31) * 0.1])])
+    opt = np.column_stack([xy, np.zeros(60)])
+    frame_node = np.repeat(np.arange(3), 20)
+    rep = np.array([10, 30, 50])
+    return opt, frame_node, rep
+
+
+def test_edges_follow_the_traversal_and_unsupported_ones_go() -> None:
+    opt, frame_node, rep = l_shaped_run()
+    node_pose = opt[rep]
+    edges = {(0, 1): EdgeKind.SEQUENTIAL, (1, 2): EdgeKind.SEQUENTIAL, (0, 2): EdgeKind.LOOP}
+    kept, paths = traversal_paths(edges, np.arange(3), rep, frame_node, rep[frame_node], opt, node_pose, 0.3)
+    assert set(kept) == {(0, 1), (1, 2)}  # nodes 0 and 2 never come within 0.3 m: no traversal, no edge
+    path = paths[(0, 1)]
+    np.testing.assert_allclose(path[0], node_pose[0, :2])
+    np.testing.assert_allclose(path[-1], node_pose[1, :2])
+    # the path turns the corner the robot drove, not the straight cut across it
+    assert np.any(np.all(np.isclose(path, [2.9, 0.0], atol=0.06), axis=1))
+    assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == pytest.approx(1.9 + 0.1, abs=0.05)
+
+
+def test_a_passing_close_edge_runs_through_where_the_robot_passed() -> None:
+    opt, frame_node, rep = l_shaped_run()
+    edges = {(0, 1): EdgeKind.SEQUENTIAL, (1, 2): EdgeKind.SEQUENTIAL, (0, 2): EdgeKind.LOOP}
+    opt = opt.copy()
+    opt[55:, :2] = [[2.0 - 0.1 * i, 0.2] for i in range(5)]  # node 2's last frames come back near node 0's
+    kept, paths = traversal_paths(edges, np.arange(3), rep, frame_node, rep[frame_node], opt, opt[rep], 0.3)
+    assert (0, 2) in kept
+    assert np.abs(paths[(0, 2)][:, 1]).max() <= 3.1  # along the driven frames, not off the run
+
+
+def graph_with_paths() -> Graph:
+    pose = np.array([[0.0, 0.0, 0.0], [2.0, 2.0, 0.0], [4.0, 0.0, 0.0]])
+    return Graph(
+        node_id=np.array([3, 5, 9]), pose=pose, cov=np.stack([np.eye(3) * 0.01] * 3), keyframes=((0,), (1,), (2,)),
+        keyframe_images=(("a",), ("b",), ("c",)), segments=((0,), (1,), (2,)), gt_xy=pose[:, :2],
+        room=("A", "B", "C"), category=("A", "B", "C"), edge_u=np.array([3, 9]), edge_v=np.array([5, 5]),
+        edge_kind=(EdgeKind.SEQUENTIAL, EdgeKind.SEQUENTIAL), edge_length_m=np.zeros(2),
+        descriptors=np.eye(3, dtype=np.float32), descriptor_node=np.array([3, 5, 9]),
+        descriptor_frame=np.arange(3), pose_frame=PoseFrame.ODOMETRY,
+        edge_path=(np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0]]), np.array([[4.0, 0.0], [4.0, 2.0], [2.0, 2.0]])),
+    )
+
+
+def test_route_path_follows_the_edge_paths_in_route_order() -> None:
+    graph = graph_with_paths()
+    np.testing.assert_allclose(graph.route_path([3, 5, 9]),
+                               [[0, 0], [0, 2], [2, 2], [4, 2], [4, 0]])
+    np.testing.assert_allclose(graph.edge_path_length_m, [4.0, 4.0])
+    with pytest.raises(ShapeError, match="no edge"):
+        graph.route_path([3, 9])
+
+
+def test_paths_move_with_their_nodes() -> None:
+    graph = graph_with_paths()
+    moved = graph.with_poses(graph.pose + [[1.0, 0.0, 0.0]] * 3)
+    for before, after in zip(graph.edge_path, moved.edge_path, strict=True):
+        np.testing.assert_allclose(after, before + [1.0, 0.0])
+    bent = graph.with_poses(np.array([[0.0, 0.0, 0.0], [2.0, 3.0, 0.0], [4.0, 0.0, 0.0]]))
+    np.testing.assert_allclose(bent.edge_path[0][0], [0.0, 0.0])  # ends stay on their nodes
+    np.testing.assert_allclose(bent.edge_path[0][-1], [2.0, 3.0])
+
+
+def test_one_path_per_edge() -> None:
+    with pytest.raises(ShapeError, match="one per edge"):
+        dataclasses.replace(graph_with_paths(), edge_path=(np.zeros((2, 2)),))
