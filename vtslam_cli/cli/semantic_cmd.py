@@ -170,6 +170,7 @@ def route_command(
             "start_offset_m": None if result.start_offset_m is None else _num(result.start_offset_m),
             "route": list(route.nodes), "length_m": _num(route.length_m),
             "positions": [[_num(x), _num(y)] for x, y in result.positions.tolist()],
+            "path": [[_num(x), _num(y)] for x, y in result.path.tolist()],
             "plot": str(plot) if plot else None,
         })
         return

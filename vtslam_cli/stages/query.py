@@ -117,6 +117,7 @@ class RouteAnswer:
     start: int
     goal: int
     positions: np.ndarray  # (len(route.nodes), 2) float64 node positions along the route (graph frame)
+    path: np.ndarray  # (P, 2) float64 the way the route goes: along the paths the robot drove (graph frame)
     start_xy: tuple[float, float] | None = None  # the position given as the start (m), if one was
     start_offset_m: float | None = None  # its distance to the start node, the nearest one
 
@@ -219,11 +220,12 @@ class QueryEngine:
                  and row_scores[r] >= self.conf.min_score]
         route = shortest_route(graph.node_id, graph.edge_u, graph.edge_v, self._edge_lengths(), int(node), goals)
         rows = graph.rows_of(np.asarray(route.nodes, dtype=np.int64))
-        return RouteAnswer(answer, route, int(node), route.nodes[-1], graph.pose[rows, :2].copy(), xy, offset)
+        return RouteAnswer(answer, route, int(node), route.nodes[-1], graph.pose[rows, :2].copy(),
+                           graph.route_path(route.nodes), xy, offset)
 
     def _edge_lengths(self) -> np.ndarray:
         graph = self.map.graph
-        length = graph.edge_length_m.copy()
+        length = graph.edge_path_length_m  # along the driven paths (straight where an edge has none)
         bad = ~np.isfinite(length)
         if bad.any():
             pu, pv = graph.pose[graph.rows_of(graph.edge_u), :2], graph.pose[graph.rows_of(graph.edge_v), :2]

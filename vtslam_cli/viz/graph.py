@@ -98,10 +98,10 @@ def plot_map(
         ax.plot(raw[:, 0], raw[:, 1], color="tab:orange", lw=0.8, alpha=0.7, zorder=1, label="raw odometry")
         ax.plot(opt[:, 0], opt[:, 1], color="tab:purple", lw=0.8, alpha=0.8, zorder=1, label="optimised")
         extent_points += [raw, opt]
-    rows_u, rows_v = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
-    for ru, rv, kind in zip(rows_u, rows_v, graph.edge_kind, strict=True):
+    for e, kind in enumerate(graph.edge_kind):  # along the path the robot drove (straight where none)
         colour, style = EDGE_STYLE[kind]
-        ax.plot(node_xy[[ru, rv], 0], node_xy[[ru, rv], 1], color=colour, ls=style, lw=1.3, zorder=2)
+        path = to_display(graph.path_of(e))
+        ax.plot(path[:, 0], path[:, 1], color=colour, ls=style, lw=1.3, zorder=2)
     rooms = sorted({r for r in graph.room if r is not None})
     cmap = plt.get_cmap("tab20")
     colours = {r: cmap(i % 20) for i, r in enumerate(rooms)}

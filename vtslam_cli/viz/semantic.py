@@ -21,12 +21,11 @@ __all__ = ["annotate_objects", "draw_graph", "save_route_figure"]
 
 
 def draw_graph(ax: Axes, graph: Graph, *, color: str = "0.6") -> None:
-    """Edges as thin lines and nodes as dots, in the graph's pose frame (m)."""
-    if graph.num_edges:
-        pu = graph.pose[graph.rows_of(graph.edge_u), :2]
-        pv = graph.pose[graph.rows_of(graph.edge_v), :2]
-        for a, b in zip(pu, pv, strict=True):
-            ax.plot([a[0], b[0]], [a[1], b[1]], color=color, lw=0.8, zorder=1)
+    """Edges as thin lines along their driven paths (straight where an edge has none) and nodes as dots, in the
+    graph's pose frame (m)."""
+    for e in range(graph.num_edges):
+        path = graph.path_of(e)
+        ax.plot(path[:, 0], path[:, 1], color=color, lw=0.8, zorder=1)
     ax.scatter(graph.pose[:, 0], graph.pose[:, 1], s=14, color="0.35", zorder=2)
 
 
@@ -55,7 +54,8 @@ def save_route_figure(path: Path, smap: SemanticMap, result: RouteAnswer) -> Pat
         draw_graph(ax, graph)
         annotate_objects(ax, graph.pose[:, :2], smap.labels)
         xy = result.positions
-        ax.plot(xy[:, 0], xy[:, 1], color="tab:red", lw=2.2, zorder=3, label=f"route {result.route.length_m:.1f} m")
+        ax.plot(result.path[:, 0], result.path[:, 1], color="tab:red", lw=2.2, zorder=3,
+                label=f"route {result.route.length_m:.1f} m (along the driven paths)")
         ax.scatter(xy[0, 0], xy[0, 1], s=80, facecolors="white", edgecolors="tab:red", lw=2, zorder=5,
                    label=f"start (node {result.start})")
         ax.scatter(xy[-1, 0], xy[-1, 1], s=180, marker="*", color="tab:red", zorder=5,
