@@ -208,8 +208,9 @@ def evaluate_map_command(
     floorplan: FloorplanOption = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits, false merges, node ATE
-    (raw vs optimised, SE(2)-aligned), edges through walls and map size."""
+    """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits (and the camera's
+    recall), false merges, node ATE (raw vs optimised, SE(2)-aligned), nodes inside their own room, edges and
+    edge paths through walls, map size."""
     from vtslam_cli.stages import build_graph as stage
 
     result = stage.evaluate(run_dir, floorplan)
@@ -241,7 +242,13 @@ def evaluate_map_command(
         ("false-merge rate", _fmt(result.false_merge_rate)),
         ("node ATE raw → optimised (SE(2)-aligned)", f"{_fmt(result.ate_raw_m, 2, ' m')} → "
                                                      f"{_fmt(result.ate_opt_m, 2, ' m')}"),
-        ("edges through walls", _fmt(result.edges_through_walls)),
+        (f"loop-closure recall of the {result.camera} camera", _fmt(result.lc_recall_camera)
+         + (" (same-facing revisits)" if result.camera == "forward" else "")),
+        ("nodes inside their own room (SE(2)-aligned)", _fmt(result.nodes_in_own_room)),
+        ("edges through walls: straight / driven paths",
+         f"{_fmt(result.edges_through_walls)} / {_fmt(result.edge_paths_through_walls)} "
+         f"({result.edges_with_path} of {result.edges} with a path)"),
+        ("odometry", result.odometry or "—"),
         ("map size", f"{result.map_bytes / 1024:.1f} KiB"),
     ]
     for name, value in rows:

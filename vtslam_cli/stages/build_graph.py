@@ -265,9 +265,14 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
     floorplan = floorplan_for(run_dir, floorplan_dir)
     map_bytes = sum(p.stat().st_size for p in (NODES.path(run_dir), EDGES.path(run_dir),
                                                 NODE_DESCRIPTORS.path(run_dir)))
+    desc_manifest = read_manifest(DESCRIPTORS.path(run_dir)) if DESCRIPTORS.path(run_dir).is_file() else None
+    panoramic = desc_manifest is not None and recording_is_panoramic(frames_manifest, desc_manifest)
+    odometry = frames_manifest.extra.get("odometry")
     return evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
                         frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
-                        frame_revisits=_simulated_revisits(frames_manifest, frames))
+                        frame_revisits=_simulated_revisits(frames_manifest, frames),
+                        camera="panoramic" if panoramic else "forward",
+                        odometry=f"{odometry['noise']} seed {odometry['seed']}" if isinstance(odometry, dict) else None)
 
 
 def _simulated_revisits(frames_manifest: Manifest, frames: Frames) -> list[np.ndarray] | None:

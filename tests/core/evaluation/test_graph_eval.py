@@ -200,13 +200,40 @@ class TestMatchedFrameTruth:
         assert ev.lc_recall_segments == 1.0
         assert ev.lc_pair_gt_distance_max_m == pytest.approx(np.hypot(4.0, 0.1))
 
-    def test_revisit_lists_judge_the_pair(self) -> None:
+    def test_where_the_frames_are_judges_the_pair_not_the_revisit_lists(self) -> None:
         revisits = [np.zeros(0, np.int64)] * 10 + [np.array([i]) for i in range(5)]  # frame 10 + i revisits i
-        for frame_old, correct in ((0, 1), (1, 0), (4, 0)):
+        # frame 10 lies 0.1 m from frame 0, 1.0 m from frame 1 (one room: correct), 4 m from frame 4 (wrong)
+        for frame_old, correct in ((0, 1), (1, 1), (4, 0)):
             graph, decisions, traj, segs, rooms = corridor_case(frame_old)
             ev = evaluate_map(graph, decisions, traj, *segs, rooms, frame_revisits=revisits)
             assert ev.revisit_truth == "revisits.parquet"
             assert ev.lc_true_positives == correct and ev.lc_true_positives_segments == 1
+
+    def test_without_rooms_the_revisit_lists_judge_the_pair(self) -> None:
+        revisits = [np.zeros(0, np.int64)] * 10 + [np.array([i]) for i in range(5)]
+        for frame_old, correct in ((0, 1), (1, 0)):
+            graph, decisions, traj, segs, _ = corridor_case(frame_old)
+            ev = evaluate_map(graph, decisions, traj, *segs, [], frame_revisits=revisits)
+            assert ev.lc_true_positives == correct
+
+    def test_a_re_observation_after_little_travel_is_correct(self) -> None:
+        """Frames 0.04 m apart in one room, the robot having driven 1 m between them: a correct closure (it used
+        to count as false because the robot drove less than 3 m)."""
+        xy = np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.5], [0.04, 0.0]])
+        poses = np.column_stack([xy, np.zeros(4)])
+        graph = Graph(
+            node_id=np.arange(1), pose=poses[[0]], cov=np.eye(3)[None] * 0.01, keyframes=((0, 3),),
+            keyframe_images=(("a", "b"),), segments=((0, 1),), gt_xy=xy[[0]], room=("A",), category=("A",),
+            edge_u=np.zeros(0), edge_v=np.zeros(0), edge_kind=(), edge_length_m=np.zeros(0),
+            descriptors=np.eye(2, dtype=np.float32), descriptor_node=np.zeros(2), descriptor_frame=np.array([0, 3]),
+            pose_frame=PoseFrame.GT,
+        )
+        traj = Trajectory(np.arange(4), poses, poses, poses, np.zeros(4, np.int64))
+        decisions = [Decision(0, 0, (), -1, np.nan, np.nan, np.nan, False, DecisionKind.FIRST, "x"),
+                     Decision(1, 0, (0,), 0, np.nan, 0.9, np.nan, True, DecisionKind.LOOP, "x", frame_new=3,
+                              frame_old=0)]
+        ev = evaluate_map(graph, decisions, traj, np.array([0, 2]), np.array([1, 3]), np.array([0, 3]), ["A"] * 4)
+        assert ev.loop_closures == 1 and ev.lc_true_positives == 1 and ev.lc_precision == 1.0
 
     def test_a_closure_without_matched_frames_is_judged_by_its_segments(self) -> None:
         graph, decisions, traj, segs, rooms = corridor_case(frame_old=-1)

@@ -9,12 +9,16 @@ segment revisits an earlier segment when any of their frames do.
 
 Loop-closure truth judges what the loop factor asserts: it ties the closure's matched keyframes
 (``frame_new`` of segment s, ``frame_old`` of node n) as if taken from one spot, so a closure is
-correct when that pair is a true revisit pair — ``frame_old`` is among ``frame_new``'s revisits
-(``revisits.parquet``), or, computed, both frames lie in the same room instance within
-``revisit_radius_m`` after at least ``revisit_min_path_m`` of travel. An aligned map's fusions
-record the representatives of both nodes' first visits, the poses their factor ties; a closure that
-records no matched pair (an aligned map of an older vtslam) is judged at segment level. Recall is over
-the segments that revisit some older segment; one counts as recalled when it got a correct closure.
+correct when that pair lies where one place is: both frames in the same room instance within
+``revisit_radius_m`` of each other — however little the robot drove between them (a re-observation
+of the place just left is a correct closure). Without room labels, ``frame_old`` must be among
+``frame_new``'s revisits (``revisits.parquet``). An aligned map's fusions record the
+representatives of both nodes' first visits, the poses their factor ties; a closure that records no
+matched pair (an aligned map of an older vtslam) is judged at segment level. Recall is over the
+segments that revisit some older segment (after travel: it went away and came back); one counts as
+recalled when it got a correct closure. Recall is judged per camera (``lc_recall_camera``): a
+forward camera cannot confirm a revisit that faces the other way, so its recall is over the
+same-facing revisiting segments; a panoramic camera's over all of them.
 The older, looser segment-level figures (``lc_*_segments``: correct when some older segment of n is
 revisited by s, wherever the matched frames were) are kept for comparison.
 
@@ -23,6 +27,11 @@ revisiting segment counts as *same-facing* when one of its revisit frame pairs a
 ground-truth heading by at most ``same_facing_dtheta_rad`` (45°). Their share of the revisiting
 segments is what appearance confirmation of the revisit pairs themselves can recall (a match
 between same-facing views farther apart than the revisit radius can still close a segment).
+
+Nodes inside their own room: each node's pose, after the same SE(2) fit as the node ATE, lies in the
+floor-plan outline that holds most of the node's frames (ground truth). Edge paths through walls: each
+edge's path (the poses the robot drove between its nodes, :attr:`Graph.edge_path`; a straight line
+where an edge has none), moved by that fit, crosses an occupied cell.
 
 Node ATE compares each node's position (the mean of its segments' representative poses) with the
 mean ground truth of the same frames, after an SE(2) Umeyama fit (rotation and translation, no
@@ -39,7 +48,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from vtslam_cli.core.floorplan import Floorplan, points_in_polygon
+from vtslam_cli.core.floorplan import OCCUPIED, Floorplan, points_in_polygon
 from vtslam_cli.core.geometry import se2_apply, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
@@ -50,6 +59,7 @@ __all__ = [
     "evaluate_map",
     "fit_se2",
     "point_polygon_distance",
+    "polyline_hits_wall",
     "revisits_of_segments",
     "room_visits",
     "segment_revisits",
@@ -90,6 +100,13 @@ class MapEvaluation:
     loop_closures_unpaired: int = 0  # accepted closures with no matched frame pair (judged at segment level)
     lc_pair_gt_distance_median_m: float | None = None  # ground-truth distance of the closures' matched frames
     lc_pair_gt_distance_max_m: float | None = None
+    camera: str | None = None  # forward or panoramic (what recall is judged over)
+    lc_recall_same_facing: float | None = None  # share of same-facing revisiting segments recalled
+    lc_recall_camera: float | None = None  # the camera's recall: same-facing (forward) or all (panoramic)
+    nodes_in_own_room: float | None = None  # share of nodes drawn inside their own room after SE(2) alignment
+    edge_paths_through_walls: float | None = None  # share of edge paths (as driven) crossing an occupied cell
+    edges_with_path: int = 0  # edges that carry a driven path
+    odometry: str | None = None  # the recording's simulated odometry (level and seed), when known
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
@@ -254,6 +271,7 @@ class _RevisitTruth:
     revisiting: set[int]  # segments that revisit any earlier one
     same_facing: int | None  # revisiting segments with a same-facing frame pair (None: no headings or rooms)
     same_facing_share: float | None
+    same_facing_segments: frozenset[int] = frozenset()
 
 
 def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, arc: np.ndarray, frame_segment: np.ndarray,
@@ -276,13 +294,15 @@ def _revisit_truth(trajectory: Trajectory, room_arr: np.ndarray | None, arc: np.
         revisits = set()
     revisiting = {s for s, _ in revisits}
     same_facing = share = None
+    facing_segments: frozenset[int] = frozenset()
     if with_facing and frame_pairs is not None:
         fa, fb = frame_pairs
         same = _same_facing(fa, fb, gt_theta, same_facing_dtheta_rad)
         facing = _segment_pairs(fa[same], fb[same], frame_segment)
-        same_facing = len({s for s, t in facing if (s, t) in revisits})
+        facing_segments = frozenset(s for s, t in facing if (s, t) in revisits)
+        same_facing = len(facing_segments)
         share = _ratio(same_facing, len(revisiting))
-    return _RevisitTruth(have_gt, revisits, revisiting, same_facing, share)
+    return _RevisitTruth(have_gt, revisits, revisiting, same_facing, share, facing_segments)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -299,11 +319,10 @@ class _JudgedClosures:
 
 
 def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitTruth, gt_xy_frames: np.ndarray,
-                    arc: np.ndarray, room_arr: np.ndarray | None, seg_room: Sequence[str | None],
-                    frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float, revisit_min_path_m: float
-                    ) -> _JudgedClosures:
-    """Judge each accepted closure: its frame pair within ``revisit_radius_m`` in one room after travel (or listed
-    in ``revisits.parquet``), and at segment level."""
+                    room_arr: np.ndarray | None, seg_room: Sequence[str | None],
+                    frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float) -> _JudgedClosures:
+    """Judge each accepted closure: its frame pair within ``revisit_radius_m`` in one room instance (without
+    rooms: listed in ``revisits.parquet``), and at segment level."""
     n = len(gt_xy_frames)
     rows = {int(node): row for row, node in enumerate(graph.node_id)}
     tp = tp_seg = unpaired = false_merges = 0
@@ -318,12 +337,13 @@ def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitT
             dist = float(np.linalg.norm(gt_xy_frames[d.frame_new] - gt_xy_frames[d.frame_old]))
             if math.isfinite(dist):
                 pair_dist.append(dist)
-            if frame_revisits is not None:
+            if room_arr is not None:
+                pair_ok = (dist <= revisit_radius_m and room_arr[d.frame_new] != ""
+                           and room_arr[d.frame_new] == room_arr[d.frame_old])
+            elif frame_revisits is not None:
                 pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
             else:
-                pair_ok = (room_arr is not None and dist <= revisit_radius_m
-                           and bool(_one_room_after_travel(np.array([d.frame_new]), np.array([d.frame_old]),
-                                                           room_arr, arc, revisit_min_path_m)[0]))
+                pair_ok = False
         else:
             unpaired += 1
             pair_ok = segment_ok
@@ -365,6 +385,8 @@ def evaluate_map(
     revisit_min_path_m: float = 3.0,
     doorway_radius_m: float = 1.0,
     same_facing_dtheta_rad: float = math.pi / 4,
+    camera: str | None = None,
+    odometry: str | None = None,
 ) -> MapEvaluation:
     """Score a map built from one recording against that recording's ground truth.
 
@@ -380,6 +402,8 @@ def evaluate_map(
         frame_revisits: (N,) per frame the earlier frames it revisits (``revisits.parquet``); computed
             from the ground-truth poses and rooms when None.
         same_facing_dtheta_rad: heading difference (rad) under which a revisit pair is same-facing.
+        camera: ``forward`` or ``panoramic``: which revisits the camera's recall is over (None: not judged).
+        odometry: the recording's simulated odometry (level and seed), reported as given.
     """
     n = len(trajectory.frame)
     if len(room) not in (0, n):
@@ -404,8 +428,8 @@ def evaluate_map(
                            revisit_min_path_m, same_facing_dtheta_rad)
     accepted = [d for d in decisions if d.accepted]
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, arc, room_arr, seg_room, frame_revisits,
-                             revisit_radius_m, revisit_min_path_m)
+    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, room_arr, seg_room, frame_revisits,
+                             revisit_radius_m)
     revisiting = truth.revisiting
     gt_ready = (truth.have_gt and labelled) or frame_revisits is not None
     precision = _ratio(judged.true_positives, len(accepted)) if gt_ready else None
@@ -416,6 +440,9 @@ def evaluate_map(
     if precision is not None and recall is not None:
         f1 = 2 * precision * recall / (precision + recall) if precision + recall > 0 else 0.0
     false_merge_rate = _ratio(judged.false_merges, len(accepted)) if labelled else None
+    recall_facing = (_ratio(len(judged.recalled & truth.same_facing_segments), len(truth.same_facing_segments))
+                     if gt_ready and truth.same_facing is not None else None)
+    recall_camera = recall_facing if camera == "forward" else recall if camera == "panoramic" else None
 
     node_gt = graph.gt_xy
     finite = np.isfinite(node_gt).all(axis=1)
@@ -424,9 +451,13 @@ def evaluate_map(
     if truth.have_gt:
         doorways_traversed, doorway_coverage = _doorway_measures(node_gt[finite], gt_xy_frames, floorplan, in_doorway,
                                                                  doorway_radius_m)
-    walls = None
-    if floorplan is not None and graph.num_edges and finite.sum() >= 2:
-        walls = _wall_share(graph, floorplan)
+    walls = path_walls = in_room = None
+    if floorplan is not None and finite.sum() >= 2:
+        node_map = _aligned_nodes_map(graph, floorplan)
+        in_room = _nodes_in_own_room(graph, trajectory, node_map, floorplan)
+        if graph.num_edges:
+            walls = _wall_share(graph, node_map, floorplan)
+            path_walls = _path_wall_share(graph, floorplan)
 
     return MapEvaluation(
         nodes=graph.num_nodes, edges=graph.num_edges, segments=n_seg, rooms_visited=len(rooms_visited),
@@ -442,6 +473,9 @@ def evaluate_map(
         lc_recall_segments=recall_seg, loop_closures_unpaired=judged.unpaired,
         lc_pair_gt_distance_median_m=float(np.median(judged.pair_dist_m)) if judged.pair_dist_m else None,
         lc_pair_gt_distance_max_m=max(judged.pair_dist_m) if judged.pair_dist_m else None,
+        camera=camera, lc_recall_same_facing=recall_facing, lc_recall_camera=recall_camera,
+        nodes_in_own_room=in_room, edge_paths_through_walls=path_walls,
+        edges_with_path=sum(len(p) >= 2 for p in graph.edge_path), odometry=odometry,
     )
 
 
@@ -483,19 +517,69 @@ def _doorway_measures(places: np.ndarray, gt_xy_frames: np.ndarray, floorplan: F
     return 0, None
 
 
-def _wall_share(graph: Graph, floorplan: Floorplan) -> float:
-    """Share of edges crossing an occupied cell, drawn where the map puts its nodes (aligned onto ground truth,
-    which at least two nodes must have)."""
-    node_gt = graph.gt_xy
-    finite = np.isfinite(node_gt).all(axis=1)
+def _alignment(graph: Graph) -> tuple[float, float, float]:
+    """The SE(2) fit of the map's node poses onto their ground truth (identity for a ground-truth map)."""
     if graph.pose_frame is PoseFrame.GT:
-        node_traj = graph.pose[:, :2]
-    else:
-        theta, tx, ty = fit_se2(graph.pose[finite, :2], node_gt[finite])
-        node_traj = se2_apply(theta, tx, ty, graph.pose[:, :2])
-    node_map = floorplan.to_map(node_traj)
+        return 0.0, 0.0, 0.0
+    finite = np.isfinite(graph.gt_xy).all(axis=1)
+    return fit_se2(graph.pose[finite, :2], graph.gt_xy[finite])
+
+
+def _aligned_nodes_map(graph: Graph, floorplan: Floorplan) -> np.ndarray:
+    """Node positions (K, 2) in the floor-plan frame, where the map draws them after the SE(2) fit."""
+    return floorplan.to_map(se2_apply(*_alignment(graph), graph.pose[:, :2]))
+
+
+def _wall_share(graph: Graph, node_map: np.ndarray, floorplan: Floorplan) -> float:
+    """Share of straight edges crossing an occupied cell, drawn between the aligned nodes ``node_map``."""
     ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
     return float(np.mean(floorplan.segment_hits_wall(node_map[ru], node_map[rv])))
+
+
+def polyline_hits_wall(floorplan: Floorplan, path_map: np.ndarray) -> bool:
+    """Whether the polyline ``path_map`` (P, 2), floor-plan frame, crosses an occupied cell."""
+    path_map = np.asarray(path_map, float)
+    if len(path_map) < 2:
+        return False
+    step = np.linalg.norm(np.diff(path_map, axis=0), axis=1)
+    count = np.maximum(1, np.ceil(step / floorplan.resolution_m).astype(np.int64))
+    seg = np.repeat(np.arange(len(step)), count)
+    frac = (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)) / np.repeat(count, count)
+    samples = path_map[seg] + frac[:, None] * (path_map[seg + 1] - path_map[seg])
+    samples = np.vstack([samples, path_map[-1:]])
+    return bool(np.any(floorplan.cell_values(samples) == OCCUPIED))
+
+
+def _path_wall_share(graph: Graph, floorplan: Floorplan) -> float:
+    """Share of edges whose path (as driven; straight where an edge has none) crosses an occupied cell, moved by
+    the map's SE(2) fit onto ground truth."""
+    theta, tx, ty = _alignment(graph)
+    ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
+    hits = []
+    for e in range(graph.num_edges):
+        path = graph.edge_path[e] if e < len(graph.edge_path) and len(graph.edge_path[e]) >= 2 else \
+            graph.pose[[ru[e], rv[e]], :2]
+        hits.append(polyline_hits_wall(floorplan, floorplan.to_map(se2_apply(theta, tx, ty, path))))
+    return float(np.mean(hits))
+
+
+def _nodes_in_own_room(graph: Graph, trajectory: Trajectory, node_map: np.ndarray, floorplan: Floorplan
+                       ) -> float | None:
+    """Share of nodes whose aligned position (``node_map``) lies in the outline holding most of their frames."""
+    known = np.isfinite(trajectory.gt[:, :2]).all(axis=1) & (trajectory.node >= 0)
+    if not known.any() or not floorplan.places:
+        return None
+    frames = np.flatnonzero(known)
+    outline = floorplan.room_of(floorplan.to_map(trajectory.gt[frames, :2]))
+    votes: dict[int, dict[str, int]] = {}
+    for node, room in zip(trajectory.node[frames].tolist(), outline, strict=True):
+        if room is not None:
+            counts = votes.setdefault(int(node), {})
+            counts[room] = counts.get(room, 0) + 1
+    drawn = floorplan.room_of(node_map)
+    inside = [drawn[row] == max(sorted(votes[node]), key=votes[node].__getitem__)
+              for row, node in enumerate(graph.node_id.tolist()) if node in votes]
+    return float(np.mean(inside)) if inside else None
 
 
 def _room_instances(room: Sequence[str | None]) -> np.ndarray:
