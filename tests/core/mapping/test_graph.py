@@ -70,7 +70,7 @@ def test_paths_move_with_their_nodes() -> None:
     graph = graph_with_paths()
     moved = graph.with_poses(graph.pose + [[1.0, 0.0, 0.0]] * 3)
     for before, after in zip(graph.edge_path, moved.edge_path, strict=True):
-        np.testing.assert_allclose(after, before + [1.0, 0.0])
+        np.testing.assert_allclose(after, before + np.array([1.0, 0.0]))
     bent = graph.with_poses(np.array([[0.0, 0.0, 0.0], [2.0, 3.0, 0.0], [4.0, 0.0, 0.0]]))
     np.testing.assert_allclose(bent.edge_path[0][0], [0.0, 0.0])  # ends stay on their nodes
     np.testing.assert_allclose(bent.edge_path[0][-1], [2.0, 3.0])

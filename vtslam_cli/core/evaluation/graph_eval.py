@@ -49,7 +49,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vtslam_cli.core.floorplan import OCCUPIED, Floorplan, points_in_polygon
-from vtslam_cli.core.geometry import se2_apply, wrap_angle
+from vtslam_cli.core.geometry import fit_se2_svd, transform_points, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
@@ -57,7 +57,6 @@ __all__ = [
     "MapEvaluation",
     "ate_m",
     "evaluate_map",
-    "fit_se2",
     "point_polygon_distance",
     "polyline_hits_wall",
     "revisits_of_segments",
@@ -112,28 +111,9 @@ class MapEvaluation:
         return dataclasses.asdict(self)
 
 
-def fit_se2(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, float]:
-    """Least-squares rotation + translation (Umeyama, no scale) mapping ``src`` (N, 2) onto ``dst`` (N, 2).
-
-    Returns (theta_rad, tx_m, ty_m) with dst ≈ R(theta) src + t.
-    """
-    src, dst = np.asarray(src, float), np.asarray(dst, float)
-    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 2 or len(src) < 1:
-        raise ShapeError(f"fit_se2 needs two (N, 2) arrays with N >= 1, got {src.shape} and {dst.shape}")
-    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
-    cov = (dst - mu_d).T @ (src - mu_s)  # (2, 2)
-    u, _, vt = np.linalg.svd(cov)
-    d = np.sign(np.linalg.det(u @ vt)) or 1.0
-    rot = u @ np.diag([1.0, d]) @ vt
-    theta = math.atan2(rot[1, 0], rot[0, 0])
-    t = mu_d - rot @ mu_s
-    return theta, float(t[0]), float(t[1])
-
-
 def ate_m(est_xy: np.ndarray, gt_xy: np.ndarray) -> float:
     """RMS position error (m) of ``est_xy`` (N, 2) against ``gt_xy`` after an SE(2) fit."""
-    theta, tx, ty = fit_se2(est_xy, gt_xy)
-    err = se2_apply(theta, tx, ty, est_xy) - gt_xy
+    err = transform_points(fit_se2_svd(est_xy, gt_xy), est_xy) - gt_xy
     return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
 
 
@@ -517,17 +497,18 @@ def _doorway_measures(places: np.ndarray, gt_xy_frames: np.ndarray, floorplan: F
     return 0, None
 
 
-def _alignment(graph: Graph) -> tuple[float, float, float]:
-    """The SE(2) fit of the map's node poses onto their ground truth (identity for a ground-truth map)."""
+def _alignment(graph: Graph) -> np.ndarray:
+    """The SE(2) fit (theta_rad, tx_m, ty_m) of the map's node poses onto their ground truth (identity for a
+    ground-truth map)."""
     if graph.pose_frame is PoseFrame.GT:
-        return 0.0, 0.0, 0.0
+        return np.zeros(3)
     finite = np.isfinite(graph.gt_xy).all(axis=1)
-    return fit_se2(graph.pose[finite, :2], graph.gt_xy[finite])
+    return fit_se2_svd(graph.pose[finite, :2], graph.gt_xy[finite])
 
 
 def _aligned_nodes_map(graph: Graph, floorplan: Floorplan) -> np.ndarray:
     """Node positions (K, 2) in the floor-plan frame, where the map draws them after the SE(2) fit."""
-    return floorplan.to_map(se2_apply(*_alignment(graph), graph.pose[:, :2]))
+    return floorplan.to_map(transform_points(_alignment(graph), graph.pose[:, :2]))
 
 
 def _wall_share(graph: Graph, node_map: np.ndarray, floorplan: Floorplan) -> float:
@@ -553,13 +534,13 @@ def polyline_hits_wall(floorplan: Floorplan, path_map: np.ndarray) -> bool:
 def _path_wall_share(graph: Graph, floorplan: Floorplan) -> float:
     """Share of edges whose path (as driven; straight where an edge has none) crosses an occupied cell, moved by
     the map's SE(2) fit onto ground truth."""
-    theta, tx, ty = _alignment(graph)
+    transform = _alignment(graph)
     ru, rv = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
     hits = []
     for e in range(graph.num_edges):
         path = graph.edge_path[e] if e < len(graph.edge_path) and len(graph.edge_path[e]) >= 2 else \
             graph.pose[[ru[e], rv[e]], :2]
-        hits.append(polyline_hits_wall(floorplan, floorplan.to_map(se2_apply(theta, tx, ty, path))))
+        hits.append(polyline_hits_wall(floorplan, floorplan.to_map(transform_points(transform, path))))
     return float(np.mean(hits))
 
 

@@ -55,7 +55,7 @@ from vtslam_cli.core.mapping.graph import (
 )
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, PoseGraph, RobustKernel, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.errors import ShapeError
+from vtslam_cli.errors import ConfigError, ShapeError
 
 __all__ = [
     "BuildResult",
@@ -131,31 +131,32 @@ class GraphConfig:
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
 
-    def __post_init__(self) -> None:
+    # complexity: one independent range check per field, read top to bottom like the YAML section
+    def __post_init__(self) -> None:  # noqa: C901
         positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
                     "loop_sigma_m", "loop_sigma_rad", "robust_k", "gt_sigma_m", "gt_sigma_rad")
         for name in positive:
             if not getattr(self, name) > 0:
-                raise ShapeError(f"graph.{name} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"graph.{name} must be > 0, got {getattr(self, name)}")
         for name in ("rewire_distance_loop_m", "rewire_distance_m", "passing_close_m", "rival_distance_m",
                      "min_revisit_path_m"):
             if getattr(self, name) < 0:
-                raise ShapeError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
+                raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
         if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
-            raise ShapeError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
+            raise ConfigError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
                              f"(0, π], got {self.evidence_gate_m}, {self.evidence_spacing_m}, "
                              f"{self.evidence_max_dtheta_rad}")
         if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
-            raise ShapeError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
+            raise ConfigError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
                              f"{self.sequence_frames}, {self.sequence_stride_frames}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
-            raise ShapeError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+            raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
         if self.window_segments < 2:
-            raise ShapeError(f"graph.window_segments must be >= 2, got {self.window_segments}")
+            raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
-            raise ShapeError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
+            raise ConfigError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
         if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
-            raise ShapeError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
+            raise ConfigError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,7 +180,8 @@ class GraphInputs:
     #: same way. Asked once per loop-closure attempt.
     compass: Callable[[int, int], tuple[float, float]] | None = None
 
-    def __post_init__(self) -> None:
+    # complexity: one independent shape check per input array, each with its own message
+    def __post_init__(self) -> None:  # noqa: C901
         n = len(self.poses)
         if np.shape(self.poses) != (n, 3) or not np.all(np.isfinite(self.poses)):
             raise ShapeError(f"poses must be finite (N, 3), got {np.shape(self.poses)}")
@@ -884,6 +886,111 @@ def _densify(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray
     return np.vstack([path[seg] + frac[:, None] * (path[seg + 1] - path[seg]), path[-1:]])
 
 
+def _passages(var_node: np.ndarray, rep: np.ndarray) -> dict[tuple[int, int], tuple[int, int]]:
+    """Each pair of nodes the robot went between directly (consecutive segments), key (u, v) with u < v, and the
+    frames (at u's side, at v's side) of the shortest such passage."""
+    passages: dict[tuple[int, int], tuple[int, int]] = {}
+    for s in range(len(var_node) - 1):
+        a, b = int(var_node[s]), int(var_node[s + 1])
+        if a == b or a < 0 or b < 0:
+            continue
+        key = (min(a, b), max(a, b))
+        ends = (int(rep[s]), int(rep[s + 1])) if a < b else (int(rep[s + 1]), int(rep[s]))
+        best = passages.get(key)
+        if best is None or abs(ends[1] - ends[0]) < abs(best[1] - best[0]):
+            passages[key] = ends
+    return passages
+
+
+def _frames_between(a: int, b: int) -> np.ndarray:
+    """Frame indices from ``a`` to ``b`` inclusive, in that order (either way)."""
+    return np.arange(a, b + 1) if a <= b else np.arange(a, b - 1, -1)
+
+
+class _Traversal:
+    """The optimised frame positions grouped by node, to find where the robot came close to a node."""
+
+    def __init__(self, xy: np.ndarray, frame_node: np.ndarray, frame_rep: np.ndarray, k: int,
+                 passages: dict[tuple[int, int], tuple[int, int]], hop_m: float) -> None:
+        self.xy, self.frame_rep, self.hop_m = xy, frame_rep, hop_m
+        self.order = np.argsort(frame_node, kind="stable")
+        self.bounds = np.searchsorted(frame_node[self.order], np.arange(k + 1))
+        self.trees: dict[int, tuple[cKDTree, np.ndarray] | None] = {}
+        self.leaving: dict[int, list[np.ndarray]] = {}  # node → frame sequences (F,) leaving it
+        for (u, v), (a, b) in passages.items():
+            self.leaving.setdefault(u, []).append(_frames_between(a, b))
+            self.leaving.setdefault(v, []).append(_frames_between(b, a))
+
+    def along(self, a: int, b: int) -> np.ndarray:
+        """Positions (F, 2) of frames ``a`` to ``b``, in that order."""
+        return self.xy[a: b + 1] if a <= b else self.xy[b: a + 1][::-1]
+
+    def frames_of(self, node: int) -> np.ndarray:
+        return self.order[self.bounds[node]: self.bounds[node + 1]]
+
+    def tree_of(self, node: int) -> tuple[cKDTree, np.ndarray] | None:
+        if node not in self.trees:
+            frames = self.frames_of(node)
+            self.trees[node] = (cKDTree(self.xy[frames]), frames) if len(frames) else None
+        return self.trees[node]
+
+    def _to_rep(self, g: int) -> np.ndarray:
+        return self.along(g, int(self.frame_rep[g]))
+
+    def approach(self, side: int, other: int) -> tuple[float, np.ndarray] | None:
+        """Closest way from ``side`` to ``other``'s frames: (hop length, path side → other), None beyond hop_m."""
+        target = self.tree_of(other)
+        if target is None:
+            return None
+        tree, frames = target
+        best: tuple[float, np.ndarray] | None = None
+        own = self.frames_of(side)
+        if len(own):  # among its own frames
+            dist, idx = tree.query(self.xy[own], distance_upper_bound=self.hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]):
+                f, g = int(own[i]), int(frames[idx[i]])
+                best = (float(dist[i]), np.vstack([self.along(int(self.frame_rep[f]), f), self._to_rep(g)]))
+        for walk in self.leaving.get(side, []):  # along a passage out of it
+            points = _densify(self.xy[walk])
+            dist, idx = tree.query(points, distance_upper_bound=self.hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]) and (best is None or dist[i] < best[0]):
+                best = (float(dist[i]), np.vstack([points[: i + 1], self._to_rep(int(frames[idx[i]]))]))
+        return best
+
+    def path(self, u: int, v: int) -> np.ndarray | None:
+        """The middle of edge (u, v)'s path (u's side first) by the closer approach either way; None if neither."""
+        forward, backward = self.approach(u, v), self.approach(v, u)
+        if forward is None and backward is None:
+            return None
+        if backward is None or (forward is not None and forward[0] <= backward[0]):
+            return forward[1]  # type: ignore[index]
+        return backward[1][::-1]
+
+
+def _reconnect(kept: dict[tuple[int, int], EdgeKind], passages: dict[tuple[int, int], tuple[int, int]],
+               k: int) -> list[tuple[int, int]]:
+    """Passages to restore as sequential edges so that consecutive places dropped apart are connected again."""
+    parent = list(range(k))
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for u, v in kept:
+        parent[root(u)] = root(v)
+    restored = []
+    for key, _ in sorted(passages.items(), key=lambda item: min(item[1])):
+        u, v = key
+        if root(u) != root(v):
+            parent[root(u)] = root(v)
+            restored.append(key)
+    return restored
+
+
 def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray, rep: np.ndarray,
                     frame_node: np.ndarray, frame_rep: np.ndarray, opt: np.ndarray, node_pose: np.ndarray,
                     hop_m: float) -> tuple[dict[tuple[int, int], EdgeKind], dict[tuple[int, int], np.ndarray]]:
@@ -899,93 +1006,20 @@ def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray
     places unconnected, the passage between them becomes a sequential edge again. Paths run from node
     u's pose to node v's.
     """
-    xy = opt[:, :2]
-    passages: dict[tuple[int, int], tuple[int, int]] = {}  # key → (frame at u's side, frame at v's side)
-    for s in range(len(var_node) - 1):
-        a, b = int(var_node[s]), int(var_node[s + 1])
-        if a == b or a < 0 or b < 0:
-            continue
-        key = (min(a, b), max(a, b))
-        ends = (int(rep[s]), int(rep[s + 1])) if a < b else (int(rep[s + 1]), int(rep[s]))
-        best = passages.get(key)
-        if best is None or abs(ends[1] - ends[0]) < abs(best[1] - best[0]):
-            passages[key] = ends
-    leaving: dict[int, list[np.ndarray]] = {}  # node → frame sequences (F,) leaving it
-    for (u, v), (a, b) in passages.items():
-        leaving.setdefault(u, []).append(np.arange(a, b + 1) if a <= b else np.arange(a, b - 1, -1))
-        leaving.setdefault(v, []).append(np.arange(b, a + 1) if b <= a else np.arange(b, a - 1, -1))
-
-    def along(a: int, b: int) -> np.ndarray:
-        return xy[a: b + 1] if a <= b else xy[b: a + 1][::-1]
+    passages = _passages(var_node, rep)
+    walk = _Traversal(opt[:, :2], frame_node, frame_rep, len(node_pose), passages, hop_m)
 
     def framed(u: int, v: int, middle: np.ndarray) -> np.ndarray:
         return _thin(np.vstack([node_pose[u, :2], middle, node_pose[v, :2]]))
 
-    order = np.argsort(frame_node, kind="stable")
-    bounds = np.searchsorted(frame_node[order], np.arange(len(node_pose) + 1))
-    trees: dict[int, tuple[cKDTree, np.ndarray]] = {}
-
-    def tree_of(node: int) -> tuple[cKDTree, np.ndarray] | None:
-        if node not in trees:
-            frames = order[bounds[node]: bounds[node + 1]]
-            if not len(frames):
-                return None
-            trees[node] = (cKDTree(xy[frames]), frames)
-        return trees[node]
-
-    def approach(side: int, other: int) -> tuple[float, np.ndarray] | None:
-        """Closest way from ``side`` to ``other``'s frames: (hop length, path side → other)."""
-        target = tree_of(other)
-        if target is None:
-            return None
-        tree, frames = target
-        best: tuple[float, np.ndarray] | None = None
-        own = order[bounds[side]: bounds[side + 1]]
-        if len(own):  # among its own frames
-            dist, idx = tree.query(xy[own], distance_upper_bound=hop_m)
-            i = int(np.argmin(dist))
-            if np.isfinite(dist[i]):
-                f, g = int(own[i]), int(frames[idx[i]])
-                best = (float(dist[i]), np.vstack([along(int(frame_rep[f]), f), along(g, int(frame_rep[g]))]))
-        for walk in leaving.get(side, []):  # along a passage out of it
-            points = _densify(xy[walk])
-            dist, idx = tree.query(points, distance_upper_bound=hop_m)
-            i = int(np.argmin(dist))
-            if np.isfinite(dist[i]) and (best is None or dist[i] < best[0]):
-                g = int(frames[idx[i]])
-                best = (float(dist[i]), np.vstack([points[: i + 1], along(g, int(frame_rep[g]))]))
-        return best
-
     kept: dict[tuple[int, int], EdgeKind] = {}
     paths: dict[tuple[int, int], np.ndarray] = {}
     for key, kind in edges.items():
-        u, v = key
-        if key in passages:
-            kept[key], paths[key] = kind, framed(u, v, along(*passages[key]))
-            continue
-        forward, backward = approach(u, v), approach(v, u)
-        if forward is None and backward is None:
-            continue
-        if backward is None or (forward is not None and forward[0] <= backward[0]):
-            middle = forward[1]  # type: ignore[index]
-        else:
-            middle = backward[1][::-1]
-        kept[key], paths[key] = kind, framed(u, v, middle)
-    parent = list(range(len(node_pose)))
-
-    def root(x: int) -> int:
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for u, v in kept:
-        parent[root(u)] = root(v)
-    for key, (a, b) in sorted(passages.items(), key=lambda item: min(item[1])):
-        u, v = key
-        if root(u) != root(v):
-            parent[root(u)] = root(v)
-            kept[key], paths[key] = EdgeKind.SEQUENTIAL, framed(u, v, along(a, b))
+        middle = walk.along(*passages[key]) if key in passages else walk.path(*key)
+        if middle is not None:
+            kept[key], paths[key] = kind, framed(*key, middle)
+    for key in _reconnect(kept, passages, len(node_pose)):
+        kept[key], paths[key] = EdgeKind.SEQUENTIAL, framed(*key, walk.along(*passages[key]))
     return kept, paths
 
 
