@@ -242,9 +242,10 @@ class TestLoopHeading:
 def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
     """Regression on a small rendered panoramic office with the ``panoramic`` preset (256×80, 600 frames).
 
-    Level reached: one closure, a true revisit pair facing the other way, node ATE 0.31 m raw → 0.13 m
-    with the heading from the panoramas; with the odometry's (same-facing) heading the same closure
-    drags the map to 0.95 m.
+    Level reached at the protocol's odometry (the drift a closure has to correct; at the realistic default
+    the raw map is already within 0.06 m): one closure, a true revisit pair facing the other way, node ATE
+    0.31 m raw → 0.13 m with the heading from the panoramas; with the odometry's (same-facing) heading the
+    same closure drags the map to 0.95 m.
     """
     import shutil
 
@@ -256,7 +257,8 @@ def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
     from vtslam_cli.stages import embed, frames, segment, simulate
 
     config = load_config(["panoramic"], ["simulate.frames=600", "simulate.panorama_width=256",
-                                         "simulate.panorama_height=80", "embed.short_side_px=80"])
+                                         "simulate.panorama_height=80", "embed.short_side_px=80",
+                                         "simulate.odometry_noise=protocol"])
     simulate.run(section(config, "simulate", SimulateConfig), tmp_path / "seq")
     run = tmp_path / "run"
     frames.run(tmp_path / "seq", run)
