@@ -265,10 +265,23 @@ label:
   frame_stride: 2
   # Detections below this confidence (0–1) are dropped.
   min_confidence: 0.5
-  # Non-maximum suppression IoU (0–1) for yolo-onnx outputs.
+  # Non-maximum suppression IoU (0–1) for yolo-onnx outputs and for merging the SSD's tiles.
   nms_iou: 0.45
+  # ssd-mobilenet-v2-coco also sees the four corner crops of 0.6 the frame's size (5 passes a frame): small
+  # monitors, chairs and plants become detectable at 320×240 (see models/detectors.py).
+  tiles: true
+  # Image detections of these COCO classes are dropped: a building holds none, a real camera sees them on
+  # posters, windows and screens (a layer replaces the list; [] keeps all).
+  ignore_classes: [car, motorcycle, airplane, bus, train, truck, boat, traffic light, fire hydrant, stop sign,
+                   parking meter, bird, cat, dog, horse, sheep, cow, elephant, bear, zebra, giraffe, kite, skis,
+                   snowboard, surfboard]
   # A class is kept for a node when seen in at least this many of its labelled frames (see frames).
   min_keyframes: 1
+  # Objects judged over time (image detectors; groundtruth is not voted on): a detection counts when its class is
+  # detected in at least vote_min of the vote_window frames either side of it and itself (the node's labelled
+  # frames in time order), so one window read as a "tv" in one frame defines nothing. vote_min 1 turns it off.
+  vote_window: 2
+  vote_min: 2
   # An object seen in at least this share (0–1) of a node's labelled frames is fully present there; one seen
   # in fewer counts in proportion (glimpsed through a doorway). 0: present as soon as seen once.
   object_share: 0.25
@@ -277,8 +290,17 @@ label:
   text_encoder: use-multilingual-v3
   # At most this many classes are listed in a node's sentence.
   max_sentence_objects: 6
-  # Room type of a node where no object of any room type was seen (must be one of the rooms below).
-  empty_room: corridor
+  # Room type of a node where no object of any room type was seen (one of the rooms below); "" (default): such a
+  # node's room type is unknown — seeing nothing says nothing about the room.
+  empty_room: ""
+  # Corridors are recognised from the map, not from objects: a node whose frames' positions (trajectory.parquet)
+  # extend at least corridor_min_length_m (m) along their main axis, at least corridor_min_elongation times their
+  # extent across, and that has at least corridor_min_neighbours neighbours in the graph fits this room type fully
+  # (core/semantics/room_shape.py). "" or a name not among the rooms turns it off.
+  corridor_room: corridor
+  corridor_min_length_m: 4.0
+  corridor_min_elongation: 3.0
+  corridor_min_neighbours: 3
   # Exponent on a node's room-type fit relative to its best fit (1: look-alike rooms keep their ratio; higher:
   # a query for a room type the map lacks gets less credit at look-alike rooms).
   room_sharpness: 1.0
@@ -308,7 +330,9 @@ label:
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
   # weighted Jaccard index between its objects and each list. The lists follow the built-in simulator's
-  # rooms (core/simulation/office.py ROOM_OBJECTS); edit them for your building. A layer replaces the whole list.
+  # rooms (core/simulation/office.py ROOM_OBJECTS). This is the general list, for buildings nobody described:
+  # room types most office floors have. A lab configuration (configs/labs/) or your own layer names the room
+  # types a building has, so that no place is called a room the building lacks. A layer replaces the whole list.
   rooms:
     - {name: corridor, also: [hallway, hall, passage], objects: [potted plant, bench, clock]}
     - {name: kitchen, also: [kitchenette, coffee kitchen, break room],
@@ -321,8 +345,6 @@ label:
     - {name: printer area, also: [printer, copy room, photocopier], objects: [book, clock, potted plant]}
     - {name: stairs, also: [staircase, stairway, steps], objects: [potted plant]}
     - {name: lab, also: [laboratory, workshop], objects: [chair, laptop, tv, keyboard, mouse, bottle]}
-    - {name: terminal room, also: [computer room, terminal], objects: [chair, tv, keyboard, mouse]}
-    - {name: robotics lab, also: [robot lab], objects: [chair, laptop, tv, keyboard, bottle]}
   # Other English names of COCO classes, so that a query's words reach the class (a layer replaces the list).
   object_names:
     - {object: tv, names: [television, monitor, screen]}
@@ -345,9 +367,9 @@ query:
   temperature: 0.03
   # Calibrated rejection: a query whose best node score (probability, 0–1) is below this gets "no place in
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
-  # rendered COLD part-A maps (tests/core/test_semantic_cold.py); `vtslam evaluate query` reports the fit for
-  # your data.
-  min_score: 0.59
+  # rendered COLD part-A maps, each with its lab configuration (tests/core/semantics/test_semantic_cold.py);
+  # `vtslam evaluate query` reports the fit for your data.
+  min_score: 0.64
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05

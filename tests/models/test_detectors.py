@@ -8,7 +8,9 @@ from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.models.detectors import (
     SSD_CLASS_IDS,
     DetectorKind,
+    image_views,
     load_detector,
+    merge_views,
     parse_detector,
 )
 
@@ -38,8 +40,35 @@ def test_ssd_finds_the_cup_in_a_real_photograph() -> None:
     assert 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1
     cat = detector.detect(np.ascontiguousarray(data.chelsea()[:, :, ::-1]))
     assert "cat" in {d.label for d in cat} and "cup" not in {d.label for d in cat}
-    with pytest.raises(ShapeError):
-        detector.detect(np.zeros((10, 10), np.uint8))
+    for bad in (np.zeros((10, 10, 2), np.uint8), np.zeros((10, 10, 3), np.float32), np.zeros((1, 10), np.uint8)):
+        with pytest.raises(ShapeError):
+            detector.detect(bad)
+
+
+def test_grayscale_input_is_a_normal_case() -> None:
+    """A robot's mono camera: (H, W) and (H, W, 1) images are detected like their three-channel copies."""
+    data = pytest.importorskip("skimage.data")
+    gray = np.ascontiguousarray(data.coffee().mean(axis=2).astype(np.uint8))
+    for tiles in (False, True):
+        detector = load_detector(parse_detector("ssd-mobilenet-v2-coco"), min_confidence=0.5, tiles=tiles)
+        found = detector.detect(gray)
+        assert "cup" in {d.label for d in found}
+        assert found == detector.detect(gray[:, :, None]) == detector.detect(np.repeat(gray[:, :, None], 3, axis=2))
+
+
+def test_tiles_are_the_whole_image_and_its_four_corners() -> None:
+    views = image_views(240, 320, True)
+    assert views[0] == (0, 0, 320, 240) and len(views) == 5
+    assert {(x, y) for x, y, _, _ in views[1:]} == {(0, 0), (128, 0), (0, 96), (128, 96)}
+    assert image_views(240, 320, False) == [(0, 0, 320, 240)]
+
+
+def test_merged_views_keep_one_box_per_object_and_class() -> None:
+    found = [("tv", 0.6, (10.0, 10.0, 50.0, 40.0)), ("tv", 0.8, (12.0, 11.0, 52.0, 41.0)),
+             ("chair", 0.7, (12.0, 11.0, 52.0, 41.0)), ("tv", 0.55, (200.0, 10.0, 240.0, 40.0))]
+    merged = merge_views(found, 0.45)
+    assert [(d.label, d.confidence) for d in merged] == [("tv", 0.8), ("chair", 0.7), ("tv", 0.55)]
+    assert merge_views([], 0.45) == []
 
 
 def _tiny_yolo(path: Path) -> Path:

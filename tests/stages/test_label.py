@@ -10,10 +10,10 @@ from vtslam_cli.core.semantics.semantic import FrameSource, LabelConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import read_manifest, write_table
 from vtslam_cli.io.config import load_config, section
-from vtslam_cli.io.graph_store import write_graph
+from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, write_graph
 from vtslam_cli.io.labels_store import read_labels
-from vtslam_cli.io.schemas import FRAMES, SEGMENTS
-from vtslam_cli.io.segments_table import segments_table
+from vtslam_cli.io.schemas import FRAMES, NODES, SEGMENTS
+from vtslam_cli.io.segments_table import read_segments, segments_table
 from vtslam_cli.stages import label as label_stage
 
 
@@ -66,9 +66,11 @@ def test_ssd_on_real_photographs(tmp_path: Path) -> None:
     result = label_stage.run(_conf(), run)
     labels, manifest = read_labels(run)
     assert manifest.extra["detector"] == "ssd-mobilenet-v2-coco"
-    assert "cat" in labels[0].objects.objects
+    assert "cat" not in labels[0].objects.objects  # label.ignore_classes: no cat lives on an office floor
     assert "cup" in labels[1].objects.objects and labels[1].image == images[1]
     assert "cup" in result.classes
+    label_stage.run(_conf(ignore_classes=()), run)
+    assert "cat" in read_labels(run)[0][0].objects.objects
 
 
 def test_missing_image_is_an_input_error(tmp_path: Path) -> None:
@@ -127,3 +129,27 @@ def test_segments_changed_after_the_graph_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ArtefactError, match="segments"):
         label_stage.run(_conf(detector="groundtruth"), run)
     assert not (run / "labels.parquet").exists()
+
+
+def test_fused_graph_is_labelled_from_the_segments_made_from_it(tmp_path: Path) -> None:
+    """align writes a fused graph's segments after the graph, with the graph's checksum among their inputs."""
+    run, _ = _world_with_segments(tmp_path / "run")
+    graph_manifest = read_graph_manifest(run)
+    segments, _ = read_segments(run)
+    write_graph(run, read_graph(run), stage="align", config={"seed": 0},
+                inputs={FRAMES.name: graph_manifest.inputs[FRAMES.name]})
+    unrelated = label_stage.run(_conf(detector="groundtruth"), run)
+    assert unrelated.frames == "keyframes" and "neither the graph's input nor made from it" in unrelated.fallback
+    write_table(SEGMENTS.path(run), segments_table(segments), artefact=SEGMENTS.name,
+                schema_version=SEGMENTS.schema_version, stage="align", config={},
+                inputs={NODES.name: read_graph_manifest(run).sha256})
+    fused = label_stage.run(_conf(detector="groundtruth", frame_stride=1), run)
+    assert fused.frames == "segments" and fused.fallback is None
+    assert read_labels(run)[1].extra["frames_labelled"] == 4 * fused.nodes
+
+
+def test_missing_segments_say_why_keyframes_were_used(tmp_path: Path) -> None:
+    result = label_stage.run(_conf(detector="groundtruth"), write_world(tmp_path / "run"))
+    assert result.fallback == "no segments.parquet next to the graph"
+    assert label_stage.run(_conf(detector="groundtruth", frames=FrameSource.KEYFRAMES),
+                           tmp_path / "run").fallback is None

@@ -107,7 +107,7 @@ def label_command(
             "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
             "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
             "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path),
-            "skipped": result.skipped,
+            "skipped": result.skipped, "frames_fallback": result.fallback,
         })
         return
     table = Table(title=f"{result.labels_path}" + (" (up to date)" if result.skipped else ""))
@@ -116,9 +116,11 @@ def label_command(
     table.add_row(
         str(result.nodes), str(result.labelled_nodes), ", ".join(result.classes) or "—",
         ", ".join(f"{k} {v}" for k, v in result.room_types.items()), f"{result.detector} / {result.text_encoder}",
-        result.frames,
+        result.frames if result.fallback is None else f"{result.frames} ({result.fallback})",
     )
     console.print(table)
+    if result.fallback is not None:
+        console.print(f"label.frames is segments, but {result.fallback}: labelled from the keyframes")
 
 
 @app.command("query")

@@ -3,8 +3,11 @@
 Reads the graph of a run folder (``nodes.parquet`` …), writes ``labels.parquet`` and
 ``label_embeddings.npz`` (by default next to the graph). No image stitching: the detector sees each
 frame as recorded. With ``label.frames: segments`` it sees every ``frame_stride``-th frame of each
-node's segments (``segments.parquet`` of the run the graph was built from) besides the keyframes; a
-graph that was not built from that run's segments (an aligned map) is labelled from its keyframes.
+node's segments besides the keyframes: the ``segments.parquet`` the graph was built from, or the one
+``vtslam align`` wrote next to a fused graph (its recordings' segments, renumbered, made from that very
+graph), so a fused map is labelled from its recordings' frames. Without either the keyframes are used,
+and :attr:`LabelOutputs.fallback` says why. Image detections are judged over time
+(:func:`~vtslam_cli.core.semantics.temporal.vote_detections` over each node's frames in time order).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.semantics.room_shape import CorridorShape, corridor_shaped, place_shapes
 from vtslam_cli.core.semantics.semantic import (
     FrameSource,
     LabelConfig,
@@ -29,12 +33,13 @@ from vtslam_cli.core.semantics.semantic import (
     node_frames,
     presence_from_detections,
 )
+from vtslam_cli.core.semantics.temporal import vote_mask
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
 from vtslam_cli.io.frames_table import read_frames
-from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
+from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
-from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS
+from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
@@ -56,6 +61,7 @@ class LabelOutputs:
     text_encoder: str
     frames: str  # the FrameSource the detector saw (segments falls back to keyframes, see the module docstring)
     skipped: bool
+    fallback: str | None = None  # why label.frames segments fell back to the keyframes (None: it did not)
 
 
 def _frames_manifest(graph_dir: Path) -> Manifest | None:
@@ -90,17 +96,36 @@ def frame_image_paths(graph: Graph, graph_dir: Path, frames_per_node: list[tuple
     return out
 
 
+def _segments_fallback(conf: LabelConfig, graph_dir: Path, nodes_manifest: Manifest) -> str | None:
+    """Why ``label.frames: segments`` cannot be honoured here (None: it can, or keyframes were asked for).
+
+    The segments must be those the graph was built from (their checksum among the nodes' inputs) or
+    be made from this graph (``vtslam align`` writes a fused graph's segments with the graph's checksum
+    among theirs).
+    """
+    if conf.frames is not FrameSource.SEGMENTS:
+        return None
+    path = SEGMENTS.path(graph_dir)
+    if not path.exists():
+        return f"no {path.name} next to the graph"
+    if SEGMENTS.name in nodes_manifest.inputs:
+        return None
+    manifest = read_manifest(path, SEGMENTS.name, SEGMENTS.schema_version)
+    if manifest.inputs.get(NODES.name) == nodes_manifest.sha256:
+        return None
+    return f"{path.name} is neither the graph's input nor made from it"
+
+
 def _uses_segments(conf: LabelConfig, graph_dir: Path, nodes_manifest: Manifest) -> bool:
-    return (conf.frames is FrameSource.SEGMENTS and SEGMENTS.name in nodes_manifest.inputs
-            and SEGMENTS.path(graph_dir).exists())
+    return conf.frames is FrameSource.SEGMENTS and _segments_fallback(conf, graph_dir, nodes_manifest) is None
 
 
 def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_manifest: Manifest
                     ) -> tuple[list[tuple[int, ...]], FrameSource]:
     """The frames the detector sees at each node, and the source they came from.
 
-    ``segments`` needs the ``segments.parquet`` the graph was built from (its checksum among the
-    nodes' inputs); without it the keyframes are used.
+    ``segments`` needs the ``segments.parquet`` the graph was built from or made from it (see
+    :func:`_segments_fallback`); without it the keyframes are used.
     """
     keyframes = [tuple(int(f) for f in kf) for kf in graph.keyframes]
     if not _uses_segments(conf, graph_dir, nodes_manifest):
@@ -162,7 +187,8 @@ def _image_detections(conf: LabelConfig, images: list[list[str | None]],
     import cv2
 
     detector = load_detector(parse_detector(conf.detector), min_confidence=conf.min_confidence,
-                             nms_iou=conf.nms_iou)
+                             nms_iou=conf.nms_iou, tiles=conf.tiles)
+    ignored = set(conf.ignore_classes)
     total = sum(len(row) for row in images)
     done = 0
     detections: list[list[list[tuple[str, float]]]] = []
@@ -176,14 +202,29 @@ def _image_detections(conf: LabelConfig, images: list[list[str | None]],
             image = cv2.imread(path, cv2.IMREAD_COLOR)
             if image is None:
                 raise InputError(f"cannot read frame image {path}")
-            found = detector.detect(image)
+            found = [d for d in detector.detect(image) if d.label not in ignored]
             node_dets.append([(d.label, d.confidence) for d in found])
             node_areas.append([max(0.0, d.box[2] - d.box[0]) * max(0.0, d.box[3] - d.box[1]) for d in found])
             done += 1
             progress(done, total, Path(path).name)
-        detections.append(node_dets)
-        areas.append(node_areas)
+        mask = vote_mask(node_dets, window=conf.vote_window, min_votes=conf.vote_min,
+                         min_confidence=conf.min_confidence)
+        detections.append([[d for d, keep in zip(f, m, strict=True) if keep] for f, m in zip(node_dets, mask,
+                                                                                            strict=True)])
+        areas.append([[a for a, keep in zip(f, m, strict=True) if keep] for f, m in zip(node_areas, mask,
+                                                                                       strict=True)])
     return detections, areas, detector.name
+
+
+def _corridor_nodes(conf: LabelConfig, graph: Graph, graph_dir: Path) -> list[bool] | None:
+    """Which nodes the map's shape calls corridors (from ``trajectory.parquet``'s optimised poses); None without it."""
+    if not conf.corridor_room or not TRAJECTORY.path(graph_dir).exists():
+        return None
+    trajectory = read_trajectory(graph_dir)
+    positions = [trajectory.opt[trajectory.node == node, :2] for node in graph.node_id.tolist()]
+    thresholds = CorridorShape(conf.corridor_min_length_m, conf.corridor_min_elongation, conf.corridor_min_neighbours)
+    return [corridor_shaped(shape, thresholds)
+            for shape in place_shapes(graph.node_id, graph.edge_u, graph.edge_v, positions)]
 
 
 def check_config(conf: LabelConfig) -> None:
@@ -201,6 +242,9 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
         manifests[FRAMES.name] = frames_manifest
     if _uses_segments(conf, graph_dir, nodes_manifest):
         manifests[SEGMENTS.name] = read_manifest(SEGMENTS.path(graph_dir), SEGMENTS.name, SEGMENTS.schema_version)
+    if conf.corridor_room and TRAJECTORY.path(graph_dir).exists():
+        manifests[TRAJECTORY.name] = read_manifest(TRAJECTORY.path(graph_dir), TRAJECTORY.name,
+                                                   TRAJECTORY.schema_version)
     check_lineage(manifests)
     inputs = {name: m.sha256 for name, m in manifests.items()}
     check_config(conf)
@@ -212,7 +256,7 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
 
 
 def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str, frames: str,
-             skipped: bool) -> LabelOutputs:
+             skipped: bool, fallback: str | None) -> LabelOutputs:
     classes = sorted({o for lab in labels for o in lab.objects.objects})
     room_types = collections.Counter(lab.room_type or "unknown" for lab in labels)
     return LabelOutputs(
@@ -226,6 +270,7 @@ def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str
         text_encoder=encoder,
         frames=frames,
         skipped=skipped,
+        fallback=fallback,
     )
 
 
@@ -252,9 +297,11 @@ def run(
                     LABEL_EMBEDDINGS.schema_version):
             extra = labels_manifest.extra
             return _summary(labels, out_dir, str(extra.get("detector")), str(extra.get("text_encoder")),
-                            str(extra.get("frames", FrameSource.KEYFRAMES.value)), True)
+                            str(extra.get("frames", FrameSource.KEYFRAMES.value)), True,
+                            extra.get("frames_fallback"))
     graph = read_graph(graph_dir)
     frames_per_node, source = labelled_frames(conf, graph, graph_dir, nodes_manifest)
+    fallback = _segments_fallback(conf, graph_dir, nodes_manifest)
     images = frame_image_paths(graph, graph_dir, frames_per_node)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.GROUNDTRUTH:
@@ -268,7 +315,8 @@ def run(
         raise InputError(f"text encoder {encoder.name!r} given, the config asks for {conf.text_encoder.value!r}")
     vocabulary = build_vocabulary(conf.rooms, conf.object_names)
     room_names = [r.name for r in conf.rooms]
-    nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary, areas)
+    nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary, areas,
+                                     corridor=_corridor_nodes(conf, graph, graph_dir))
     labels: list[NodeLabel] = []
     for row, objects in enumerate(nodes.objects):
         affinity = nodes.room_affinity[row]
@@ -291,6 +339,6 @@ def run(
     )
     extra = {"detector": detector_name, "text_encoder": encoder.name, "embedding_dim": int(encoder.dim),
              "pose_frame": graph.pose_frame.value, "nodes": graph.num_nodes, "frames": source.value,
-             "frames_labelled": sum(len(f) for f in frames_per_node)}
+             "frames_labelled": sum(len(f) for f in frames_per_node), "frames_fallback": fallback}
     write_labels(out_dir, labels, embeddings, config=config, inputs=inputs, extra=extra)
-    return _summary(labels, out_dir, detector_name, encoder.name, source.value, False)
+    return _summary(labels, out_dir, detector_name, encoder.name, source.value, False, fallback)

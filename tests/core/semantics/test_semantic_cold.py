@@ -2,13 +2,15 @@
 
 The nodes are those ``vtslam label --set label.detector=groundtruth`` made of the rendered part-A
 recordings (tests/data/cold_a_nodes.yaml: per node its labelled frames' visible objects and how large each
-shows), scored as the label stage scores them (:func:`presence_from_detections`). The queries of the targets
-are tests/data/queries_cold_a.yaml, on which nothing was fitted; query.min_score and the label section's
-prominence and prior parameters were chosen on tests/data/queries_cold_a_calibration.yaml. Issue targets:
-Recall@1 ≥ 0.9 in English and in Spanish, rejection AUROC ≥ 0.9; the thresholds below hold the level
-reached (mean over the 12 maps: Recall@1 0.90 in both languages, AUROC 0.92 English, 0.895 Spanish), short
-where a node in a doorway shows the next room throughout (Freiburg's stairs looking into the toilet) and on
-the Saarbrücken maps, whose robotics lab holds the objects offices hold.
+shows), scored as the label stage scores them (:func:`presence_from_detections`), each map with its lab's
+configuration (configs/labs/<lab>_a.yaml: the room types that building has). Held out, nothing fitted on
+them: tests/data/queries_cold_a.yaml and tests/data/queries_cold_a_heldout2.yaml (written for #26 before the
+room types per lab were set); query.min_score and the label section's prominence and prior parameters were
+chosen on tests/data/queries_cold_a_calibration.yaml. Issue targets: Recall@1 ≥ 0.9 in English and in Spanish,
+rejection AUROC ≥ 0.9, room-type accuracy ≥ 0.85; the thresholds below hold the level reached (means over the
+12 maps, see each test), short where a node in a doorway shows the next room throughout (Freiburg's stairs
+looking into the toilet), where corridors show only a plant (the map's shape, which tells corridors, is not
+in these node lists) and in Spanish phrasings the multilingual encoder places far from the English names.
 """
 
 from __future__ import annotations
@@ -33,6 +35,13 @@ from vtslam_cli.io.labels_store import read_queries
 from vtslam_cli.models.text import load_text_encoder
 
 DATA = Path(__file__).resolve().parents[2] / "data"
+#: The held-out sets (nothing fitted on them) and the calibration set.
+QUERY_SETS = ("queries_cold_a", "queries_cold_a_heldout2", "queries_cold_a_calibration")
+
+
+def lab_config(map_name: str) -> str:
+    """The bundled lab configuration of a map (``freiburg_seq1_cloudy_gt`` → ``freiburg_a``): its room types."""
+    return f"{map_name.split('_')[0]}_a"
 
 
 def _frames(runs: list[str]) -> tuple[list[list[tuple[str, float]]], list[list[float]]]:
@@ -49,17 +58,17 @@ def _frames(runs: list[str]) -> tuple[list[list[tuple[str, float]]], list[list[f
 @pytest.fixture(scope="module")
 def scored() -> dict[str, tuple]:
     """Per map and query set: (queries, scores, support, node categories)."""
-    config = load_config()
-    label, query = section(config, "label", LabelConfig), section(config, "query", QueryConfig)
-    encoder = load_text_encoder(label.text_encoder)
-    vocabulary = build_vocabulary(label.rooms, label.object_names)
-    phrase_emb = encoder.encode(list(vocabulary.phrases))
+    query = section(load_config(), "query", QueryConfig)
+    encoder = load_text_encoder(section(load_config(), "label", LabelConfig).text_encoder)
     background_emb = encoder.encode(list(query.background))
-    sets = {name: read_queries(DATA / f"{name}.yaml") for name in ("queries_cold_a", "queries_cold_a_calibration")}
+    sets = {name: read_queries(DATA / f"{name}.yaml") for name in QUERY_SETS}
     query_emb = {name: encoder.encode([q.text for q in queries]) for name, queries in sets.items()}
     maps = yaml.safe_load((DATA / "cold_a_nodes.yaml").read_text(encoding="utf-8"))["maps"]
     out = {}
     for name, entries in maps.items():
+        label = section(load_config([lab_config(name)]), "label", LabelConfig)
+        vocabulary = build_vocabulary(label.rooms, label.object_names)
+        phrase_emb = encoder.encode(list(vocabulary.phrases))
         frames = [_frames(e["frames"]) for e in entries]
         nodes = presence_from_detections(list(range(len(entries))), [d for d, _ in frames], label, vocabulary,
                                          [a for _, a in frames])
@@ -88,6 +97,38 @@ def test_recall_and_rejection_hold_the_level_reached(scored: dict, lang: str) ->
     assert np.mean(list(recall.values())) >= 0.89 and min(recall.values()) >= 0.7, recall
     assert np.mean(list(auroc.values())) >= 0.89 and min(auroc.values()) >= 0.85, auroc
     assert all(r[lang].recall_at_3 >= 0.9 for r in results.values())
+
+
+@pytest.mark.parametrize(("lang", "recall", "auroc"), [("en", 0.9, 0.93), ("es", 0.77, 0.87)])
+def test_second_held_out_set_holds_the_level_reached(scored: dict, lang: str, recall: float, auroc: float) -> None:
+    """Mean over the maps, English: Recall@1 0.91, AUROC 0.94; Spanish: 0.78, 0.88 (targets: 0.9 each)."""
+    results = _evaluate(scored, "queries_cold_a_heldout2")
+    assert np.mean([r[lang].recall_at_1 for r in results.values()]) >= recall
+    assert np.mean([r[lang].rejection_auroc for r in results.values()]) >= auroc
+    assert min(r[lang].rejection_auroc for r in results.values()) >= auroc - 0.05
+
+
+#: The room type each COLD category should be labelled as (the lab configurations' names).
+ROOM_OF = {"CR": "corridor", "KT": "kitchen", "TL": "toilet", "1PO": "office", "2PO": "office", "LO": "office",
+           "PA": "printer area", "ST": "stairs", "CNR": "conference room", "TR": "terminal room",
+           "RL": "robotics lab"}
+
+
+def test_room_types_hold_the_level_reached() -> None:
+    """Share of nodes labelled with their category's room type: mean 0.67, worst 0.62 (main: 0.55, 0.44)."""
+    maps = yaml.safe_load((DATA / "cold_a_nodes.yaml").read_text(encoding="utf-8"))["maps"]
+    accuracy = []
+    for name, entries in maps.items():
+        label = section(load_config([lab_config(name)]), "label", LabelConfig)
+        frames = [_frames(e["frames"]) for e in entries]
+        nodes = presence_from_detections(list(range(len(entries))), [d for d, _ in frames], label,
+                                         build_vocabulary(label.rooms, label.object_names), [a for _, a in frames])
+        names = [r.name for r in label.rooms]
+        predicted = [names[int(np.argmax(a))] if a.sum() > 0 else "unknown" for a in nodes.room_affinity]
+        assert set(predicted) - {"unknown"} <= set(names)
+        accuracy.append(np.mean([p == ROOM_OF[normalise_category(str(e["category"]))]
+                                 for p, e in zip(predicted, entries, strict=True)]))
+    assert np.mean(accuracy) >= 0.65 and min(accuracy) >= 0.6, accuracy
 
 
 def test_every_map_has_positives_and_negatives(scored: dict) -> None:

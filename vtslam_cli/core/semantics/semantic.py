@@ -41,6 +41,7 @@ from vtslam_cli.errors import ConfigError, ShapeError
 
 __all__ = [
     "COCO_CLASSES",
+    "OUTDOOR_CLASSES",
     "FrameSource",
     "LabelConfig",
     "NodeAreas",
@@ -78,6 +79,15 @@ COCO_CLASSES: tuple[str, ...] = (
     "potted plant", "bed", "dining table", "toilet", "tv", "laptop", "mouse", "remote", "keyboard",
     "cell phone", "microwave", "oven", "toaster", "sink", "refrigerator", "book", "clock", "vase",
     "scissors", "teddy bear", "hair drier", "toothbrush",
+)
+
+
+#: COCO classes a building's map never holds (vehicles, street furniture, animals, outdoor sports): a real
+#: camera sees them on posters, through windows and on screens. The default of ``label.ignore_classes``.
+OUTDOOR_CLASSES: tuple[str, ...] = (
+    "car", "motorcycle", "airplane", "bus", "train", "truck", "boat", "traffic light", "fire hydrant",
+    "stop sign", "parking meter", "bird", "cat", "dog", "horse", "sheep", "cow", "elephant", "bear", "zebra",
+    "giraffe", "kite", "skis", "snowboard", "surfboard",
 )
 
 
@@ -159,11 +169,19 @@ class LabelConfig:
     frame_stride: int = 2
     min_confidence: float = 0.5
     nms_iou: float = 0.45
+    tiles: bool = True
+    ignore_classes: tuple[str, ...] = OUTDOOR_CLASSES
     min_keyframes: int = 1
+    vote_window: int = 2
+    vote_min: int = 2
     object_share: float = 0.25
     text_encoder: TextEncoderName = TextEncoderName.USE
     max_sentence_objects: int = 6
-    empty_room: str = "corridor"
+    empty_room: str = ""
+    corridor_room: str = "corridor"
+    corridor_min_length_m: float = 4.0
+    corridor_min_elongation: float = 3.0
+    corridor_min_neighbours: int = 3
     room_sharpness: float = 1.0
     room_completeness: float = 0.1
     room_prior_share: float = 0.08
@@ -178,6 +196,7 @@ class LabelConfig:
         object_names = _tuple_of(ObjectNames, self.object_names, "label.object_names")
         object.__setattr__(self, "rooms", rooms)
         object.__setattr__(self, "object_names", object_names)
+        object.__setattr__(self, "ignore_classes", tuple(str(c) for c in self.ignore_classes))
         object.__setattr__(self, "text_encoder", TextEncoderName(self.text_encoder))
         try:
             object.__setattr__(self, "frames", FrameSource(self.frames))
@@ -192,6 +211,9 @@ class LabelConfig:
             stray = sorted(set(room.requires) - set(room.objects))
             if stray:
                 raise ConfigError(f"label.rooms {room.name!r} requires objects it does not list: {stray}")
+        stray = sorted(set(self.ignore_classes) - known)
+        if stray:
+            raise ConfigError(f"label.ignore_classes lists names that are not COCO classes: {stray}")
         stray = sorted({o.object for o in object_names} - known)
         if stray:
             raise ConfigError(f"label.object_names lists objects that are not COCO classes: {stray}")
@@ -200,6 +222,9 @@ class LabelConfig:
             raise ConfigError(f"label.rooms names must be unique, got {names}")
         if self.empty_room and rooms and self.empty_room not in names:
             raise ConfigError(f"label.empty_room {self.empty_room!r} is not one of label.rooms ({', '.join(names)})")
+        if self.corridor_min_length_m < 0 or self.corridor_min_elongation < 0 or self.corridor_min_neighbours < 0:
+            raise ConfigError("label.corridor_min_length_m, corridor_min_elongation and corridor_min_neighbours must "
+                              "be at least 0")
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ConfigError(f"label.min_confidence must be in [0, 1], got {self.min_confidence}")
         if self.room_sharpness <= 0:
@@ -213,6 +238,10 @@ class LabelConfig:
         for key in ("prominence_exponent", "room_evidence_exponent"):
             if getattr(self, key) < 0:
                 raise ConfigError(f"label.{key} must be at least 0, got {getattr(self, key)}")
+        if self.vote_window < 0:
+            raise ConfigError(f"label.vote_window must be at least 0, got {self.vote_window}")
+        if self.vote_min < 1:
+            raise ConfigError(f"label.vote_min must be at least 1, got {self.vote_min}")
         if self.min_keyframes < 1:
             raise ConfigError(f"label.min_keyframes must be at least 1, got {self.min_keyframes}")
         if not 0.0 <= self.object_share <= 1.0:
@@ -571,13 +600,16 @@ def prominence_weights(detections: NodeDetections, areas: NodeAreas, *, quantile
 
 
 def presence_from_detections(node_ids: Sequence[int], detections: NodeDetections, conf: LabelConfig,
-                             vocabulary: Vocabulary, areas: NodeAreas | None = None) -> NodePresence:
+                             vocabulary: Vocabulary, areas: NodeAreas | None = None,
+                             corridor: Sequence[bool] | None = None) -> NodePresence:
     """Aggregate each node's per-frame detections and derive the presence of every concept (the label stage).
 
     The room fit's pseudo-count is ``room_prior_share`` of the map's median labelled frames per node, so
     that it means the same at any frame rate, frame stride or keyframe count. With ``areas`` (each
     detection's box area share) presence and room fit use :func:`prominence_weights`; the objects
-    returned (what the labels list) keep the detector's confidences.
+    returned (what the labels list) keep the detector's confidences. ``corridor`` marks the nodes the map's
+    shape calls corridors (:func:`~vtslam_cli.core.semantics.room_shape.corridor_shaped`): they fit
+    ``conf.corridor_room`` fully, whatever objects they show.
     """
     if len(node_ids) != len(detections):
         raise ShapeError(f"{len(node_ids)} node ids but detections for {len(detections)} nodes")
@@ -596,6 +628,11 @@ def presence_from_detections(node_ids: Sequence[int], detections: NodeDetections
                                             completeness=conf.room_completeness, prior_frames=prior_frames,
                                             min_confidence=conf.min_confidence if weighted is detections else 0.0,
                                             classes=set(node.objects), evidence_exponent=conf.room_evidence_exponent)
+    room_names = [r.name for r in conf.rooms]
+    if corridor is not None and conf.corridor_room in room_names:
+        if len(corridor) != len(objects):
+            raise ShapeError(f"corridor flags for {len(corridor)} nodes but detections for {len(objects)}")
+        affinity[np.asarray(corridor, dtype=bool), room_names.index(conf.corridor_room)] = 1.0
     presence = node_presence(weighted_objects, vocabulary, conf.empty_room, conf.room_sharpness,
                              object_share=conf.object_share, room_presence=affinity)
     support = node_presence(weighted_objects, vocabulary, conf.empty_room, conf.room_sharpness, by_frequency=True,
