@@ -282,6 +282,10 @@ label:
   # frames in time order), so one window read as a "tv" in one frame defines nothing. vote_min 1 turns it off.
   vote_window: 2
   vote_min: 2
+  # true: a detection at min_confidence counts fully, so an object's presence at a place is how consistently the
+  # place's frames saw it (times how large it shows, see prominence_*), not how sure the detector was in its best
+  # frame (a real desk chair at 0.55 in every frame is there); false: times its best confidence.
+  consistency_presence: true
   # An object seen in at least this share (0–1) of a node's labelled frames is fully present there; one seen
   # in fewer counts in proportion (glimpsed through a doorway). 0: present as soon as seen once.
   object_share: 0.25

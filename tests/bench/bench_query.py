@@ -1,4 +1,4 @@
-"""Query speed: a warm query on a 500-node map (< 50 ms) and a cold ``vtslam query`` process (< 3 s)."""
+"""Query speed: a warm query on a 500-node map (< 50 ms) and a cold ``vtslam query`` process (< 2 s, #26)."""
 
 from __future__ import annotations
 
@@ -51,8 +51,8 @@ def run(report) -> None:
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
             if out.returncode != 0:
-                report("cold vtslam query", f"failed: {out.stderr.strip()[:80]}", "< 3 s", False)
+                report("cold vtslam query", f"failed: {out.stderr.strip()[:80]}", "< 2 s", False)
                 return
         best = min(cold)
-        report("cold vtslam query process (best of 3)", f"{best:.2f} s wall, {min(cpu):.2f} s CPU", "< 3 s",
-               best < 3.0)
+        report("cold vtslam query process (best of 3)", f"{best:.2f} s wall, {min(cpu):.2f} s CPU", "< 2 s",
+               best < 2.0)

@@ -347,7 +347,7 @@ class TestConfigs:
 
 def test_presence_from_detections_is_the_label_stage_presence() -> None:
     conf = LabelConfig(rooms=ROOMS, empty_room="corridor", object_share=0.5, room_completeness=0.0,
-                       room_prior_share=0.25)  # of the median 4 frames per node: one prior frame
+                       room_prior_share=0.25, consistency_presence=False)  # median 4 frames per node: one prior
     vocabulary = build_vocabulary(ROOMS)
     detections = [[[("toilet", 1.0)], [("sink", 0.8)], [], []], [[("bench", 1.0)]] * 3 + [[("toilet", 0.9)]]]
     nodes = presence_from_detections([7, 9], detections, conf, vocabulary)
@@ -359,6 +359,10 @@ def test_presence_from_detections_is_the_label_stage_presence() -> None:
     assert nodes.room_affinity[1, 0] == pytest.approx(3 / 5)  # three corridor frames of four, one prior frame
     with pytest.raises(ShapeError):
         presence_from_detections([1], detections, conf, vocabulary)
+    consistent = presence_from_detections([7, 9], detections, dataclasses.replace(conf, consistency_presence=True),
+                                          vocabulary)
+    assert consistent.presence[1, toilet] == pytest.approx(0.5) and consistent.support[1, toilet] == pytest.approx(0.25)
+    assert consistent.objects == nodes.objects  # the labels keep the detector's confidences
 
 
 def test_areas_tell_the_toilet_from_the_doorway_that_looks_at_it() -> None:

@@ -174,6 +174,7 @@ class LabelConfig:
     min_keyframes: int = 1
     vote_window: int = 2
     vote_min: int = 2
+    consistency_presence: bool = True
     object_share: float = 0.25
     text_encoder: TextEncoderName = TextEncoderName.USE
     max_sentence_objects: int = 6
@@ -607,17 +608,26 @@ def presence_from_detections(node_ids: Sequence[int], detections: NodeDetections
     The room fit's pseudo-count is ``room_prior_share`` of the map's median labelled frames per node, so
     that it means the same at any frame rate, frame stride or keyframe count. With ``areas`` (each
     detection's box area share) presence and room fit use :func:`prominence_weights`; the objects
-    returned (what the labels list) keep the detector's confidences. ``corridor`` marks the nodes the map's
-    shape calls corridors (:func:`~vtslam_cli.core.semantics.room_shape.corridor_shaped`): they fit
-    ``conf.corridor_room`` fully, whatever objects they show.
+    returned (what the labels list) keep the detector's confidences. With ``conf.consistency_presence`` a
+    detection at the threshold counts 1 whatever its confidence: an object is as present as consistently the
+    place's frames saw it (a desk chair the detector calls at 0.55 in every frame is there). ``corridor``
+    marks the nodes the map's shape calls corridors
+    (:func:`~vtslam_cli.core.semantics.room_shape.corridor_shaped`): they fit ``conf.corridor_room`` fully,
+    whatever objects they show.
     """
     if len(node_ids) != len(detections):
         raise ShapeError(f"{len(node_ids)} node ids but detections for {len(detections)} nodes")
     objects = tuple(aggregate_node(n, d, min_confidence=conf.min_confidence, min_keyframes=conf.min_keyframes)
                     for n, d in zip(node_ids, detections, strict=True))
     weighted, weighted_objects = detections, objects
+    if conf.consistency_presence:
+        weighted = [[[(name, 1.0 if float(c) >= conf.min_confidence else float("nan")) for name, c in frame]
+                     for frame in node] for node in detections]
+        weighted_objects = tuple(aggregate_node(n, d, min_confidence=conf.min_confidence,
+                                                min_keyframes=conf.min_keyframes)
+                                 for n, d in zip(node_ids, weighted, strict=True))
     if areas is not None and conf.prominence_exponent > 0:
-        weighted = prominence_weights(detections, areas, quantile=conf.prominence_quantile,
+        weighted = prominence_weights(weighted, areas, quantile=conf.prominence_quantile,
                                       exponent=conf.prominence_exponent, min_confidence=conf.min_confidence)
         weighted_objects = tuple(aggregate_node(n, d, min_confidence=0.0, min_keyframes=conf.min_keyframes)
                                  for n, d in zip(node_ids, weighted, strict=True))
