@@ -28,6 +28,6 @@ def detect_labelled(root: Path, conf) -> dict[str, list]:
     ignored = set(conf.ignore_classes)
     out = {}
     for rel in labelled_frames():
-        image = cv2.imread(str(root / rel), cv2.IMREAD_GRAYSCALE if conf.detector == "gray" else cv2.IMREAD_COLOR)
+        image = cv2.imread(str(root / rel), cv2.IMREAD_COLOR)
         out[rel] = [d for d in detector.detect(image) if d.label not in ignored]
     return out
