@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -20,28 +18,13 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    lazy_progress_bar,
     plot_app,
     print_json,
-    progress_bar,
     resolve_config,
 )
-from vtslam_cli.core.progress import ProgressFn
 
 OutOption = Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write (default: in the run folder).")]
-
-
-@contextlib.contextmanager
-def _lazy_progress(description: str, *, enabled: bool) -> Iterator[ProgressFn]:
-    """A progress bar that opens on the first report, so refused input prints only its one-line error."""
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:
-                bar.append(stack.enter_context(progress_bar(description, enabled=enabled)))
-            bar[0](done, total, note)
-
-        yield progress
 
 
 def _fmt(value: float, digits: int = 3) -> str:
@@ -58,11 +41,11 @@ def segment_command(
 ) -> None:
     """Cut the recording into places at the valleys of λ2 (algebraic connectivity of the last n frames)."""
     from vtslam_cli.core.mapping.segment import SegmentConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import segment as stage
 
-    conf = section(resolve_config(config, overrides), "segment", SegmentConfig)
-    with _lazy_progress("λ2 of every window", enabled=not as_json) as progress:
+    conf = stage_config(resolve_config(config, overrides), SegmentConfig)
+    with lazy_progress_bar("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:
         print_json({
@@ -150,9 +133,9 @@ def plot_segments_command(
     import numpy as np
 
     from vtslam_cli.errors import InputError
+    from vtslam_cli.io.floorplan import recorded_floorplan
     from vtslam_cli.io.frames_table import read_frames
     from vtslam_cli.io.segments_table import read_segment_frames, read_segments
-    from vtslam_cli.stages.segment import floorplan_of
     from vtslam_cli.viz.segment import save_segments_figure
 
     frames, _ = read_frames(run_dir)
@@ -164,7 +147,7 @@ def plot_segments_command(
         xy, pose_frame = frames.pose_odom[:, :2], "odometry"
     else:
         raise InputError(f"{run_dir}: the frames have neither ground-truth nor odometry poses to draw")
-    plan = floorplan_of(run_dir, floorplan) if frames.has_gt else None
+    plan = recorded_floorplan(run_dir, floorplan) if frames.has_gt else None
     path = save_segments_figure(
         out or Path(run_dir) / "segments.png", xy, per_frame.segment, np.asarray(segments.representative),
         floorplan=plan, pose_frame=pose_frame, title=f"{frames.sequence}: {len(segments)} segments",

@@ -8,7 +8,7 @@ import yaml
 
 from vtslam_cli.core.semantics.detection_eval import LabelledFrame
 
-LABELS = Path(__file__).resolve().parent / "data" / "real_office_objects.yaml"
+LABELS = Path(__file__).resolve().parents[1] / "data" / "real_office_objects.yaml"
 
 
 def labelled_frames() -> dict[str, LabelledFrame]:
