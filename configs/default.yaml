@@ -33,9 +33,19 @@ segment:
   window: 30
   # gamma: minimum peak of lambda2, as a fraction of its maximum n/(n-1), before a fall can open a valley.
   gamma: 0.5
-  # delta: minimum fall (to open) and rise (to close) of a valley, as a fraction of n/(n-1) (the thesis:
-  # 0.11 on raw cosines; affinities in [0, 1] vary less).
+  # delta: with valley_rule fixed, the minimum fall (to open) and rise (to close) of a valley, as a
+  # fraction of n/(n-1) (the thesis: 0.11 on raw cosines; affinities in [0, 1] vary less).
   delta: 0.05
+  # How deep a valley must be: adaptive (prominence x the series' own running MAD of normalised lambda2,
+  # so one corridor, a real walk and a sharp render need no per-lab delta) or fixed (delta).
+  valley_rule: adaptive
+  # adaptive: the least fall and rise of a valley, in multiples of the running MAD (median absolute
+  # deviation) of lambda2 / (n/(n-1)) (chosen on rendered Freiburg part A seq1, forward camera).
+  prominence: 3.0
+  # adaptive: the least fall and rise (fraction of n/(n-1)) wherever the series is nearly still.
+  min_prominence: 0.01
+  # adaptive: frames of past lambda2 over which the running MAD is taken (recomputed every 16 frames).
+  scale_frames: 300
   # Cosine similarity c -> affinity in [0, 1]: half_cosine (1+c)/2, clipped_cosine max(c, 0),
   # gaussian exp(-(1-c)/kernel_width).
   similarity: clipped_cosine

@@ -3,6 +3,8 @@ segment:
   window: 30
   gamma: 0.4
   delta: 0.09
+  # The thesis tuned a fixed delta per lab; the default adaptive rule needs none.
+  valley_rule: fixed
 graph:
   fusion_distance_m: 4.0
   rewire_distance_loop_m: 4.25

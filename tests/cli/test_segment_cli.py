@@ -13,8 +13,8 @@ from tests.stages.test_segment import make_segment_run
 from vtslam_cli.core.mapping.segment import _PARALLEL_FROM
 from vtslam_cli.io.segments_table import read_segments
 
-SETTINGS = ["--set", "segment.window=12", "--set", "segment.delta=0.03", "--set", "segment.similarity=gaussian",
-            "--set", "segment.boundary=ncut"]
+SETTINGS = ["--set", "segment.window=12", "--set", "segment.delta=0.03", "--set", "segment.valley_rule=fixed",
+            "--set", "segment.similarity=gaussian", "--set", "segment.boundary=ncut"]
 
 
 def test_segment_twice_then_evaluate_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -16,17 +16,18 @@ import numpy as np
 
 from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.mapping.segment import SegmentConfig, lambda2_max, segment_descriptors
+from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
+from vtslam_cli.io.config import section
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENT_FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments, segment_frames_table, segments_table
 
-__all__ = ["SegmentOutputs", "evaluate", "floorplan_of", "run"]
+__all__ = ["SegmentOutputs", "evaluate", "floorplan_of", "recorded_config", "rule_text", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,3 +125,18 @@ def floorplan_of(run_dir: Path, override: Path | None = None) -> Floorplan | Non
         return read_floorplan(override)
     recorded = read_manifest(FRAMES.path(run_dir)).extra.get("floorplan")
     return read_floorplan(recorded) if recorded and Path(recorded).is_dir() else None
+
+
+def recorded_config(run_dir: Path) -> SegmentConfig:
+    """The configuration ``RUN/segments.parquet`` was computed with (from its manifest). Manifests written
+    before the adaptive rule existed hold no ``valley_rule``: they used the fixed δ."""
+    config = dict(read_manifest(SEGMENTS.path(Path(run_dir))).config)
+    config.setdefault("valley_rule", ValleyRule.FIXED.value)
+    return section({"segment": config}, "segment", SegmentConfig)
+
+
+def rule_text(conf: SegmentConfig) -> str:
+    """The valley rule in a few words, for figures and tables."""
+    if conf.valley_rule is ValleyRule.FIXED:
+        return f"fixed δ = {conf.delta:g}"
+    return f"{conf.prominence:g} × running MAD, ≥ {conf.min_prominence:g}"

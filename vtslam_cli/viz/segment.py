@@ -51,13 +51,17 @@ def save_lambda2_figure(
     *,
     window: int,
     gamma: float,
-    delta: float,
     valleys: np.ndarray,
     boundaries: np.ndarray,
+    levels: np.ndarray | None = None,
+    rule: str = "",
     room: Sequence[str | None] | None = None,
     title: str = "",
 ) -> Path:
-    """λ2 / (n/(n−1)) per frame with γ, the valleys and the segment starts; the true rooms as a second row."""
+    """λ2 / (n/(n−1)) per frame with the valleys, the segment starts and the level the detector waited for
+    (``levels`` (N,), peak − δ to open a valley, minimum + δ to close it; see ``valley_levels``); the true
+    rooms as a second row. The axis spans the data (and the levels), not [0, 1]; γ is drawn where it falls
+    inside it."""
     has_rooms = room is not None and any(r is not None for r in room)
     fig, axes = plt.subplots(2 if has_rooms else 1, 1, sharex=True, figsize=(14, 4.2 if has_rooms else 3.2),
                              gridspec_kw={"height_ratios": [4, 1]} if has_rooms else None, squeeze=False)
@@ -65,19 +69,28 @@ def save_lambda2_figure(
     x = np.asarray(lambda2, dtype=float) / lambda2_max(window)
     frames = np.arange(len(x))
     ax.plot(frames, x, lw=0.8, color="tab:blue", label="λ2 / (n/(n−1))")
-    ax.axhline(gamma, color="tab:green", lw=0.8, ls=":", label=f"γ = {gamma:g}")
+    shown = [x[np.isfinite(x)]]
+    if levels is not None:
+        level = np.asarray(levels, dtype=float)
+        ax.plot(frames, level, lw=0.7, color="tab:orange", drawstyle="steps-mid",
+                label=f"valley threshold ({rule})" if rule else "valley threshold")
+        shown.append(level[np.isfinite(level)])
     if len(valleys):
-        ax.plot(valleys, x[valleys], "v", color="tab:red", ms=5, label=f"valleys ({len(valleys)}), δ = {delta:g}")
+        ax.plot(valleys, x[valleys], "v", color="tab:red", ms=5, label=f"valleys ({len(valleys)})")
     for i, b in enumerate(boundaries):
         ax.axvline(b, color="tab:red", lw=0.6, ls="--", alpha=0.6, label="segment starts" if i == 0 else None)
     if has_rooms:
         for i, b in enumerate(true_boundaries(room)):
             ax.axvline(b, color="0.3", lw=0.6, alpha=0.5, label="room changes (GT)" if i == 0 else None)
-    finite = x[np.isfinite(x)]
-    low = float(finite.min()) if finite.size else 0.0
-    ax.set_ylim(min(low - 0.02, gamma - 0.05), 1.01)
+    values = np.concatenate(shown)
+    low, high = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    pad = max(0.05 * (high - low), 1e-3)
+    low, high = low - pad, high + pad
+    if low <= gamma <= high:
+        ax.axhline(gamma, color="tab:green", lw=0.8, ls=":", label=f"γ = {gamma:g}")
+    ax.set_ylim(low, high)
     ax.set_ylabel("normalised λ2")
-    ax.legend(loc="lower left", fontsize=7, ncol=5)
+    ax.legend(loc="lower left", fontsize=7, ncol=6)
     ax.set_title(title or f"algebraic connectivity of the last {window} frames")
     if has_rooms:
         _room_strip(axes[1, 0], room)  # type: ignore[arg-type]

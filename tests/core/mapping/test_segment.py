@@ -261,3 +261,88 @@ class TestConfig:
         for mapping in MAPPINGS:
             a = sg.affinity(c, mapping, 0.1)
             assert a.min() >= sg.AFFINITY_FLOOR and a.max() <= 1.0 and np.all(np.diff(a) >= 0)
+
+
+def _smooth_noise(std: float, n: int, seed: int, frames: int = 11) -> np.ndarray:
+    """(n,) noise of standard deviation ``std``, a moving average of white noise over ``frames`` values."""
+    white = np.random.default_rng(seed).standard_normal(n + frames - 1)
+    return std * np.sqrt(frames) * np.convolve(white, np.ones(frames) / frames, mode="valid")
+
+
+class TestAdaptiveRule:
+    @settings(max_examples=40, deadline=None)
+    @given(values=st.lists(st.floats(0.0, 1.1, allow_nan=False), min_size=0, max_size=200),
+           frames=st.integers(2, 60))
+    def test_running_scale_batch_equals_online(self, values: list[float], frames: int) -> None:
+        x = np.array(values)
+        online = sg.RunningScale(frames)
+        expected = np.array([online.update(v) for v in x])
+        np.testing.assert_array_equal(sg.running_scale(x, frames), expected)
+
+    def test_running_scale_is_the_mad_of_past_values(self) -> None:
+        x = np.concatenate([np.tile([0.90, 1.00], 100), np.tile([0.95, 0.97], 100)])  # MAD 0.05, then 0.01
+        scale = sg.running_scale(x, 50)
+        assert np.isnan(scale[:sg.SCALE_STRIDE]).all()
+        assert scale[150] == pytest.approx(0.05)
+        assert scale[-1] == pytest.approx(0.01)  # the past 50 values only: the first half is forgotten
+
+    @staticmethod
+    def _series(depth: float, noise: float, seed: int) -> np.ndarray:
+        """A λ2-like series (normalised): plateaus at 0.95 with three dips of ``depth``, plus noise of standard
+        deviation ``noise`` that, like λ2 of windows overlapping in all frames but one, is smooth over 11 frames."""
+        t = np.arange(600)
+        x = 0.95 - sum(depth * np.exp(-0.5 * ((t - c) / 6.0) ** 2) for c in (150, 300, 450))
+        return x + _smooth_noise(noise, len(t), seed)
+
+    @pytest.mark.parametrize(("depth", "noise"), [(0.06, 0.002), (0.3, 0.002)])
+    def test_quiet_and_sharp_dips_both_count(self, depth: float, noise: float) -> None:
+        conf = sg.SegmentConfig(window=11)
+        series = self._series(depth, noise, 1) * sg.lambda2_max(11)
+        valleys = sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))
+        assert len(valleys) == 3 and np.all(np.abs(valleys - [150, 300, 450]) <= 4)
+        fixed = dataclasses.replace(conf, valley_rule=sg.ValleyRule.FIXED, delta=0.1)
+        found = sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, fixed))
+        assert len(found) == (3 if depth > 0.1 else 0)  # one δ cannot serve both
+
+    def test_noise_under_the_floor_makes_no_valley(self) -> None:
+        """Smooth noise of σ = 0.002 swings by about 0.01 = min_prominence: at most one valley in 600 frames.
+        (3 × MAD is about 2σ of the plateau's own noise: above the floor the rule alone does not reject it.)"""
+        conf = sg.SegmentConfig(window=11)
+        for seed in range(5):
+            series = (0.95 + _smooth_noise(0.002, 600, seed)) * sg.lambda2_max(11)
+            assert len(sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))) <= 1
+
+    @settings(max_examples=40, deadline=None)
+    @given(codes=st.lists(st.integers(0, 1024), min_size=0, max_size=200), power=st.integers(-3, 3),
+           shift=st.integers(-1024, 1024), warm_up=st.integers(0, 12))
+    def test_invariant_to_an_affine_change_of_scale(self, codes: list[int], power: int, shift: int,
+                                                    warm_up: int) -> None:
+        """With γ = 0 and no floor the adaptive rule sees the series only through its own scale: a · x + b
+        (a > 0) has the same valleys. Values on a binary grid keep every difference exact."""
+        conf = sg.SegmentConfig(window=10, gamma=0.0, min_prominence=0.0, scale_frames=40)
+        x = np.array([np.nan] * warm_up + [c / 1024 for c in codes])
+        y = x * 2.0 ** power + shift / 1024
+        found = [sg.detect_valleys(s, 10, 0.0, sg.valley_thresholds(s, conf)) for s in (x, y)]
+        np.testing.assert_array_equal(*found)
+
+    @settings(max_examples=40, deadline=None)
+    @given(values=st.lists(st.floats(0.3, 1.1, allow_nan=False), min_size=0, max_size=300),
+           warm_up=st.integers(0, 20), block=st.integers(1, 64))
+    def test_batch_equals_online_with_per_frame_delta(self, values: list[float], warm_up: int, block: int) -> None:
+        conf = sg.SegmentConfig(window=10, scale_frames=30)
+        series = np.array([np.nan] * warm_up + values)
+        deltas = sg.valley_thresholds(series, conf)
+        det = sg.ValleyDetector(10, conf.gamma, conf.delta)
+        online = [v for v in (det.update(x, d) for x, d in zip(series, deltas, strict=True)) if v is not None]
+        x = series / sg.lambda2_max(10)
+        finite = np.flatnonzero(np.isfinite(x))
+        blocked = finite[sg.detect_valleys_compact(x[finite], conf.gamma, deltas[finite], block=block)]
+        np.testing.assert_array_equal(sg.detect_valleys(series, 10, conf.gamma, deltas), online)
+        np.testing.assert_array_equal(blocked, online)
+
+    def test_levels_follow_the_detector(self) -> None:
+        conf = sg.SegmentConfig(window=11, valley_rule=sg.ValleyRule.FIXED, delta=0.2, gamma=0.8)
+        series = np.array([np.nan, 0.9, 1.0, 0.7, 0.6, 0.9]) * sg.lambda2_max(11)
+        levels = sg.valley_levels(series, conf)
+        assert np.isnan(levels[0])
+        np.testing.assert_allclose(levels[1:], [0.7, 0.8, 0.9, 0.8, 0.7])

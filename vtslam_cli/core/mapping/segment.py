@@ -45,11 +45,13 @@ __all__ = [
     "BoundaryPlacement",
     "Lambda2Stats",
     "OnlineSegmenter",
+    "RunningScale",
     "SegmentConfig",
     "SegmentResult",
     "Segments",
     "SimilarityMapping",
     "ValleyDetector",
+    "ValleyRule",
     "affinity",
     "best_split",
     "boundaries_from_valleys",
@@ -58,6 +60,8 @@ __all__ = [
     "segment_descriptors",
     "segments_from_boundaries",
     "select_keyframes",
+    "valley_levels",
+    "valley_thresholds",
     "window_lambda2",
     "window_lambda2_reference",
     "window_matrix_lambda2",
@@ -98,6 +102,9 @@ _GRAM_BLOCK = 8
 _EXACT_DEGREE_BELOW = 1e-6
 #: Diagonal entry standing in for Lanczos steps after a breakdown (below the spectrum of S A S, in [−1, 1]).
 _INERT = -4.0
+#: The adaptive rule's running scale is recomputed every this many values (it changes slowly; a median per
+#: value would cost more than λ2 itself).
+SCALE_STRIDE = 16
 
 
 class SimilarityMapping(str, enum.Enum):
@@ -106,6 +113,13 @@ class SimilarityMapping(str, enum.Enum):
     HALF_COSINE = "half_cosine"  # (1 + c) / 2
     CLIPPED_COSINE = "clipped_cosine"  # max(c, 0)
     GAUSSIAN = "gaussian"  # exp(−(1 − c) / kernel_width) = exp(−‖x − y‖² / (2·kernel_width))
+
+
+class ValleyRule(str, enum.Enum):
+    """How deep a valley of λ2 must be (its fall below the peak before it, and its rise after it)."""
+
+    FIXED = "fixed"  # δ, a fraction of n/(n−1) (the thesis; needs tuning per lab and camera)
+    ADAPTIVE = "adaptive"  # prominence × the series' own running MAD, at least min_prominence
 
 
 class BoundaryPlacement(str, enum.Enum):
@@ -121,7 +135,11 @@ class SegmentConfig:
 
     window: int = 30  # frames n in the sliding window
     gamma: float = 0.5  # minimum peak of λ2 before a valley, as a fraction of n/(n−1)
-    delta: float = 0.05  # minimum fall (opens) and rise (closes) of a valley, as a fraction of n/(n−1)
+    delta: float = 0.05  # valley_rule fixed: minimum fall (opens) and rise (closes), as a fraction of n/(n−1)
+    valley_rule: ValleyRule = ValleyRule.ADAPTIVE
+    prominence: float = 3.0  # adaptive: fall and rise in multiples of the running MAD of λ2 / (n/(n−1))
+    min_prominence: float = 0.01  # adaptive: the least fall and rise (fraction of n/(n−1)) on a still series
+    scale_frames: int = 300  # adaptive: the running scale is the median over this many past values
     similarity: SimilarityMapping = SimilarityMapping.CLIPPED_COSINE
     kernel_width: float = 0.1  # width of the gaussian mapping (1 − cosine units)
     boundary: BoundaryPlacement = BoundaryPlacement.VALLEY
@@ -138,6 +156,9 @@ class SegmentConfig:
             raise ConfigError(f"segment.gamma must lie in [0, 1] and delta in (0, 1], got {self.gamma}, {self.delta}")
         if self.kernel_width <= 0:
             raise ConfigError(f"segment.kernel_width must be positive, got {self.kernel_width}")
+        if not self.prominence > 0 or not 0 <= self.min_prominence <= 1 or self.scale_frames < 2:
+            raise ConfigError("segment.prominence must be positive, min_prominence in [0, 1] and scale_frames ≥ 2, "
+                              f"got {self.prominence}, {self.min_prominence}, {self.scale_frames}")
         if self.keyframes < 1 or self.min_segment_frames < 1 or self.degree_frames < 2:
             raise ConfigError("segment.keyframes, min_segment_frames must be ≥ 1 and degree_frames ≥ 2, got "
                              f"{self.keyframes}, {self.min_segment_frames}, {self.degree_frames}")
@@ -670,7 +691,77 @@ def window_lambda2(
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Valleys: the online detector and its batch equivalent
+# Valleys: the online detector and its batch equivalent, with a fixed or an adaptive depth
+
+
+class RunningScale:
+    """The adaptive rule's scale, fed one normalised λ2 value at a time: the median absolute deviation (MAD)
+    of the last values.
+
+    The scale that applies to value i is the MAD of the last ``frames`` values before it, recomputed every
+    :data:`SCALE_STRIDE` values (NaN before the first recomputation). It is how much λ2 varies in this very
+    sequence: small along one corridor, larger on a real walk past many places, larger still on a render
+    whose rooms differ sharply; and it follows an affine change of the series (a · x + b has a times the
+    scale), so valleys measured in it do not depend on the series' level or spread. :func:`running_scale`
+    is the same over a whole series.
+    """
+
+    def __init__(self, frames: int) -> None:
+        self.values: collections.deque[float] = collections.deque(maxlen=frames)
+        self.count = 0  # values seen
+        self.scale = np.nan
+
+    def update(self, x: float) -> float:
+        """Feed the next finite value; returns the scale that applies to it."""
+        if self.count and self.count % SCALE_STRIDE == 0:
+            past = np.fromiter(self.values, dtype=np.float64)
+            self.scale = float(np.median(np.abs(past - np.median(past))))
+        self.values.append(float(x))
+        self.count += 1
+        return self.scale
+
+
+def running_scale(x: np.ndarray, frames: int) -> np.ndarray:
+    """:class:`RunningScale` over an all-finite series ``x`` (M,) at once; returns (M,) float64 (NaN at first).
+
+    The MADs are taken every :data:`SCALE_STRIDE` values: over strided views of ``x`` (no copy) for all
+    full windows at once, and in a short loop over the first, shorter ones.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    m = len(x)
+    out = np.full(m, np.nan)
+    starts = np.arange(SCALE_STRIDE, m, SCALE_STRIDE)  # value j (and the next stride) uses x[j − frames : j]
+    if not len(starts):
+        return out
+    mads = np.empty(len(starts))
+    full = starts >= frames
+    for k in np.flatnonzero(~full):
+        past = x[:starts[k]]
+        mads[k] = np.median(np.abs(past - np.median(past)))
+    if full.any():
+        first = int(np.flatnonzero(full)[0])
+        views = as_strided(x[int(starts[first]) - frames:], shape=(len(starts) - first, frames),
+                           strides=(SCALE_STRIDE * x.itemsize, x.itemsize), writeable=False)
+        centre = np.median(views, axis=1)
+        mads[first:] = np.median(np.abs(views - centre[:, None]), axis=1)
+    out[SCALE_STRIDE:] = np.repeat(mads, SCALE_STRIDE)[:m - SCALE_STRIDE]
+    return out
+
+
+def valley_thresholds(lambda2: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    """The depth δ (fraction of n/(n−1)) a valley needs at every frame (N,): ``delta`` for the fixed rule;
+    for the adaptive one max(min_prominence, prominence × running MAD); NaN during the warm-up and
+    while the running scale is still unknown (no valley opens or closes there)."""
+    x = np.asarray(lambda2, dtype=np.float64) / lambda2_max(config.window)
+    finite = np.isfinite(x)
+    out = np.full(len(x), np.nan)
+    if config.valley_rule is ValleyRule.FIXED:
+        out[finite] = config.delta
+        return out
+    scale = running_scale(x[finite], config.scale_frames)
+    out[finite] = np.maximum(config.prominence * scale, config.min_prominence)
+    out[finite] = np.where(np.isfinite(scale), out[finite], np.nan)
+    return out
 
 
 class ValleyDetector:
@@ -679,7 +770,8 @@ class ValleyDetector:
     Values are taken relative to λ2's maximum n/(n−1). A peak of at least γ followed by a fall of at least
     δ below it opens a valley; a rise of δ above the valley's minimum closes it and yields the minimum's
     frame. The current value is compared (the thesis compared the previous one, a one-frame lag); NaN
-    values (the warm-up) are skipped.
+    values (the warm-up) are skipped. δ is fixed, or given with each value (the adaptive rule; a NaN δ
+    opens and closes nothing). :attr:`level` is the value the series must cross next (for figures).
     """
 
     def __init__(self, window: int, gamma: float, delta: float) -> None:
@@ -691,44 +783,56 @@ class ValleyDetector:
         self.peak = -np.inf
         self.minimum = np.inf
         self.minimum_frame = -1
+        self.level = np.nan
 
-    def update(self, lambda2: float) -> int | None:
-        """Feed the λ2 of the next frame; returns the frame of a valley that this value closes, else None."""
+    def update(self, lambda2: float, delta: float | None = None) -> int | None:
+        """Feed the λ2 of the next frame (and its δ, else the fixed one); returns the frame of a valley that
+        this value closes, else None."""
         self.frame += 1
         if not np.isfinite(lambda2):
             return None
+        d = self.delta if delta is None else float(delta)
         x = float(lambda2) / self.scale
         if not self.in_valley:
             self.peak = max(self.peak, x)
-            if self.peak >= self.gamma and x <= self.peak - self.delta:
+            self.level = self.peak - d if self.peak >= self.gamma else np.nan
+            if self.peak >= self.gamma and x <= self.peak - d:
                 self.in_valley = True
                 self.minimum, self.minimum_frame = x, self.frame
+                self.level = x + d
             return None
         if x < self.minimum:
             self.minimum, self.minimum_frame = x, self.frame
+            self.level = x + d
             return None
-        if x >= self.minimum + self.delta:
+        self.level = self.minimum + d
+        if x >= self.minimum + d:
             self.in_valley = False
             self.peak = x
+            self.level = x - d
             return self.minimum_frame
         return None
 
 
-def detect_valleys(lambda2: np.ndarray, window: int, gamma: float, delta: float) -> np.ndarray:
+def detect_valleys(lambda2: np.ndarray, window: int, gamma: float, delta: float | np.ndarray) -> np.ndarray:
     """The frames :class:`ValleyDetector` yields for the whole series, found with array scans.
 
     Each phase (looking for a fall, then for a rise) is one vectorised search over the rest of the series
-    instead of a Python step per frame. Returns (K,) int64 frames of the valley minima, increasing.
+    instead of a Python step per frame. ``delta`` is one δ or one per frame (N,) (see
+    :func:`valley_thresholds`). Returns (K,) int64 frames of the valley minima, increasing.
     """
     x = np.asarray(lambda2, dtype=np.float64) / lambda2_max(window)
     finite = np.flatnonzero(np.isfinite(x))  # the online detector skips the others
-    return finite[detect_valleys_compact(x[finite], gamma, delta)].astype(np.int64)
+    d = np.asarray(delta, dtype=np.float64)
+    d = d[finite] if d.ndim else d
+    return finite[detect_valleys_compact(x[finite], gamma, d)].astype(np.int64)
 
 
-def detect_valleys_compact(x: np.ndarray, gamma: float, delta: float, block: int = 1024) -> np.ndarray:
-    """:func:`detect_valleys` on an all-finite series already divided by n/(n−1)."""
+def detect_valleys_compact(x: np.ndarray, gamma: float, delta: float | np.ndarray, block: int = 1024) -> np.ndarray:
+    """:func:`detect_valleys` on an all-finite series already divided by n/(n−1) (``delta``: one or (M,))."""
     valleys: list[int] = []
     n = len(x)
+    d = np.broadcast_to(np.asarray(delta, dtype=np.float64), (n,))
     i = 0
     peak = -np.inf
     while i < n:
@@ -737,7 +841,7 @@ def detect_valleys_compact(x: np.ndarray, gamma: float, delta: float, block: int
         while i < n:
             e = min(i + block, n)
             cm = np.maximum(np.maximum.accumulate(x[i:e]), peak)
-            hit = np.flatnonzero((cm >= gamma) & (x[i:e] <= cm - delta))
+            hit = np.flatnonzero((cm >= gamma) & (x[i:e] <= cm - d[i:e]))
             if hit.size:
                 opened = i + int(hit[0])
                 break
@@ -754,7 +858,7 @@ def detect_valleys_compact(x: np.ndarray, gamma: float, delta: float, block: int
             e = min(j + block, n)
             seg = x[j:e]
             cmin = np.minimum(np.minimum.accumulate(seg), minimum)
-            hit = np.flatnonzero(seg >= cmin + delta)
+            hit = np.flatnonzero(seg >= cmin + d[j:e])
             upto = int(hit[0]) if hit.size else len(seg)
             if upto:
                 local = int(np.argmin(seg[:upto]))
@@ -770,6 +874,19 @@ def detect_valleys_compact(x: np.ndarray, gamma: float, delta: float, block: int
         peak = float(x[closed])
         i = closed + 1
     return np.asarray(valleys, dtype=np.int64)
+
+
+def valley_levels(lambda2: np.ndarray, config: SegmentConfig) -> np.ndarray:
+    """(N,) the normalised value λ2 had to cross at every frame (peak − δ to open a valley, minimum + δ to
+    close it; NaN where no valley can open), by the online detector: what ``vtslam plot lambda2`` draws."""
+    deltas = valley_thresholds(lambda2, config)
+    detector = ValleyDetector(config.window, config.gamma, config.delta)
+    out = np.full(len(lambda2), np.nan)
+    for t, (value, d) in enumerate(zip(np.asarray(lambda2, dtype=np.float64), deltas, strict=True)):
+        detector.update(value, d)
+        if np.isfinite(value):
+            out[t] = detector.level
+    return out
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -916,7 +1033,7 @@ def segment_descriptors(desc: np.ndarray, config: SegmentConfig, progress: Progr
     with threadpool_limits(limits=1, user_api="blas"):  # many small products: BLAS threads only contend
         lam, stats = window_lambda2(desc, config.window, config.similarity, config.kernel_width,
                                     chunk_frames=config.chunk_frames, workers=config.workers, progress=progress)
-        valleys = detect_valleys(lam, config.window, config.gamma, config.delta)
+        valleys = detect_valleys(lam, config.window, config.gamma, valley_thresholds(lam, config))
         boundaries = boundaries_from_valleys(valleys, _valley_splits(desc, valleys, config), config.window,
                                              config.boundary, config.min_segment_frames)
         segments = segments_from_boundaries(desc, boundaries, config)
@@ -934,6 +1051,7 @@ class OnlineSegmenter:
     def __init__(self, config: SegmentConfig) -> None:
         self.config = config
         self.detector = ValleyDetector(config.window, config.gamma, config.delta)
+        self.scale = RunningScale(config.scale_frames)
         self.recent: collections.deque[np.ndarray] = collections.deque(maxlen=config.window)
         self.frame = -1
         self.segment_start = 0
@@ -958,7 +1076,7 @@ class OnlineSegmenter:
             lam = window_matrix_lambda2(a)
         self.lambda2.append(lam)
         was_min = self.detector.minimum_frame
-        valley = self.detector.update(lam)
+        valley = self.detector.update(lam, self._delta(lam))
         if a is not None and self.detector.in_valley and self.detector.minimum_frame != was_min:
             self.valley_split = best_split(a)  # the window of the newest minimum
         if valley is not None:
@@ -968,6 +1086,14 @@ class OnlineSegmenter:
             if start - previous >= cfg.min_segment_frames:
                 self._close(start)
         return lam
+
+    def _delta(self, lam: float) -> float:
+        """δ for this frame's value (see :func:`valley_thresholds`)."""
+        cfg = self.config
+        if not np.isfinite(lam) or cfg.valley_rule is ValleyRule.FIXED:
+            return cfg.delta
+        scale = self.scale.update(lam / lambda2_max(cfg.window))
+        return max(cfg.prominence * scale, cfg.min_prominence) if np.isfinite(scale) else np.nan
 
     def _close(self, next_start: int) -> None:
         cfg = self.config
