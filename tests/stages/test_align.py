@@ -7,9 +7,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests import graph_world
-from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
-from vtslam_cli.core.mapping.align import AlignConfig, apply_se2, fit_se2
+from tests.support import graph_world
+from tests.support.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
+from vtslam_cli.core.geometry import apply_se2, fit_se2
+from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.errors import ArtefactError, InputError
@@ -18,7 +19,7 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.schemas import SEGMENTS
 from vtslam_cli.stages import align as align_stage
-from vtslam_cli.stages import build_graph
+from vtslam_cli.stages import build_graph, evaluate_map
 from vtslam_cli.stages.align import Incremental
 
 
@@ -243,7 +244,7 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     first_visit = {int(n): min(row) for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
     assert fused and all(d.frame_new == representative[d.segment] for d in fused)
     assert all(d.frame_old == representative[first_visit[d.node]] and d.frame_old < d.frame_new for d in fused)
-    assert build_graph.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
+    assert evaluate_map.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
     # Matched frames are renumbered into the fused folder's frames, like its keyframes.
     own_a, own_b = (read_decisions(run) for run in runs)

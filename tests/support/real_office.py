@@ -17,7 +17,7 @@ import yaml
 
 from vtslam_cli.io.vpr_dataset import IMAGE_SUFFIXES
 
-LABELS = Path(__file__).resolve().parent / "data" / "real_office_tour.yaml"
+LABELS = Path(__file__).resolve().parent.parent / "data" / "real_office_tour.yaml"
 #: Keyframes either side within which a detected boundary matches a labelled one (the issue's ± 2).
 TOUR_TOLERANCE = 2
 
