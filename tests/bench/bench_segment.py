@@ -18,6 +18,7 @@ chunks, not the whole sequence).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import tracemalloc
@@ -31,6 +32,8 @@ from vtslam_cli.core.mapping.segment import (
     LAMBDA2_TOLERANCE,
     SegmentConfig,
     SimilarityMapping,
+    ValleyRule,
+    segment_descriptors,
     window_lambda2,
     window_lambda2_reference,
 )
@@ -103,10 +106,30 @@ def _peak_bytes(frames: int) -> int:
     return peak
 
 
+def _rule_cost(report: Callable[..., None], desc: np.ndarray) -> None:
+    """The whole batch stage (λ2, valleys, boundaries, keyframes) with the adaptive rule against the fixed δ:
+    interleaved, best of each; the adaptive rule's running MAD must add under 10 %."""
+    adaptive = SegmentConfig(window=WINDOW)
+    fixed = dataclasses.replace(adaptive, valley_rule=ValleyRule.FIXED)
+    segment_descriptors(desc[:2000], adaptive)  # warm caches and workers
+    runs: dict[str, list[float]] = {"fixed": [], "adaptive": []}
+    for _ in range(REPEATS):
+        for name, conf in (("fixed", fixed), ("adaptive", adaptive)):
+            start = time.perf_counter()
+            segment_descriptors(desc, conf)
+            runs[name].append(time.perf_counter() - start)
+    fixed_s, adaptive_s = min(runs["fixed"]), min(runs["adaptive"])
+    extra = adaptive_s / fixed_s - 1
+    report(f"segment stage, adaptive valley rule vs fixed δ (encoder-like, {len(desc):,} frames)",
+           f"{fixed_s:.2f} s → {adaptive_s:.2f} s ({extra:+.1%}, load {os.getloadavg()[0]:.1f})", "< +10 %",
+           extra < 0.10)
+
+
 def run(report: Callable[..., None]) -> None:
     _speed(report, encoder_like_sequence(11, 20_000, ENCODER_DIM), "encoder-like", targets=True)
     _speed(report, encoder_like_sequence(11, 50_000, 256), "encoder-like", targets=True)
     _speed(report, rooms_sequence(11, 20_000, dim=ENCODER_DIM, rooms=12)[0], "orthogonal rooms", targets=False)
+    _rule_cost(report, encoder_like_sequence(11, 20_000, ENCODER_DIM))
     small, large = _peak_bytes(10_000), _peak_bytes(40_000)
     ratio = large / small
     report("segment λ2 peak memory 40k vs 10k frames (D=256)",

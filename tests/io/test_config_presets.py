@@ -5,7 +5,7 @@ import math
 import pytest
 
 from vtslam_cli.core.mapping.graph_build import Evidence, GraphConfig, LoopHeading
-from vtslam_cli.core.mapping.segment import SegmentConfig
+from vtslam_cli.core.mapping.segment import BoundaryPlacement, SegmentConfig, ValleyRule
 from vtslam_cli.core.simulation.render import Projection
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import ConfigError
@@ -39,7 +39,7 @@ def test_panoramic_values() -> None:
     assert config["embed"]["encoder"] == "efficientnet-lite0-pano"
     assert config["embed"]["short_side_px"] == config["simulate"]["panorama_height"]
     seg = section(config, "segment", SegmentConfig)
-    assert seg.delta < load_config()["segment"]["delta"]
+    assert seg.valley_rule is ValleyRule.ADAPTIVE and seg.boundary is BoundaryPlacement.NCUT
     graph = section(config, "graph", GraphConfig)
     assert graph.evidence is Evidence.FRAMES and graph.loop_heading is LoopHeading.PANORAMA
     assert graph.evidence_max_dtheta_rad == pytest.approx(math.pi, abs=1e-4)
