@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tests.support.real_office import detect_labelled, labelled_frames
+from tests.support.real_office_objects import detect_labelled, labelled_frames
 from vtslam_cli.core.semantics.detection_eval import score_detections
 from vtslam_cli.core.semantics.semantic import LabelConfig
 from vtslam_cli.io.config import load_config, section

@@ -19,9 +19,9 @@ import numpy as np
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.mapping.graph import Graph, Trajectory
+from vtslam_cli.core.mapping.segment import valley_levels
 from vtslam_cli.core.semantics.semantic import QueryConfig
 from vtslam_cli.errors import InputError
-from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.floorplan import recorded_floorplan
 from vtslam_cli.io.frames_table import read_frames
@@ -55,7 +55,8 @@ class Lambda2Series:
     lambda2: np.ndarray
     window: int
     gamma: float
-    delta: float
+    levels: np.ndarray  # (N,) the value λ2 had to cross at each frame (NaN where no valley can open)
+    rule: str  # the valley rule in a few words
     valleys: np.ndarray
     boundaries: np.ndarray
 
@@ -143,9 +144,10 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
     if has_segments:
         per_frame, manifest = read_segment_frames(run_dir)
         segments, _ = read_segments(run_dir)
-        conf = read_manifest(SEGMENTS.path(run_dir)).config
-        lambda2 = Lambda2Series(per_frame.lambda2, int(manifest.extra["window"]), float(conf["gamma"]),
-                                float(conf["delta"]), per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
+        conf = segment_stage.recorded_config(run_dir)
+        lambda2 = Lambda2Series(per_frame.lambda2, int(manifest.extra["window"]), conf.gamma,
+                                valley_levels(per_frame.lambda2, conf), segment_stage.rule_text(conf),
+                                per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
         segment_of_frame, representatives = per_frame.segment, np.asarray(segments.representative)
     else:
         missing.append("segments (vtslam segment)")

@@ -13,16 +13,17 @@ from pathlib import Path
 from typing import Any
 
 from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
-from vtslam_cli.core.mapping.segment import SegmentConfig, lambda2_max, segment_descriptors
+from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
+from vtslam_cli.io.config import section
 from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENT_FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments, segment_frames_table, segments_table
 
-__all__ = ["SegmentOutputs", "evaluate", "run"]
+__all__ = ["SegmentOutputs", "evaluate", "recorded_config", "rule_text", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,3 +108,17 @@ def evaluate(run_dir: Path, *, tolerance: int = 5) -> SegmentScores:
     return evaluate_segments(segments.start, segments.representative, frames.room, tolerance=tolerance,
                              in_doorway=frames.in_doorway)
 
+
+def recorded_config(run_dir: Path) -> SegmentConfig:
+    """The configuration ``RUN/segments.parquet`` was computed with (from its manifest). Manifests written
+    before the adaptive rule existed hold no ``valley_rule``: they used the fixed δ."""
+    config = dict(read_manifest(SEGMENTS.path(Path(run_dir))).config)
+    config.setdefault("valley_rule", ValleyRule.FIXED.value)
+    return section({"segment": config}, "segment", SegmentConfig)
+
+
+def rule_text(conf: SegmentConfig) -> str:
+    """The valley rule in a few words, for figures and tables."""
+    if conf.valley_rule is ValleyRule.FIXED:
+        return f"fixed δ = {conf.delta:g}"
+    return f"{conf.prominence:g} × running MAD, ≥ {conf.min_prominence:g}"
