@@ -36,9 +36,11 @@ segment:
   # delta: with valley_rule fixed, the minimum fall (to open) and rise (to close) of a valley, as a
   # fraction of n/(n-1) (the thesis: 0.11 on raw cosines; affinities in [0, 1] vary less).
   delta: 0.05
-  # How deep a valley must be: adaptive (prominence x the series' own running MAD of normalised lambda2,
-  # so one corridor, a real walk and a sharp render need no per-lab delta) or fixed (delta).
-  valley_rule: adaptive
+  # How deep a valley must be: fixed (delta) or adaptive (prominence x the series' own running MAD of
+  # normalised lambda2). adaptive lifts the panoramic preset's boundary F1 (0.65 -> 0.78 on 3 cloudy part-A
+  # renders) but leaves the forward camera's unchanged and loses the small rendered office's loop closures,
+  # so it is opt-in until #22 is settled.
+  valley_rule: fixed
   # adaptive: the least fall and rise of a valley, in multiples of the running MAD (median absolute
   # deviation) of lambda2 / (n/(n-1)) (chosen on rendered Freiburg part A seq1, forward camera).
   prominence: 3.0

@@ -6,7 +6,7 @@
 # from its match, under the truth's 3 m, where the odometry measured 3.3 m), node ATE
 # 2.12->1.57, 5.13->1.96, 10.51->4.48, 5.89->4.47 m; the perspective defaults on the forward camera
 # close no loop on these recordings. The settings below replace defaults that do not suit panoramas.
-# Places with the fixed delta 0.01 this preset set until #22 (vtslam evaluate segments, 12 rendered part-A recordings: 4 routes x cloudy/sunny/night): boundary
+# Places (vtslam evaluate segments, 12 rendered part-A recordings: 4 routes x cloudy/sunny/night): boundary
 # F1 0.64 (min 0.49), purity 0.96, rooms covered 0.99, 1.81 segments per room visit; the forward camera with
 # the defaults reaches F1 0.39, its turns on the spot making valleys as deep as doorways. delta 0.015 gives
 # F1 0.76 (min 0.50) and 1.31 segments per visit, but the maps then cover fewer rooms (0.96; Freiburg seq2
@@ -28,9 +28,11 @@ embed:
   short_side_px: 160
 
 segment:
-  # The valley depth is the default adaptive rule's (3 x the running MAD of lambda2): rendered part A cloudy,
-  # panoramic, boundary F1 0.73/0.60/0.62 with main's fixed delta 0.01 -> 0.94/0.74/0.67 (Freiburg seq1,
-  # Saarbruecken seq2, seq1), 1.89 -> 1.46 segments per room visit, purity and rooms covered unchanged.
+  # Minimum fall/rise of a lambda2 valley (fraction of n/(n-1)): consecutive panoramas are far more
+  # alike than forward views (a turn changes nothing), so the default 0.05 finds almost no valleys.
+  # 0.01 gives the map more places to close loops at (boundary F1 0.60-0.73, purity 0.97-0.98);
+  # 0.02 follows the rooms better (F1 0.77-1.00, purity 0.87-0.98) but closes fewer loops.
+  delta: 0.01
   # Start a segment at the best normalised-cut split of the valley frame's window (sharper on panoramas).
   boundary: ncut
 

@@ -136,7 +136,7 @@ class SegmentConfig:
     window: int = 30  # frames n in the sliding window
     gamma: float = 0.5  # minimum peak of λ2 before a valley, as a fraction of n/(n−1)
     delta: float = 0.05  # valley_rule fixed: minimum fall (opens) and rise (closes), as a fraction of n/(n−1)
-    valley_rule: ValleyRule = ValleyRule.ADAPTIVE
+    valley_rule: ValleyRule = ValleyRule.FIXED
     prominence: float = 3.0  # adaptive: fall and rise in multiples of the running MAD of λ2 / (n/(n−1))
     min_prominence: float = 0.01  # adaptive: the least fall and rise (fraction of n/(n−1)) on a still series
     scale_frames: int = 300  # adaptive: the running scale is the median over this many past values
