@@ -6,8 +6,8 @@ import pytest
 
 from vtslam_cli.core.mapping.graph_build import Evidence, GraphConfig, LoopHeading
 from vtslam_cli.core.mapping.segment import SegmentConfig
-from vtslam_cli.core.simulation.render import Projection
 from vtslam_cli.core.simulation.simulation import SimulateConfig
+from vtslam_cli.core.simulation.world import Projection
 from vtslam_cli.errors import ConfigError
 from vtslam_cli.io.config import SECTIONS, bundled_config_dir, load_config, section, section_class
 

@@ -10,8 +10,9 @@ from hypothesis import strategies as st
 from torch import nn
 
 from vtslam_cli.core.simulation.office import generate_office
-from vtslam_cli.core.simulation.render import Camera, Condition, Projection, Renderer
+from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.scene import scene_from_office
+from vtslam_cli.core.simulation.world import Camera, Condition, Projection
 from vtslam_cli.models import encoders
 from vtslam_cli.models.panorama import BandPool, CircularConv2d, band_pool_dim, circular_width
 

@@ -11,7 +11,7 @@ import pytest
 from tests.support.shared_data import COLD_PART_A_WITH_FLOORPLAN
 from tests.support.simdata import sim_config
 from vtslam_cli.core.places import parse_place
-from vtslam_cli.core.simulation.render import Condition
+from vtslam_cli.core.simulation.world import Condition
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.datasets import parse_cold_name, read_dataset, read_odometry_tdf
 from vtslam_cli.io.floorplan import read_floorplan

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from vtslam_cli.core.simulation.render import Material, Scene, SceneObject, Shape, room_look
+from vtslam_cli.core.simulation.world import Material, Scene, SceneObject, Shape, room_look
 
 RES = 0.05
 HALF = 2.0  # the test room spans [-2, 2] m in x and y (inside faces of its walls)

@@ -26,14 +26,14 @@ from vtslam_cli.cli.app import (
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
-    from vtslam_cli.core.simulation.render import Projection
+    from vtslam_cli.core.simulation.world import Projection
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
 
 def _size_overrides(projection: Projection, size: str) -> list[str]:
     """The --size image size as overrides: a panorama's size when the projection is panoramic."""
-    from vtslam_cli.core.simulation.render import Projection
+    from vtslam_cli.core.simulation.world import Projection
 
     match = _SIZE.match(size)
     if match is None:

@@ -43,7 +43,7 @@ from vtslam_cli.core.places import parse_place, room_visits
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.simulation.odometry import sample_odometry
 from vtslam_cli.core.simulation.office import generate_office
-from vtslam_cli.core.simulation.render import Projection, Renderer, Scene
+from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.scene import scene_from_floorplan, scene_from_office
 from vtslam_cli.core.simulation.simulation import (
     PANORAMA_KEYS,
@@ -54,6 +54,7 @@ from vtslam_cli.core.simulation.simulation import (
     path_length_m,
 )
 from vtslam_cli.core.simulation.trajectory import generate_route, revisits_csr, to_trajectory_frame, trajectory_to_map
+from vtslam_cli.core.simulation.world import Projection, Scene
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import is_fresh, read_manifest, write_json, write_manifest
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset

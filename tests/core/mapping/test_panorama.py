@@ -7,7 +7,8 @@ from hypothesis import strategies as st
 
 from tests.support.scenes import box_scene, chair
 from vtslam_cli.core.mapping.panorama import column_signature, compass
-from vtslam_cli.core.simulation.render import Camera, Condition, Projection, Renderer
+from vtslam_cli.core.simulation.render import Renderer
+from vtslam_cli.core.simulation.world import Camera, Condition, Projection
 from vtslam_cli.errors import ShapeError
 
 

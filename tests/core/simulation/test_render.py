@@ -6,15 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.support.scenes import HALF, RES, box_scene, chair
-from vtslam_cli.core.simulation.render import (
-    Camera,
-    Condition,
-    Projection,
-    Renderer,
-    Scene,
-    room_look,
-    stable_hash,
-)
+from vtslam_cli.core.simulation.render import Renderer
+from vtslam_cli.core.simulation.world import Camera, Condition, Projection, Scene, room_look, stable_hash
 from vtslam_cli.errors import ShapeError
 
 

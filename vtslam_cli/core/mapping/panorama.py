@@ -3,7 +3,7 @@
 A rotation-invariant descriptor (``efficientnet-lite0-pano``) says that two panoramas show the same
 place but not how the robot was turned; a loop-closure factor that ties the two frames needs that
 angle as well as the position. Turning on the spot shifts a panorama's columns circularly (see
-:class:`~vtslam_cli.core.simulation.render.Projection`), so the angle is the circular shift that best aligns the
+:class:`~vtslam_cli.core.simulation.world.Projection`), so the angle is the circular shift that best aligns the
 two images' column profiles (mean colour of a few horizontal bands per column), found by circular
 cross-correlation in O(W log W). This is the classic compass of omnidirectional vision (e.g. Labrosse,
 "The visual compass", J. Field Robotics 2006).

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, UNKNOWN, Floorplan, Room
-from vtslam_cli.core.simulation.render import Material, SceneObject, Shape, stable_hash
+from vtslam_cli.core.simulation.world import Material, SceneObject, Shape, stable_hash
 from vtslam_cli.errors import ShapeError
 
 __all__ = [

@@ -18,7 +18,7 @@ from scipy import ndimage
 from vtslam_cli.core.floorplan import OCCUPIED, UNKNOWN, Floorplan, Room, points_in_polygon
 from vtslam_cli.core.places import parse_place
 from vtslam_cli.core.simulation.office import OBJECT_SPECS, ROOM_OBJECTS, Office, make_object
-from vtslam_cli.core.simulation.render import Material, Scene, SceneObject, room_look, stable_hash
+from vtslam_cli.core.simulation.world import Material, Scene, SceneObject, room_look, stable_hash
 from vtslam_cli.errors import ShapeError
 
 __all__ = ["room_grid", "scene_from_floorplan", "scene_from_office"]

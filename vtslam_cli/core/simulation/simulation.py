@@ -8,8 +8,8 @@ from collections import Counter
 
 import numpy as np
 
-from vtslam_cli.core.simulation.render import Camera, Condition, Projection
 from vtslam_cli.core.simulation.trajectory import Motion
+from vtslam_cli.core.simulation.world import Camera, Condition, Projection
 from vtslam_cli.errors import ConfigError
 
 __all__ = [

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import relative, wrap_angle
 from vtslam_cli.core.simulation.office import Office
-from vtslam_cli.core.simulation.render import stable_hash
+from vtslam_cli.core.simulation.world import stable_hash
 from vtslam_cli.errors import ShapeError
 
 __all__ = [
