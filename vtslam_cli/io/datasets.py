@@ -19,6 +19,7 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import unwrap_interp, wrap_angle
 from vtslam_cli.core.places import parse_place
 from vtslam_cli.errors import InputError
+from vtslam_cli.io.simulated import GROUNDTRUTH
 
 __all__ = [
     "COLD_NAME",
@@ -35,7 +36,6 @@ COLD_NAME = re.compile(
     rf"^t(?P<t>\d+(?:\.\d+)?)_x(?P<x>{_NUM})_y(?P<y>{_NUM})_a(?P<a>{_NUM})\.(?:jpe?g|png)$"
 )
 IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png", ".bmp", ".ppm", ".pgm"}
-GROUNDTRUTH_FILE = Path("groundtruth") / "frames.parquet"
 
 
 def parse_cold_name(name: str) -> tuple[float, float, float, float]:
@@ -101,7 +101,7 @@ def _labels(place: str | None, where: str) -> tuple[str | None, str | None]:
 def _read_groundtruth(root: Path, names: list[str]) -> tuple[np.ndarray | None, list[list[str]] | None,
                                                                 list[str | None] | None]:
     """Doorway flags, visible objects and rooms from a simulator's ground-truth sidecar, if present."""
-    path = root / GROUNDTRUTH_FILE
+    path = root / GROUNDTRUTH
     if not path.exists():
         return None, None, None
     try:
@@ -162,7 +162,7 @@ def _read_cold(root: Path) -> Frames:
         pose_odom = unwrap_interp(timestamps, t_odom, poses)
     doorway, objects, gt_rooms = _read_groundtruth(root, names)
     if gt_rooms is not None and not any(rooms):
-        labels = [_labels(r, str(root / GROUNDTRUTH_FILE)) for r in gt_rooms]
+        labels = [_labels(r, str(root / GROUNDTRUTH)) for r in gt_rooms]
         rooms = [r for r, _ in labels]
         categories = [c for _, c in labels]
     return Frames(

@@ -21,8 +21,8 @@ from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery
 from vtslam_cli.core.semantics.semantic import NodeObjects, Vocabulary
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_table, write_arrays, write_table
-from vtslam_cli.io.datasets import GROUNDTRUTH_FILE
 from vtslam_cli.io.schemas import LABEL_EMBEDDINGS, LABELS, NODES
+from vtslam_cli.io.simulated import GROUNDTRUTH
 
 __all__ = [
     "LabelEmbeddings",
@@ -218,7 +218,7 @@ def sidecar_visible_objects(image_paths: Sequence[str | None]) -> list[list[tupl
             out.append(None)
             continue
         path = Path(raw)
-        sidecar = path.parent.parent / GROUNDTRUTH_FILE
+        sidecar = path.parent.parent / GROUNDTRUTH
         if sidecar not in cache:
             cache[sidecar] = None
             if sidecar.is_file():
