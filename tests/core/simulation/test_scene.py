@@ -6,7 +6,7 @@ import pytest
 from tests.support.shared_data import COLD_PART_A_WITH_FLOORPLAN
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, UNKNOWN, Floorplan, Room
 from vtslam_cli.core.places import normalise_category, parse_place
-from vtslam_cli.core.simulation.office import ROOM_OBJECTS
+from vtslam_cli.core.simulation.furnish import ROOM_OBJECTS
 from vtslam_cli.core.simulation.scene import room_grid, scene_from_floorplan
 from vtslam_cli.core.simulation.simulation import majority_places
 from vtslam_cli.core.simulation.world import Material

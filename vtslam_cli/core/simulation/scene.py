@@ -17,7 +17,8 @@ from scipy import ndimage
 
 from vtslam_cli.core.floorplan import OCCUPIED, UNKNOWN, Floorplan, Room, points_in_polygon
 from vtslam_cli.core.places import parse_place
-from vtslam_cli.core.simulation.office import OBJECT_SPECS, ROOM_OBJECTS, Office, make_object
+from vtslam_cli.core.simulation.furnish import OBJECT_SPECS, ROOM_OBJECTS, make_object
+from vtslam_cli.core.simulation.office import Office
 from vtslam_cli.core.simulation.world import Material, Scene, SceneObject, room_look, stable_hash
 from vtslam_cli.errors import ShapeError
 
