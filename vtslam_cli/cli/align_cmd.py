@@ -5,10 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -18,9 +17,12 @@ from vtslam_cli.cli.app import (
     app,
     console,
     lazy_progress_bar,
-    print_json,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit
+
+if TYPE_CHECKING:
+    from vtslam_cli.stages.align import InputSummary
 
 
 @app.command("align")
@@ -59,8 +61,12 @@ def align_command(
     if not result.skipped or not figure.is_file():
         view = align_stage.alignment_view(out)
         save_alignment_figure(figure, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
-    if as_json:
-        print_json({
+    columns = ("input", "nodes", "edges", "registration", "inliers", "rms")
+    rows = tuple(_input_row(summary, summary is result.inputs[0]) for summary in result.inputs)
+    expanded = tuple(f"re-aligned {e.map_dir} from its {len(e.sources)} unchanged sources"
+                     for e in result.expansions if e.mode is align_stage.Incremental.EXPANDED)
+    emit(Result(
+        {
             "out": str(out),
             "nodes": result.nodes,
             "edges": result.edges,
@@ -73,32 +79,30 @@ def align_command(
             "skipped": result.skipped,
             "incremental": [{**dataclasses.asdict(e), "mode": e.mode.value} for e in result.expansions],
             "warnings": list(result.warnings),
-        })
-        return
-    table = Table(title=f"align → {out}" + (" (up to date)" if result.skipped else ""))
-    for column in ("input", "nodes", "edges", "registration", "inliers", "rms"):
-        table.add_column(column, justify="left" if column in ("input", "registration") else "right")
-    for summary in result.inputs:
-        theta, tx, ty = summary.transform
-        registered = summary.estimated
-        table.add_row(
-            summary.sequence or summary.run_dir,
-            str(summary.nodes),
-            str(summary.edges),
-            f"{math.degrees(theta):.1f}°, ({tx:.2f}, {ty:.2f}) m" if registered else "reference" if
-            summary is result.inputs[0] else "same frame",
-            f"{summary.inliers}/{summary.matches}" if registered else "—",
-            f"{summary.rms_m:.2f} m" if summary.rms_m is not None else "—",
-        )
-    console.print(table)
-    console.print(
-        f"fused ({len(result.recordings)} recordings): {result.nodes} nodes, {result.edges} edges; "
-        f"{result.fused_nodes} places seen by two or more, {result.merged_input_nodes} input nodes merged, "
-        f"{result.rerouted_edges} edges re-routed"
+        },
+        (Section(f"align → {out}" + (" (up to date)" if result.skipped else ""), columns, rows,
+                 right=("nodes", "edges", "inliers", "rms")),),
+        lines=(
+            f"fused ({len(result.recordings)} recordings): {result.nodes} nodes, {result.edges} edges; "
+            f"{result.fused_nodes} places seen by two or more, {result.merged_input_nodes} input nodes merged, "
+            f"{result.rerouted_edges} edges re-routed",
+            *expanded,
+            *(f"warning: {line}" for line in result.warnings),
+            f"wrote {figure}",
+        ),
+    ), as_json=as_json, console=console)
+
+
+def _input_row(summary: InputSummary, first: bool) -> tuple[str, ...]:
+    """One input's cells in the align table: its registration onto the reference, or why it has none."""
+    theta, tx, ty = summary.transform
+    registered = summary.estimated
+    return (
+        summary.sequence or summary.run_dir,
+        str(summary.nodes),
+        str(summary.edges),
+        f"{math.degrees(theta):.1f}°, ({tx:.2f}, {ty:.2f}) m" if registered else "reference" if first
+        else "same frame",
+        f"{summary.inliers}/{summary.matches}" if registered else "—",
+        f"{summary.rms_m:.2f} m" if summary.rms_m is not None else "—",
     )
-    for expansion in result.expansions:
-        if expansion.mode is align_stage.Incremental.EXPANDED:
-            console.print(f"re-aligned {expansion.map_dir} from its {len(expansion.sources)} unchanged sources")
-    for line in result.warnings:
-        console.print(f"[yellow]warning:[/yellow] {line}", highlight=False)
-    console.print(f"wrote {figure}")

@@ -136,4 +136,6 @@ def lazy_progress_bar(description: str, *, enabled: bool = True) -> Iterator[Pro
 
 def print_json(payload: Any) -> None:
     """One JSON object on stdout (what scripts and CI read)."""
-    typer.echo(json.dumps(payload, sort_keys=True, default=lambda v: v.item() if hasattr(v, "item") else str(v)))
+    from vtslam_cli.cli.output import to_json
+
+    typer.echo(to_json(payload))

@@ -6,9 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import ConfigFiles, Overrides, Overwrite, app, console, lazy_progress_bar, resolve_config
+from vtslam_cli.cli.output import wrapping_table
 
 DEMO_OVERRIDES = ("label.detector=groundtruth",)
 #: Requests the demo answers, English and Spanish; the first the map accepts is routed to.
@@ -61,16 +61,13 @@ def demo_command(
                                    title=f"{summary.source}: floor plan and trajectory")
     rows.append(("plot frames", False, str(sheet), "contact sheet"))
     rows.append(("plot floorplan", False, str(figure), "occupancy map, outlines, trajectory"))
-    table = Table(title="vtslam demo")
-    for column in ("step", "output", "what"):
-        table.add_column(column)
+    table = wrapping_table("vtslam demo", ("step", "output", "what"))
     for step, skipped, path, what in rows:
         table.add_row(step + (" (up to date)" if skipped else ""), path, what)
     console.print(table)
     engine = QueryEngine(load_semantic_map(run_dir), stage_config(resolved, QueryConfig))
-    answers = Table(title="vtslam query: what the map answers")
-    for column in ("request", "answer", "score", "node", "x, y (m)", "objects"):
-        answers.add_column(column)
+    answers = wrapping_table("vtslam query: what the map answers",
+                             ("request", "answer", "score", "node", "x, y (m)", "objects"))
     for text in DEMO_QUERIES:
         answer = engine.answer(text)
         best = answer.matches[0] if answer.matches else None

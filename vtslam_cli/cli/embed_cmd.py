@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -17,10 +16,10 @@ from vtslam_cli.cli.app import (
     app,
     console,
     flag_overrides,
-    print_json,
     progress_bar,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit
 
 if TYPE_CHECKING:
     from vtslam_cli.core.appearance.embed import EmbedConfig
@@ -63,8 +62,11 @@ def embed_command(
     conf = embed_config(config, overrides, encoder, batch_size, workers)
     with progress_bar("embed", enabled=not as_json) as bar:
         result = embed_stage.run(conf, run, out, overwrite=overwrite, progress=bar)
-    if as_json:
-        print_json({
+    columns = ("frames", "dim", "encoder", "resumed", "time", "frames/s")
+    row = (str(result.frames), str(result.dim), result.encoder, str(result.resumed_frames),
+           f"{result.seconds:.1f} s", "—" if result.skipped else f"{result.frames_per_s:.1f}")
+    emit(Result(
+        {
             "descriptors": str(result.descriptors_path),
             "frames": result.frames,
             "dim": result.dim,
@@ -73,13 +75,7 @@ def embed_command(
             "resumed_frames": result.resumed_frames,
             "seconds": result.seconds,
             "frames_per_s": result.frames_per_s,
-        })
-        return
-    table = Table(title=f"{run} → {result.descriptors_path}" + (" (up to date)" if result.skipped else ""))
-    for column in ("frames", "dim", "encoder", "resumed", "time", "frames/s"):
-        table.add_column(column, justify="left" if column == "encoder" else "right")
-    table.add_row(
-        str(result.frames), str(result.dim), result.encoder, str(result.resumed_frames),
-        f"{result.seconds:.1f} s", "—" if result.skipped else f"{result.frames_per_s:.1f}",
-    )
-    console.print(table)
+        },
+        (Section(f"{run} → {result.descriptors_path}" + (" (up to date)" if result.skipped else ""), columns,
+                 (row,), right=tuple(c for c in columns if c != "encoder")),),
+    ), as_json=as_json, console=console)

@@ -6,9 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from vtslam_cli.cli.app import JsonFlag, Overwrite, app, console, print_json
+from vtslam_cli.cli.app import JsonFlag, Overwrite, app, console
+from vtslam_cli.cli.output import Result, Section, emit
 
 
 @app.command("frames")
@@ -23,8 +23,16 @@ def frames_command(
 
     result = frames_stage.run(dataset, out, overwrite=overwrite)
     summary = result.summary
-    if as_json:
-        print_json({
+    length = "—" if summary.path_length_m is None else f"{summary.path_length_m:.1f} m"
+    row = (
+        str(summary.frames),
+        f"{summary.duration_s:.1f} s",
+        length,
+        f"{len(summary.rooms_visited)} ({summary.room_visits} visits): " + ", ".join(summary.rooms_visited),
+        f"{'yes' if summary.has_images else 'no'} / {'yes' if summary.has_odometry else 'no'}",
+    )
+    emit(Result(
+        {
             "frames": summary.frames,
             "duration_s": summary.duration_s,
             "path_length_m": summary.path_length_m,
@@ -33,20 +41,8 @@ def frames_command(
             "has_images": summary.has_images,
             "has_odometry": summary.has_odometry,
             "skipped": result.skipped,
-        })
-        return
-    table = Table(title=f"{dataset} → {result.frames_path}" + (" (up to date)" if result.skipped else ""))
-    table.add_column("frames", justify="right")
-    table.add_column("duration", justify="right")
-    table.add_column("path length", justify="right")
-    table.add_column("rooms visited")
-    table.add_column("images / odometry")
-    length = "—" if summary.path_length_m is None else f"{summary.path_length_m:.1f} m"
-    table.add_row(
-        str(summary.frames),
-        f"{summary.duration_s:.1f} s",
-        length,
-        f"{len(summary.rooms_visited)} ({summary.room_visits} visits): " + ", ".join(summary.rooms_visited),
-        f"{'yes' if summary.has_images else 'no'} / {'yes' if summary.has_odometry else 'no'}",
-    )
-    console.print(table)
+        },
+        (Section(f"{dataset} → {result.frames_path}" + (" (up to date)" if result.skipped else ""),
+                 ("frames", "duration", "path length", "rooms visited", "images / odometry"), (row,),
+                 right=("frames", "duration", "path length")),),
+    ), as_json=as_json, console=console)

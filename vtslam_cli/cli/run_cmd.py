@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -16,9 +15,9 @@ from vtslam_cli.cli.app import (
     app,
     console,
     lazy_progress_bar,
-    print_json,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit
 
 STEPS = ("frames", "embed", "segment", "build-graph", "label")
 
@@ -43,14 +42,10 @@ def run_command(
         raise InputError(f"--until must be one of {', '.join(STEPS)}, got {until!r}") from None
     reports = pipeline.run(resolve_config(config, overrides), dataset, out, until=last, overwrite=overwrite,
                            progress=None if as_json else lazy_progress_bar)
-    if as_json:
-        print_json({"run": str(out), "steps": [
+    rows = tuple((r.step.value + (" (up to date)" if r.skipped else ""), str(r.output), r.summary) for r in reports)
+    emit(Result(
+        {"run": str(out), "steps": [
             {"step": r.step.value, "skipped": r.skipped, "output": str(r.output), "summary": r.summary}
-            for r in reports]})
-        return
-    table = Table(title=f"vtslam run {dataset} → {out}")
-    for column in ("step", "output", "what"):
-        table.add_column(column)
-    for r in reports:
-        table.add_row(r.step.value + (" (up to date)" if r.skipped else ""), str(r.output), r.summary)
-    console.print(table)
+            for r in reports]},
+        (Section(f"vtslam run {dataset} → {out}", ("step", "output", "what"), rows),),
+    ), as_json=as_json, console=console)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -20,15 +18,11 @@ from vtslam_cli.cli.app import (
     evaluate_app,
     lazy_progress_bar,
     plot_app,
-    print_json,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit, fmt
 
 OutOption = Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write (default: in the run folder).")]
-
-
-def _fmt(value: float, digits: int = 3) -> str:
-    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
 
 
 @app.command("segment")
@@ -47,21 +41,20 @@ def segment_command(
     conf = stage_config(resolve_config(config, overrides), SegmentConfig)
     with lazy_progress_bar("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
-    if as_json:
-        print_json({
+    columns = ("frames", "valleys", "segments", "speed", "dense windows", "status")
+    speed = "—" if result.lambda2_frames_per_s is None else f"{result.lambda2_frames_per_s:,.0f} frames/s"
+    row = (str(result.frames), str(result.valleys), str(result.segments), speed, str(result.dense_windows),
+           "up to date" if result.skipped else "computed")
+    emit(Result(
+        {
             "frames": result.frames, "segments": result.segments, "valleys": result.valleys,
             "lambda2_frames_per_s": result.lambda2_frames_per_s, "dense_windows": result.dense_windows,
             "skipped": result.skipped, "segments_path": str(result.segments_path),
             "segment_frames_path": str(result.segment_frames_path),
-        })
-        return
-    table = Table(title=f"{run_dir} → {result.segments_path.name}, {result.segment_frames_path.name}")
-    for column in ("frames", "valleys", "segments", "speed", "dense windows", "status"):
-        table.add_column(column, justify="right")
-    speed = "—" if result.lambda2_frames_per_s is None else f"{result.lambda2_frames_per_s:,.0f} frames/s"
-    table.add_row(str(result.frames), str(result.valleys), str(result.segments), speed, str(result.dense_windows),
-                  "up to date" if result.skipped else "computed")
-    console.print(table)
+        },
+        (Section(f"{run_dir} → {result.segments_path.name}, {result.segment_frames_path.name}", columns, (row,),
+                 right=columns),),
+    ), as_json=as_json, console=console)
 
 
 @evaluate_app.command("segments")
@@ -75,28 +68,22 @@ def evaluate_segments_command(
     from vtslam_cli.stages import segment as stage
 
     scores = stage.evaluate(run_dir, tolerance=tolerance)
-    if as_json:
-        print_json(scores.as_dict())
-        return
-    table = Table(title=f"segments of {run_dir} against the ground-truth rooms (±{tolerance} frames)")
-    table.add_column("measure")
-    table.add_column("value", justify="right")
-    table.add_column("target", justify="right")
     rows = [
-        ("boundary precision", _fmt(scores.boundary_precision), ""),
-        ("boundary recall", _fmt(scores.boundary_recall), ""),
-        ("boundary F1", _fmt(scores.boundary_f1), "≥ 0.70"),
-        ("segment purity", _fmt(scores.purity), "≥ 0.90"),
-        ("rooms covered", _fmt(scores.rooms_covered), "≥ 0.90"),
-        ("over-segmentation (segments per room visit)", _fmt(scores.over_segmentation, 2), "≤ 2"),
-        ("mean boundary offset (frames)", _fmt(scores.mean_offset_frames, 1), ""),
+        ("boundary precision", fmt(scores.boundary_precision), ""),
+        ("boundary recall", fmt(scores.boundary_recall), ""),
+        ("boundary F1", fmt(scores.boundary_f1), "≥ 0.70"),
+        ("segment purity", fmt(scores.purity), "≥ 0.90"),
+        ("rooms covered", fmt(scores.rooms_covered), "≥ 0.90"),
+        ("over-segmentation (segments per room visit)", fmt(scores.over_segmentation, 2), "≤ 2"),
+        ("mean boundary offset (frames)", fmt(scores.mean_offset_frames, 1), ""),
         ("segments / room visits / rooms", f"{scores.segments} / {scores.room_visits} / {scores.rooms_visited}", ""),
         ("boundaries detected / true / matched",
          f"{scores.detected_boundaries} / {scores.true_boundaries} / {scores.matched_boundaries}", ""),
     ]
-    for row in rows:
-        table.add_row(*row)
-    console.print(table)
+    title = f"segments of {run_dir} against the ground-truth rooms (±{tolerance} frames)"
+    emit(Result(scores.as_dict(), (Section(title, ("measure", "value", "target"), tuple(rows),
+                                           right=("value", "target")),)),
+         as_json=as_json, console=console)
 
 
 @plot_app.command("lambda2")
@@ -130,26 +117,13 @@ def plot_segments_command(
     out: OutOption = None,
 ) -> None:
     """The trajectory coloured by segment, representative keyframes starred, over the floor plan."""
-    import numpy as np
-
-    from vtslam_cli.errors import InputError
-    from vtslam_cli.io.floorplan import recorded_floorplan
-    from vtslam_cli.io.frames_table import read_frames
-    from vtslam_cli.io.segments_table import read_segment_frames, read_segments
+    from vtslam_cli.stages.plot import segments_view
     from vtslam_cli.viz.segment import save_segments_figure
 
-    frames, _ = read_frames(run_dir)
-    per_frame, _ = read_segment_frames(run_dir)
-    segments, _ = read_segments(run_dir)
-    if frames.has_gt:
-        xy, pose_frame = frames.pose_gt[:, :2], "ground-truth"
-    elif frames.has_odometry:
-        xy, pose_frame = frames.pose_odom[:, :2], "odometry"
-    else:
-        raise InputError(f"{run_dir}: the frames have neither ground-truth nor odometry poses to draw")
-    plan = recorded_floorplan(run_dir, floorplan) if frames.has_gt else None
+    view = segments_view(run_dir, floorplan)
     path = save_segments_figure(
-        out or Path(run_dir) / "segments.png", xy, per_frame.segment, np.asarray(segments.representative),
-        floorplan=plan, pose_frame=pose_frame, title=f"{frames.sequence}: {len(segments)} segments",
+        out or Path(run_dir) / "segments.png", view.xy, view.segment, view.representative,
+        floorplan=view.floorplan, pose_frame=view.pose_frame,
+        title=f"{view.sequence}: {len(view.representative)} segments",
     )
     console.print(f"wrote {path}")

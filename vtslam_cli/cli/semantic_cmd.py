@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -22,10 +21,10 @@ from vtslam_cli.cli.app import (
     console,
     evaluate_app,
     flag_overrides,
-    print_json,
     progress_bar,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit, fmt
 from vtslam_cli.errors import NoMatchError
 
 if TYPE_CHECKING:
@@ -64,15 +63,11 @@ def _answer_json(answer: Answer) -> dict[str, Any]:
     }
 
 
-def _matches_table(answer: Answer, title: str) -> Table:
-    table = Table(title=title)
-    for column, justify in (("node", "right"), ("score", "right"), ("x, y (m)", "right"), ("room type", "left"),
-                            ("objects", "left"), ("keyframe image", "left")):
-        table.add_column(column, justify=justify)  # type: ignore[arg-type]
-    for m in answer.matches:
-        table.add_row(str(m.node), f"{m.score:.3f}", f"{m.x:.2f}, {m.y:.2f}", m.room_type or "—",
-                      ", ".join(m.objects) or "—", m.image or "—")
-    return table
+def _matches_section(answer: Answer, title: str) -> Section:
+    rows = tuple((str(m.node), f"{m.score:.3f}", f"{m.x:.2f}, {m.y:.2f}", m.room_type or "—",
+                  ", ".join(m.objects) or "—", m.image or "—") for m in answer.matches)
+    return Section(title, ("node", "score", "x, y (m)", "room type", "objects", "keyframe image"), rows,
+                   right=("node", "score", "x, y (m)"))
 
 
 def _understood(answer: Answer) -> str:
@@ -103,23 +98,22 @@ def label_command(
     label_stage.check_config(conf)
     with progress_bar("label", enabled=not as_json) as progress:
         result = label_stage.run(conf, graph, overwrite=overwrite, progress=progress)
-    if as_json:
-        print_json({
-            "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
-            "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
-            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path),
-            "skipped": result.skipped,
-        })
-        return
-    table = Table(title=f"{result.labels_path}" + (" (up to date)" if result.skipped else ""))
-    for column in ("nodes", "with objects", "classes seen", "room types", "detector / text encoder", "frames"):
-        table.add_column(column)
-    table.add_row(
+    row = (
         str(result.nodes), str(result.labelled_nodes), ", ".join(result.classes) or "—",
         ", ".join(f"{k} {v}" for k, v in result.room_types.items()), f"{result.detector} / {result.text_encoder}",
         result.frames,
     )
-    console.print(table)
+    emit(Result(
+        {
+            "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
+            "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
+            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path),
+            "skipped": result.skipped,
+        },
+        (Section(f"{result.labels_path}" + (" (up to date)" if result.skipped else ""),
+                 ("nodes", "with objects", "classes seen", "room types", "detector / text encoder", "frames"),
+                 (row,)),),
+    ), as_json=as_json, console=console)
 
 
 @app.command("query")
@@ -135,15 +129,14 @@ def query_command(
     """Find the places of a labelled map that answer a natural-language request; exit 1 when none does."""
     engine = _engine(graph, config, overrides)
     answer = engine.answer(text, top_k)
-    if as_json:
-        print_json(_answer_json(answer))
+    if as_json:  # printed before the refusal below, so that scripts read the scores of a rejected request too
+        emit(Result(_answer_json(answer)), as_json=True, console=console)
     if not answer.accepted:
         raise NoMatchError(f"no place in this map matches {text!r} (best score {answer.best_score:.2f} < "
                            f"{answer.min_score:.2f}; {_understood(answer)})")
-    if as_json:
-        return
-    console.print(_matches_table(answer, f"{text!r} → node {answer.matches[0].node}"))
-    console.print(_understood(answer), highlight=False)
+    if not as_json:
+        emit(Result(_answer_json(answer), (_matches_section(answer, f"{text!r} → node {answer.matches[0].node}"),),
+                    lines=(_understood(answer),)), as_json=False, console=console)
 
 
 @app.command("route")
@@ -164,29 +157,28 @@ def route_command(
 
         save_route_figure(plot, engine.map, result)
     route = result.route
-    if as_json:
-        print_json({
+    origin = "" if result.start_xy is None else (f"({result.start_xy[0]:.2f}, {result.start_xy[1]:.2f}), "
+                                                 f"{result.start_offset_m:.1f} m from ")
+    steps = []
+    for i, (node, row) in enumerate(zip(route.nodes, engine.map.graph.rows_of(list(route.nodes)).tolist(),
+                                        strict=True)):
+        leg = "" if i == 0 else f"{route.leg_length_m[i - 1]:.2f}"
+        x, y = result.positions[i]
+        steps.append((str(i), str(node), f"{x:.2f}, {y:.2f}", leg, engine.map.labels[row].room_type or "—"))
+    columns = ("step", "node", "x, y (m)", "leg (m)", "room type")
+    emit(Result(
+        {
             **_answer_json(result.answer), "start": result.start, "goal": result.goal,
             "start_xy": None if result.start_xy is None else [_num(v) for v in result.start_xy],
             "start_offset_m": None if result.start_offset_m is None else _num(result.start_offset_m),
             "route": list(route.nodes), "length_m": _num(route.length_m),
             "positions": [[_num(x), _num(y)] for x, y in result.positions.tolist()],
             "plot": str(plot) if plot else None,
-        })
-        return
-    origin = "" if result.start_xy is None else (f"({result.start_xy[0]:.2f}, {result.start_xy[1]:.2f}), "
-                                                 f"{result.start_offset_m:.1f} m from ")
-    table = Table(title=f"{text!r}: {origin}node {result.start} → node {result.goal}, {route.length_m:.1f} m")
-    for column in ("step", "node", "x, y (m)", "leg (m)", "room type"):
-        table.add_column(column, justify="right" if column != "room type" else "left")
-    rows = engine.map.graph.rows_of(list(route.nodes))
-    for i, (node, row) in enumerate(zip(route.nodes, rows.tolist(), strict=True)):
-        leg = "" if i == 0 else f"{route.leg_length_m[i - 1]:.2f}"
-        x, y = result.positions[i]
-        table.add_row(str(i), str(node), f"{x:.2f}, {y:.2f}", leg, engine.map.labels[row].room_type or "—")
-    console.print(table)
-    if plot is not None:
-        console.print(f"route figure: {plot}", highlight=False)
+        },
+        (Section(f"{text!r}: {origin}node {result.start} → node {result.goal}, {route.length_m:.1f} m", columns,
+                 tuple(steps), right=columns[:4]),),
+        lines=() if plot is None else (f"route figure: {plot}",),
+    ), as_json=as_json, console=console)
 
 
 @evaluate_app.command("query")
@@ -203,8 +195,7 @@ def evaluate_query_command(
     labelled = read_queries(queries)
     engine = _engine(graph, config, overrides)
     results = engine.evaluate(labelled)
-    if as_json:
-        print_json({
+    payload = {
             "method": engine.conf.method.value,
             "text_encoder": engine.encoder.name,
             "languages": {
@@ -220,19 +211,12 @@ def evaluate_query_command(
                 }
                 for lang, r in results.items()
             },
-        })
-        return
-
-    def fmt(value: float) -> str:
-        return "—" if not math.isfinite(value) else f"{value:.3f}"
-
-    table = Table(title=f"{queries} on {graph} ({engine.conf.method.value}, {engine.encoder.name}, "
-                        f"min_score {engine.conf.min_score:.3f})")
-    for column in ("language", "queries (+/−)", "R@1", "R@3", "MRR", "AUROC", "accept +", "accept −",
-                   "coverage", "acc. precision", "fitted min_score"):
-        table.add_column(column, justify="left" if column == "language" else "right")
-    for lang, r in results.items():
-        table.add_row(lang, f"{r.queries} ({r.positives}/{r.negatives})", fmt(r.recall_at_1), fmt(r.recall_at_3),
-                      fmt(r.mrr), fmt(r.rejection_auroc), fmt(r.true_accept_rate), fmt(r.false_accept_rate),
-                      fmt(r.coverage), fmt(r.accepted_precision), fmt(r.fitted_min_score))
-    console.print(table)
+        }
+    columns = ("language", "queries (+/−)", "R@1", "R@3", "MRR", "AUROC", "accept +", "accept −", "coverage",
+               "acc. precision", "fitted min_score")
+    rows = tuple((lang, f"{r.queries} ({r.positives}/{r.negatives})", fmt(r.recall_at_1), fmt(r.recall_at_3),
+                  fmt(r.mrr), fmt(r.rejection_auroc), fmt(r.true_accept_rate), fmt(r.false_accept_rate),
+                  fmt(r.coverage), fmt(r.accepted_precision), fmt(r.fitted_min_score)) for lang, r in results.items())
+    title = (f"{queries} on {graph} ({engine.conf.method.value}, {engine.encoder.name}, "
+             f"min_score {engine.conf.min_score:.3f})")
+    emit(Result(payload, (Section(title, columns, rows, right=columns[1:]),)), as_json=as_json, console=console)

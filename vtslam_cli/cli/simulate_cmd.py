@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -20,9 +19,9 @@ from vtslam_cli.cli.app import (
     flag_overrides,
     lazy_progress_bar,
     plot_app,
-    print_json,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
@@ -80,13 +79,7 @@ def simulate_command(
     with lazy_progress_bar("simulate", enabled=not as_json) as progress:
         result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
     summary = result.summary
-    if as_json:
-        print_json({"out": str(result.sequence_dir), "skipped": result.skipped, **dataclasses.asdict(summary)})
-        return
     title = f"{summary.source} → {result.sequence_dir}" + (" (up to date)" if result.skipped else "")
-    table = Table(title=title, show_header=False)
-    table.add_column("", style="bold")
-    table.add_column("")
     rows = [
         ("frames", f"{summary.frames} ({summary.size}, {summary.condition})"),
         ("duration / path", f"{summary.duration_s:.1f} s / {summary.path_length_m:.1f} m"),
@@ -94,9 +87,9 @@ def simulate_command(
         ("revisit frames", str(summary.revisit_frames)),
         ("objects seen", ", ".join(summary.objects) or "—"),
     ]
-    for key, value in rows:
-        table.add_row(key, value)
-    console.print(table)
+    emit(Result({"out": str(result.sequence_dir), "skipped": result.skipped, **dataclasses.asdict(summary)},
+                (Section(title, ("", ""), tuple(rows), show_header=False),)),
+         as_json=as_json, console=console)
 
 
 @plot_app.command("frames")
@@ -130,27 +123,13 @@ def plot_floorplan_command(
         "--out", "-o", help="PNG path (default FOLDER_floorplan.png beside FOLDER).")] = None,
 ) -> None:
     """The occupancy map with room outlines (by category, named by place), doorway boxes and a trajectory."""
-    from vtslam_cli.core.simulation.simulation import majority_places
-    from vtslam_cli.io.datasets import find_floorplan, read_dataset
-    from vtslam_cli.io.floorplan import read_floorplan
-    from vtslam_cli.io.simulated import read_place_names
+    from vtslam_cli.stages.plot import floorplan_view
     from vtslam_cli.viz.simulate import save_floorplan_figure
 
-    plan_dir = folder if (folder / "map.yaml").is_file() else find_floorplan(folder)
-    if plan_dir is None:
-        raise InputError(f"{folder}: neither a floor-plan folder (map.yaml) nor a sequence with floorplan/")
-    plan = read_floorplan(plan_dir)
-    names = read_place_names(plan_dir)
-    xy = None
-    if trajectory is not None:
-        frames = read_dataset(trajectory)
-        if not frames.has_gt:
-            raise InputError(f"{trajectory}: the sequence has no ground-truth poses to draw")
-        xy = plan.to_map(frames.pose_gt[:, :2])
-        if not names:  # a real COLD map: name each outline by the labels of the frames inside it
-            names = majority_places(plan.room_of(xy), frames.room)
+    view = floorplan_view(folder, trajectory)
     path = out or folder.parent / f"{folder.name}_floorplan.png"
     title = f"{folder.name}" + (f" · {trajectory.name}" if trajectory is not None else "")
-    save_floorplan_figure(plan, path, place_names=names, trajectory_xy_map=xy, title=title)
+    save_floorplan_figure(view.floorplan, path, place_names=view.place_names, trajectory_xy_map=view.trajectory_xy_map,
+                          title=title)
     console.print(f"wrote {path}")
 

@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
@@ -19,9 +18,9 @@ from vtslam_cli.cli.app import (
     console,
     flag_overrides,
     lazy_progress_bar,
-    print_json,
     resolve_config,
 )
+from vtslam_cli.cli.output import Result, Section, emit
 
 
 @app.command("train")
@@ -62,37 +61,30 @@ def train_command(
     if not result.skipped or not all(p.is_file() for p in figures):
         figures = list(write_figures(out))
     summary = result.summary
-    if as_json:
-        print_json({
+    accuracy = {role: f"{value:.3f}" for role, value in
+                (("train", summary.train_accuracy), ("val", summary.val_accuracy), ("test", summary.test_accuracy))}
+    sets = [(role, ", ".join(summary.sequences[role]), str(summary.frames[role]), str(summary.excluded_frames[role]),
+             accuracy[role]) for role in ("train", "val", "test")]
+    if len(summary.test_accuracy_by_sequence) > 1:
+        sets += [("", f"  {name}", "", "", f"{value:.3f}") for name, value in summary.test_accuracy_by_sequence.items()]
+    recall = [(name, str(summary.test_support[name]),
+               "—" if math.isnan(summary.test_recall[name]) else f"{summary.test_recall[name]:.3f}")
+              for name in summary.classes]
+    emit(Result(
+        {
             **dataclasses.asdict(summary),
             "model": str(result.model_path),
             "encoder": f"trained:{result.model_dir}",
             "figures": [str(p) for p in figures],
             "skipped": result.skipped,
-        })
-        return
-    table = Table(title=f"{summary.head} head on {summary.backbone} → {result.model_path}"
-                  + (" (up to date)" if result.skipped else ""))
-    for column in ("set", "sequences", "frames", "excluded", "accuracy"):
-        table.add_column(column, justify="right" if column in {"frames", "excluded", "accuracy"} else "left")
-    accuracy = {role: f"{value:.3f}" for role, value in
-                (("train", summary.train_accuracy), ("val", summary.val_accuracy), ("test", summary.test_accuracy))}
-    for role in ("train", "val", "test"):
-        table.add_row(role, ", ".join(summary.sequences[role]), str(summary.frames[role]),
-                      str(summary.excluded_frames[role]), accuracy[role])
-    if len(summary.test_accuracy_by_sequence) > 1:
-        for name, value in summary.test_accuracy_by_sequence.items():
-            table.add_row("", f"  {name}", "", "", f"{value:.3f}")
-    console.print(table)
-    per_class = Table(title="test recall per category",
-                      caption=f"balanced accuracy {summary.test_balanced_accuracy:.3f}; "
-                              f"weights of epoch {summary.kept_epoch} of {summary.epochs}")
-    per_class.add_column("category")
-    per_class.add_column("frames", justify="right")
-    per_class.add_column("recall", justify="right")
-    for name in summary.classes:
-        recall = summary.test_recall[name]
-        per_class.add_row(name, str(summary.test_support[name]), "—" if math.isnan(recall) else f"{recall:.3f}")
-    console.print(per_class)
-    console.print(f"descriptor: {summary.dim}-d, input {summary.input_size[0]}×{summary.input_size[1]}; "
-                  f"use --encoder trained:{result.model_dir}; figures: {', '.join(str(p) for p in figures)}")
+        },
+        (Section(f"{summary.head} head on {summary.backbone} → {result.model_path}"
+                 + (" (up to date)" if result.skipped else ""), ("set", "sequences", "frames", "excluded", "accuracy"),
+                 tuple(sets), right=("frames", "excluded", "accuracy")),
+         Section("test recall per category", ("category", "frames", "recall"), tuple(recall),
+                 right=("frames", "recall"),
+                 notes=(f"balanced accuracy {summary.test_balanced_accuracy:.3f}; "
+                        f"weights of epoch {summary.kept_epoch} of {summary.epochs}",))),
+        lines=(f"descriptor: {summary.dim}-d, input {summary.input_size[0]}×{summary.input_size[1]}; "
+               f"use --encoder trained:{result.model_dir}; figures: {', '.join(str(p) for p in figures)}",),
+    ), as_json=as_json, console=console)

@@ -6,10 +6,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from vtslam_cli.cli.app import ConfigFiles, JsonFlag, Overrides, console, evaluate_app, print_json, progress_bar
+from vtslam_cli.cli.app import ConfigFiles, JsonFlag, Overrides, console, evaluate_app, progress_bar
 from vtslam_cli.cli.embed_cmd import BatchSizeOption, EncoderOption, WorkersOption, embed_config
+from vtslam_cli.cli.output import Result, Section, emit
 
 
 @evaluate_app.command("vpr")
@@ -44,8 +44,21 @@ def vpr_command(
     figures = {f"recall_at_{k}": v for k, v in metrics.recall_at_k.items()}
     figures["pr_auc"] = metrics.pr_auc
     figures["recall_at_100_precision"] = metrics.recall_at_100_precision
-    if as_json:
-        print_json({
+    title = (f"{result.dataset.name}: {result.queries} queries × {result.references} references, "
+             f"{result.encoder} ({result.dim}-d)")
+    if result.sequence_length > 1:
+        title += f", sequences of {result.sequence_length}"
+    if result.whitening_dims:
+        title += f", PCA-whitened to {result.whitening_dims}"
+    names = list(figures)
+    columns = ("method", *(n.replace("_", " ").replace("recall at ", "R@").replace("R@100 precision", "R@P=1")
+                           for n in names))
+    rows = [("this encoder", *(f"{figures[c]:.3f}" for c in names))]
+    if "corridor" in result.dataset.name.lower():
+        rows += [(f"VPR-Bench {method}", *(f"{values[c]:.2f}" if c in values else "" for c in names))
+                 for method, values in VPR_BENCH_CORRIDOR.items()]
+    emit(Result(
+        {
             "dataset": str(result.dataset),
             "encoder": result.encoder,
             "dim": result.dim,
@@ -56,23 +69,7 @@ def vpr_command(
             **figures,
             "encode_ms_per_image": result.encode_ms_per_image,
             "seconds": result.seconds,
-        })
-        return
-    title = (f"{result.dataset.name}: {result.queries} queries × {result.references} references, "
-             f"{result.encoder} ({result.dim}-d)")
-    if result.sequence_length > 1:
-        title += f", sequences of {result.sequence_length}"
-    if result.whitening_dims:
-        title += f", PCA-whitened to {result.whitening_dims}"
-    table = Table(title=title)
-    table.add_column("method")
-    columns = list(figures)
-    for name in columns:
-        table.add_column(name.replace("_", " ").replace("recall at ", "R@").replace("R@100 precision", "R@P=1"),
-                         justify="right")
-    table.add_row("[bold]this encoder[/]", *(f"{figures[c]:.3f}" for c in columns))
-    if "corridor" in result.dataset.name.lower():
-        for method, values in VPR_BENCH_CORRIDOR.items():
-            table.add_row(f"VPR-Bench {method}", *(f"{values[c]:.2f}" if c in values else "" for c in columns))
-    console.print(table)
-    console.print(f"{result.encode_ms_per_image:.1f} ms per image encoded; {result.seconds:.1f} s in all")
+        },
+        (Section(title, columns, tuple(rows), right=columns[1:]),),
+        lines=(f"{result.encode_ms_per_image:.1f} ms per image encoded; {result.seconds:.1f} s in all",),
+    ), as_json=as_json, console=console)

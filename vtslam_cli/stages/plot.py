@@ -1,0 +1,117 @@
+"""``vtslam plot map``, ``plot segments`` and ``plot floorplan``: what a figure draws, read from the artefacts.
+
+The plot commands hand these views to :mod:`vtslam_cli.viz`; they read no file themselves, so that the
+artefacts a figure shows are read (and checked) the way every other stage reads them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vtslam_cli.core.floorplan import Floorplan
+from vtslam_cli.core.mapping.graph import Graph, PoseFrame, Trajectory
+from vtslam_cli.errors import InputError
+from vtslam_cli.io.floorplan import recorded_floorplan
+from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.graph_store import read_graph, read_trajectory
+from vtslam_cli.io.schemas import TRAJECTORY
+from vtslam_cli.io.segments_table import read_segment_frames, read_segments
+
+if TYPE_CHECKING:
+    from vtslam_cli.stages.align import AlignmentView
+
+__all__ = ["FloorplanView", "MapView", "SegmentsView", "floorplan_view", "map_view", "segments_view"]
+
+
+@dataclasses.dataclass(frozen=True)
+class MapView:
+    """A run's map: its graph, the per-frame trajectory (when written), the floor plan under it, the nodes'
+    labels (with ``objects``) and, for an aligned map, the recordings before fusion."""
+
+    graph: Graph
+    trajectory: Trajectory | None
+    floorplan: Floorplan | None
+    labels: list | None
+    alignment: AlignmentView | None  # set when the graph is an aligned map (pose frame "aligned")
+
+
+def map_view(run_dir: Path, floorplan_dir: Path | None = None, *, objects: bool = False) -> MapView:
+    """The map of ``run_dir`` to draw; ``floorplan_dir`` overrides the recorded floor plan; ``objects`` adds
+    the labels of ``vtslam label`` (refused when they belong to another graph)."""
+    graph = read_graph(run_dir)
+    labels = None
+    if objects:
+        from vtslam_cli.stages.query import load_semantic_map
+
+        labels = load_semantic_map(run_dir).labels
+    if graph.pose_frame is PoseFrame.ALIGNED:  # vtslam align: the recordings before fusion, the fused map after
+        from vtslam_cli.stages.align import alignment_view  # GTSAM and the fusion, only for an aligned map
+
+        view = alignment_view(run_dir, floorplan_dir)
+        return MapView(graph, None, view.floorplan, labels, view)
+    trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).exists() else None
+    return MapView(graph, trajectory, recorded_floorplan(run_dir, floorplan_dir), labels, None)
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentsView:
+    """A recording cut into segments: per-frame positions and segment ids, each segment's representative."""
+
+    xy: np.ndarray  # (N, 2) m, in ``pose_frame``
+    segment: np.ndarray  # (N,) int64 segment of each frame
+    representative: np.ndarray  # (S,) int64 frame
+    pose_frame: str  # "ground-truth" or "odometry"
+    floorplan: Floorplan | None  # only under ground-truth positions
+    sequence: str
+
+
+def segments_view(run_dir: Path, floorplan_dir: Path | None = None) -> SegmentsView:
+    """The segments of ``run_dir`` over its ground-truth positions (else its odometry)."""
+    frames, _ = read_frames(run_dir)
+    per_frame, _ = read_segment_frames(run_dir)
+    segments, _ = read_segments(run_dir)
+    if frames.has_gt:
+        xy, pose_frame = frames.pose_gt[:, :2], "ground-truth"
+    elif frames.has_odometry:
+        xy, pose_frame = frames.pose_odom[:, :2], "odometry"
+    else:
+        raise InputError(f"{run_dir}: the frames have neither ground-truth nor odometry poses to draw")
+    plan = recorded_floorplan(run_dir, floorplan_dir) if frames.has_gt else None
+    return SegmentsView(xy, per_frame.segment, np.asarray(segments.representative), pose_frame, plan, frames.sequence)
+
+
+@dataclasses.dataclass(frozen=True)
+class FloorplanView:
+    """A floor plan with its outlines' place names and, when a sequence is given, its trajectory on the map."""
+
+    floorplan: Floorplan
+    place_names: dict[str, str]  # outline id → place name
+    trajectory_xy_map: np.ndarray | None  # (N, 2) map metres
+
+
+def floorplan_view(folder: Path, trajectory: Path | None = None) -> FloorplanView:
+    """``folder`` (a floor-plan folder, or a sequence holding ``floorplan/``) and the ground-truth trajectory of
+    the sequence ``trajectory``; a real COLD map's outlines are named by the labels of the frames inside them."""
+    from vtslam_cli.core.simulation.simulation import majority_places
+    from vtslam_cli.io.datasets import find_floorplan, read_dataset
+    from vtslam_cli.io.floorplan import read_floorplan
+    from vtslam_cli.io.simulated import read_place_names
+
+    plan_dir = folder if (folder / "map.yaml").is_file() else find_floorplan(folder)
+    if plan_dir is None:
+        raise InputError(f"{folder}: neither a floor-plan folder (map.yaml) nor a sequence with floorplan/")
+    plan = read_floorplan(plan_dir)
+    names = read_place_names(plan_dir)
+    xy = None
+    if trajectory is not None:
+        frames = read_dataset(trajectory)
+        if not frames.has_gt:
+            raise InputError(f"{trajectory}: the sequence has no ground-truth poses to draw")
+        xy = plan.to_map(frames.pose_gt[:, :2])
+        if not names:
+            names = majority_places(plan.room_of(xy), frames.room)
+    return FloorplanView(plan, names, xy)
