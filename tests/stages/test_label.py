@@ -74,7 +74,7 @@ def test_ssd_on_real_photographs(tmp_path: Path) -> None:
 def test_missing_image_is_an_input_error(tmp_path: Path) -> None:
     run = write_world(tmp_path / "run", rooms=("KT",), keyframes=1,
                       image_paths=[str(tmp_path / "absent0.jpeg"), str(tmp_path / "absent1.jpeg")])
-    with pytest.raises(InputError, match="cannot read frame image"):
+    with pytest.raises(InputError, match=r"image not found: .*absent0\.jpeg"):  # io.images.read_image_bgr's message
         label_stage.run(_conf(), run)
 
 
