@@ -26,6 +26,8 @@ from vtslam_cli.io.config import load_config
 
 __all__ = [
     "ConfigFiles",
+    "ImageTopic",
+    "OdomTopic",
     "Overrides",
     "Overwrite",
     "app",
@@ -68,6 +70,10 @@ Overrides = Annotated[
 Overwrite = Annotated[bool, typer.Option("--overwrite", help="Recompute even when the output is up to date.")]
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout instead of a table.")]
 RunDir = Annotated[Path, typer.Argument(help="Run folder holding the artefacts of earlier stages.")]
+ImageTopic = Annotated[str | None, typer.Option(
+    "--image-topic", help="A bag's camera topic (sensor_msgs/Image or CompressedImage); default: the only one.")]
+OdomTopic = Annotated[str | None, typer.Option(
+    "--odom-topic", help="A bag's nav_msgs/Odometry topic, or /tf (odom → base_link); default: the only one.")]
 
 
 def resolve_config(config: list[str] | None, overrides: list[str] | None) -> dict[str, dict[str, Any]]:

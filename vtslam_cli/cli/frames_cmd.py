@@ -8,20 +8,24 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from vtslam_cli.cli.app import JsonFlag, Overwrite, app, console, print_json
+from vtslam_cli.cli.app import ImageTopic, JsonFlag, OdomTopic, Overwrite, app, console, print_json
 
 
 @app.command("frames")
 def frames_command(
-    dataset: Annotated[Path, typer.Argument(help="Dataset folder (COLD layout, or images + poses.csv / TUM).")],
+    dataset: Annotated[Path, typer.Argument(
+        help="Dataset folder (COLD layout, or images + poses.csv / TUM) or a ROS 1/ROS 2 bag.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write frames.parquet into.")],
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     overwrite: Overwrite = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Read a dataset into the frames table and summarise it (frames, duration, path length, rooms)."""
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.stages import frames as frames_stage
 
-    result = frames_stage.run(dataset, out, overwrite=overwrite)
+    result = frames_stage.run(dataset, out, overwrite=overwrite, topics=BagTopics(image_topic, odom_topic))
     summary = result.summary
     if as_json:
         print_json({

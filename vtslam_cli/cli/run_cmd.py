@@ -10,7 +10,9 @@ from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
     app,
@@ -25,9 +27,12 @@ STEPS = ("frames", "embed", "segment", "build-graph", "label")
 
 @app.command("run")
 def run_command(
-    dataset: Annotated[Path, typer.Argument(help="Dataset folder (COLD layout, or images + poses.csv / TUM).")],
+    dataset: Annotated[Path, typer.Argument(
+        help="Dataset folder (COLD layout, or images + poses.csv / TUM) or a ROS 1/ROS 2 bag.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run folder for every artefact.")],
     until: Annotated[str, typer.Option("--until", help=f"Last step: one of {', '.join(STEPS)}.")] = "label",
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
@@ -35,6 +40,7 @@ def run_command(
 ) -> None:
     """Run frames → embed → segment → build-graph → label on DATASET; unchanged steps are skipped."""
     from vtslam_cli.errors import InputError
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.stages import pipeline
 
     try:
@@ -42,7 +48,8 @@ def run_command(
     except ValueError:
         raise InputError(f"--until must be one of {', '.join(STEPS)}, got {until!r}") from None
     reports = pipeline.run(resolve_config(config, overrides), dataset, out, until=last, overwrite=overwrite,
-                           progress=None if as_json else lazy_progress_bar)
+                           progress=None if as_json else lazy_progress_bar,
+                           topics=BagTopics(image_topic, odom_topic))
     if as_json:
         print_json({"run": str(out), "steps": [
             {"step": r.step.value, "skipped": r.skipped, "output": str(r.output), "summary": r.summary}

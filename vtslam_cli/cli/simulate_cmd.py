@@ -26,7 +26,9 @@ from vtslam_cli.cli.app import (
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
+    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.core.simulation.simulation import SimulateConfig
+    from vtslam_cli.stages.simulate import SimulateOutputs
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
@@ -59,6 +61,9 @@ def simulate_command(
         "--size", help="Image size WIDTHxHEIGHT (default 320x240; a panorama's 512x160).")] = None,
     frames: Annotated[int | None, typer.Option(
         "--frames", help="Frames of a generated route (0: the whole route; cut or extended to this many).")] = None,
+    fmt: Annotated[str, typer.Option(
+        "--format", help="cold (a COLD sequence folder) or rosbag2 (a ROS 2 MCAP bag folder with the same images, "
+                         "odometry and ground truth).")] = "cold",
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
@@ -66,13 +71,14 @@ def simulate_command(
 ) -> None:
     """Render first-person images by ray casting through a floor plan, with odometry and full ground truth
     (rooms, doorways, visible objects, loop-closure revisits). The output is read by every other command."""
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import simulate as simulate_stage
 
     if trajectory is not None and (layout is not None or frames is not None):
         raise InputError("--trajectory renders a real trajectory: it takes neither --layout nor --frames")
+    if fmt not in ("cold", "rosbag2"):
+        raise InputError(f"--format must be cold or rosbag2, got {fmt!r}")
     extra = list(overrides or [])
     if layout is not None:
         extra.append(f"simulate.layout={layout}")
@@ -95,12 +101,16 @@ def simulate_command(
                 bar.append(stack.enter_context(progress_bar("simulate", enabled=not as_json)))
             bar[0](done, total, note)
 
-        result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
+        if fmt == "rosbag2":
+            result = _simulate_rosbag2(conf, out, trajectory, progress)
+        else:
+            result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
     summary = result.summary
+    written = out if fmt == "rosbag2" else result.sequence_dir
     if as_json:
-        print_json({"out": str(result.sequence_dir), "skipped": result.skipped, **dataclasses.asdict(summary)})
+        print_json({"out": str(written), "format": fmt, "skipped": result.skipped, **dataclasses.asdict(summary)})
         return
-    title = f"{summary.source} → {result.sequence_dir}" + (" (up to date)" if result.skipped else "")
+    title = f"{summary.source} → {written}" + (" (up to date)" if result.skipped else "")
     table = Table(title=title, show_header=False)
     table.add_column("", style="bold")
     table.add_column("")
@@ -114,6 +124,21 @@ def simulate_command(
     for key, value in rows:
         table.add_row(key, value)
     console.print(table)
+
+
+def _simulate_rosbag2(conf: SimulateConfig, out: Path, trajectory: Path | None,
+                      progress: ProgressFn) -> SimulateOutputs:
+    """Render into a temporary COLD folder beside ``out``, then write it as a ROS 2 MCAP bag folder ``out``."""
+    import tempfile
+
+    from vtslam_cli.io.bags import BagStorage, bag_from_sequence
+    from vtslam_cli.stages import simulate as simulate_stage
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".{out.name}.render-", dir=out.parent) as tmp:
+        result = simulate_stage.run(conf, Path(tmp) / out.name, trajectory=trajectory, progress=progress)
+        bag_from_sequence(result.sequence_dir, out, BagStorage.MCAP)
+    return result
 
 
 @plot_app.command("frames")

@@ -10,6 +10,7 @@ import hashlib
 import math
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
@@ -19,6 +20,9 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import unwrap_interp, wrap_angle
 from vtslam_cli.core.places import parse_place
 from vtslam_cli.errors import InputError
+
+if TYPE_CHECKING:
+    from vtslam_cli.io.bags import BagTopics
 
 __all__ = [
     "COLD_NAME",
@@ -268,11 +272,21 @@ def _read_generic(root: Path) -> Frames:
     )
 
 
-def read_dataset(root: str | Path) -> Frames:
-    """Read a COLD or generic dataset folder into :class:`Frames`."""
+def read_dataset(root: str | Path, *, images_dir: Path | None = None, topics: BagTopics | None = None) -> Frames:
+    """Read a COLD or generic dataset folder, or a ROS bag, into :class:`Frames`.
+
+    A bag's images are written into ``images_dir`` (None: frames without images); ``topics`` chooses its
+    image and odometry topics (see :mod:`vtslam_cli.io.bags`).
+    """
+    from vtslam_cli.io.bags import BagTopics, is_bag, read_bag
+
     root = Path(root)
     if not root.exists():
         raise InputError(f"{root}: dataset folder not found")
+    if is_bag(root):
+        return read_bag(root, images_dir, topics=topics or BagTopics())
+    if topics is not None and (topics.image or topics.odom):
+        raise InputError(f"{root}: --image-topic and --odom-topic choose the topics of a bag; this is not a bag")
     if not root.is_dir():
         raise InputError(f"{root}: not a folder")
     if (root / "std_cam").is_dir() or (root / "localization" / "places.lst").exists():
@@ -288,7 +302,11 @@ def find_floorplan(root: str | Path) -> Path | None:
 
 def dataset_fingerprint(root: str | Path) -> str:
     """A checksum of what a dataset reader reads: file names and sizes of images, contents of the rest."""
+    from vtslam_cli.io.bags import BAG_FILE_SUFFIXES, bag_checksum
+
     root = Path(root)
+    if root.is_file():
+        return bag_checksum(root)
     digest = hashlib.sha256()
     for path in sorted(p for p in root.rglob("*") if p.is_file()):
         rel = path.relative_to(root).as_posix()
@@ -297,6 +315,8 @@ def dataset_fingerprint(root: str | Path) -> str:
         digest.update(rel.encode())
         if path.suffix.lower() in IMAGE_SUFFIXES:
             digest.update(str(path.stat().st_size).encode())
+        elif path.suffix.lower() in BAG_FILE_SUFFIXES:
+            digest.update(bag_checksum(path).encode())
         else:
             digest.update(path.read_bytes())
     return digest.hexdigest()

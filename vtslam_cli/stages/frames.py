@@ -1,4 +1,9 @@
-"""Stage ``frames``: read a dataset folder into the frames table of a run folder."""
+"""Stage ``frames``: read a dataset folder or a ROS bag into the frames table of a run folder.
+
+A bag's images are extracted into ``RUN/images/`` (atomically, by :func:`vtslam_cli.io.bags.read_bag`), so
+that every later stage reads image files whatever the dataset was: ``embed`` keeps its decoding threads,
+its resumable chunks and its flat memory, and ``label``/``plot`` find keyframes by path.
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,15 @@ from typing import Any
 
 from vtslam_cli.core.frames import FramesSummary, summarise
 from vtslam_cli.io.artefacts import is_fresh, write_table
+from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
 from vtslam_cli.io.frames_table import frames_to_table, read_frames
 from vtslam_cli.io.schemas import FRAMES
 
-__all__ = ["FramesOutputs", "run"]
+__all__ = ["BAG_IMAGES_DIR", "FramesOutputs", "run"]
+
+#: Where the images of a bag go inside the run folder.
+BAG_IMAGES_DIR = "images"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,18 +33,31 @@ class FramesOutputs:
     skipped: bool
 
 
-def run(dataset: Path, out_dir: Path, *, overwrite: bool = False) -> FramesOutputs:
-    """Read ``dataset`` and write ``out_dir/frames.parquet``; skip when it is already up to date."""
+def _images_present(frames_paths: list[str | None]) -> bool:
+    return all(p is not None and Path(p).is_file() for p in frames_paths)
+
+
+def run(dataset: Path, out_dir: Path, *, overwrite: bool = False, topics: BagTopics | None = None) -> FramesOutputs:
+    """Read ``dataset`` and write ``out_dir/frames.parquet``; skip when it is already up to date.
+
+    ``topics`` chooses a bag's image and odometry topics (None: found automatically).
+    """
     dataset = Path(dataset)
+    out_dir = Path(out_dir)
     path = FRAMES.path(out_dir)
-    if not dataset.is_dir():
+    bag = is_bag(dataset)
+    if not dataset.is_dir() and not bag:
         read_dataset(dataset)  # raises the reader's one-line error
     inputs = {"dataset": dataset_fingerprint(dataset)}
     config: dict[str, Any] = {"dataset": str(dataset.resolve())}
+    if bag:
+        topics = topics or BagTopics()
+        config.update(image_topic=topics.image, odom_topic=topics.odom)
     if not overwrite and is_fresh(path, config, inputs, FRAMES.schema_version):
         frames, _ = read_frames(out_dir)
-        return FramesOutputs(path, summarise(frames), skipped=True)
-    frames = read_dataset(dataset)
+        if not bag or _images_present(frames.image_path):
+            return FramesOutputs(path, summarise(frames), skipped=True)
+    frames = read_dataset(dataset, images_dir=out_dir / BAG_IMAGES_DIR if bag else None, topics=topics)
     floorplan = find_floorplan(dataset)
     write_table(
         path,

@@ -18,6 +18,7 @@ from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
+from vtslam_cli.io.bags import BagTopics
 from vtslam_cli.io.config import section
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage
@@ -59,16 +60,18 @@ def run(
     until: Step = Step.LABEL,
     overwrite: bool = False,
     progress: ProgressFactory | None = None,
+    topics: BagTopics | None = None,
 ) -> list[StepReport]:
     """Run every step up to and including ``until`` on ``dataset`` into the run folder ``out_dir``.
 
     Args:
         config: the resolved configuration (all sections).
-        dataset: dataset folder (COLD or generic layout).
+        dataset: dataset folder (COLD or generic layout) or a ROS bag.
         out_dir: run folder; each step reads the artefacts of the previous ones from it.
         until: last step to run.
         overwrite: recompute every step even when up to date.
         progress: opens a progress display per step (None: no progress).
+        topics: a bag's image and odometry topics (None: found automatically).
     """
     out_dir = Path(out_dir)
     order = list(Step)
@@ -87,7 +90,7 @@ def run(
     def bar(step: Step) -> AbstractContextManager[ProgressFn]:
         return nullcontext(no_progress) if progress is None else progress(step.value)
 
-    read = frames_stage.run(dataset, out_dir, overwrite=overwrite)
+    read = frames_stage.run(dataset, out_dir, overwrite=overwrite, topics=topics)
     reports.append(StepReport(Step.FRAMES, read.skipped, read.frames_path,
                               f"{read.summary.frames} frames, {read.summary.room_visits} room visits"))
     if Step.EMBED in wanted:
