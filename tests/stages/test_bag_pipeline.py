@@ -1,0 +1,58 @@
+"""A recording as a ROS 2 bag and as a COLD folder makes the same map."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from tests.helpers import run_cli
+from vtslam_cli.io.bags import BagStorage, bag_from_sequence, is_bag
+from vtslam_cli.io.config import load_config
+from vtslam_cli.stages import pipeline
+
+FAST = ("embed.encoder=colour-logchroma",)
+
+
+def _map(run: Path) -> dict[str, list]:
+    nodes = pq.read_table(run / "nodes.parquet").to_pydict()
+    edges = pq.read_table(run / "edges.parquet").to_pydict()
+    return {**{f"node.{k}": v for k, v in nodes.items()}, **{f"edge.{k}": v for k, v in edges.items()}}
+
+
+@pytest.mark.parametrize("storage", [BagStorage.MCAP, BagStorage.SQLITE3])
+def test_bag_and_folder_give_equal_maps(sim_office: Path, tmp_path: Path, storage: BagStorage) -> None:
+    conf = load_config((), FAST)
+    bag = bag_from_sequence(sim_office, tmp_path / "bag", storage)
+    pipeline.run(conf, sim_office, tmp_path / "run_cold", until=pipeline.Step.BUILD_GRAPH)
+    pipeline.run(conf, bag, tmp_path / "run_bag", until=pipeline.Step.BUILD_GRAPH)
+    cold, from_bag = _map(tmp_path / "run_cold"), _map(tmp_path / "run_bag")
+    assert cold.keys() == from_bag.keys()
+    assert len(cold["node.node"]) > 3
+    for key, values in cold.items():
+        if key == "node.keyframe_images":  # the bag names its images by stamp; the same frames (node.keyframes)
+            assert [len(v) for v in from_bag[key]] == [len(v) for v in values]
+        elif values and (isinstance(values[0], float) or key == "node.cov"):
+            np.testing.assert_allclose(np.asarray(from_bag[key], float), np.asarray(values, float), atol=1e-9,
+                                       err_msg=key)  # stamps differ by < 1 ns (nanosecond rounding)
+        else:
+            assert from_bag[key] == values, key
+
+
+def test_simulate_rosbag2_then_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "office_bag"
+    result = run_cli(capsys, ["simulate", "--layout", "office", "--seed", "3", "--frames", "120", "--size", "96x72",
+                              "--format", "rosbag2", "-o", bag, "--json"])
+    assert result.code == 0, result.err
+    assert json.loads(result.out)["format"] == "rosbag2"
+    assert is_bag(bag) and (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no render folder left behind
+    run = tmp_path / "run"
+    result = run_cli(capsys, ["run", bag, "-o", run, "--until", "segment", "--set", FAST[0], "--json"])
+    assert result.code == 0, result.err
+    steps = {s["step"]: s for s in json.loads(result.out)["steps"]}
+    assert "120 frames" in steps["frames"]["summary"]
+    assert len(list((run / "images").iterdir())) == 120
