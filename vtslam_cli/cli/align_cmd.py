@@ -5,8 +5,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import shutil
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.table import Table
@@ -23,13 +24,18 @@ from vtslam_cli.cli.app import (
     resolve_config,
 )
 
+if TYPE_CHECKING:
+    from vtslam_cli.core.mapping.align import AlignConfig
+    from vtslam_cli.stages import align as align_stage
+
 
 @app.command("align")
 def align_command(
-    graphs: Annotated[list[Path], typer.Argument(help="Run folders holding graphs (build-graph or align "
-                                                      "output) of one environment; the first sets the frame (an "
-                                                      "aligned map's recordings come first and keep its frame).")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write the fused graph into.")],
+    graphs: Annotated[list[Path], typer.Argument(help="Run folders or .vtmap files holding graphs (build-graph or "
+                                                      "align output) of one environment; the first sets the frame "
+                                                      "(an aligned map's recordings come first and keep its frame).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write the fused graph into, or a .vtmap "
+                                                          "file to pack it into.")],
     assume_same_frame: Annotated[bool, typer.Option(
         "--assume-same-frame", help="Skip registration: the graphs' pose frames already agree (e.g. ground-truth "
                                     "poses of one lab).")] = False,
@@ -48,12 +54,36 @@ def align_command(
     result is the one of aligning all at once; otherwise (or with --no-expand) the map is one input, with a
     warning."""
     from vtslam_cli.core.mapping.align import AlignConfig
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.io.config import section
+    from vtslam_cli.io.vtmap import is_vtmap, map_folder, pack_map
+
+    conf = section(resolve_config(config, overrides), "align", AlignConfig)
+    graphs = [map_folder(g) for g in graphs]
+    packed = out if is_vtmap(out) else None
+    with contextlib.ExitStack() as stack:
+        if packed is not None:  # fuse into a folder beside the map file, packed once done
+            import tempfile
+
+            packed.parent.mkdir(parents=True, exist_ok=True)
+            out = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix=f".{packed.name}.", dir=packed.parent)))
+            overwrite = True
+        result, figure = _align_into(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
+                                     overwrite=overwrite, as_json=as_json)
+        if packed is not None:
+            kept = packed.with_name(f"{packed.stem}.{figure.name}")
+            shutil.copyfile(figure, kept)
+            pack_map(out, packed)
+            out, figure = packed, kept
+    _print_align(result, out, figure, as_json=as_json)
+
+
+def _align_into(conf: AlignConfig, graphs: list[Path], out: Path, *, assume_same_frame: bool, expand: bool,
+                overwrite: bool, as_json: bool) -> tuple[align_stage.AlignOutputs, Path]:
+    """Run the align stage into the folder ``out`` and draw its figure there."""
+    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.stages import align as align_stage
     from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
 
-    conf = section(resolve_config(config, overrides), "align", AlignConfig)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []
 
@@ -62,12 +92,19 @@ def align_command(
                 bar.append(stack.enter_context(progress_bar("align", enabled=not as_json)))
             bar[0](done, total, note)
 
-        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
+        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=expand,
                                  overwrite=overwrite, progress=progress)
     figure = out / ALIGN_PNG
     if not result.skipped or not figure.is_file():
         view = align_stage.alignment_view(out)
         save_alignment_figure(figure, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
+    return result, figure
+
+
+def _print_align(result: align_stage.AlignOutputs, out: Path, figure: Path, *, as_json: bool) -> None:
+    """The rich summary (or JSON) of an align run."""
+    from vtslam_cli.stages import align as align_stage
+
     if as_json:
         print_json({
             "out": str(out),

@@ -100,9 +100,10 @@ def explain_command(
 ) -> None:
     """Why a place did or did not close a loop: its segments' decisions with their numbers, and the later places
     that had it as a candidate but went elsewhere."""
+    from vtslam_cli.io.vtmap import map_folder
     from vtslam_cli.stages import build_graph as stage
 
-    why = stage.explain(run_dir, node)
+    why = stage.explain(map_folder(run_dir), node)
     graph = why.graph
     row = graph.index_of(node)
 
@@ -148,21 +149,33 @@ def explain_command(
 @app.command("export")
 def export_command(
     run_dir: RunDir,
-    fmt: Annotated[str, typer.Option("--format", "-f", help="graphml or json (networkx node-link).")] = "graphml",
+    fmt: Annotated[str, typer.Option(
+        "--format", "-f", help="graphml, json (networkx node-link), tmap2 (topological_navigation .tmap2.yaml), "
+                               "hydra (spark_dsg scene graph) or vtmap (the whole map in one file).")] = "graphml",
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output file (default RUN/graph.<ext>).")] = None,
 ) -> None:
-    """Export the graph for networkx and other tools (GraphML or node-link JSON)."""
+    """Export the graph for networkx, ROS topological navigation or Hydra, or pack the map into one .vtmap file."""
     from vtslam_cli.errors import InputError
     from vtslam_cli.io.graph_export import ExportFormat, export_graph
-    from vtslam_cli.io.graph_store import read_graph
+    from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
+    from vtslam_cli.io.labels_store import read_labels
+    from vtslam_cli.io.schemas import LABELS
+    from vtslam_cli.io.vtmap import VTMAP_SUFFIX, beside, map_folder, pack_map
 
-    try:
-        kind = ExportFormat(fmt.lower())
-    except ValueError:
-        raise InputError(f"--format must be graphml or json, got {fmt!r}") from None
-    graph = read_graph(run_dir)
-    path = out or Path(run_dir) / f"graph.{kind.value}"
-    export_graph(graph, path, kind)
+    formats = [f.value for f in ExportFormat] + ["vtmap"]
+    if fmt.lower() not in formats:
+        raise InputError(f"--format must be one of {', '.join(formats)}, got {fmt!r}")
+    folder = map_folder(run_dir)
+    if fmt.lower() == "vtmap":
+        path = out or Path(run_dir).with_suffix(VTMAP_SUFFIX)
+        packed = pack_map(folder, path)
+        console.print(f"wrote {path} ({packed.files} artefacts, {packed.bytes / 1024:.1f} KiB)")
+        return
+    kind = ExportFormat(fmt.lower())
+    graph = read_graph(folder)
+    labels = read_labels(folder, read_graph_manifest(folder))[0] if LABELS.path(folder).exists() else None
+    path = out or beside(run_dir, f"graph{kind.suffix}")
+    export_graph(graph, path, kind, labels)
     console.print(f"wrote {path} ({graph.num_nodes} nodes, {graph.num_edges} edges, {kind.value})")
 
 
@@ -176,9 +189,11 @@ def plot_map_command(
 ) -> None:
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
     from vtslam_cli.io.graph_store import read_graph, read_trajectory
+    from vtslam_cli.io.vtmap import beside, map_folder
     from vtslam_cli.stages.build_graph import floorplan_for
     from vtslam_cli.viz.graph import save_map_figure
 
+    given, run_dir = run_dir, map_folder(run_dir)
     graph = read_graph(run_dir)
     labels = None
     if objects:
@@ -186,7 +201,7 @@ def plot_map_command(
 
         semantic = load_semantic_map(run_dir)  # refuses labels of another graph
         labels = semantic.labels
-    path = out or Path(run_dir) / "map.png"
+    path = out or beside(given, "map.png")
     if graph.pose_frame.value == "aligned":  # vtslam align: the recordings before fusion, the fused map after
         from vtslam_cli.stages.align import alignment_view
         from vtslam_cli.viz.align import save_alignment_figure
@@ -210,9 +225,10 @@ def evaluate_map_command(
 ) -> None:
     """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits, false merges, node ATE
     (raw vs optimised, SE(2)-aligned), edges through walls and map size."""
+    from vtslam_cli.io.vtmap import map_folder
     from vtslam_cli.stages import build_graph as stage
 
-    result = stage.evaluate(run_dir, floorplan)
+    result = stage.evaluate(map_folder(run_dir), floorplan)
     payload = result.as_dict()
     if as_json:
         print_json(payload)

@@ -30,17 +30,42 @@ from vtslam_cli.errors import NoMatchError
 if TYPE_CHECKING:
     from vtslam_cli.stages.query import Answer, QueryEngine
 
-GraphDir = Annotated[Path, typer.Argument(help="Run folder holding the graph (nodes.parquet, edges.parquet …).")]
+GraphDir = Annotated[Path, typer.Argument(help="Run folder holding the graph (nodes.parquet, edges.parquet …), "
+                                                "or a .vtmap map file.")]
 QueryText = Annotated[str, typer.Argument(help='What to look for, in any language: "go to the kitchen".')]
+MapOrText = Annotated[str, typer.Argument(
+    metavar="[MAP] TEXT", help="The map (run folder or .vtmap; default $VTSLAM_MAP), then what to look for, in any "
+                               'language: "go to the kitchen".')]
+TextAfterMap = Annotated[str | None, typer.Argument(metavar="", help="", show_default=False)]
+#: The map query and route use when none is given.
+MAP_VARIABLE = "VTSLAM_MAP"
+
+
+def _map_and_text(first: str, second: str | None) -> tuple[Path, str]:
+    """(map, text) of ``query [MAP] TEXT``: without a map, ``$VTSLAM_MAP`` (said on stderr)."""
+    import os
+
+    from vtslam_cli.cli.app import err_console
+    from vtslam_cli.errors import InputError
+
+    if second is not None:
+        return Path(first), second
+    value = os.environ.get(MAP_VARIABLE, "")
+    if not value:
+        raise InputError(f"no map given and ${MAP_VARIABLE} is unset: name a run folder or .vtmap before the text, "
+                         f"or export {MAP_VARIABLE}=PATH")
+    err_console.print(f"map: ${MAP_VARIABLE} = {value}", highlight=False, markup=False, soft_wrap=True)
+    return Path(value), first
 
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
     from vtslam_cli.core.semantics.semantic import QueryConfig
     from vtslam_cli.io.config import section
+    from vtslam_cli.io.vtmap import map_folder
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
     conf = section(resolve_config(config, overrides), "query", QueryConfig)
-    return QueryEngine(load_semantic_map(graph), conf)
+    return QueryEngine(load_semantic_map(map_folder(graph)), conf)
 
 
 def _num(value: float) -> float | None:
@@ -123,15 +148,17 @@ def label_command(
 
 @app.command("query")
 def query_command(
-    graph: GraphDir,
-    text: QueryText,
+    first: MapOrText,
+    second: TextAfterMap = None,
     top_k: Annotated[int | None, typer.Option("--top-k", "-k", min=1, help="Nodes to list (default query.top_k).")]
     = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """Find the places of a labelled map that answer a natural-language request; exit 1 when none does."""
+    """Find the places of a labelled map that answer a natural-language request; exit 1 when none does.
+    Without a map, the one ``$VTSLAM_MAP`` names."""
+    graph, text = _map_and_text(first, second)
     engine = _engine(graph, config, overrides)
     answer = engine.answer(text, top_k)
     if as_json:
@@ -147,15 +174,17 @@ def query_command(
 
 @app.command("route")
 def route_command(
-    graph: GraphDir,
-    text: QueryText,
+    first: MapOrText,
     start: Annotated[str, typer.Option("--from", help="Start: a node id, or X,Y in metres (graph pose frame).")],
+    second: TextAfterMap = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG of the map with the route.")] = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """The shortest path over the map's edges from a node or position to the best match of a request."""
+    """The shortest path over the map's edges from a node or position to the best match of a request. Without
+    a map, the one ``$VTSLAM_MAP`` names."""
+    graph, text = _map_and_text(first, second)
     engine = _engine(graph, config, overrides)
     result = engine.route(text, start)
     if plot is not None:
