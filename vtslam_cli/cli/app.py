@@ -30,6 +30,8 @@ __all__ = [
     "OdomTopic",
     "Overrides",
     "Overwrite",
+    "RunOrDataset",
+    "RunOut",
     "app",
     "console",
     "err_console",
@@ -70,6 +72,12 @@ Overrides = Annotated[
 Overwrite = Annotated[bool, typer.Option("--overwrite", help="Recompute even when the output is up to date.")]
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout instead of a table.")]
 RunDir = Annotated[Path, typer.Argument(help="Run folder holding the artefacts of earlier stages.")]
+RunOrDataset = Annotated[Path, typer.Argument(
+    help="Run folder holding the artefacts of earlier stages, or a dataset (COLD, TUM, CSV or a bag) with -o RUN: "
+         "the steps before this one run first.")]
+RunOut = Annotated[Path | None, typer.Option(
+    "--out", "-o", help="Run folder to create from the dataset given (the earlier steps run first, as "
+                        "`vtslam run --until` would).")]
 ImageTopic = Annotated[str | None, typer.Option(
     "--image-topic", help="A bag's camera topic (sensor_msgs/Image or CompressedImage); default: the only one.")]
 OdomTopic = Annotated[str | None, typer.Option(

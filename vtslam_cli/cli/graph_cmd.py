@@ -14,13 +14,18 @@ from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
     RunDir,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
+    lazy_progress_bar,
     plot_app,
     print_json,
     progress_bar,
@@ -62,7 +67,10 @@ def _fmt(value: float | None, digits: int = 3, unit: str = "") -> str:
 
 @app.command("build-graph")
 def build_graph_command(
-    run_dir: RunDir,
+    run_dir: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     poses: PosesOption = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
@@ -72,11 +80,17 @@ def build_graph_command(
     """Turn segments into the topological map: loop closures from odometry and appearance, a GTSAM pose graph,
     rewiring. Writes nodes, edges, node descriptors, the decision log and the per-frame trajectory."""
     from vtslam_cli.core.mapping.graph_build import GraphConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages import pipeline
 
     extra = [f"graph.poses={poses}"] if poses is not None else []
-    conf = section(resolve_config(config, [*(overrides or []), *extra]), "graph", GraphConfig)
+    resolved = resolve_config(config, [*(overrides or []), *extra])
+    conf = section(resolved, "graph", GraphConfig)
+    run_dir = pipeline.prepare_run(resolved, run_dir, out, pipeline.Step.BUILD_GRAPH, overwrite=overwrite,
+                                   progress=None if as_json else lazy_progress_bar,
+                                   topics=BagTopics(image_topic, odom_topic))
     with lazy_progress("build-graph", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:

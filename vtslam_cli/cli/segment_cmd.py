@@ -13,13 +13,18 @@ from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
     RunDir,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
+    lazy_progress_bar,
     plot_app,
     print_json,
     progress_bar,
@@ -50,7 +55,10 @@ def _fmt(value: float, digits: int = 3) -> str:
 
 @app.command("segment")
 def segment_command(
-    run_dir: RunDir,
+    run_dir: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
@@ -58,10 +66,16 @@ def segment_command(
 ) -> None:
     """Cut the recording into places at the valleys of λ2 (algebraic connectivity of the last n frames)."""
     from vtslam_cli.core.mapping.segment import SegmentConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import section
+    from vtslam_cli.stages import pipeline
     from vtslam_cli.stages import segment as stage
 
-    conf = section(resolve_config(config, overrides), "segment", SegmentConfig)
+    resolved = resolve_config(config, overrides)
+    conf = section(resolved, "segment", SegmentConfig)
+    run_dir = pipeline.prepare_run(resolved, run_dir, out, pipeline.Step.SEGMENT, overwrite=overwrite,
+                                   progress=None if as_json else lazy_progress_bar,
+                                   topics=BagTopics(image_topic, odom_topic))
     with _lazy_progress("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:

@@ -15,12 +15,17 @@ from rich.table import Table
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
+    lazy_progress_bar,
     print_json,
     progress_bar,
     resolve_config,
@@ -107,7 +112,10 @@ def _understood(answer: Answer) -> str:
 
 @app.command("label")
 def label_command(
-    graph: GraphDir,
+    graph: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     detector: Annotated[str | None, typer.Option(
         "--detector", "-d", help="ssd-mobilenet-v2-coco (default), yolo-onnx:PATH, or groundtruth (simulated data)."
     )] = None,
@@ -119,12 +127,18 @@ def label_command(
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
     types, describe it in a sentence and embed it."""
     from vtslam_cli.core.semantics.semantic import LabelConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import section
     from vtslam_cli.stages import label as label_stage
+    from vtslam_cli.stages import pipeline
 
     extra = [f"label.detector={detector}"] if detector else []
-    conf = section(resolve_config(config, [*(overrides or []), *extra]), "label", LabelConfig)
+    resolved = resolve_config(config, [*(overrides or []), *extra])
+    conf = section(resolved, "label", LabelConfig)
     label_stage.check_config(conf)
+    graph = pipeline.prepare_run(resolved, graph, out, pipeline.Step.LABEL, overwrite=overwrite,
+                                 progress=None if as_json else lazy_progress_bar,
+                                 topics=BagTopics(image_topic, odom_topic))
     with progress_bar("label", enabled=not as_json) as progress:
         result = label_stage.run(conf, graph, overwrite=overwrite, progress=progress)
     if as_json:

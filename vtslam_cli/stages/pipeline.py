@@ -18,15 +18,17 @@ from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
-from vtslam_cli.io.bags import BagTopics
+from vtslam_cli.errors import InputError
+from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.config import section
+from vtslam_cli.io.schemas import FRAMES
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage
 from vtslam_cli.stages import frames as frames_stage
 from vtslam_cli.stages import label as label_stage
 from vtslam_cli.stages import segment as segment_stage
 
-__all__ = ["Step", "StepReport", "run"]
+__all__ = ["Step", "StepReport", "prepare_run", "run"]
 
 #: Opens the progress display of one step by name; the pipeline enters it around that step.
 ProgressFactory = Callable[[str], AbstractContextManager[ProgressFn]]
@@ -116,3 +118,44 @@ def run(
                                   f"{labelled.labelled_nodes}/{labelled.nodes} nodes with objects "
                                   f"({labelled.detector})"))
     return reports
+
+
+#: What marks a folder as a dataset rather than a run folder (see data/README.md).
+_DATASET_MARKS = ("std_cam", "localization", "poses.csv", "poses.txt", "groundtruth.txt", "poses.tum")
+
+
+def _looks_like_dataset(path: Path) -> bool:
+    return is_bag(path) or (path.is_dir() and any((path / mark).exists() for mark in _DATASET_MARKS))
+
+
+def prepare_run(
+    config: Mapping[str, Mapping[str, Any]],
+    source: Path,
+    out_dir: Path | None,
+    step: Step,
+    *,
+    overwrite: bool = False,
+    progress: ProgressFactory | None = None,
+    topics: BagTopics | None = None,
+) -> Path:
+    """The run folder a stage command works in, the steps before ``step`` run first when ``source`` is a dataset.
+
+    ``vtslam build-graph DATASET -o RUN`` runs frames → embed → segment into RUN (each skipping when up to
+    date, as ``run --until segment`` would) and returns RUN; a run folder without ``-o`` is returned as it is.
+    """
+    source = Path(source)
+    order = list(Step)
+    if out_dir is None:
+        if not FRAMES.path(source).exists() and _looks_like_dataset(source):
+            raise InputError(f"{source} is a dataset, not a run folder: add -o RUN to run the steps before "
+                             f"{step.value} into RUN first")
+        return source
+    out_dir = Path(out_dir)
+    if source.resolve() == out_dir.resolve():
+        return out_dir
+    if FRAMES.path(source).exists() and not _looks_like_dataset(source):
+        raise InputError(f"{source} is a run folder: -o RUN is for a dataset (run {step.value} on the run folder "
+                         "itself)")
+    run(config, source, out_dir, until=order[order.index(step) - 1], overwrite=overwrite, progress=progress,
+        topics=topics)
+    return out_dir
