@@ -85,6 +85,7 @@ def test_compressed_images_and_odometry_round_trip(tmp_path: Path, storage: BagS
     np.testing.assert_allclose(frames.pose_odom, _expected_odom(frames.timestamp_s), atol=1e-9)
     assert frames.has_images and not frames.has_gt
     assert Path(frames.image_path[3]).read_bytes() == _jpeg(30)
+    np.testing.assert_allclose(frames.odom_variance, 0.01)  # the Odometry's covariance diagonal (x, y, yaw)
     assert not list(tmp_path.glob(".images.tmp-*"))
 
 
@@ -163,6 +164,7 @@ def test_odometry_from_tf_interpolated_to_image_stamps(tmp_path: Path) -> None:
     frames = read_bag(bag, tmp_path / "images")
     s = frames.timestamp_s - 100.0
     np.testing.assert_allclose(frames.pose_odom, np.column_stack([s, np.ones_like(s), 0.2 * s]), atol=1e-9)
+    assert frames.odom_variance is None  # tf carries no covariance
 
 
 def test_ambiguous_topics_list_candidates_and_option(tmp_path: Path) -> None:
@@ -217,6 +219,7 @@ def test_frames_stage_on_a_bag_skips_then_reextracts_missing_images(tmp_path: Pa
     assert not frames_stage.run(bag, run).skipped
     frames, manifest = read_frames(run)
     assert frames.has_images and all(Path(p).is_file() for p in frames.image_path)
+    np.testing.assert_allclose(frames.odom_variance, 0.01)  # kept in the frames table
     assert manifest.config["image_topic"] is None
     fingerprint = dataset_fingerprint(bag)
     _write_simple(tmp_path / "rec", BagStorage.MCAP, images=21)

@@ -56,3 +56,30 @@ def test_simulate_rosbag2_then_run(tmp_path: Path, capsys: pytest.CaptureFixture
     steps = {s["step"]: s for s in json.loads(result.out)["steps"]}
     assert "120 frames" in steps["frames"]["summary"]
     assert len(list((run / "images").iterdir())) == 120
+
+
+def test_odometry_covariance_sets_build_graphs_motion_model(sim_office: Path, tmp_path: Path) -> None:
+    """A driver that reports its covariance growing as α = 2× the default: build-graph's dead reckoning
+    takes the α fitted to it, and the map's node covariances grow accordingly."""
+    from vtslam_cli.core.mapping.dead_reckoning import MotionNoise, increment_covariance, increments, propagate
+    from vtslam_cli.core.mapping.graph_build import GraphConfig
+    from vtslam_cli.io.bags import write_bag
+    from vtslam_cli.io.datasets import read_dataset, read_odometry_tdf
+    from vtslam_cli.io.graph_store import read_graph_manifest
+
+    default = np.asarray(GraphConfig().odometry_alpha)
+    t_odom, poses = read_odometry_tdf(sim_office / "odom_scans" / "odom.tdf")
+    inc = increments(poses)
+    _, covs = propagate(poses[0], inc, increment_covariance(inc, MotionNoise(tuple(2 * default), (0.0, 0.0, 0.0))))
+    bag = write_bag(read_dataset(sim_office), (t_odom, poses), tmp_path / "bag", BagStorage.MCAP,
+                    odometry_variance=np.diagonal(covs, axis1=1, axis2=2))
+    conf = load_config((), FAST)
+    pipeline.run(conf, sim_office, tmp_path / "run_cold", until=pipeline.Step.BUILD_GRAPH)
+    pipeline.run(conf, bag, tmp_path / "run_bag", until=pipeline.Step.BUILD_GRAPH)
+    fitted = np.asarray(read_graph_manifest(tmp_path / "run_bag").config["odometry_alpha"])
+    assert read_graph_manifest(tmp_path / "run_cold").config["odometry_alpha"] == default.tolist()
+    np.testing.assert_allclose(fitted, 2 * default, rtol=0.25)
+    cold, from_bag = _map(tmp_path / "run_cold"), _map(tmp_path / "run_bag")
+    ratio = np.trace(np.asarray(from_bag["node.cov"], float).reshape(-1, 3, 3), axis1=1, axis2=2).sum() / np.trace(
+        np.asarray(cold["node.cov"], float).reshape(-1, 3, 3), axis1=1, axis2=2).sum()
+    assert 1.3 < ratio < 3.0, ratio

@@ -31,6 +31,9 @@ class Frames:
     category: list[str | None]  # (N,) room category, e.g. "1PO"
     in_doorway: np.ndarray | None = None  # (N,) bool, from a simulator's ground truth
     visible_objects: list[list[str]] | None = None  # (N,) COCO classes visible, from a simulator
+    #: (N, 3) variances of odom x (m²), y (m²), theta (rad²) as the odometry reported them (a bag's
+    #: nav_msgs/Odometry covariance), None when the dataset gives none
+    odom_variance: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.timestamp_s)
@@ -41,6 +44,8 @@ class Frames:
             arr = getattr(self, name)
             if arr.shape != (n, 3):
                 raise ShapeError(f"Frames.{name} must be ({n}, 3), got {arr.shape}")
+        if self.odom_variance is not None and self.odom_variance.shape != (n, 3):
+            raise ShapeError(f"Frames.odom_variance must be ({n}, 3), got {self.odom_variance.shape}")
         if n > 1 and not np.all(np.diff(self.timestamp_s) > 0):
             raise ShapeError("Frames.timestamp_s must be strictly increasing")
 

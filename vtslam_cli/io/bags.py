@@ -354,8 +354,9 @@ def _frames_of(path: Path, images_dir: Path | None, names: list[str], stamps: np
     odom_order = np.argsort(t_odom, kind="stable")
     t_odom = t_odom[odom_order]
     poses = np.asarray(odometry.poses)[odom_order]
+    variances = np.asarray(odometry.covariance, dtype=float).reshape(-1, 3)[odom_order]
     keep = np.concatenate([[True], np.diff(t_odom) > 0])
-    t_odom, poses = t_odom[keep], poses[keep]
+    t_odom, poses, variances = t_odom[keep], poses[keep], variances[keep]
     inside = (stamps >= t_odom[0] - EDGE_TOLERANCE_S) & (stamps <= t_odom[-1] + EDGE_TOLERANCE_S)
     if not inside.all():
         raise InputError(
@@ -366,6 +367,7 @@ def _frames_of(path: Path, images_dir: Path | None, names: list[str], stamps: np
     _check_gaps(t_odom, f"odometry on {odom_topic}", path)
     pose_odom = unwrap_interp(np.clip(stamps, t_odom[0], t_odom[-1]), t_odom, poses)
     pose_odom = np.column_stack([pose_odom[:, :2], wrap_angle(pose_odom[:, 2])])
+    odom_variance = _reported_variance(np.clip(stamps, t_odom[0], t_odom[-1]), t_odom, variances)
     n = len(names)
     gt_pose, doorway, objects, rooms = _sidecar(path, names)
     categories: list[str | None] = [None] * n
@@ -384,7 +386,16 @@ def _frames_of(path: Path, images_dir: Path | None, names: list[str], stamps: np
         category=categories,
         in_doorway=doorway,
         visible_objects=objects,
+        odom_variance=odom_variance,
     )
+
+
+def _reported_variance(stamps: np.ndarray, t_odom: np.ndarray, variances: np.ndarray) -> np.ndarray | None:
+    """The odometry's x, y and heading variances (N, 3) at each image stamp, linearly interpolated; None
+    when it reported none: tf, or a covariance left all zero ("unknown", REP 105's drivers) or negative."""
+    if not np.isfinite(variances).all() or not (variances > 0).any() or (variances < 0).any():
+        return None
+    return np.column_stack([np.interp(stamps, t_odom, variances[:, k]) for k in range(3)])
 
 
 def _sidecar(path: Path, names: list[str]) -> tuple[np.ndarray | None, np.ndarray | None,
@@ -508,17 +519,24 @@ def write_bag(
     path: Path,
     storage: BagStorage = BagStorage.MCAP,
     *,
+    odometry_variance: np.ndarray | None = None,
     progress: Callable[[int, int | None], None] | None = None,
 ) -> Path:
     """Write a recording as a bag: each frame's image file as a ``CompressedImage`` (its bytes unchanged) on
     :data:`WRITTEN_IMAGE_TOPIC`, each odometry sample (stamps (M,) s, poses (M, 3)) as a ``nav_msgs/Odometry``
     on :data:`WRITTEN_ODOM_TOPIC`, interleaved in time; the bag's image names are returned by
-    :func:`bag_image_names`. Messages stream from disk one at a time."""
+    :func:`bag_image_names`. Messages stream from disk one at a time.
+
+    ``odometry_variance`` (M, 3): each sample's x, y and heading variances, written into the pose covariance
+    as a wheel-odometry driver reports them; None leaves the covariance all zero (ROS's "unknown")."""
     if not frames.has_images:
         raise InputError(f"{frames.sequence}: the recording has no images to write into a bag")
     typestore = bag_typestore(storage)
     ros1 = storage is BagStorage.ROS1
     t_odom, poses = (np.asarray(a, dtype=float) for a in odometry)
+    covariances = np.zeros((len(t_odom), 36))
+    if odometry_variance is not None:
+        covariances[:, [0, 7, 35]] = np.asarray(odometry_variance, dtype=float).reshape(len(t_odom), 3)
     n = len(frames)
     with bag_writer(path, storage) as write:
         j = 0
@@ -526,7 +544,8 @@ def write_bag(
             t_image = float(frames.timestamp_s[i])
             while j < len(t_odom) and t_odom[j] <= t_image:
                 write(WRITTEN_ODOM_TOPIC, ODOMETRY_TYPE, round(t_odom[j] * 1e9),
-                      odometry_message(typestore, float(t_odom[j]), poses[j], seq=j, ros1=ros1))
+                      odometry_message(typestore, float(t_odom[j]), poses[j], seq=j, ros1=ros1,
+                                       covariance=covariances[j]))
                 j += 1
             payload = Path(str(frames.image_path[i])).read_bytes()
             write(WRITTEN_IMAGE_TOPIC, "sensor_msgs/msg/CompressedImage", round(t_image * 1e9),
@@ -535,7 +554,8 @@ def write_bag(
                 progress(i + 1, n)
         for k in range(j, len(t_odom)):
             write(WRITTEN_ODOM_TOPIC, ODOMETRY_TYPE, round(t_odom[k] * 1e9),
-                  odometry_message(typestore, float(t_odom[k]), poses[k], seq=k, ros1=ros1))
+                  odometry_message(typestore, float(t_odom[k]), poses[k], seq=k, ros1=ros1,
+                                   covariance=covariances[k]))
     return path
 
 

@@ -16,7 +16,7 @@ __all__ = ["frames_from_table", "frames_to_table", "read_frames"]
 
 def frames_to_table(frames: Frames) -> pa.Table:
     """Columns: frame, timestamp, image_name, image_path, gt_x/y/theta, odom_x/y/theta, room, category,
-    in_doorway, visible_objects, sequence."""
+    in_doorway, visible_objects, sequence; odom_var_x/y/theta when the odometry reported its covariance."""
     n = len(frames)
     columns: dict[str, pa.Array] = {
         "frame": pa.array(np.arange(n, dtype=np.int64)),
@@ -38,6 +38,9 @@ def frames_to_table(frames: Frames) -> pa.Table:
         if frames.visible_objects is not None else pa.nulls(n, pa.list_(pa.string())),
         "sequence": pa.array([frames.sequence] * n, pa.string()),
     }
+    if frames.odom_variance is not None:
+        for k, axis in enumerate(("x", "y", "theta")):
+            columns[f"odom_var_{axis}"] = pa.array(frames.odom_variance[:, k], pa.float64())
     return pa.table(columns)
 
 
@@ -62,6 +65,8 @@ def frames_from_table(table: pa.Table) -> Frames:
         category=table.column("category").to_pylist(),
         in_doorway=None if doorway_col.null_count == n else np.asarray(doorway_col.to_pylist(), dtype=bool),
         visible_objects=None if objects_col.null_count == n else [list(v or []) for v in objects_col.to_pylist()],
+        odom_variance=np.column_stack([col(f"odom_var_{a}") for a in ("x", "y", "theta")]).reshape(n, 3)
+        if "odom_var_x" in table.column_names else None,
     )
 
 

@@ -26,6 +26,7 @@ from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
+from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
@@ -197,6 +198,9 @@ def run(
     desc_manifest = read_manifest(DESCRIPTORS.path(run_dir), DESCRIPTORS.name, DESCRIPTORS.schema_version)
     check_lineage({FRAMES.name: frames_manifest, DESCRIPTORS.name: desc_manifest, SEGMENTS.name: segments_manifest})
     pose_frame = resolve_pose_source(conf.poses, frames)
+    if pose_frame is PoseFrame.ODOMETRY and frames.odom_variance is not None:  # the odometry's own covariance
+        conf = dataclasses.replace(conf, odometry_alpha=fit_motion_alpha(frames.pose_odom, frames.odom_variance)
+                                   or conf.odometry_alpha)
     heading = resolve_loop_heading(conf.loop_heading, frames, recording_is_panoramic(frames_manifest, desc_manifest))
     config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
     if heading is LoopHeading.ODOMETRY:  # manifests of forward-camera maps stay as they were

@@ -1,0 +1,53 @@
+"""The motion model's α fitted to an odometry's reported covariance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vtslam_cli.core.mapping.dead_reckoning import MotionNoise, increment_covariance, increments, propagate
+from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
+from vtslam_cli.errors import ShapeError
+
+
+def _tour(n: int = 400, seed: int = 0) -> np.ndarray:
+    """A wandering planar path: forward steps with turns, some on the spot."""
+    rng = np.random.default_rng(seed)
+    step = np.abs(rng.normal(0.05, 0.02, n - 1))
+    turn = rng.normal(0.0, 0.08, n - 1)
+    theta = np.concatenate([[0.0], np.cumsum(turn)])
+    x = np.concatenate([[0.0], np.cumsum(step * np.cos(theta[:-1]))])
+    y = np.concatenate([[0.0], np.cumsum(step * np.sin(theta[:-1]))])
+    return np.column_stack([x, y, theta])
+
+
+def _reported(poses: np.ndarray, alpha: tuple[float, float, float, float]) -> np.ndarray:
+    """The variances a driver following the α model would report, from a nonzero start."""
+    inc = increments(poses)
+    _, covs = propagate(poses[0], inc, increment_covariance(inc, MotionNoise(alpha, floor=(0.0, 0.0, 0.0))))
+    return np.diagonal(covs, axis1=1, axis2=2) + np.array([0.01, 0.01, 0.001])
+
+
+@settings(max_examples=20, deadline=None)
+@given(alpha=st.tuples(*[st.floats(1e-4, 0.05)] * 4), seed=st.integers(0, 1000))
+def test_recovers_the_alpha_a_driver_reports_with(alpha: tuple[float, float, float, float], seed: int) -> None:
+    poses = _tour(seed=seed)
+    fitted = fit_motion_alpha(poses, _reported(poses, alpha))
+    assert fitted is not None
+    # the predicted variances match, whatever trade-off between α the path leaves undetermined
+    assert np.allclose(_reported(poses, fitted), _reported(poses, alpha), rtol=1e-3, atol=1e-9)
+
+
+def test_constant_or_missing_covariance_keeps_the_configured_alpha() -> None:
+    poses = _tour()
+    assert fit_motion_alpha(poses, np.full((len(poses), 3), 0.05)) is None
+    missing = _reported(poses, (0.01, 0.01, 0.01, 0.01))
+    missing[5, 1] = np.nan
+    assert fit_motion_alpha(poses, missing) is None
+
+
+def test_shapes_are_checked() -> None:
+    with pytest.raises(ShapeError):
+        fit_motion_alpha(np.zeros((5, 3)), np.zeros((4, 3)))
