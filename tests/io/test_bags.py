@@ -29,6 +29,7 @@ from vtslam_cli.io.bags import (
 )
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
 from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.stages import frames as frames_stage
 
 STORAGES = [(BagStorage.ROS1, "rec.bag"), (BagStorage.SQLITE3, "rec_sqlite"), (BagStorage.MCAP, "rec_mcap")]
@@ -44,7 +45,8 @@ def _jpeg(value: int) -> bytes:
 def _write_simple(path: Path, storage: BagStorage, *, images: int = 20, image_rate_hz: float = 10.0,
                   odom_rate_hz: float = 30.0, t0: float = 100.0, odom_offset_s: float = 0.0,
                   extra: Callable[[Write, Any], None] | None = None, image_topics: tuple[str, ...] = ("/cam",),
-                  odom_topics: tuple[str, ...] = ("/odom",), skip_images: range = range(0)) -> Path:
+                  odom_topics: tuple[str, ...] = ("/odom",), skip_images: range = range(0),
+                  skip_odom: range = range(0), payload: Callable[[int], bytes] | None = None) -> Path:
     """A bag of ``images`` JPEG frames and odometry moving along x at 0.5 m/s, turning at 0.1 rad/s."""
     ts = bag_typestore(storage)
     ros1 = storage is BagStorage.ROS1
@@ -53,12 +55,12 @@ def _write_simple(path: Path, storage: BagStorage, *, images: int = 20, image_ra
         events: list[tuple[float, str, int]] = []
         events += [(t0 + i / image_rate_hz, "image", i) for i in range(images) if i not in skip_images]
         events += [(t0 + odom_offset_s + k / odom_rate_hz, "odom", k)
-                   for k in range(int(duration * odom_rate_hz) + 2)]
+                   for k in range(int(duration * odom_rate_hz) + 2) if k not in skip_odom]
         for t, kind, k in sorted(events):
             if kind == "image":
                 for topic in image_topics:
                     write(topic, "sensor_msgs/msg/CompressedImage", round(t * 1e9),
-                          compressed_image_message(ts, t, _jpeg(10 * k % 250), seq=k, ros1=ros1))
+                          compressed_image_message(ts, t, (payload or _jpeg)(10 * k % 250), seq=k, ros1=ros1))
             else:
                 s = t - t0 - odom_offset_s
                 for topic in odom_topics:
@@ -114,7 +116,7 @@ def _raw_image_bag(path: Path, storage: BagStorage, encoding: str, pixels: np.nd
     return path
 
 
-@pytest.mark.parametrize("encoding", ["mono8", "mono16", "rgb8", "bgr8"])
+@pytest.mark.parametrize("encoding", ["mono8", "mono16", "rgb8", "bgr8", "bgra8"])
 def test_raw_image_encodings(tmp_path: Path, encoding: str) -> None:
     rng = np.random.default_rng(3)
     if encoding == "mono16":
@@ -123,6 +125,9 @@ def test_raw_image_encodings(tmp_path: Path, encoding: str) -> None:
     elif encoding == "mono8":
         pixels = rng.integers(0, 255, (6, 8), dtype=np.uint8)
         expected = np.repeat(pixels[:, :, None], 3, axis=2)
+    elif encoding == "bgra8":
+        pixels = rng.integers(0, 255, (6, 8, 4), dtype=np.uint8)
+        expected = pixels[:, :, :3]
     else:
         pixels = rng.integers(0, 255, (6, 8, 3), dtype=np.uint8)
         expected = pixels[:, :, ::-1] if encoding == "rgb8" else pixels
@@ -131,6 +136,29 @@ def test_raw_image_encodings(tmp_path: Path, encoding: str) -> None:
     assert len(frames) == 3 and frames.image_name[0].endswith(".png")
     decoded = cv2.imread(str(frames.image_path[1]), cv2.IMREAD_COLOR)
     np.testing.assert_array_equal(decoded, expected)
+
+
+@pytest.mark.parametrize("kind", ["mono8 jpeg", "mono16 png"])
+def test_grayscale_compressed_images(tmp_path: Path, kind: str) -> None:
+    """A grayscale camera's CompressedImage (a one-channel JPEG, or a 16-bit PNG) keeps its bytes and
+    decodes to the grey image in all three channels."""
+
+    def grey(value: int) -> np.ndarray:
+        image = np.full((24, 32), value, np.uint16 if kind == "mono16 png" else np.uint8)
+        image[4:10, 5:20] = 3 * value
+        return image
+
+    def encode(value: int) -> bytes:
+        return cv2.imencode(".png" if kind == "mono16 png" else ".jpg", grey(value))[1].tobytes()
+
+    bag = _write_simple(tmp_path / "grey", BagStorage.SQLITE3, images=5, payload=lambda v: encode(257 * v
+                        if kind == "mono16 png" else v))
+    frames = read_bag(bag, tmp_path / "images")
+    assert len(frames) == 5 and frames.image_name[0].endswith(".png" if kind == "mono16 png" else ".jpg")
+    assert Path(frames.image_path[2]).read_bytes() == encode(257 * 20 if kind == "mono16 png" else 20)
+    image = read_image_bgr(frames.image_path[2])
+    assert image.shape == (24, 32, 3) and (image[..., 0] == image[..., 2]).all()
+    assert abs(int(image[5, 6, 0]) - 60) <= 2 and abs(int(image[20, 25, 0]) - 20) <= 2
 
 
 def test_unsupported_encoding_is_one_line() -> None:
@@ -185,6 +213,7 @@ def test_ambiguous_topics_list_candidates_and_option(tmp_path: Path) -> None:
     ("no_odometry", "no odometry"),
     ("clocks", "unsynchronised clocks"),
     ("image_gap", "gap in the images"),
+    ("odometry_gap", "gap in the odometry"),
     ("not_a_bag", "not a readable bag"),
 ])
 def test_refused_bags_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str,
@@ -198,6 +227,8 @@ def test_refused_bags_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
         _write_simple(path, BagStorage.MCAP, odom_offset_s=1.7e9)
     elif case == "image_gap":
         _write_simple(path, BagStorage.MCAP, images=60, skip_images=range(20, 40))
+    elif case == "odometry_gap":
+        path = _write_simple(tmp_path / "rec.bag", BagStorage.ROS1, images=60, skip_odom=range(60, 120))
     else:
         path = tmp_path / "bag.mcap"
         path.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
