@@ -31,6 +31,7 @@ import pyarrow.parquet as pq
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import unwrap_interp, wrap_angle
 from vtslam_cli.errors import InputError
+from vtslam_cli.io.bag_messages import OdometryFields, compressed_image_fields, odometry_fields
 from vtslam_cli.io.datasets import GROUNDTRUTH_FILE, _read_groundtruth
 
 __all__ = [
@@ -115,17 +116,13 @@ def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
-def _stamp_s(header: Any, log_time_ns: int) -> float:
-    """A header's stamp in seconds; the bag's receive time when the driver left it zero."""
-    sec, nsec = int(header.stamp.sec), int(header.stamp.nanosec)
-    if sec == 0 and nsec == 0:
-        return log_time_ns * 1e-9
-    return sec + nsec * 1e-9
-
-
-def _stamp_ns(header: Any, log_time_ns: int) -> int:
-    sec, nsec = int(header.stamp.sec), int(header.stamp.nanosec)
+def _stamp_ns(sec: int, nsec: int, log_time_ns: int) -> int:
+    """A header's stamp (sec, nanosec) in nanoseconds; the bag's receive time when the driver left it zero."""
     return log_time_ns if sec == 0 and nsec == 0 else sec * 1_000_000_000 + nsec
+
+
+def _header_ns(header: Any, log_time_ns: int) -> int:
+    return _stamp_ns(int(header.stamp.sec), int(header.stamp.nanosec), log_time_ns)
 
 
 def decode_raw_image(msg: Any) -> np.ndarray:
@@ -162,14 +159,23 @@ def decode_raw_image(msg: Any) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-def _compressed_payload(msg: Any) -> tuple[bytes, str]:
-    """The bytes of a ``CompressedImage`` and the file suffix they are written with."""
-    data = np.asarray(msg.data, dtype=np.uint8).tobytes()
+def _compressed_image(reader: Any, connection: Any, raw: bytes, log_time_ns: int) -> tuple[int, bytes, str]:
+    """Stamp (ns), bytes and file suffix of a ``CompressedImage``: read from the raw message when it has
+    the usual layout (:mod:`vtslam_cli.io.bag_messages`), else through rosbags."""
+    fields = compressed_image_fields(raw, reader.is2)
+    if fields is not None:
+        sec, nsec, view = fields
+        ns, data, fmt = _stamp_ns(sec, nsec, log_time_ns), bytes(view), None
+    else:
+        msg = reader.deserialize(raw, connection.msgtype)
+        ns, data, fmt = _header_ns(msg.header, log_time_ns), np.asarray(msg.data, dtype=np.uint8).tobytes(), msg.format
     if data.startswith(b"\xff\xd8"):
-        return data, ".jpg"
+        return ns, data, ".jpg"
     if data.startswith(b"\x89PNG"):
-        return data, ".png"
-    raise InputError(f"compressed image format {msg.format!r} is neither JPEG nor PNG")
+        return ns, data, ".png"
+    if fmt is None:
+        fmt = reader.deserialize(raw, connection.msgtype).format
+    raise InputError(f"compressed image format {fmt!r} is neither JPEG nor PNG")
 
 
 def _describe(connections: list[Any]) -> str:
@@ -224,19 +230,24 @@ class _Odometry:
     poses: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
     covariance: list[tuple[float, float, float]] = dataclasses.field(default_factory=list)
 
-    def add_odometry(self, msg: Any, log_time_ns: int) -> None:
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        cov = np.asarray(msg.pose.covariance, dtype=float)
-        self.stamps.append(_stamp_s(msg.header, log_time_ns))
-        self.poses.append((float(p.x), float(p.y), yaw_of_quaternion(q.x, q.y, q.z, q.w)))
-        self.covariance.append((float(cov[0]), float(cov[7]), float(cov[35])) if cov.size == 36 else
-                               (math.nan, math.nan, math.nan))
+    def add_odometry(self, reader: Any, connection: Any, raw: bytes, log_time_ns: int) -> None:
+        fields = odometry_fields(raw, reader.is2)
+        if fields is None:
+            msg = reader.deserialize(raw, connection.msgtype)
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            fields = OdometryFields(int(msg.header.stamp.sec), int(msg.header.stamp.nanosec), float(p.x),
+                                    float(p.y), (float(q.x), float(q.y), float(q.z), float(q.w)),
+                                    tuple(float(c) for c in msg.pose.covariance))
+        cov = fields.covariance
+        self.stamps.append(_stamp_ns(fields.sec, fields.nanosec, log_time_ns) * 1e-9)
+        self.poses.append((fields.x, fields.y, yaw_of_quaternion(*fields.quaternion)))
+        self.covariance.append((cov[0], cov[7], cov[35]) if len(cov) == 36 else (math.nan, math.nan, math.nan))
 
     def add_tf(self, msg: Any, log_time_ns: int) -> None:
         for transform in msg.transforms:
             if _frame(transform.header.frame_id) in ODOM_FRAMES and _frame(transform.child_frame_id) in BASE_FRAMES:
                 t, q = transform.transform.translation, transform.transform.rotation
-                self.stamps.append(_stamp_s(transform.header, log_time_ns))
+                self.stamps.append(_header_ns(transform.header, log_time_ns) * 1e-9)
                 self.poses.append((float(t.x), float(t.y), yaw_of_quaternion(q.x, q.y, q.z, q.w)))
                 self.covariance.append((math.nan, math.nan, math.nan))
 
@@ -250,11 +261,6 @@ def _check_gaps(stamps: np.ndarray, what: str, where: Path) -> None:
     if steps[worst] > limit:
         raise InputError(f"{where}: gap in the {what}: nothing between {stamps[worst]:.3f} s and "
                          f"{stamps[worst + 1]:.3f} s ({steps[worst]:.1f} s, more than {limit:.1f} s)")
-
-
-def _messages(reader: Any, connections: list[Any]) -> Iterator[tuple[Any, int, Any]]:
-    for connection, log_time_ns, raw in reader.messages(connections=connections):
-        yield connection, log_time_ns, reader.deserialize(raw, connection.msgtype)
 
 
 def read_bag(
@@ -290,27 +296,28 @@ def read_bag(
             stamp_ns: set[int] = set()
             odometry = _Odometry()
             wanted = [image_conn, *odom_conns]
-            for connection, log_time_ns, msg in _messages(reader, wanted):
+            for connection, log_time_ns, raw in reader.messages(connections=wanted):
                 if connection.msgtype == ODOMETRY_TYPE:
-                    odometry.add_odometry(msg, log_time_ns)
+                    odometry.add_odometry(reader, connection, raw, log_time_ns)
                     continue
                 if connection.msgtype == TF_TYPE:
-                    odometry.add_tf(msg, log_time_ns)
+                    odometry.add_tf(reader.deserialize(raw, connection.msgtype), log_time_ns)
                     continue
-                ns = _stamp_ns(msg.header, log_time_ns)
+                if connection.msgtype.endswith("CompressedImage"):
+                    ns, payload, suffix = _compressed_image(reader, connection, raw, log_time_ns)
+                else:
+                    msg = reader.deserialize(raw, connection.msgtype)
+                    ns, payload, suffix = _header_ns(msg.header, log_time_ns), b"", ".png"
                 if ns in stamp_ns:
                     raise InputError(f"{path}: two images on {image_conn.topic} share stamp {ns * 1e-9:.9f} s")
                 stamp_ns.add(ns)
-                if connection.msgtype.endswith("CompressedImage"):
-                    payload, suffix = _compressed_payload(msg)
-                else:
-                    payload, suffix = b"", ".png"
                 name = f"{ns:019d}{suffix}"
                 if tmp_dir is not None:
                     if not payload:
                         _, encoded = cv2.imencode(".png", decode_raw_image(msg), _PNG_PARAMS)
                         payload = encoded.tobytes()
-                    (tmp_dir / name).write_bytes(payload)
+                    with open(os.path.join(tmp_dir, name), "wb") as handle:
+                        handle.write(payload)
                 names.append(name)
                 stamps.append(ns * 1e-9)
                 if progress is not None and len(names) % 50 == 0:
@@ -369,6 +376,7 @@ def _frames_of(path: Path, images_dir: Path | None, names: list[str], stamps: np
     pose_odom = np.column_stack([pose_odom[:, :2], wrap_angle(pose_odom[:, 2])])
     odom_variance = _reported_variance(np.clip(stamps, t_odom[0], t_odom[-1]), t_odom, variances)
     n = len(names)
+    images_root = None if images_dir is None else str(images_dir.resolve())
     gt_pose, doorway, objects, rooms = _sidecar(path, names)
     categories: list[str | None] = [None] * n
     if rooms is not None:
@@ -379,7 +387,7 @@ def _frames_of(path: Path, images_dir: Path | None, names: list[str], stamps: np
         sequence=path.stem if path.is_file() else path.name,
         timestamp_s=stamps,
         image_name=names,
-        image_path=[None] * n if images_dir is None else [str((images_dir / name).resolve()) for name in names],
+        image_path=[None] * n if images_dir is None else [os.path.join(images_root, name) for name in names],
         pose_gt=gt_pose if gt_pose is not None else np.full((n, 3), np.nan),
         pose_odom=pose_odom,
         room=list(rooms) if rooms is not None else [None] * n,
