@@ -13,7 +13,8 @@ Speed (10 minutes, 9,000 frames), alternating the two sources, best of three eac
 - the ``frames`` stage alone: the bag's is its whole reading (every message, images written into
   ``RUN/images``), a COLD folder's only lists file names (it reads no image byte);
 - the ``frames`` stage followed by decoding every frame's image (``read_image_bgr``), i.e. the
-  frames in memory as the pipeline consumes them: the target ≥ 0.9× is judged on this figure.
+  frames in memory as the pipeline consumes them: the target ≥ 0.9× is judged on this figure (best of
+  three; the mean and worst of the three run-by-run ratios are printed beside it).
 """
 
 from __future__ import annotations
@@ -143,8 +144,10 @@ def run(report) -> None:
                 bag_s.append(_read(long_bag, root / "run_bag", decode=decode)[0])
                 cold_s.append(_read(long_cold, root / "run_cold", decode=decode)[0])
             ratio = min(cold_s) / min(bag_s)
+            pairs = [c / b for c, b in zip(cold_s, bag_s, strict=True)]  # each bag run beside the COLD run after it
             what = "frames + decode every image" if decode else "frames stage alone"
             frames = 600 * RATE_HZ
             report(f"bags: {what}, bag vs COLD (speed ratio)",
-                   f"bag {frames / min(bag_s):.0f} frames/s, COLD {frames / min(cold_s):.0f} frames/s: {ratio:.2f}×",
+                   f"bag {frames / min(bag_s):.0f} frames/s, COLD {frames / min(cold_s):.0f} frames/s: {ratio:.2f}× "
+                   f"(best of 3; run by run mean {np.mean(pairs):.2f}×, worst {min(pairs):.2f}×)",
                    f"≥ {SPEED_TARGET}×" if decode else "", ratio >= SPEED_TARGET if decode else None)

@@ -113,3 +113,21 @@ def test_align_two_map_files_into_one(tmp_path: Path, capsys: pytest.CaptureFixt
     assert fused.num_nodes == json.loads(folder.out)["nodes"] == payload["nodes"]
     np.testing.assert_allclose(fused.pose, read_graph(tmp_path / "both").pose)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_label_a_map_file_in_place(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A map packed before labelling (a fused map from align, say) is labelled in the file; again: up to date."""
+    run = write_world(tmp_path / "run")
+    packed = tmp_path / "floor2.vtmap"
+    assert run_cli(capsys, ["export", run, "--format", "vtmap", "-o", packed]).code == 0
+    unlabelled = run_cli(capsys, ["query", packed, "go to the kitchen"])
+    assert f"{packed}: the map has no labels.parquet; run `vtslam label {packed}`" in _one_line_exit_2(unlabelled)
+    first = run_cli(capsys, ["label", packed, "--detector", "groundtruth", "--json"])
+    assert first.code == 0, first.err
+    assert json.loads(first.out)["skipped"] is False and json.loads(first.out)["labels"] == str(packed)
+    with zipfile.ZipFile(packed) as archive:
+        assert "labels.parquet" in archive.namelist()
+    assert run_cli(capsys, ["query", packed, "go to the kitchen", "--json"]).code == 0
+    again = run_cli(capsys, ["label", packed, "--detector", "groundtruth", "--json"])
+    assert json.loads(again.out)["skipped"] is True
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cache", "floor2.vtmap", "run"]

@@ -65,12 +65,17 @@ def _map_and_text(first: str, second: str | None) -> tuple[Path, str]:
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
     from vtslam_cli.core.semantics.semantic import QueryConfig
+    from vtslam_cli.errors import ArtefactError
     from vtslam_cli.io.config import section
-    from vtslam_cli.io.vtmap import map_folder
+    from vtslam_cli.io.schemas import LABELS
+    from vtslam_cli.io.vtmap import is_vtmap, map_folder
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
     conf = section(resolve_config(config, overrides), "query", QueryConfig)
-    return QueryEngine(load_semantic_map(map_folder(graph)), conf)
+    folder = map_folder(graph)
+    if is_vtmap(graph) and not LABELS.path(folder).exists():  # name the file, not its unpacked cache folder
+        raise ArtefactError(f"{graph}: the map has no labels.parquet; run `vtslam label {graph}` first")
+    return QueryEngine(load_semantic_map(folder), conf)
 
 
 def _num(value: float) -> float | None:
@@ -110,6 +115,29 @@ def _understood(answer: Answer) -> str:
     return f"understood as: {', '.join(parts)} (background {answer.background:.2f})" if parts else ""
 
 
+def _label_map_file(conf: Any, path: Path, *, overwrite: bool, progress: Any) -> Any:
+    """Label a .vtmap: its unpacked map is copied beside the file (always to the same folder, which the labels'
+    manifest names, so a second run finds them up to date), labelled there and packed back over the file
+    (atomically); the content-keyed cache of the old file stays as it was."""
+    import dataclasses
+    import shutil
+
+    from vtslam_cli.io.vtmap import map_folder, pack_map
+    from vtslam_cli.stages import label as label_stage
+
+    source = map_folder(path)
+    folder = path.with_name(f".{path.name}.labelling")
+    shutil.rmtree(folder, ignore_errors=True)
+    try:
+        shutil.copytree(source, folder)
+        result = label_stage.run(conf, folder, overwrite=overwrite, progress=progress)
+        if not result.skipped:
+            pack_map(folder, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return dataclasses.replace(result, labels_path=path, embeddings_path=path)
+
+
 @app.command("label")
 def label_command(
     graph: RunOrDataset,
@@ -125,10 +153,11 @@ def label_command(
     as_json: JsonFlag = False,
 ) -> None:
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
-    types, describe it in a sentence and embed it."""
+    types, describe it in a sentence and embed it. A .vtmap (a fused map from `align`, say) is labelled in place."""
     from vtslam_cli.core.semantics.semantic import LabelConfig
     from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import section
+    from vtslam_cli.io.vtmap import is_vtmap
     from vtslam_cli.stages import label as label_stage
     from vtslam_cli.stages import pipeline
 
@@ -140,7 +169,8 @@ def label_command(
                                  progress=None if as_json else lazy_progress_bar,
                                  topics=BagTopics(image_topic, odom_topic))
     with progress_bar("label", enabled=not as_json) as progress:
-        result = label_stage.run(conf, graph, overwrite=overwrite, progress=progress)
+        result = (_label_map_file(conf, graph, overwrite=overwrite, progress=progress) if is_vtmap(graph) else
+                  label_stage.run(conf, graph, overwrite=overwrite, progress=progress))
     if as_json:
         print_json({
             "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
