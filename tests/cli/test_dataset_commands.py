@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
+from tests.support.helpers import run_cli
 from vtslam_cli.io.bags import BagStorage, bag_from_sequence
 
 FAST = ["--set", "embed.encoder=colour-logchroma"]

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.helpers import run_cli
-from tests.semantic_maps import write_world
-from tests.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
+from tests.support.helpers import run_cli
+from tests.support.semantic_maps import write_world
+from tests.support.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.io.graph_store import read_graph
 from vtslam_cli.io.vtmap import map_folder
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.io.test_bags import STORAGES, _write_simple
+from tests.support.bags import STORAGES, write_simple
 from vtslam_cli.io.bag_messages import compressed_image_fields, odometry_fields
 from vtslam_cli.io.bags import ODOMETRY_TYPE, BagStorage
 
@@ -16,7 +16,7 @@ from vtslam_cli.io.bags import ODOMETRY_TYPE, BagStorage
 def test_fields_equal_rosbags_deserialised_messages(tmp_path: Path, storage: BagStorage, name: str) -> None:
     from rosbags.highlevel import AnyReader
 
-    bag = _write_simple(tmp_path / name, storage, images=6)
+    bag = write_simple(tmp_path / name, storage, images=6)
     seen = {"image": 0, "odom": 0}
     with AnyReader([bag]) as reader:
         for connection, _, raw in reader.messages():

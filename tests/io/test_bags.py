@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.helpers import run_cli
+from tests.support.bags import STORAGES, Write, jpeg, write_simple
+from tests.support.helpers import run_cli
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.bags import (
     ODOMETRY_TYPE,
@@ -21,7 +21,6 @@ from vtslam_cli.io.bags import (
     bag_from_sequence,
     bag_typestore,
     bag_writer,
-    compressed_image_message,
     decode_raw_image,
     is_bag,
     odometry_message,
@@ -32,45 +31,6 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.stages import frames as frames_stage
 
-STORAGES = [(BagStorage.ROS1, "rec.bag"), (BagStorage.SQLITE3, "rec_sqlite"), (BagStorage.MCAP, "rec_mcap")]
-Write = Callable[[str, str, int, Any], None]
-
-
-def _jpeg(value: int) -> bytes:
-    image = np.full((24, 32, 3), value, np.uint8)
-    image[4:10, 5:20] = (255 - value, value // 2, 30)
-    return cv2.imencode(".jpg", image)[1].tobytes()
-
-
-def _write_simple(path: Path, storage: BagStorage, *, images: int = 20, image_rate_hz: float = 10.0,
-                  odom_rate_hz: float = 30.0, t0: float = 100.0, odom_offset_s: float = 0.0,
-                  extra: Callable[[Write, Any], None] | None = None, image_topics: tuple[str, ...] = ("/cam",),
-                  odom_topics: tuple[str, ...] = ("/odom",), skip_images: range = range(0),
-                  skip_odom: range = range(0), payload: Callable[[int], bytes] | None = None) -> Path:
-    """A bag of ``images`` JPEG frames and odometry moving along x at 0.5 m/s, turning at 0.1 rad/s."""
-    ts = bag_typestore(storage)
-    ros1 = storage is BagStorage.ROS1
-    duration = images / image_rate_hz
-    with bag_writer(path, storage) as write:
-        events: list[tuple[float, str, int]] = []
-        events += [(t0 + i / image_rate_hz, "image", i) for i in range(images) if i not in skip_images]
-        events += [(t0 + odom_offset_s + k / odom_rate_hz, "odom", k)
-                   for k in range(int(duration * odom_rate_hz) + 2) if k not in skip_odom]
-        for t, kind, k in sorted(events):
-            if kind == "image":
-                for topic in image_topics:
-                    write(topic, "sensor_msgs/msg/CompressedImage", round(t * 1e9),
-                          compressed_image_message(ts, t, (payload or _jpeg)(10 * k % 250), seq=k, ros1=ros1))
-            else:
-                s = t - t0 - odom_offset_s
-                for topic in odom_topics:
-                    write(topic, ODOMETRY_TYPE, round(t * 1e9),
-                          odometry_message(ts, t, np.array([0.5 * s, 0.0, 0.1 * s]), seq=k, ros1=ros1,
-                                           covariance=np.eye(6).ravel() * 0.01))
-        if extra is not None:
-            extra(write, ts)
-    return path
-
 
 def _expected_odom(stamps: np.ndarray, t0: float = 100.0) -> np.ndarray:
     s = stamps - t0
@@ -79,14 +39,14 @@ def _expected_odom(stamps: np.ndarray, t0: float = 100.0) -> np.ndarray:
 
 @pytest.mark.parametrize(("storage", "name"), STORAGES)
 def test_compressed_images_and_odometry_round_trip(tmp_path: Path, storage: BagStorage, name: str) -> None:
-    bag = _write_simple(tmp_path / name, storage)
+    bag = write_simple(tmp_path / name, storage)
     assert is_bag(bag)
     frames = read_bag(bag, tmp_path / "images")
     assert len(frames) == 20
     np.testing.assert_allclose(frames.timestamp_s, 100.0 + np.arange(20) / 10.0, atol=1e-9)
     np.testing.assert_allclose(frames.pose_odom, _expected_odom(frames.timestamp_s), atol=1e-9)
     assert frames.has_images and not frames.has_gt
-    assert Path(frames.image_path[3]).read_bytes() == _jpeg(30)
+    assert Path(frames.image_path[3]).read_bytes() == jpeg(30)
     np.testing.assert_allclose(frames.odom_variance, 0.01)  # the Odometry's covariance diagonal (x, y, yaw)
     assert not list(tmp_path.glob(".images.tmp-*"))
 
@@ -151,7 +111,7 @@ def test_grayscale_compressed_images(tmp_path: Path, kind: str) -> None:
     def encode(value: int) -> bytes:
         return cv2.imencode(".png" if kind == "mono16 png" else ".jpg", grey(value))[1].tobytes()
 
-    bag = _write_simple(tmp_path / "grey", BagStorage.SQLITE3, images=5, payload=lambda v: encode(257 * v
+    bag = write_simple(tmp_path / "grey", BagStorage.SQLITE3, images=5, payload=lambda v: encode(257 * v
                         if kind == "mono16 png" else v))
     frames = read_bag(bag, tmp_path / "images")
     assert len(frames) == 5 and frames.image_name[0].endswith(".png" if kind == "mono16 png" else ".jpg")
@@ -188,7 +148,7 @@ def test_odometry_from_tf_interpolated_to_image_stamps(tmp_path: Path) -> None:
                 header=transform.header, child_frame_id="camera", transform=transform.transform)
             write("/tf", TF_TYPE, ns, t["tf2_msgs/msg/TFMessage"](transforms=[other, transform]))
 
-    bag = _write_simple(tmp_path / "tf", BagStorage.MCAP, images=15, odom_topics=(), extra=tf_stream)
+    bag = write_simple(tmp_path / "tf", BagStorage.MCAP, images=15, odom_topics=(), extra=tf_stream)
     frames = read_bag(bag, tmp_path / "images")
     s = frames.timestamp_s - 100.0
     np.testing.assert_allclose(frames.pose_odom, np.column_stack([s, np.ones_like(s), 0.2 * s]), atol=1e-9)
@@ -196,7 +156,7 @@ def test_odometry_from_tf_interpolated_to_image_stamps(tmp_path: Path) -> None:
 
 
 def test_ambiguous_topics_list_candidates_and_option(tmp_path: Path) -> None:
-    bag = _write_simple(tmp_path / "two", BagStorage.MCAP, image_topics=("/front", "/rear"),
+    bag = write_simple(tmp_path / "two", BagStorage.MCAP, image_topics=("/front", "/rear"),
                         odom_topics=("/odom", "/wheel_odom"))
     with pytest.raises(InputError, match=r"several image topics: /front .*/rear .*--image-topic"):
         read_bag(bag, None)
@@ -220,15 +180,15 @@ def test_refused_bags_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
                                       message: str) -> None:
     path = tmp_path / "bag"
     if case == "no_images":
-        _write_simple(path, BagStorage.MCAP, image_topics=())
+        write_simple(path, BagStorage.MCAP, image_topics=())
     elif case == "no_odometry":
-        _write_simple(path, BagStorage.MCAP, odom_topics=())
+        write_simple(path, BagStorage.MCAP, odom_topics=())
     elif case == "clocks":
-        _write_simple(path, BagStorage.MCAP, odom_offset_s=1.7e9)
+        write_simple(path, BagStorage.MCAP, odom_offset_s=1.7e9)
     elif case == "image_gap":
-        _write_simple(path, BagStorage.MCAP, images=60, skip_images=range(20, 40))
+        write_simple(path, BagStorage.MCAP, images=60, skip_images=range(20, 40))
     elif case == "odometry_gap":
-        path = _write_simple(tmp_path / "rec.bag", BagStorage.ROS1, images=60, skip_odom=range(60, 120))
+        path = write_simple(tmp_path / "rec.bag", BagStorage.ROS1, images=60, skip_odom=range(60, 120))
     else:
         path = tmp_path / "bag.mcap"
         path.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)
@@ -241,7 +201,7 @@ def test_refused_bags_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_frames_stage_on_a_bag_skips_then_reextracts_missing_images(tmp_path: Path) -> None:
-    bag = _write_simple(tmp_path / "rec", BagStorage.MCAP)
+    bag = write_simple(tmp_path / "rec", BagStorage.MCAP)
     run = tmp_path / "run"
     first = frames_stage.run(bag, run)
     assert not first.skipped and len(list((run / "images").iterdir())) == 20
@@ -253,13 +213,13 @@ def test_frames_stage_on_a_bag_skips_then_reextracts_missing_images(tmp_path: Pa
     np.testing.assert_allclose(frames.odom_variance, 0.01)  # kept in the frames table
     assert manifest.config["image_topic"] is None
     fingerprint = dataset_fingerprint(bag)
-    _write_simple(tmp_path / "rec", BagStorage.MCAP, images=21)
+    write_simple(tmp_path / "rec", BagStorage.MCAP, images=21)
     assert dataset_fingerprint(bag) != fingerprint
     assert not frames_stage.run(bag, run).skipped
 
 
 def test_topic_options_refused_for_a_folder_dataset(tmp_path: Path) -> None:
-    from tests.io.test_datasets import make_cold
+    from tests.support.datasets import make_cold
 
     seq = make_cold(tmp_path / "seq")
     with pytest.raises(InputError, match="not a bag"):

@@ -5,7 +5,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from tests.io.test_graph_store import small_graph
+from tests.support.graphs import small_graph
 from vtslam_cli.io.graph_export import ExportFormat, export_graph
 
 
@@ -37,7 +37,7 @@ def test_round_trip_through_networkx(tmp_path: Path, fmt: ExportFormat) -> None:
 def _labelled_world(tmp_path: Path) -> Path:
     import dataclasses
 
-    from tests.semantic_maps import write_world
+    from tests.support.semantic_maps import write_world
     from vtslam_cli.core.semantics.semantic import LabelConfig
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.stages import label as label_stage
@@ -63,7 +63,7 @@ def test_tmap2_is_valid_against_the_published_schema_and_keeps_the_map(labelled_
     import jsonschema
     import yaml
 
-    from tests.conftest import REPO
+    from tests.support.shared_data import REPO
     from vtslam_cli.io.graph_store import read_graph
 
     graph = read_graph(labelled_world)

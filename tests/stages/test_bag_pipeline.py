@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests.helpers import run_cli
+from tests.support.helpers import run_cli
 from vtslam_cli.io.bags import BagStorage, bag_from_sequence, is_bag
 from vtslam_cli.io.config import load_config
 from vtslam_cli.stages import pipeline

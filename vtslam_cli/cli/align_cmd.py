@@ -19,8 +19,8 @@ from vtslam_cli.cli.app import (
     Overwrite,
     app,
     console,
+    lazy_progress_bar,
     print_json,
-    progress_bar,
     resolve_config,
 )
 
@@ -54,10 +54,10 @@ def align_command(
     result is the one of aligning all at once; otherwise (or with --no-expand) the map is one input, with a
     warning."""
     from vtslam_cli.core.mapping.align import AlignConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.vtmap import is_vtmap, map_folder, pack_map
 
-    conf = section(resolve_config(config, overrides), "align", AlignConfig)
+    conf = stage_config(resolve_config(config, overrides), AlignConfig)
     graphs = [map_folder(g) for g in graphs]
     packed = out if is_vtmap(out) else None
     with contextlib.ExitStack() as stack:
@@ -80,18 +80,10 @@ def align_command(
 def _align_into(conf: AlignConfig, graphs: list[Path], out: Path, *, assume_same_frame: bool, expand: bool,
                 overwrite: bool, as_json: bool) -> tuple[align_stage.AlignOutputs, Path]:
     """Run the align stage into the folder ``out`` and draw its figure there."""
-    from vtslam_cli.core.progress import ProgressFn
     from vtslam_cli.stages import align as align_stage
     from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
 
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:  # opened on the first report, so that refused input prints only its error line
-                bar.append(stack.enter_context(progress_bar("align", enabled=not as_json)))
-            bar[0](done, total, note)
-
+    with lazy_progress_bar("align", enabled=not as_json) as progress:
         result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=expand,
                                  overwrite=overwrite, progress=progress)
     figure = out / ALIGN_PNG

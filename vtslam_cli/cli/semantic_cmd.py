@@ -25,6 +25,7 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    flag_overrides,
     lazy_progress_bar,
     print_json,
     progress_bar,
@@ -66,12 +67,12 @@ def _map_and_text(first: str, second: str | None) -> tuple[Path, str]:
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
     from vtslam_cli.core.semantics.semantic import QueryConfig
     from vtslam_cli.errors import ArtefactError
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.schemas import LABELS
     from vtslam_cli.io.vtmap import is_vtmap, map_folder
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
-    conf = section(resolve_config(config, overrides), "query", QueryConfig)
+    conf = stage_config(resolve_config(config, overrides), QueryConfig)
     folder = map_folder(graph)
     if is_vtmap(graph) and not LABELS.path(folder).exists():  # name the file, not its unpacked cache folder
         raise ArtefactError(f"{graph}: the map has no labels.parquet; run `vtslam label {graph}` first")
@@ -156,14 +157,14 @@ def label_command(
     types, describe it in a sentence and embed it. A .vtmap (a fused map from `align`, say) is labelled in place."""
     from vtslam_cli.core.semantics.semantic import LabelConfig
     from vtslam_cli.io.bags import BagTopics
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.vtmap import is_vtmap
     from vtslam_cli.stages import label as label_stage
     from vtslam_cli.stages import pipeline
 
-    extra = [f"label.detector={detector}"] if detector else []
+    extra = flag_overrides("label", detector=detector or None)
     resolved = resolve_config(config, [*(overrides or []), *extra])
-    conf = section(resolved, "label", LabelConfig)
+    conf = stage_config(resolved, LabelConfig)
     label_stage.check_config(conf)
     graph = pipeline.prepare_run(resolved, graph, out, pipeline.Step.LABEL, overwrite=overwrite,
                                  progress=None if as_json else lazy_progress_bar,

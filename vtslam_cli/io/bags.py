@@ -263,6 +263,63 @@ def _check_gaps(stamps: np.ndarray, what: str, where: Path) -> None:
                          f"{stamps[worst + 1]:.3f} s ({steps[worst]:.1f} s, more than {limit:.1f} s)")
 
 
+@dataclasses.dataclass
+class _Images:
+    """The camera stream gathered while reading: names and stamps, each image written to ``folder`` (None: not)."""
+
+    where: Path
+    topic: str
+    folder: Path | None
+    names: list[str] = dataclasses.field(default_factory=list)
+    stamps_ns: list[int] = dataclasses.field(default_factory=list)
+    seen: set[int] = dataclasses.field(default_factory=set)
+
+    def add(self, reader: Any, connection: Any, raw: bytes, log_time_ns: int) -> None:
+        msg = None
+        if connection.msgtype.endswith("CompressedImage"):
+            ns, payload, suffix = _compressed_image(reader, connection, raw, log_time_ns)
+        else:
+            msg = reader.deserialize(raw, connection.msgtype)
+            ns, payload, suffix = _header_ns(msg.header, log_time_ns), b"", ".png"
+        if ns in self.seen:
+            raise InputError(f"{self.where}: two images on {self.topic} share stamp {ns * 1e-9:.9f} s")
+        self.seen.add(ns)
+        name = f"{ns:019d}{suffix}"
+        if self.folder is not None:
+            if msg is not None:
+                payload = cv2.imencode(".png", decode_raw_image(msg), _PNG_PARAMS)[1].tobytes()
+            with open(os.path.join(self.folder, name), "wb") as handle:
+                handle.write(payload)
+        self.names.append(name)
+        self.stamps_ns.append(ns)
+
+
+def _stream(reader: Any, images: _Images, image_conn: Any, odom_conns: list[Any],
+            progress: Callable[[int, int | None], None] | None) -> _Odometry:
+    """Read the chosen topics once, in log-time order: images into ``images``, odometry samples returned."""
+    odometry = _Odometry()
+    total = int(image_conn.msgcount) or None
+    for connection, log_time_ns, raw in reader.messages(connections=[image_conn, *odom_conns]):
+        if connection.msgtype == ODOMETRY_TYPE:
+            odometry.add_odometry(reader, connection, raw, log_time_ns)
+        elif connection.msgtype == TF_TYPE:
+            odometry.add_tf(reader.deserialize(raw, connection.msgtype), log_time_ns)
+        else:
+            images.add(reader, connection, raw, log_time_ns)
+            if progress is not None and len(images.names) % 50 == 0:
+                progress(len(images.names), total)
+    return odometry
+
+
+def _replace_folder(staged: Path, target: Path) -> None:
+    """Move ``staged`` into place as ``target``, the old ``target`` (if any) out of the way first."""
+    old = target.with_name(f".{target.name}.old-{os.getpid()}")
+    if target.exists():
+        os.replace(target, old)
+    os.replace(staged, target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
 def read_bag(
     path: str | Path,
     images_dir: Path | None,
@@ -283,64 +340,26 @@ def read_bag(
     path = Path(path)
     tmp_dir = None if images_dir is None else images_dir.with_name(f".{images_dir.name}.tmp-{os.getpid()}")
     try:
-        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
-            connections = list(reader.connections)
-            image_conn = _choose_image(connections, topics.image, path)
-            odom_conns = _choose_odometry(connections, topics.odom, path)
-            total = int(image_conn.msgcount) or None
-            if tmp_dir is not None:
-                shutil.rmtree(tmp_dir, ignore_errors=True)
-                tmp_dir.mkdir(parents=True)
-            names: list[str] = []
-            stamps: list[float] = []
-            stamp_ns: set[int] = set()
-            odometry = _Odometry()
-            wanted = [image_conn, *odom_conns]
-            for connection, log_time_ns, raw in reader.messages(connections=wanted):
-                if connection.msgtype == ODOMETRY_TYPE:
-                    odometry.add_odometry(reader, connection, raw, log_time_ns)
-                    continue
-                if connection.msgtype == TF_TYPE:
-                    odometry.add_tf(reader.deserialize(raw, connection.msgtype), log_time_ns)
-                    continue
-                if connection.msgtype.endswith("CompressedImage"):
-                    ns, payload, suffix = _compressed_image(reader, connection, raw, log_time_ns)
-                else:
-                    msg = reader.deserialize(raw, connection.msgtype)
-                    ns, payload, suffix = _header_ns(msg.header, log_time_ns), b"", ".png"
-                if ns in stamp_ns:
-                    raise InputError(f"{path}: two images on {image_conn.topic} share stamp {ns * 1e-9:.9f} s")
-                stamp_ns.add(ns)
-                name = f"{ns:019d}{suffix}"
+        try:
+            with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+                connections = list(reader.connections)
+                image_conn = _choose_image(connections, topics.image, path)
+                odom_conns = _choose_odometry(connections, topics.odom, path)
                 if tmp_dir is not None:
-                    if not payload:
-                        _, encoded = cv2.imencode(".png", decode_raw_image(msg), _PNG_PARAMS)
-                        payload = encoded.tobytes()
-                    with open(os.path.join(tmp_dir, name), "wb") as handle:
-                        handle.write(payload)
-                names.append(name)
-                stamps.append(ns * 1e-9)
-                if progress is not None and len(names) % 50 == 0:
-                    progress(len(names), total)
-    except AnyReaderError as exc:
-        raise InputError(f"{path}: not a readable bag ({exc})") from None
-    except BaseException:
-        if tmp_dir is not None:
-            shutil.rmtree(tmp_dir, ignore_errors=True)
-        raise
-    try:
-        frames = _frames_of(path, images_dir, names, np.asarray(stamps), odometry, image_conn.topic,
-                            odom_conns[0].topic)
+                    shutil.rmtree(tmp_dir, ignore_errors=True)
+                    tmp_dir.mkdir(parents=True)
+                images = _Images(path, image_conn.topic, tmp_dir)
+                odometry = _stream(reader, images, image_conn, odom_conns, progress)
+        except AnyReaderError as exc:
+            raise InputError(f"{path}: not a readable bag ({exc})") from None
+        frames = _frames_of(path, images_dir, images.names, np.asarray(images.stamps_ns) * 1e-9, odometry,
+                            image_conn.topic, odom_conns[0].topic)
     except BaseException:
         if tmp_dir is not None:
             shutil.rmtree(tmp_dir, ignore_errors=True)
         raise
     if tmp_dir is not None and images_dir is not None:
-        old = images_dir.with_name(f".{images_dir.name}.old-{os.getpid()}")
-        if images_dir.exists():
-            os.replace(images_dir, old)
-        os.replace(tmp_dir, images_dir)
-        shutil.rmtree(old, ignore_errors=True)
+        _replace_folder(tmp_dir, images_dir)
     if progress is not None:
         progress(len(frames), len(frames))
     return frames

@@ -115,6 +115,21 @@ def _read_index(archive: zipfile.ZipFile, path: Path) -> dict[str, object]:
     return index
 
 
+def _checked_member(archive: zipfile.ZipFile, path: Path, name: str, expected: object) -> bytes:
+    """The bytes of member ``name``, refused in one line unless a plain name whose SHA-256 is ``expected``."""
+    if Path(name).name != name:
+        raise InputError(f"{path}: corrupt map file (member {name!r} is not a plain name)")
+    try:
+        data = archive.read(name)
+    except KeyError:
+        raise InputError(f"{path}: corrupt map file ({name} is missing)") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise InputError(f"{path}: corrupt or truncated map file ({name}: {exc})") from None
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise InputError(f"{path}: corrupt map file ({name} does not match its checksum)")
+    return data
+
+
 def unpack_map(path: Path, into: Path | None = None) -> Path:
     """Check ``path`` and unpack it into ``into`` (default: the cache folder of its checksum); returns the folder.
 
@@ -143,17 +158,7 @@ def unpack_map(path: Path, into: Path | None = None) -> Path:
         staging.mkdir()
         try:
             for name, expected in checksums.items():
-                if Path(name).name != name:
-                    raise InputError(f"{path}: corrupt map file (member {name!r} is not a plain name)")
-                try:
-                    data = archive.read(name)
-                except KeyError:
-                    raise InputError(f"{path}: corrupt map file ({name} is missing)") from None
-                except (zipfile.BadZipFile, OSError, EOFError) as exc:
-                    raise InputError(f"{path}: corrupt or truncated map file ({name}: {exc})") from None
-                if hashlib.sha256(data).hexdigest() != expected:
-                    raise InputError(f"{path}: corrupt map file ({name} does not match its checksum)")
-                (staging / name).write_bytes(data)
+                (staging / name).write_bytes(_checked_member(archive, path, name, expected))
             (staging / INDEX).write_text(json.dumps(index), encoding="utf-8")
             if folder.exists():
                 shutil.rmtree(folder)
