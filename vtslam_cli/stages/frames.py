@@ -17,6 +17,7 @@ from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
 from vtslam_cli.io.frames_table import frames_to_table, read_frames
 from vtslam_cli.io.schemas import FRAMES
+from vtslam_cli.io.simulated import read_odometry_model
 
 __all__ = ["BAG_IMAGES_DIR", "FramesOutputs", "run"]
 
@@ -74,6 +75,7 @@ def run(dataset: Path, out_dir: Path, *, overwrite: bool = False, topics: BagTop
             "has_gt": frames.has_gt,
             "has_odometry": frames.has_odometry,
             "has_labels": frames.has_labels,
+            "odometry": read_odometry_model(dataset) if frames.has_odometry else None,
             "frames": len(frames),
         },
     )

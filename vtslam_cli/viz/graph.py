@@ -77,6 +77,15 @@ def _draw_floorplan(ax: Axes, plan: Floorplan, lo: np.ndarray, hi: np.ndarray) -
               zorder=0, interpolation="nearest")
 
 
+def _with_floorplan(plan: Floorplan, lo: np.ndarray, hi: np.ndarray, margin_m: float = 0.5
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The window [lo, hi] grown to hold the whole floor plan (plus a margin), so no outline runs off it."""
+    bounds = plan.bounds_m()
+    if bounds is None:
+        return lo, hi
+    return np.minimum(lo, bounds[0] - margin_m), np.maximum(hi, bounds[1] + margin_m)
+
+
 def plot_map(
     ax: Axes,
     graph: Graph,
@@ -97,10 +106,10 @@ def plot_map(
         ax.plot(raw[:, 0], raw[:, 1], color="tab:orange", lw=0.8, alpha=0.7, zorder=1, label="raw odometry")
         ax.plot(opt[:, 0], opt[:, 1], color="tab:purple", lw=0.8, alpha=0.8, zorder=1, label="optimised")
         extent_points += [raw, opt]
-    rows_u, rows_v = graph.rows_of(graph.edge_u), graph.rows_of(graph.edge_v)
-    for ru, rv, kind in zip(rows_u, rows_v, graph.edge_kind, strict=True):
+    for e, kind in enumerate(graph.edge_kind):  # along the path the robot drove (straight where none)
         colour, style = EDGE_STYLE[kind]
-        ax.plot(node_xy[[ru, rv], 0], node_xy[[ru, rv], 1], color=colour, ls=style, lw=1.3, zorder=2)
+        path = to_display(graph.path_of(e))
+        ax.plot(path[:, 0], path[:, 1], color=colour, ls=style, lw=1.3, zorder=2)
     rooms = sorted({r for r in graph.room if r is not None})
     cmap = plt.get_cmap("tab20")
     colours = {r: cmap(i % 20) for i, r in enumerate(rooms)}
@@ -112,6 +121,7 @@ def plot_map(
     if points is not None:
         lo, hi = points.min(axis=0) - 1.5, points.max(axis=0) + 1.5
         if on_plan:
+            lo, hi = _with_floorplan(floorplan, lo, hi)
             _draw_floorplan(ax, floorplan, lo, hi)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
