@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -22,15 +24,18 @@ from vtslam_cli.cli.app import (
 from vtslam_cli.cli.output import Result, Section, emit
 
 if TYPE_CHECKING:
+    from vtslam_cli.core.mapping.align import AlignConfig
+    from vtslam_cli.stages import align as align_stage
     from vtslam_cli.stages.align import InputSummary
 
 
 @app.command("align")
 def align_command(
-    graphs: Annotated[list[Path], typer.Argument(help="Run folders holding graphs (build-graph or align "
-                                                      "output) of one environment; the first sets the frame (an "
-                                                      "aligned map's recordings come first and keep its frame).")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write the fused graph into.")],
+    graphs: Annotated[list[Path], typer.Argument(help="Run folders or .vtmap files holding graphs (build-graph or "
+                                                      "align output) of one environment; the first sets the frame "
+                                                      "(an aligned map's recordings come first and keep its frame).")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write the fused graph into, or a .vtmap "
+                                                          "file to pack it into.")],
     assume_same_frame: Annotated[bool, typer.Option(
         "--assume-same-frame", help="Skip registration: the graphs' pose frames already agree (e.g. ground-truth "
                                     "poses of one lab).")] = False,
@@ -50,17 +55,48 @@ def align_command(
     warning."""
     from vtslam_cli.core.mapping.align import AlignConfig
     from vtslam_cli.io.config import stage_config
+    from vtslam_cli.io.vtmap import is_vtmap, map_folder, pack_map
+
+    conf = stage_config(resolve_config(config, overrides), AlignConfig)
+    graphs = [map_folder(g) for g in graphs]
+    packed = out if is_vtmap(out) else None
+    with contextlib.ExitStack() as stack:
+        if packed is not None:  # fuse into a folder beside the map file, packed once done
+            import tempfile
+
+            packed.parent.mkdir(parents=True, exist_ok=True)
+            out = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix=f".{packed.name}.", dir=packed.parent)))
+            overwrite = True
+        result, figure = _align_into(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
+                                     overwrite=overwrite, as_json=as_json)
+        if packed is not None:
+            kept = packed.with_name(f"{packed.stem}.{figure.name}")
+            shutil.copyfile(figure, kept)
+            pack_map(out, packed)
+            out, figure = packed, kept
+    _print_align(result, out, figure, as_json=as_json)
+
+
+def _align_into(conf: AlignConfig, graphs: list[Path], out: Path, *, assume_same_frame: bool, expand: bool,
+                overwrite: bool, as_json: bool) -> tuple[align_stage.AlignOutputs, Path]:
+    """Run the align stage into the folder ``out`` and draw its figure there."""
     from vtslam_cli.stages import align as align_stage
     from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
 
-    conf = stage_config(resolve_config(config, overrides), AlignConfig)
     with lazy_progress_bar("align", enabled=not as_json) as progress:
-        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=not no_expand,
+        result = align_stage.run(conf, graphs, out, assume_same_frame=assume_same_frame, expand=expand,
                                  overwrite=overwrite, progress=progress)
     figure = out / ALIGN_PNG
     if not result.skipped or not figure.is_file():
         view = align_stage.alignment_view(out)
         save_alignment_figure(figure, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
+    return result, figure
+
+
+def _print_align(result: align_stage.AlignOutputs, out: Path, figure: Path, *, as_json: bool) -> None:
+    """The summary (or JSON) of an align run."""
+    from vtslam_cli.stages import align as align_stage
+
     columns = ("input", "nodes", "edges", "registration", "inliers", "rms")
     rows = tuple(_input_row(summary, summary is result.inputs[0]) for summary in result.inputs)
     expanded = tuple(f"re-aligned {e.map_dir} from its {len(e.sources)} unchanged sources"

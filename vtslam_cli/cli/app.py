@@ -26,8 +26,12 @@ from vtslam_cli.io.config import load_config
 
 __all__ = [
     "ConfigFiles",
+    "ImageTopic",
+    "OdomTopic",
     "Overrides",
     "Overwrite",
+    "RunOrDataset",
+    "RunOut",
     "app",
     "console",
     "err_console",
@@ -69,6 +73,16 @@ Overrides = Annotated[
 Overwrite = Annotated[bool, typer.Option("--overwrite", help="Recompute even when the output is up to date.")]
 JsonFlag = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout instead of a table.")]
 RunDir = Annotated[Path, typer.Argument(help="Run folder holding the artefacts of earlier stages.")]
+RunOrDataset = Annotated[Path, typer.Argument(
+    help="Run folder holding the artefacts of earlier stages, or a dataset (COLD, TUM, CSV or a bag) with -o RUN: "
+         "the steps before this one run first.")]
+RunOut = Annotated[Path | None, typer.Option(
+    "--out", "-o", help="Run folder to create from the dataset given (the earlier steps run first, as "
+                        "`vtslam run --until` would).")]
+ImageTopic = Annotated[str | None, typer.Option(
+    "--image-topic", help="A bag's camera topic (sensor_msgs/Image or CompressedImage); default: the only one.")]
+OdomTopic = Annotated[str | None, typer.Option(
+    "--odom-topic", help="A bag's nav_msgs/Odometry topic, or /tf (odom → base_link); default: the only one.")]
 
 
 def resolve_config(config: list[str] | None, overrides: list[str] | None) -> dict[str, dict[str, Any]]:

@@ -7,21 +7,25 @@ from typing import Annotated
 
 import typer
 
-from vtslam_cli.cli.app import JsonFlag, Overwrite, app, console
+from vtslam_cli.cli.app import ImageTopic, JsonFlag, OdomTopic, Overwrite, app, console
 from vtslam_cli.cli.output import Result, Section, emit
 
 
 @app.command("frames")
 def frames_command(
-    dataset: Annotated[Path, typer.Argument(help="Dataset folder (COLD layout, or images + poses.csv / TUM).")],
+    dataset: Annotated[Path, typer.Argument(
+        help="Dataset folder (COLD layout, or images + poses.csv / TUM) or a ROS 1/ROS 2 bag.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="Run folder to write frames.parquet into.")],
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     overwrite: Overwrite = False,
     as_json: JsonFlag = False,
 ) -> None:
     """Read a dataset into the frames table and summarise it (frames, duration, path length, rooms)."""
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.stages import frames as frames_stage
 
-    result = frames_stage.run(dataset, out, overwrite=overwrite)
+    result = frames_stage.run(dataset, out, overwrite=overwrite, topics=BagTopics(image_topic, odom_topic))
     summary = result.summary
     length = "—" if summary.path_length_m is None else f"{summary.path_length_m:.1f} m"
     row = (

@@ -11,10 +11,14 @@ import typer
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
     RunDir,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
@@ -39,7 +43,10 @@ FloorplanOption = Annotated[
 
 @app.command("build-graph")
 def build_graph_command(
-    run_dir: RunDir,
+    run_dir: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     poses: PosesOption = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
@@ -49,11 +56,17 @@ def build_graph_command(
     """Turn segments into the topological map: loop closures from odometry and appearance, a GTSAM pose graph,
     rewiring. Writes nodes, edges, node descriptors, the decision log and the per-frame trajectory."""
     from vtslam_cli.core.mapping.graph_build import GraphConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages import pipeline
 
     extra = flag_overrides("graph", poses=poses)
-    conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), GraphConfig)
+    resolved = resolve_config(config, [*(overrides or []), *extra])
+    conf = stage_config(resolved, GraphConfig)
+    run_dir = pipeline.prepare_run(resolved, run_dir, out, pipeline.Step.BUILD_GRAPH, overwrite=overwrite,
+                                   progress=None if as_json else lazy_progress_bar,
+                                   topics=BagTopics(image_topic, odom_topic))
     with lazy_progress_bar("build-graph", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     columns = ("poses", "segments", "nodes", "edges", "loop closures")
@@ -76,9 +89,10 @@ def explain_command(
 ) -> None:
     """Why a place did or did not close a loop: its segments' decisions with their numbers, and the later places
     that had it as a candidate but went elsewhere."""
+    from vtslam_cli.io.vtmap import map_folder
     from vtslam_cli.stages.explain import explain
 
-    why = explain(run_dir, node)
+    why = explain(map_folder(run_dir), node)
     graph = why.graph
     row = graph.index_of(node)
 
@@ -127,21 +141,33 @@ def _decision_note(d: Decision) -> str:
 @app.command("export")
 def export_command(
     run_dir: RunDir,
-    fmt: Annotated[str, typer.Option("--format", "-f", help="graphml or json (networkx node-link).")] = "graphml",
+    fmt: Annotated[str, typer.Option(
+        "--format", "-f", help="graphml, json (networkx node-link), tmap2 (topological_navigation .tmap2.yaml), "
+                               "hydra (spark_dsg scene graph) or vtmap (the whole map in one file).")] = "graphml",
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output file (default RUN/graph.<ext>).")] = None,
 ) -> None:
-    """Export the graph for networkx and other tools (GraphML or node-link JSON)."""
+    """Export the graph for networkx, ROS topological navigation or Hydra, or pack the map into one .vtmap file."""
     from vtslam_cli.errors import InputError
     from vtslam_cli.io.graph_export import ExportFormat, export_graph
-    from vtslam_cli.io.graph_store import read_graph
+    from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
+    from vtslam_cli.io.labels_store import read_labels
+    from vtslam_cli.io.schemas import LABELS
+    from vtslam_cli.io.vtmap import VTMAP_SUFFIX, beside, map_folder, pack_map
 
-    try:
-        kind = ExportFormat(fmt.lower())
-    except ValueError:
-        raise InputError(f"--format must be graphml or json, got {fmt!r}") from None
-    graph = read_graph(run_dir)
-    path = out or Path(run_dir) / f"graph.{kind.value}"
-    export_graph(graph, path, kind)
+    formats = [f.value for f in ExportFormat] + ["vtmap"]
+    if fmt.lower() not in formats:
+        raise InputError(f"--format must be one of {', '.join(formats)}, got {fmt!r}")
+    folder = map_folder(run_dir)
+    if fmt.lower() == "vtmap":
+        path = out or Path(run_dir).with_suffix(VTMAP_SUFFIX)
+        packed = pack_map(folder, path)
+        console.print(f"wrote {path} ({packed.files} artefacts, {packed.bytes / 1024:.1f} KiB)")
+        return
+    kind = ExportFormat(fmt.lower())
+    graph = read_graph(folder)
+    labels = read_labels(folder, read_graph_manifest(folder))[0] if LABELS.path(folder).exists() else None
+    path = out or beside(run_dir, f"graph{kind.suffix}")
+    export_graph(graph, path, kind, labels)
     console.print(f"wrote {path} ({graph.num_nodes} nodes, {graph.num_edges} edges, {kind.value})")
 
 
@@ -154,12 +180,13 @@ def plot_map_command(
                                                             "objects (needs vtslam label).")] = False,
 ) -> None:
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
+    from vtslam_cli.io.vtmap import beside, map_folder
     from vtslam_cli.stages.plot import map_view
     from vtslam_cli.viz.align import save_alignment_figure
     from vtslam_cli.viz.graph import save_map_figure
 
-    view = map_view(run_dir, floorplan, objects=objects)
-    path = out or Path(run_dir) / "map.png"
+    view = map_view(map_folder(run_dir), floorplan, objects=objects)
+    path = out or beside(run_dir, "map.png")
     if view.alignment is not None:  # vtslam align: the recordings before fusion, the fused map after
         aligned = view.alignment
         save_alignment_figure(path, aligned.fused, aligned.inputs, shared=aligned.shared, floorplan=view.floorplan,
@@ -178,9 +205,10 @@ def evaluate_map_command(
     """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits (and the camera's
     recall), false merges, node ATE (raw vs optimised, SE(2)-aligned), nodes inside their own room, edges and
     edge paths through walls, map size."""
+    from vtslam_cli.io.vtmap import map_folder
     from vtslam_cli.stages.evaluate_map import evaluate
 
-    result = evaluate(run_dir, floorplan)
+    result = evaluate(map_folder(run_dir), floorplan)
     rows = [
         ("nodes / edges / segments", f"{result.nodes} / {result.edges} / {result.segments}"),
         ("rooms covered", f"{fmt(result.rooms_covered)} of {result.rooms_visited}"),

@@ -9,10 +9,14 @@ import typer
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
     RunDir,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
@@ -27,7 +31,10 @@ OutOption = Annotated[Path | None, typer.Option("--out", "-o", help="PNG to writ
 
 @app.command("segment")
 def segment_command(
-    run_dir: RunDir,
+    run_dir: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
@@ -35,10 +42,16 @@ def segment_command(
 ) -> None:
     """Cut the recording into places at the valleys of λ2 (algebraic connectivity of the last n frames)."""
     from vtslam_cli.core.mapping.segment import SegmentConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import stage_config
+    from vtslam_cli.stages import pipeline
     from vtslam_cli.stages import segment as stage
 
-    conf = stage_config(resolve_config(config, overrides), SegmentConfig)
+    resolved = resolve_config(config, overrides)
+    conf = stage_config(resolved, SegmentConfig)
+    run_dir = pipeline.prepare_run(resolved, run_dir, out, pipeline.Step.SEGMENT, overwrite=overwrite,
+                                   progress=None if as_json else lazy_progress_bar,
+                                   topics=BagTopics(image_topic, odom_topic))
     with lazy_progress_bar("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     columns = ("frames", "valleys", "segments", "speed", "dense windows", "status")

@@ -14,13 +14,18 @@ import typer
 
 from vtslam_cli.cli.app import (
     ConfigFiles,
+    ImageTopic,
     JsonFlag,
+    OdomTopic,
     Overrides,
     Overwrite,
+    RunOrDataset,
+    RunOut,
     app,
     console,
     evaluate_app,
     flag_overrides,
+    lazy_progress_bar,
     progress_bar,
     resolve_config,
 )
@@ -30,17 +35,47 @@ from vtslam_cli.errors import NoMatchError
 if TYPE_CHECKING:
     from vtslam_cli.stages.query import Answer, QueryEngine
 
-GraphDir = Annotated[Path, typer.Argument(help="Run folder holding the graph (nodes.parquet, edges.parquet …).")]
+GraphDir = Annotated[Path, typer.Argument(help="Run folder holding the graph (nodes.parquet, edges.parquet …), "
+                                                "or a .vtmap map file.")]
 QueryText = Annotated[str, typer.Argument(help='What to look for, in any language: "go to the kitchen".')]
+MapOrText = Annotated[str, typer.Argument(
+    metavar="[MAP] TEXT", help="The map (run folder or .vtmap; default $VTSLAM_MAP), then what to look for, in any "
+                               'language: "go to the kitchen".')]
+TextAfterMap = Annotated[str | None, typer.Argument(metavar="", help="", show_default=False)]
+#: The map query and route use when none is given.
+MAP_VARIABLE = "VTSLAM_MAP"
+
+
+def _map_and_text(first: str, second: str | None) -> tuple[Path, str]:
+    """(map, text) of ``query [MAP] TEXT``: without a map, ``$VTSLAM_MAP`` (said on stderr)."""
+    import os
+
+    from vtslam_cli.cli.app import err_console
+    from vtslam_cli.errors import InputError
+
+    if second is not None:
+        return Path(first), second
+    value = os.environ.get(MAP_VARIABLE, "")
+    if not value:
+        raise InputError(f"no map given and ${MAP_VARIABLE} is unset: name a run folder or .vtmap before the text, "
+                         f"or export {MAP_VARIABLE}=PATH")
+    err_console.print(f"map: ${MAP_VARIABLE} = {value}", highlight=False, markup=False, soft_wrap=True)
+    return Path(value), first
 
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
     from vtslam_cli.core.semantics.semantic import QueryConfig
+    from vtslam_cli.errors import ArtefactError
     from vtslam_cli.io.config import stage_config
+    from vtslam_cli.io.schemas import LABELS
+    from vtslam_cli.io.vtmap import is_vtmap, map_folder
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
     conf = stage_config(resolve_config(config, overrides), QueryConfig)
-    return QueryEngine(load_semantic_map(graph), conf)
+    folder = map_folder(graph)
+    if is_vtmap(graph) and not LABELS.path(folder).exists():  # name the file, not its unpacked cache folder
+        raise ArtefactError(f"{graph}: the map has no labels.parquet; run `vtslam label {graph}` first")
+    return QueryEngine(load_semantic_map(folder), conf)
 
 
 def _num(value: float) -> float | None:
@@ -76,9 +111,35 @@ def _understood(answer: Answer) -> str:
     return f"understood as: {', '.join(parts)} (background {answer.background:.2f})" if parts else ""
 
 
+def _label_map_file(conf: Any, path: Path, *, overwrite: bool, progress: Any) -> Any:
+    """Label a .vtmap: its unpacked map is copied beside the file (always to the same folder, which the labels'
+    manifest names, so a second run finds them up to date), labelled there and packed back over the file
+    (atomically); the content-keyed cache of the old file stays as it was."""
+    import dataclasses
+    import shutil
+
+    from vtslam_cli.io.vtmap import map_folder, pack_map
+    from vtslam_cli.stages import label as label_stage
+
+    source = map_folder(path)
+    folder = path.with_name(f".{path.name}.labelling")
+    shutil.rmtree(folder, ignore_errors=True)
+    try:
+        shutil.copytree(source, folder)
+        result = label_stage.run(conf, folder, overwrite=overwrite, progress=progress)
+        if not result.skipped:
+            pack_map(folder, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return dataclasses.replace(result, labels_path=path, embeddings_path=path)
+
+
 @app.command("label")
 def label_command(
-    graph: GraphDir,
+    graph: RunOrDataset,
+    out: RunOut = None,
+    image_topic: ImageTopic = None,
+    odom_topic: OdomTopic = None,
     detector: Annotated[str | None, typer.Option(
         "--detector", "-d", help="ssd-mobilenet-v2-coco (default), yolo-onnx:PATH, or groundtruth (simulated data)."
     )] = None,
@@ -88,16 +149,24 @@ def label_command(
     as_json: JsonFlag = False,
 ) -> None:
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
-    types, describe it in a sentence and embed it."""
+    types, describe it in a sentence and embed it. A .vtmap (a fused map from `align`, say) is labelled in place."""
     from vtslam_cli.core.semantics.semantic import LabelConfig
+    from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import stage_config
+    from vtslam_cli.io.vtmap import is_vtmap
     from vtslam_cli.stages import label as label_stage
+    from vtslam_cli.stages import pipeline
 
     extra = flag_overrides("label", detector=detector or None)
-    conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), LabelConfig)
+    resolved = resolve_config(config, [*(overrides or []), *extra])
+    conf = stage_config(resolved, LabelConfig)
     label_stage.check_config(conf)
+    graph = pipeline.prepare_run(resolved, graph, out, pipeline.Step.LABEL, overwrite=overwrite,
+                                 progress=None if as_json else lazy_progress_bar,
+                                 topics=BagTopics(image_topic, odom_topic))
     with progress_bar("label", enabled=not as_json) as progress:
-        result = label_stage.run(conf, graph, overwrite=overwrite, progress=progress)
+        result = (_label_map_file(conf, graph, overwrite=overwrite, progress=progress) if is_vtmap(graph) else
+                  label_stage.run(conf, graph, overwrite=overwrite, progress=progress))
     row = (
         str(result.nodes), str(result.labelled_nodes), ", ".join(result.classes) or "—",
         ", ".join(f"{k} {v}" for k, v in result.room_types.items()), f"{result.detector} / {result.text_encoder}",
@@ -120,15 +189,17 @@ def label_command(
 
 @app.command("query")
 def query_command(
-    graph: GraphDir,
-    text: QueryText,
+    first: MapOrText,
+    second: TextAfterMap = None,
     top_k: Annotated[int | None, typer.Option("--top-k", "-k", min=1, help="Nodes to list (default query.top_k).")]
     = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """Find the places of a labelled map that answer a natural-language request; exit 1 when none does."""
+    """Find the places of a labelled map that answer a natural-language request; exit 1 when none does.
+    Without a map, the one ``$VTSLAM_MAP`` names."""
+    graph, text = _map_and_text(first, second)
     engine = _engine(graph, config, overrides)
     answer = engine.answer(text, top_k)
     if as_json:  # printed before the refusal below, so that scripts read the scores of a rejected request too
@@ -143,15 +214,17 @@ def query_command(
 
 @app.command("route")
 def route_command(
-    graph: GraphDir,
-    text: QueryText,
+    first: MapOrText,
     start: Annotated[str, typer.Option("--from", help="Start: a node id, or X,Y in metres (graph pose frame).")],
+    second: TextAfterMap = None,
     plot: Annotated[Path | None, typer.Option("--plot", help="Write a PNG of the map with the route.")] = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
     as_json: JsonFlag = False,
 ) -> None:
-    """The shortest path over the map's edges from a node or position to the best match of a request."""
+    """The shortest path over the map's edges from a node or position to the best match of a request. Without
+    a map, the one ``$VTSLAM_MAP`` names."""
+    graph, text = _map_and_text(first, second)
     engine = _engine(graph, config, overrides)
     result = engine.route(text, start)
     if plot is not None:

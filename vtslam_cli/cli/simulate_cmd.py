@@ -25,7 +25,10 @@ from vtslam_cli.cli.output import Result, Section, emit
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
+    from vtslam_cli.core.progress import ProgressFn
+    from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.core.simulation.world import Projection
+    from vtslam_cli.stages.simulate import SimulateOutputs
 
 _SIZE = re.compile(r"^\s*(\d+)\s*[xX×]\s*(\d+)\s*$")
 
@@ -58,6 +61,9 @@ def simulate_command(
         "--size", help="Image size WIDTHxHEIGHT (default 320x240; a panorama's 512x160).")] = None,
     frames: Annotated[int | None, typer.Option(
         "--frames", help="Frames of a generated route (0: the whole route; cut or extended to this many).")] = None,
+    fmt: Annotated[str, typer.Option(
+        "--format", help="cold (a COLD sequence folder) or rosbag2 (a ROS 2 MCAP bag folder with the same images, "
+                         "odometry and ground truth).")] = "cold",
     config: ConfigFiles = None,
     overrides: Overrides = None,
     overwrite: Overwrite = False,
@@ -71,15 +77,21 @@ def simulate_command(
 
     if trajectory is not None and (layout is not None or frames is not None):
         raise InputError("--trajectory renders a real trajectory: it takes neither --layout nor --frames")
+    if fmt not in ("cold", "rosbag2"):
+        raise InputError(f"--format must be cold or rosbag2, got {fmt!r}")
     extra = [*(overrides or []), *flag_overrides("simulate", layout=layout, seed=seed, condition=condition,
                                                       frames=frames, projection=projection)]
     conf = stage_config(resolve_config(config, extra), SimulateConfig)
     if size is not None:  # the keys --size sets depend on the projection the configuration resolved to
         conf = stage_config(resolve_config(config, [*extra, *_size_overrides(conf.projection, size)]), SimulateConfig)
     with lazy_progress_bar("simulate", enabled=not as_json) as progress:
-        result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
+        if fmt == "rosbag2":
+            result = _simulate_rosbag2(conf, out, trajectory, progress)
+        else:
+            result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
     summary = result.summary
-    title = f"{summary.source} → {result.sequence_dir}" + (" (up to date)" if result.skipped else "")
+    written = out if fmt == "rosbag2" else result.sequence_dir
+    title = f"{summary.source} → {written}" + (" (up to date)" if result.skipped else "")
     rows = [
         ("frames", f"{summary.frames} ({summary.size}, {summary.condition})"),
         ("duration / path", f"{summary.duration_s:.1f} s / {summary.path_length_m:.1f} m"),
@@ -87,9 +99,24 @@ def simulate_command(
         ("revisit frames", str(summary.revisit_frames)),
         ("objects seen", ", ".join(summary.objects) or "—"),
     ]
-    emit(Result({"out": str(result.sequence_dir), "skipped": result.skipped, **dataclasses.asdict(summary)},
+    emit(Result({"out": str(written), "format": fmt, "skipped": result.skipped, **dataclasses.asdict(summary)},
                 (Section(title, ("", ""), tuple(rows), show_header=False),)),
          as_json=as_json, console=console)
+
+
+def _simulate_rosbag2(conf: SimulateConfig, out: Path, trajectory: Path | None,
+                      progress: ProgressFn) -> SimulateOutputs:
+    """Render into a temporary COLD folder beside ``out``, then write it as a ROS 2 MCAP bag folder ``out``."""
+    import tempfile
+
+    from vtslam_cli.io.bags import BagStorage, bag_from_sequence
+    from vtslam_cli.stages import simulate as simulate_stage
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f".{out.name}.render-", dir=out.parent) as tmp:
+        result = simulate_stage.run(conf, Path(tmp) / out.name, trajectory=trajectory, progress=progress)
+        bag_from_sequence(result.sequence_dir, out, BagStorage.MCAP)
+    return result
 
 
 @plot_app.command("frames")
