@@ -15,7 +15,7 @@ from vtslam_cli.errors import VtslamError
 #: Command modules in pipeline order, which is the order ``vtslam --help`` lists them in.
 COMMAND_MODULES = (
     "simulate_cmd", "train_cmd", "frames_cmd", "embed_cmd", "segment_cmd", "graph_cmd", "align_cmd",
-    "semantic_cmd", "run_cmd", "demo_cmd", "vpr_cmd",
+    "semantic_cmd", "run_cmd", "batch_cmd", "demo_cmd", "vpr_cmd",
 )
 for _module in COMMAND_MODULES:
     importlib.import_module(f"vtslam_cli.cli.{_module}")

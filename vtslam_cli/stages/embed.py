@@ -12,7 +12,7 @@ import collections
 import concurrent.futures
 import dataclasses
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +27,23 @@ from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES
 from vtslam_cli.models.encoders import Encoder, encoder_identity, load_encoder
 
-__all__ = ["PARTIAL_DIR", "EmbedOutputs", "encode_images", "run"]
+__all__ = [
+    "PARTIAL_DIR",
+    "BlockSource",
+    "EmbedOutputs",
+    "chunk_spans",
+    "encode_images",
+    "forward_grouped",
+    "run",
+    "up_to_date",
+]
 
 #: Folder of the resumable chunks, inside the output folder.
 PARTIAL_DIR = ".embed-partial"
+
+#: Encodes one chunk's image paths elsewhere (e.g. on a Ray cluster), yielding (B, dim) float32 blocks in order,
+#: batched as :func:`encode_images` batches them; the stage writes them exactly as it writes its own.
+BlockSource = Callable[[Sequence[str]], Iterator[np.ndarray]]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +64,7 @@ def _load(encoder: Encoder, path: str) -> np.ndarray:
     return encoder.preprocess(read_image_bgr(path))
 
 
-def _forward_grouped(encoder: Encoder, inputs: Sequence[np.ndarray]) -> np.ndarray:
+def forward_grouped(encoder: Encoder, inputs: Sequence[np.ndarray]) -> np.ndarray:
     """Encode a batch whose images may differ in size: one forward pass per input shape, order kept."""
     groups: dict[tuple[int, ...], list[int]] = collections.defaultdict(list)
     for i, array in enumerate(inputs):
@@ -76,7 +89,7 @@ def encode_images(
     batches = [paths[i : i + batch_size] for i in range(0, len(paths), batch_size)]
     if workers == 0:
         for batch in batches:
-            yield _forward_grouped(encoder, [_load(encoder, p) for p in batch])
+            yield forward_grouped(encoder, [_load(encoder, p) for p in batch])
         return
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="vtslam-decode")
     try:
@@ -93,13 +106,29 @@ def encode_images(
         while pending:
             inputs = [future.result() for future in pending.popleft()]
             submit_next()
-            yield _forward_grouped(encoder, inputs)
+            yield forward_grouped(encoder, inputs)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _chunks(count: int, size: int) -> list[tuple[int, int]]:
+def chunk_spans(count: int, size: int) -> list[tuple[int, int]]:
+    """The ``[start, end)`` frame spans of the resumable chunks (each encoded in batches from its start)."""
     return [(start, min(start + size, count)) for start in range(0, count, size)]
+
+
+def _lineage(identity: str, frames_sha256: str) -> tuple[dict[str, str], dict[str, str]]:
+    """The config and inputs a descriptors manifest records (what makes it fresh)."""
+    return {"encoder": identity}, {FRAMES.name: frames_sha256}
+
+
+def up_to_date(conf: EmbedConfig, run_dir: Path, out_dir: Path | None = None) -> bool:
+    """Whether :func:`run` would skip: the descriptors exist for this encoder and this frames table."""
+    run_dir = Path(run_dir)
+    frames_manifest = read_manifest(FRAMES.path(run_dir), FRAMES.name, FRAMES.schema_version)
+    config, inputs = _lineage(encoder_identity(conf.encoder, short_side_px=conf.short_side_px),
+                              frames_manifest.sha256)
+    return is_fresh(DESCRIPTORS.path(Path(run_dir if out_dir is None else out_dir)), config, inputs,
+                    DESCRIPTORS.schema_version)
 
 
 def run(
@@ -110,6 +139,7 @@ def run(
     overwrite: bool = False,
     progress: ProgressFn | None = None,
     encoder: Encoder | None = None,
+    block_source: tuple[BlockSource, int] | None = None,
 ) -> EmbedOutputs:
     """Embed the frames of ``run_dir/frames.parquet`` into ``out_dir/descriptors.npz`` (``out_dir`` = ``run_dir``).
 
@@ -123,6 +153,8 @@ def run(
         overwrite: recompute even when up to date (finished chunks are discarded too).
         progress: ``progress(frames_done, frames_total, note)``; the note gives frames/s.
         encoder: an already loaded encoder (its identity replaces ``conf.encoder``'s).
+        block_source: ``(source, dim)``: ``conf.encoder``'s descriptors computed by ``source`` instead of an encoder
+            loaded here (``vtslam batch --executor ray``); everything written is the same.
     """
     started = time.perf_counter()
     report = progress or no_progress
@@ -144,8 +176,7 @@ def run(
     identity = encoder.identity if encoder is not None else encoder_identity(
         conf.encoder, short_side_px=conf.short_side_px
     )
-    config = {"encoder": identity}
-    inputs = {FRAMES.name: frames_manifest.sha256}
+    config, inputs = _lineage(identity, frames_manifest.sha256)
     path = DESCRIPTORS.path(out_dir)
     if not overwrite and is_fresh(path, config, inputs, DESCRIPTORS.schema_version):
         report(count, count, "up to date")
@@ -154,10 +185,17 @@ def run(
         return EmbedOutputs(path, count, dim, identity, skipped=True, resumed_frames=0,
                             seconds=time.perf_counter() - started, frames_per_s=0.0)
 
-    if encoder is None:
-        encoder = load_encoder(conf.encoder, short_side_px=conf.short_side_px)
-    dim = encoder.dim
-    chunks = _chunks(count, conf.checkpoint_frames)
+    if block_source is not None:
+        source, dim = block_source
+    else:
+        if encoder is None:
+            encoder = load_encoder(conf.encoder, short_side_px=conf.short_side_px)
+        dim = encoder.dim
+        loaded = encoder
+
+        def source(chunk: Sequence[str]) -> Iterator[np.ndarray]:
+            return encode_images(loaded, chunk, batch_size=conf.batch_size, workers=conf.workers)
+    chunks = chunk_spans(count, conf.checkpoint_frames)
     store = ChunkStore(out_dir / PARTIAL_DIR, {
         "config": config, "inputs": inputs, "frames": count, "dim": dim, "checkpoint_frames": conf.checkpoint_frames,
     })
@@ -171,7 +209,7 @@ def run(
     for k in todo:
         start, end = chunks[k]
         blocks = []
-        for block in encode_images(encoder, paths[start:end], batch_size=conf.batch_size, workers=conf.workers):
+        for block in source(paths[start:end]):
             blocks.append(block)
             encoded += len(block)
             rate = encoded / max(time.perf_counter() - encode_started, 1e-9)

@@ -25,7 +25,7 @@ from vtslam_cli.stages import frames as frames_stage
 from vtslam_cli.stages import label as label_stage
 from vtslam_cli.stages import segment as segment_stage
 
-__all__ = ["Step", "StepReport", "run"]
+__all__ = ["ProgressFactory", "Step", "StepReport", "check_config", "run"]
 
 #: Opens the progress display of one step by name; the pipeline enters it around that step.
 ProgressFactory = Callable[[str], AbstractContextManager[ProgressFn]]
@@ -51,6 +51,24 @@ class StepReport:
     summary: str
 
 
+def _steps_until(until: Step) -> list[Step]:
+    order = list(Step)
+    return order[: order.index(until) + 1]
+
+
+def check_config(config: Mapping[str, Mapping[str, Any]], until: Step = Step.LABEL) -> dict[Step, Any]:
+    """Every step's config section, checked, so that a bad key fails before any work is done."""
+    confs = {
+        Step.EMBED: section(config, "embed", EmbedConfig),
+        Step.SEGMENT: section(config, "segment", SegmentConfig),
+        Step.BUILD_GRAPH: section(config, "graph", GraphConfig),
+        Step.LABEL: section(config, "label", LabelConfig),
+    }
+    if Step.LABEL in _steps_until(until):
+        label_stage.check_config(confs[Step.LABEL])
+    return confs
+
+
 def run(
     config: Mapping[str, Mapping[str, Any]],
     dataset: Path,
@@ -59,6 +77,7 @@ def run(
     until: Step = Step.LABEL,
     overwrite: bool = False,
     progress: ProgressFactory | None = None,
+    embed_source: tuple[embed_stage.BlockSource, int] | None = None,
 ) -> list[StepReport]:
     """Run every step up to and including ``until`` on ``dataset`` into the run folder ``out_dir``.
 
@@ -69,19 +88,11 @@ def run(
         until: last step to run.
         overwrite: recompute every step even when up to date.
         progress: opens a progress display per step (None: no progress).
+        embed_source: descriptors computed elsewhere (see :func:`vtslam_cli.stages.embed.run`'s ``block_source``).
     """
     out_dir = Path(out_dir)
-    order = list(Step)
-    wanted = order[: order.index(until) + 1]
-    # Check every section first, so that a bad key fails before any work is done.
-    confs = {
-        Step.EMBED: section(config, "embed", EmbedConfig),
-        Step.SEGMENT: section(config, "segment", SegmentConfig),
-        Step.BUILD_GRAPH: section(config, "graph", GraphConfig),
-        Step.LABEL: section(config, "label", LabelConfig),
-    }
-    if Step.LABEL in wanted:
-        label_stage.check_config(confs[Step.LABEL])
+    wanted = _steps_until(until)
+    confs = check_config(config, until)
     reports: list[StepReport] = []
 
     def bar(step: Step) -> AbstractContextManager[ProgressFn]:
@@ -92,7 +103,8 @@ def run(
                               f"{read.summary.frames} frames, {read.summary.room_visits} room visits"))
     if Step.EMBED in wanted:
         with bar(Step.EMBED) as report:
-            embedded = embed_stage.run(confs[Step.EMBED], out_dir, overwrite=overwrite, progress=report)
+            embedded = embed_stage.run(confs[Step.EMBED], out_dir, overwrite=overwrite, progress=report,
+                                       block_source=embed_source)
         reports.append(StepReport(Step.EMBED, embedded.skipped, embedded.descriptors_path,
                                   f"{embedded.frames} × {embedded.dim} ({embedded.encoder})"))
     if Step.SEGMENT in wanted:

@@ -1,0 +1,239 @@
+"""``vtslam batch --executor ray``: the batch on a Ray cluster (an optional extra: ``pip install 'vtslam[ray]'``).
+
+* The cheap stages run as one Ray task per recording: ``frames`` first, then, once a recording's
+  descriptors are written, ``segment → build-graph → label``, each as :func:`pipeline.run` there.
+* The embed stage of every recording whose descriptors are stale runs as one Ray Data pipeline: rows are
+  the batches of image paths, cut exactly as the local stage cuts them (resumable chunks, then
+  ``embed.batch_size``), so every descriptor comes out of the same forward pass; ``map_batches`` with a
+  class keeps the encoder resident in a pool of actors (one GPU each when the cluster has GPUs), which
+  read their images themselves, so no node ever holds more than a few batches of a recording. The driver
+  consumes the stream in order and hands each recording's blocks to :func:`embed_stage.run`, which writes
+  ``descriptors.npz`` and its manifest as it does locally.
+
+Every node must see the datasets and the output folder at the same paths (a shared file system).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import numpy as np
+import ray
+import ray.data
+
+from vtslam_cli.core.appearance.embed import EmbedConfig
+from vtslam_cli.errors import InputError, VtslamError
+from vtslam_cli.io.config import section
+from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.images import read_image_bgr
+from vtslam_cli.stages import embed as embed_stage
+from vtslam_cli.stages import pipeline
+from vtslam_cli.stages.executors import BatchProgress, Job, JobResult, failure_reason, no_batch_progress, run_job
+
+__all__ = ["EmbedActor", "RayExecutor"]
+
+#: Object store of a cluster this executor starts itself: the stream holds only paths and descriptors.
+LOCAL_OBJECT_STORE_BYTES = 256 * 1024**2
+
+
+def _remote_job(job: Job) -> JobResult:
+    """One recording's pipeline (up to ``job.until``) in a Ray worker."""
+    from vtslam_cli.allocator import retain_freed_memory
+
+    retain_freed_memory()
+    return run_job(job)
+
+
+class EmbedActor:
+    """Holds one encoder for its lifetime; each call encodes batches of image paths (one row each)."""
+
+    def __init__(self, encoder: str, short_side_px: int, threads: int) -> None:
+        import torch
+
+        from vtslam_cli.models.encoders import load_encoder
+
+        torch.set_num_threads(max(1, threads))
+        self.encoder = load_encoder(encoder, short_side_px=short_side_px)
+
+    def __call__(self, batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        descriptors, errors = [], []
+        for paths in batch["paths"]:
+            try:
+                images = [self.encoder.preprocess(read_image_bgr(str(p))) for p in paths]
+                descriptors.append(embed_stage.forward_grouped(self.encoder, images).tobytes())
+                errors.append("")
+            except VtslamError as exc:  # that recording fails, not the stream
+                descriptors.append(b"")
+                errors.append(failure_reason(exc))
+        return {"job": batch["job"], "first": batch["first"], "dim": np.full(len(errors), self.encoder.dim),
+                "descriptors": np.array(descriptors, dtype=object), "error": np.array(errors, dtype=object)}
+
+
+@dataclasses.dataclass
+class _Stream:
+    """The embed pipeline's output, consumed in order by one recording after another."""
+
+    rows: Iterator[dict[str, Any]]
+    pending: dict[str, Any] | None = None
+
+    def _next(self) -> dict[str, Any] | None:
+        row = self.pending if self.pending is not None else next(self.rows, None)
+        self.pending = None
+        return row
+
+    @property
+    def dim(self) -> int:
+        """The descriptor length (the first row says it; the driver need not load the network)."""
+        if self.pending is None:
+            self.pending = next(self.rows, None)
+        if self.pending is None:
+            raise InputError("the embed stream is empty")
+        return int(self.pending["dim"])
+
+    def blocks(self, job: int, first: int, count: int) -> Iterator[np.ndarray]:
+        """The descriptors of frames ``first … first+count-1`` of ``job``; rows before them are passed over."""
+        end = first + count
+        while first < end:
+            row = self._next()
+            if row is None:
+                raise InputError(f"the embed stream ended before frame {first}")
+            row_job, row_first = int(row["job"]), int(row["first"])
+            if row_job < job or (row_job == job and row_first < first):
+                continue  # a recording that failed, or a chunk this one resumed from its partial folder
+            if row_job != job or row_first != first:
+                self.pending = row
+                raise InputError(f"the embed stream has no batch at frame {first}")
+            if row["error"]:
+                raise InputError(str(row["error"]))
+            block = np.frombuffer(row["descriptors"], dtype=np.float32).reshape(-1, int(row["dim"]))
+            first += len(block)
+            yield block
+
+
+def _combine(framed: JobResult, embedded: JobResult | None, rest: JobResult) -> JobResult:
+    """One recording's result from its frames task, the driver's embed step (if it ran) and its remaining task."""
+    earlier = [framed] + ([embedded] if embedded is not None else [])
+    done = {r.step for e in earlier for r in e.reports}
+    reports = tuple(r for e in earlier for r in e.reports if e is framed or r.step is not pipeline.Step.FRAMES)
+    reports += tuple(r for r in rest.reports if r.step not in done)
+    seconds = {**rest.step_seconds}
+    for e in earlier:
+        seconds.update({k: v for k, v in e.step_seconds.items() if k in {r.step.value for r in e.reports}
+                        and (e is framed or k != pipeline.Step.FRAMES.value)})
+    return JobResult(rest.name, reports if rest.ok else (), rest.error, sum(seconds.values()), seconds)
+
+
+@dataclasses.dataclass
+class RayExecutor:
+    """The jobs on a Ray cluster at ``address`` (None: a local one with ``workers`` CPUs, default all)."""
+
+    address: str | None = None
+    workers: int | None = None
+
+    def connect(self) -> None:
+        """Join the cluster (or start a local one); a cluster that cannot be reached is one line, exit 2."""
+        if ray.is_initialized():
+            return
+        options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if self.address is None:
+            options.update(num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+        try:
+            ray.init(address=self.address, **options)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise InputError(f"cannot reach the Ray cluster at {self.address}: {str(exc).splitlines()[0]}") from None
+
+    def run(self, jobs: Sequence[Job], progress: BatchProgress = no_batch_progress) -> list[JobResult]:
+        self.connect()
+        remote = ray.remote(num_cpus=1, max_retries=0)(_remote_job)
+        framed = ray.get([remote.remote(dataclasses.replace(job, until=pipeline.Step.FRAMES)) for job in jobs])
+        results: dict[int, JobResult] = {}
+        embedded: dict[int, JobResult] = {}
+        rest: dict[Any, int] = {}
+        stale: list[int] = []
+        for i, (job, result) in enumerate(zip(jobs, framed, strict=True)):
+            if not result.ok or job.until is pipeline.Step.FRAMES:
+                results[i] = result
+                progress.finished(result)
+            elif job.overwrite or not embed_stage.up_to_date(section(job.config, "embed", EmbedConfig), job.out_dir):
+                stale.append(i)
+            else:
+                rest[remote.remote(job)] = i
+        for i, result in self._embed(jobs, stale, progress):
+            if result.ok and jobs[i].until is not pipeline.Step.EMBED:
+                embedded[i] = result
+                rest[remote.remote(jobs[i])] = i  # its remaining stages start at once
+            else:
+                results[i] = _combine(framed[i], None, result)
+                progress.finished(results[i])
+        while rest:
+            done, _ = ray.wait(list(rest), num_returns=1)
+            i = rest.pop(done[0])
+            try:
+                result = _combine(framed[i], embedded.get(i), ray.get(done[0]))
+            except Exception as exc:  # the task itself died (a worker lost, say)
+                result = JobResult(jobs[i].name, (), f"Ray task failed: {failure_reason(exc)}", 0.0, {})
+            results[i] = result
+            progress.finished(result)
+        return [results[i] for i in range(len(jobs))]
+
+    def _embed(self, jobs: Sequence[Job], stale: list[int],
+               progress: BatchProgress = no_batch_progress) -> Iterator[tuple[int, JobResult]]:
+        """Embed the stale recordings on Ray Data, yielding each one's result as soon as it is written."""
+        confs = {i: section(jobs[i].config, "embed", EmbedConfig) for i in stale}
+        groups: dict[tuple[str, int], list[int]] = {}
+        for i in stale:  # one stream per encoder (a batch normally has one)
+            groups.setdefault((confs[i].encoder, confs[i].short_side_px), []).append(i)
+        for (encoder, short_side_px), members in groups.items():
+            rows: list[dict[str, Any]] = []
+            paths: dict[int, list[str]] = {}
+            for i in members:
+                frames, _ = read_frames(jobs[i].out_dir)
+                if any(p is None for p in frames.image_path):
+                    continue  # no rows: the embed stage on the driver says which frames lack images
+                paths[i] = [str(p) for p in frames.image_path]
+                size = confs[i].batch_size
+                for start, end in embed_stage.chunk_spans(len(paths[i]), confs[i].checkpoint_frames):
+                    rows.extend({"job": i, "first": first, "paths": paths[i][first : min(first + size, end)]}
+                                for first in range(start, end, size))
+            stream = _Stream(self._stream(rows, encoder, short_side_px) if rows else iter(()))
+            for i in members:
+                job = jobs[i]
+                index = {p: k for k, p in enumerate(paths.get(i, []))}
+
+                def source(chunk: Sequence[str], i: int = i, index: dict[str, int] = index,
+                           stream: _Stream = stream) -> Iterator[np.ndarray]:
+                    return stream.blocks(i, index[chunk[0]], len(chunk))
+
+                def report(step: str, done: int, total: int | None, name: str = job.name) -> None:
+                    progress.step(name, step, done, total)
+
+                try:
+                    embed_source = (source, stream.dim) if i in paths else None
+                except VtslamError as exc:
+                    yield i, JobResult(job.name, (), failure_reason(exc), 0.0, {})
+                    continue
+                yield i, run_job(dataclasses.replace(job, until=pipeline.Step.EMBED), report,
+                                 embed_source=embed_source)
+
+    def _stream(self, rows: list[dict[str, Any]], encoder: str, short_side_px: int) -> Iterator[dict[str, Any]]:
+        context = ray.data.DataContext.get_current()
+        context.execution_options.preserve_order = True
+        context.enable_progress_bars = False
+        resources = ray.cluster_resources()
+        gpus = int(resources.get("GPU", 0))
+        cpus = max(1, int(resources.get("CPU", 1)))
+        if gpus:
+            actors, per_actor = gpus, {"num_gpus": 1, "num_cpus": 1}
+        else:  # leave the other half of the CPUs to the recordings' other stages
+            actors, per_actor = max(1, cpus // 2), {"num_cpus": 1}
+        # The remaining stages run as plain tasks beside the stream: Ray Data keeps to its actors' share.
+        context.execution_options.resource_limits = ray.data.ExecutionResources(
+            cpu=actors * per_actor["num_cpus"], gpu=actors * per_actor.get("num_gpus", 0))
+        logging.getLogger("ray.data").setLevel(logging.WARNING)  # its per-dataset notes are not the user's business
+        dataset = ray.data.from_items(rows, override_num_blocks=max(1, min(len(rows), 4 * actors))).map_batches(
+            EmbedActor, fn_constructor_kwargs={"encoder": encoder, "short_side_px": short_side_px, "threads": 1},
+            batch_size=1, batch_format="numpy", compute=ray.data.ActorPoolStrategy(size=actors), **per_actor)
+        return iter(dataset.iter_rows())
