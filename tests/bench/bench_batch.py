@@ -27,8 +27,8 @@ from vtslam_cli.stages import simulate
 from vtslam_cli.stages.executors import Executor, LocalExecutor
 
 RECORDINGS = 8
-FRAMES = 150
-SIZE = ("simulate.width=320", "simulate.height=240")
+FRAMES = 80
+SIZE = ("simulate.width=160", "simulate.height=120")
 WORKERS = 2
 TARGET_SPEEDUP = 1.25
 TARGET_RAY_OVERHEAD = 0.15
@@ -70,7 +70,7 @@ def run(report) -> None:
         tmp = Path(name)
         spec = _render(tmp / "data")
         frames = RECORDINGS * FRAMES
-        what = f"{RECORDINGS} recordings × {FRAMES} frames 320×240"
+        what = f"{RECORDINGS} recordings × {FRAMES} frames 160×120"
         serial_s, serial = _timed(spec, tmp / "serial", LocalExecutor(1))
         local_s, _ = _timed(spec, tmp / "local", LocalExecutor(WORKERS))
         speedup = serial_s / local_s

@@ -212,7 +212,7 @@ class RayExecutor:
 
                 try:
                     embed_source = (source, stream.dim) if i in paths else None
-                except VtslamError as exc:
+                except Exception as exc:  # the stream could not start (an actor failed to load the encoder, say)
                     yield i, JobResult(job.name, (), failure_reason(exc), 0.0, {})
                     continue
                 yield i, run_job(dataclasses.replace(job, until=pipeline.Step.EMBED), report,
