@@ -35,8 +35,8 @@ def tiny_recordings(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pat
     return first, second, broken
 
 
-def _spec(path: Path, datasets: list[Path], *, fuse: bool = True) -> Path:
-    lines = [f"set: {json.dumps(SETTINGS)}", "recordings:", *[f"  - {d}" for d in datasets]]
+def _spec(path: Path, datasets: list[Path], *, fuse: bool = True, settings: tuple[str, ...] = ()) -> Path:
+    lines = [f"set: {json.dumps([*SETTINGS, *settings])}", "recordings:", *[f"  - {d}" for d in datasets]]
     if fuse:
         lines += ["fuse:", "  office: {recordings: [office_cloudy, office_sunny], assume_same_frame: true}"]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -174,6 +174,34 @@ def assert_same_artefacts(run_a: Path, root_a: Path, run_b: Path, root_b: Path, 
                     assert _close(arrays_a[key], arrays_b[key], exact), f"{name}:{key}"
         else:
             assert a.read_bytes() == b.read_bytes(), name
+
+
+def _start_local_ray():
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'vtslam[ray]')")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=256 * 1024**2)
+    return ray
+
+
+def test_serial_and_a_local_ray_cluster_write_the_same_artefacts(
+    tiny_recordings: tuple[Path, Path, Path], tmp_path: Path
+) -> None:
+    """make test's executor comparison: every artefact of a serial batch and of a local Ray cluster of two CPUs
+    (frames and the later stages as Ray tasks, embed on Ray Data actors), byte for byte. The colour encoder
+    runs no torch, so no thread count can move a bit; the slow test below compares the default encoder."""
+    spec = read_batch_spec(_spec(tmp_path / "batch.yaml", list(tiny_recordings[:2]),
+                                 settings=("embed.encoder=colour-logchroma",)))
+    serial = batch_stage.run(batch_stage.plan(spec, tmp_path / "serial"), LocalExecutor(1))
+    assert serial.failed == 0, [r.error for r in serial.recordings] + [f.error for f in serial.fused]
+    ray = _start_local_ray()
+    try:
+        on_ray = batch_stage.run(batch_stage.plan(spec, tmp_path / "ray"), make_executor("ray"))
+    finally:
+        ray.shutdown()
+    assert on_ray.failed == 0, [r.error for r in on_ray.recordings] + [f.error for f in on_ray.fused]
+    assert [r.reports[-1].step.value for r in on_ray.recordings] == ["label", "label"]
+    for name in ("office_cloudy", "office_sunny", "office"):
+        assert_same_artefacts(tmp_path / "serial" / name, tmp_path / "serial", tmp_path / "ray" / name,
+                              tmp_path / "ray", exact=True)
 
 
 @pytest.mark.slow
