@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests.helpers import run_cli
+from tests.support.helpers import run_cli
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.batch_spec import read_batch_spec, unique_names
 from vtslam_cli.stages import batch as batch_stage
@@ -25,7 +25,7 @@ SETTINGS = ["label.detector=groundtruth", "graph.poses=gt"]
 @pytest.fixture(scope="module")
 def tiny_recordings(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
     """Two tiny renders of one office (two routes) and a dataset folder without images."""
-    from tests.simdata import SIM_REVISIT_SETTINGS, render_sim_office
+    from tests.support.simdata import SIM_REVISIT_SETTINGS, render_sim_office
 
     root = tmp_path_factory.mktemp("batch")
     first = render_sim_office(root / "data" / "office_cloudy", TINY_FRAMES)

@@ -16,7 +16,7 @@ from pathlib import Path
 from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.errors import InputError, VtslamError
 from vtslam_cli.io.batch_spec import BatchSpec
-from vtslam_cli.io.config import load_config, section
+from vtslam_cli.io.config import load_config, stage_config
 from vtslam_cli.stages import align as align_stage
 from vtslam_cli.stages import pipeline
 from vtslam_cli.stages.executors import BatchProgress, Executor, Job, JobResult, failure_reason, no_batch_progress
@@ -77,8 +77,8 @@ def plan(spec: BatchSpec, out_dir: Path, *, config_files: Sequence[str] = (), ov
             raise InputError(f"{spec.path}: recording {recording.name}: {exc}") from None
         jobs.append(Job(recording.name, recording.dataset, Path(out_dir) / recording.name, config, until, overwrite))
     try:
-        align_conf = section(load_config((*spec.config_files, *config_files), (*spec.overrides, *overrides)),
-                             "align", AlignConfig)
+        align_conf = stage_config(load_config((*spec.config_files, *config_files), (*spec.overrides, *overrides)),
+                                  AlignConfig)
     except InputError as exc:
         raise InputError(f"{spec.path}: {exc}") from None
     return BatchPlan(spec, Path(out_dir), tuple(jobs), align_conf, overwrite)

@@ -131,7 +131,8 @@ def up_to_date(conf: EmbedConfig, run_dir: Path, out_dir: Path | None = None) ->
                     DESCRIPTORS.schema_version)
 
 
-def run(
+# complexity: a stage's steps in order (inputs, skip, resume, encode, write), as STYLE.md's stages read
+def run(  # noqa: C901
     conf: EmbedConfig,
     run_dir: Path,
     out_dir: Path | None = None,

@@ -26,7 +26,7 @@ import ray.data
 
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.errors import InputError, VtslamError
-from vtslam_cli.io.config import section
+from vtslam_cli.io.config import stage_config
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.stages import embed as embed_stage
@@ -157,7 +157,7 @@ class RayExecutor:
             if not result.ok or job.until is pipeline.Step.FRAMES:
                 results[i] = result
                 progress.finished(result)
-            elif job.overwrite or not embed_stage.up_to_date(section(job.config, "embed", EmbedConfig), job.out_dir):
+            elif job.overwrite or not embed_stage.up_to_date(stage_config(job.config, EmbedConfig), job.out_dir):
                 stale.append(i)
             else:
                 rest[remote.remote(job)] = i
@@ -182,7 +182,7 @@ class RayExecutor:
     def _embed(self, jobs: Sequence[Job], stale: list[int],
                progress: BatchProgress = no_batch_progress) -> Iterator[tuple[int, JobResult]]:
         """Embed the stale recordings on Ray Data, yielding each one's result as soon as it is written."""
-        confs = {i: section(jobs[i].config, "embed", EmbedConfig) for i in stale}
+        confs = {i: stage_config(jobs[i].config, EmbedConfig) for i in stale}
         groups: dict[tuple[str, int], list[int]] = {}
         for i in stale:  # one stream per encoder (a batch normally has one)
             groups.setdefault((confs[i].encoder, confs[i].short_side_px), []).append(i)
