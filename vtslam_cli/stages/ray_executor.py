@@ -227,8 +227,9 @@ class RayExecutor:
         cpus = max(1, int(resources.get("CPU", 1)))
         if gpus:
             actors, per_actor = gpus, {"num_gpus": 1, "num_cpus": 1}
-        else:  # leave the other half of the CPUs to the recordings' other stages
-            actors, per_actor = max(1, cpus // 2), {"num_cpus": 1}
+        else:  # one single-threaded encoder per CPU, as the local pool runs one torch thread per core: embed is
+            # nearly all of a recording's time (bench_batch), and the stages after it queue behind the stream
+            actors, per_actor = cpus, {"num_cpus": 1}
         # The remaining stages run as plain tasks beside the stream: Ray Data keeps to its actors' share.
         context.execution_options.resource_limits = ray.data.ExecutionResources(
             cpu=actors * per_actor["num_cpus"], gpu=actors * per_actor.get("num_gpus", 0))
