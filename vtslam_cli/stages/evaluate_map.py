@@ -10,13 +10,14 @@ import numpy as np
 from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.errors import ArtefactError
-from vtslam_cli.io.artefacts import Manifest, check_lineage
+from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest
 from vtslam_cli.io.floorplan import recorded_floorplan
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
-from vtslam_cli.io.schemas import EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS
+from vtslam_cli.io.schemas import DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.io.simulated import REVISITS, read_revisits
+from vtslam_cli.stages.build_graph import recording_is_panoramic
 
 __all__ = ["evaluate"]
 
@@ -42,7 +43,22 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
                                                 NODE_DESCRIPTORS.path(run_dir)))
     return evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
                         frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
-                        frame_revisits=_simulated_revisits(frames_manifest, frames))
+                        frame_revisits=_simulated_revisits(frames_manifest, frames),
+                        camera=_camera(run_dir, frames_manifest), odometry=_odometry(frames_manifest))
+
+
+def _camera(run_dir: Path, frames_manifest: Manifest) -> str:
+    """``panoramic`` or ``forward``: which revisits the camera's loop-closure recall is judged over."""
+    path = DESCRIPTORS.path(run_dir)
+    if not path.is_file():
+        return "forward"
+    return "panoramic" if recording_is_panoramic(frames_manifest, read_manifest(path)) else "forward"
+
+
+def _odometry(frames_manifest: Manifest) -> str | None:
+    """The recording's simulated odometry (``realistic seed 17``), as the frames stage recorded it."""
+    odometry = frames_manifest.extra.get("odometry")
+    return f"{odometry['noise']} seed {odometry['seed']}" if isinstance(odometry, dict) else None
 
 
 def _simulated_revisits(frames_manifest: Manifest, frames: Frames) -> list[np.ndarray] | None:
