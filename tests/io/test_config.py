@@ -62,6 +62,28 @@ class TestLoadConfig:
         with pytest.raises(ConfigError, match="not valid YAML"):
             load_config([bad])
 
+    @pytest.mark.parametrize(("text", "line"), [("segment:\n  window: 20\n  window: 30\n", 3),
+                                                 ("segment: {}\nsegment:\n  window: 3\n", 2)])
+    def test_duplicate_key_is_refused_with_its_line(self, tmp_path: Path, text: str, line: int) -> None:
+        bad = tmp_path / "dup.yaml"
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=rf"not valid YAML \(line {line}\): found the key '\w+' twice"):
+            load_config([bad])
+
+    def test_merge_key_may_be_overridden(self, tmp_path: Path) -> None:
+        good = tmp_path / "merge.yaml"
+        good.write_text("x: &base\n  window: 20\nsegment:\n  <<: *base\n  window: 30\n")
+        from vtslam_cli.io.strict_yaml import safe_load_unique
+
+        assert safe_load_unique(good.read_text())["segment"] == {"window": 30}
+
+    @pytest.mark.parametrize("text", ["segment:\n  window: 2024-13-45\n", "\xff\xfe"])
+    def test_invalid_date_or_bytes(self, tmp_path: Path, text: str) -> None:
+        bad = tmp_path / "bad.yaml"
+        bad.write_bytes(text.encode("latin-1"))
+        with pytest.raises(ConfigError, match=r"bad\.yaml"):
+            load_config([bad])
+
     def test_missing_file(self) -> None:
         with pytest.raises(ConfigError, match="not found"):
             load_config(["does/not/exist.yaml"])

@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 import yaml
 
 from vtslam_cli.errors import ConfigError
+from vtslam_cli.io.strict_yaml import DuplicateKeyError, safe_load_unique
 
 __all__ = [
     "bundled_config_dir",
@@ -44,14 +45,17 @@ def _read_yaml(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {path}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"config file {path} is not UTF-8 text") from None
     except OSError as exc:
         raise ConfigError(f"cannot read config file {path}: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
+        data = safe_load_unique(text)
+    except (yaml.YAMLError, ValueError, RecursionError) as exc:  # ValueError: a date such as 2024-13-45
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark is not None else ""
-        raise ConfigError(f"config file {path} is not valid YAML{where}") from None
+        why = f": {exc.problem}" if isinstance(exc, DuplicateKeyError) else ""
+        raise ConfigError(f"config file {path} is not valid YAML{where}{why}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -145,7 +149,7 @@ def parse_override(text: str) -> tuple[str, str, Any]:
         raise ConfigError(f"--set expects section.key=value, got {text!r}")
     try:
         value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
+    except (yaml.YAMLError, ValueError):
         value = raw
     return parts[0], parts[1], value
 

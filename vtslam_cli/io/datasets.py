@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import math
 import re
 from pathlib import Path
@@ -47,6 +48,38 @@ def parse_cold_name(name: str) -> tuple[float, float, float, float]:
     return float(match["t"]), float(match["x"]), float(match["y"]), theta
 
 
+def _read_text(path: Path) -> str:
+    """A dataset text file as UTF-8, or the one-line error naming it."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _finite(values: tuple[float, ...], where: str, what: str) -> tuple[float, ...]:
+    """``values`` when every one is finite; a NaN or infinity is refused, naming where it was."""
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{where}: {what} must be finite numbers, got {', '.join(repr(v) for v in values)}")
+    return values
+
+
+def _covered(timestamps: np.ndarray, t_known: np.ndarray, source: Path) -> None:
+    """Refuse frames that lie outside the time span of the poses they are interpolated from.
+
+    Outside that span interpolation would repeat the first or last pose; a gap of one pose interval
+    (the median spacing) at either end is tolerated, as a recording's streams rarely start together.
+    """
+    slack = float(np.median(np.diff(t_known))) if len(t_known) > 1 else 0.0
+    outside = np.flatnonzero((timestamps < t_known[0] - slack) | (timestamps > t_known[-1] + slack))
+    if outside.size:
+        raise InputError(
+            f"{source}: poses cover t={t_known[0]:.6f}..{t_known[-1]:.6f} s, but {outside.size} of "
+            f"{len(timestamps)} frames lie outside (first at t={timestamps[outside[0]]:.6f} s)"
+        )
+
+
 def _malformed(names: list[str], where: Path) -> InputError:
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
     return InputError(f"{where}: {len(names)} file name(s) not in COLD form t<sec>_x<x>_y<y>_a<rad>: {shown}")
@@ -58,7 +91,7 @@ def read_odometry_tdf(path: Path) -> tuple[np.ndarray, np.ndarray]:
     Returns (timestamps (M,), poses (M, 3)).
     """
     rows: list[tuple[float, float, float, float]] = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+    for lineno, line in enumerate(_read_text(path).splitlines(), start=1):
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
@@ -66,9 +99,10 @@ def read_odometry_tdf(path: Path) -> tuple[np.ndarray, np.ndarray]:
         try:
             if len(parts) < 4:
                 raise ValueError
-            rows.append((float(parts[0]), float(parts[1]), float(parts[2]), float(parts[3])))
+            row = (float(parts[0]), float(parts[1]), float(parts[2]), float(parts[3]))
         except ValueError:
             raise InputError(f"{path}:{lineno}: expected '<timestamp> <x> <y> <theta>', got {line!r}") from None
+        rows.append(_finite(row, f"{path}:{lineno}", "timestamp, x, y and theta"))
     if len(rows) < 2:
         raise InputError(f"{path}: needs at least two odometry readings, found {len(rows)}")
     data = np.array(rows, dtype=float)
@@ -76,16 +110,19 @@ def read_odometry_tdf(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[order, 0], data[order, 1:]
 
 
-def _read_places(path: Path) -> list[tuple[str, str]]:
-    entries = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+def _read_places(path: Path) -> dict[str, str]:
+    """``places.lst``: image name → place name; an image listed twice with two places is refused."""
+    entries: dict[str, str] = {}
+    for lineno, line in enumerate(_read_text(path).splitlines(), start=1):
         line = line.strip()
         if not line:
             continue
         parts = line.split()
         if len(parts) != 2:
             raise InputError(f"{path}:{lineno}: expected '<image name> <place name>', got {line!r}")
-        entries.append((parts[0], parts[1]))
+        image, place = parts
+        if entries.setdefault(image, place) != place:
+            raise InputError(f"{path}:{lineno}: {image} is listed twice, as {entries[image]} and as {place}")
     return entries
 
 
@@ -122,7 +159,7 @@ def _read_groundtruth(root: Path, names: list[str]) -> tuple[np.ndarray | None, 
 def _read_cold(root: Path) -> Frames:
     cam = root / "std_cam"
     places_file = root / "localization" / "places.lst"
-    places = dict(_read_places(places_file)) if places_file.exists() else {}
+    places = _read_places(places_file) if places_file.exists() else {}
     if cam.is_dir():
         files = sorted(p for p in cam.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not files:
@@ -143,6 +180,8 @@ def _read_cold(root: Path) -> Frames:
             bad.append(name)
     if bad:
         raise _malformed(bad, cam if cam.is_dir() else places_file)
+    for name, values in zip(names, parsed, strict=True):
+        _finite(values, f"{cam if cam.is_dir() else places_file}/{name}", "the name's t, x, y and a")
     order = np.argsort([p[0] for p in parsed], kind="stable")
     names = [names[i] for i in order]
     paths = [paths[i] for i in order]
@@ -159,6 +198,7 @@ def _read_cold(root: Path) -> Frames:
     odom_file = root / "odom_scans" / "odom.tdf"
     if odom_file.exists():
         t_odom, poses = read_odometry_tdf(odom_file)
+        _covered(timestamps, t_odom, odom_file)
         pose_odom = unwrap_interp(timestamps, t_odom, poses)
     doorway, objects, gt_rooms = _read_groundtruth(root, names)
     if gt_rooms is not None and not any(rooms):
@@ -181,7 +221,7 @@ def _read_cold(root: Path) -> Frames:
 
 def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
     rows = []
-    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+    for lineno, line in enumerate(_read_text(path).splitlines(), start=1):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
@@ -189,9 +229,12 @@ def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
         try:
             if len(parts) != 8:
                 raise ValueError
-            t, tx, ty, _tz, qx, qy, qz, qw = (float(v) for v in parts)
+            values = tuple(float(v) for v in parts)
         except ValueError:
             raise InputError(f"{path}:{lineno}: expected 'timestamp tx ty tz qx qy qz qw', got {line!r}") from None
+        t, tx, ty, _tz, qx, qy, qz, qw = _finite(values, f"{path}:{lineno}", "the timestamp, position and quaternion")
+        if qx * qx + qy * qy + qz * qz + qw * qw == 0.0:
+            raise InputError(f"{path}:{lineno}: the quaternion is zero")
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         rows.append((t, tx, ty, yaw))
     if not rows:
@@ -207,22 +250,26 @@ def _read_generic(root: Path) -> Frames:
     tum_file = next((root / n for n in ("poses.txt", "groundtruth.txt", "poses.tum") if (root / n).exists()), None)
     if csv_file.exists():
         records = []
-        with open(csv_file, newline="", encoding="utf-8") as handle:
-            reader = csv.DictReader(handle)
-            required = {"image", "timestamp", "x", "y", "theta"}
+        reader = csv.DictReader(io.StringIO(_read_text(csv_file), newline=""))
+        required = {"image", "timestamp", "x", "y", "theta"}
+        try:
             if reader.fieldnames is None or not required <= set(reader.fieldnames):
                 raise InputError(f"{csv_file}: needs columns image,timestamp,x,y,theta, got {reader.fieldnames}")
-            for lineno, row in enumerate(reader, start=2):
+            for row in reader:
+                lineno = reader.line_num
                 try:
-                    records.append((row["image"], float(row["timestamp"]), float(row["x"]),
-                                    float(row["y"]), float(row["theta"])))
+                    values = (float(row["timestamp"]), float(row["x"]), float(row["y"]), float(row["theta"]))
                 except (TypeError, ValueError):
                     raise InputError(f"{csv_file}:{lineno}: malformed row {row}") from None
+                _finite(values, f"{csv_file}:{lineno}", "timestamp, x, y and theta")
+                records.append((row["image"], *values))
+        except csv.Error as exc:
+            raise InputError(f"{csv_file}:{reader.line_num}: not readable as CSV ({exc})") from None
         if not records:
             raise InputError(f"{csv_file}: no rows")
         records.sort(key=lambda r: r[1])
         names = [r[0] for r in records]
-        missing = [n for n in names if not (images_dir / n).is_file()]
+        missing = [n for n in names if not n or not (images_dir / n).is_file()]
         if missing:
             raise InputError(f"{csv_file}: {len(missing)} image(s) not found, first {missing[0]}")
         timestamps = np.array([r[1] for r in records])
@@ -235,8 +282,12 @@ def _read_generic(root: Path) -> Frames:
         stamps = []
         for p in files:
             try:
-                stamps.append(float(p.stem))
+                stamp = float(p.stem)
             except ValueError:
+                stamp = math.nan
+            if math.isfinite(stamp):
+                stamps.append(stamp)
+            else:
                 bad.append(p.name)
         if bad:
             shown = ", ".join(bad[:3])
@@ -246,6 +297,7 @@ def _read_generic(root: Path) -> Frames:
         names = [p.name for p in files]
         timestamps = np.array(stamps)[order]
         t_known, pose_known = _read_tum(tum_file)
+        _covered(timestamps, t_known, tum_file)
         poses = unwrap_interp(timestamps, t_known, pose_known)
     else:
         raise InputError(
