@@ -57,12 +57,9 @@ def test_truncated_frames_table_is_refused_by_rerun(tmp_path: Path, capsys: pyte
     assert result.code == 0 and json.loads(result.out)["skipped"] is False
 
 
-def test_debug_shows_traceback(tmp_path: Path) -> None:
-    from vtslam_cli.cli.main import main
-    from vtslam_cli.errors import InputError
-
-    with pytest.raises(InputError):
-        main(["--debug", "frames", str(tmp_path / "absent"), "-o", str(tmp_path / "run")])
+def test_debug_shows_traceback(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    result = run_cli(capsys, ["--debug", "frames", str(tmp_path / "absent"), "-o", str(tmp_path / "run")])
+    assert result.code == 2 and "Traceback" in result.err and "InputError" in result.err
 
 
 def test_help_lists_commands(capsys: pytest.CaptureFixture[str]) -> None:

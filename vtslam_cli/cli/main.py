@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import traceback
 from collections.abc import Sequence
 
 import typer
@@ -11,6 +12,7 @@ import typer
 from vtslam_cli.allocator import retain_freed_memory
 from vtslam_cli.cli.app import app, err_console
 from vtslam_cli.errors import VtslamError
+from vtslam_cli.io.write_errors import file_system_error, is_write_error
 
 #: Command modules in pipeline order, which is the order ``vtslam --help`` lists them in.
 COMMAND_MODULES = (
@@ -33,7 +35,10 @@ __all__ = ["main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 1 no match, 2 bad input, 130 interrupted)."""
+    """Run the CLI; returns the exit code (0 ok, 1 no match, 2 bad input, 130 interrupted).
+
+    A write the file system refuses (no space, read-only, no permission) is bad input too: one line.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     retain_freed_memory()
@@ -49,12 +54,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         err_console.print("vtslam: interrupted")
         return 130
     except VtslamError as exc:
-        if debug:
+        return _report(exc, debug, exc.exit_code)
+    except OSError as exc:
+        if not is_write_error(exc):
             raise
-        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        err_console.print(f"vtslam: error: {message}", markup=False, highlight=False, soft_wrap=True)
-        return exc.exit_code
+        return _report(file_system_error(exc), debug, 2, cause=exc)
     return returned if isinstance(returned, int) else 0
+
+
+def _report(exc: VtslamError, debug: bool, code: int, cause: BaseException | None = None) -> int:
+    """Print the error's first line (after its traceback with ``--debug``) and return its exit code."""
+    if debug:
+        traceback.print_exception(cause or exc)
+    message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    err_console.print(f"vtslam: error: {message}", markup=False, highlight=False, soft_wrap=True)
+    return code
 
 
 def entry() -> None:

@@ -63,7 +63,15 @@ from vtslam_cli.core.mapping.align import (
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, read_manifest, read_table, write_table
+from vtslam_cli.io.artefacts import (
+    Manifest,
+    check_lineage,
+    file_sha256,
+    locks_output,
+    read_manifest,
+    read_table,
+    write_table,
+)
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.graph_store import (
@@ -723,6 +731,7 @@ def _manifest_extra(dirs: Sequence[Path], manifests: Sequence[Manifest], items: 
     return extra
 
 
+@locks_output("out_dir")
 def run(
     conf: AlignConfig,
     graph_dirs: Sequence[Path],

@@ -29,7 +29,7 @@ from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHe
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_manifest, read_table
+from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_arrays, read_manifest, read_table
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import (
@@ -178,6 +178,7 @@ def _frame_descriptors(arrays: dict[str, np.ndarray], n: int, path: Path) -> np.
     return desc
 
 
+@locks_output("out_dir", "run_dir")
 def run(
     conf: GraphConfig,
     run_dir: Path,

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from vtslam_cli.core.frames import FramesSummary, summarise
-from vtslam_cli.io.artefacts import is_fresh, write_table
+from vtslam_cli.io.artefacts import is_fresh, locks_output, write_table
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
 from vtslam_cli.io.frames_table import frames_to_table, read_frames
 from vtslam_cli.io.schemas import FRAMES
@@ -24,6 +24,7 @@ class FramesOutputs:
     skipped: bool
 
 
+@locks_output("out_dir")
 def run(dataset: Path, out_dir: Path, *, overwrite: bool = False) -> FramesOutputs:
     """Read ``dataset`` and write ``out_dir/frames.parquet``; skip when it is already up to date."""
     dataset = Path(dataset)

@@ -30,7 +30,7 @@ from vtslam_cli.core.semantics.semantic import (
     presence_from_detections,
 )
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
+from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
@@ -229,6 +229,7 @@ def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str
     )
 
 
+@locks_output("out_dir", "graph_dir")
 def run(
     conf: LabelConfig,
     graph_dir: Path,

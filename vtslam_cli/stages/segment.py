@@ -19,7 +19,7 @@ from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.mapping.segment import SegmentConfig, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
+from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest, write_table
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.floorplan import read_floorplan
 from vtslam_cli.io.frames_table import read_frames
@@ -47,6 +47,7 @@ def _config_dict(conf: SegmentConfig) -> dict[str, Any]:
     return {k: (v.value if hasattr(v, "value") else v) for k, v in dataclasses.asdict(conf).items()}
 
 
+@locks_output("out_dir", "run_dir")
 def run(
     conf: SegmentConfig,
     run_dir: Path,

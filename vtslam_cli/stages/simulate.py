@@ -55,7 +55,7 @@ from vtslam_cli.core.simulation.simulation import (
 )
 from vtslam_cli.core.simulation.trajectory import generate_route, revisits_csr, to_trajectory_frame, trajectory_to_map
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import is_fresh, read_manifest, write_json, write_manifest
+from vtslam_cli.io.artefacts import check_writable, is_fresh, read_manifest, write_json, write_manifest
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
 from vtslam_cli.io.floorplan import read_floorplan, write_floorplan
 from vtslam_cli.io.simulated import GROUNDTRUTH, PLACE_NAMES, REVISITS, ground_truth_schema, revisits_schema
@@ -206,6 +206,7 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
     if not overwrite and is_fresh(gt_path, config, inputs, _SCHEMA_VERSION):
         return SimulateOutputs(out_dir, gt_path, _summary_of(read_manifest(gt_path).extra), skipped=True)
     _check_target(out_dir)
+    check_writable(out_dir.parent, f"the sequence {out_dir.name}")  # before the rendering, not after it
     sequence = _office_sequence(conf) if trajectory is None else _cold_sequence(conf, trajectory)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"

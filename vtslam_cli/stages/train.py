@@ -40,6 +40,7 @@ from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import (
     atomic_path,
     is_fresh,
+    locks_output,
     read_arrays,
     read_manifest,
     write_arrays,
@@ -335,6 +336,7 @@ def _write_model(model_path: Path, common: dict[str, Any], conf: TrainConfig, ba
     )
 
 
+@locks_output("out_dir")
 def run(
     conf: TrainConfig,
     train: Sequence[Path],
