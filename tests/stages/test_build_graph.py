@@ -248,3 +248,14 @@ def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:
     stage.run(dataclasses.replace(conf, loop_heading=LoopHeading.ODOMETRY), same_facing)
     worse = stage.evaluate(same_facing)
     assert worse.ate_opt_m is not None and worse.ate_opt_m > 2 * ev.ate_opt_m, (worse, ev)
+
+
+def test_odometry_with_a_nan_is_refused_not_replaced_by_ground_truth(tmp_path: Path, world: World) -> None:
+    pose_odom = world.frames.pose_odom.copy()
+    pose_odom[5, 0] = np.nan
+    frames = dataclasses.replace(world.frames, pose_odom=pose_odom)
+    run = write_run(dataclasses.replace(world, frames=frames), tmp_path / "nan")
+    for source in (PoseSource.AUTO, PoseSource.ODOMETRY):
+        with pytest.raises(InputError, match="odometry is not finite at every frame"):
+            stage.run(GraphConfig(poses=source), run)
+    assert stage.run(GraphConfig(poses=PoseSource.GT), run).pose_frame is PoseFrame.GT

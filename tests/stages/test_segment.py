@@ -136,3 +136,12 @@ def test_rendered_office_holds_its_level(request: pytest.FixtureRequest) -> None
     # measured 0.53 / 0.67 / 0.86 / 0.88 (3 Hz office: room visits are as short as the 30-frame window)
     assert scores.boundary_f1 >= 0.5 and scores.purity >= 0.65
     assert scores.rooms_covered >= 0.8 and scores.over_segmentation <= 2.0
+
+
+def test_window_longer_than_the_recording_is_refused(tmp_path: Path) -> None:
+    from vtslam_cli.errors import InputError
+
+    run = make_segment_run(tmp_path, n_frames=30)
+    with pytest.raises(InputError, match=r"segment\.window is 31 frames, longer than the recording \(30\)"):
+        stage.run(dataclasses.replace(CONF, window=31), run)
+    assert not (run / "segments.parquet").exists()

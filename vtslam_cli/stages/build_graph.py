@@ -107,6 +107,9 @@ def read_segments(run_dir: Path) -> tuple[Segments, Manifest]:
 
 def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
     """The pose frame a build uses: ``auto`` picks odometry when the recording has it."""
+    broken_odometry = np.isfinite(frames.pose_odom).any() and not frames.has_odometry
+    if broken_odometry and source is not PoseSource.GT:
+        raise InputError("the recording's odometry is not finite at every frame; fix odom_scans/odom.tdf")
     if source is PoseSource.AUTO:
         if frames.has_odometry:
             return PoseFrame.ODOMETRY

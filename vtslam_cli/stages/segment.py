@@ -74,6 +74,8 @@ def run(
 
     descriptors = read_descriptors(run_dir)
     n_frames = int(frames_manifest.extra.get("frames", len(descriptors.frame)))
+    if conf.window > n_frames:
+        raise InputError(f"segment.window is {conf.window} frames, longer than the recording ({n_frames})")
     desc = descriptors.descriptors
     if len(desc) != n_frames or not np.array_equal(descriptors.frame, np.arange(n_frames)):
         if len(desc) == n_frames and np.array_equal(np.sort(descriptors.frame), np.arange(n_frames)):
