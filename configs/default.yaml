@@ -19,6 +19,8 @@ embed:
   workers: 2
   # Frames per resumable chunk kept in RUN/.embed-partial/ until the run completes.
   checkpoint_frames: 512
+  # ... and after this many seconds of work, whichever comes first (a kill loses at most this much).
+  checkpoint_seconds: 30.0
 
 vpr:
   # Frames matched together (SeqSLAM-style, past frames only); 1 matches single images.

@@ -74,12 +74,31 @@ class TestChunkStore:
         store.save(0, block)
         again = ChunkStore(tmp_path / "p", {"config": 1})
         assert len(again) == 1 and np.array_equal(again.load(0, 4, 3), block)
-        assert again.load(0, 5, 3) is None and again.load(1, 4, 3) is None
+        assert again.load(0, 5, 3) is None and again.load(4, 8, 3) is None
+
+    def test_resumable_is_the_intact_run_from_row_0(self, tmp_path: Path) -> None:
+        store = ChunkStore(tmp_path / "p", {"config": 1})
+        for start, rows in ((0, 3), (3, 5), (10, 2)):
+            store.save(start, unit_rows(rows, 3))
+        assert ChunkStore(tmp_path / "p", {"config": 1}).resumable(3) == [(0, 3), (3, 8)]
 
     def test_another_key_starts_empty(self, tmp_path: Path) -> None:
         ChunkStore(tmp_path / "p", {"config": 1}).save(0, unit_rows(4, 3))
         other = ChunkStore(tmp_path / "p", {"config": 2})
         assert len(other) == 0 and other.load(0, 4, 3) is None and not (tmp_path / "p").exists()
+
+    def test_state_that_is_not_utf8_starts_empty(self, tmp_path: Path) -> None:
+        ChunkStore(tmp_path / "p", {"config": 1}).save(0, unit_rows(4, 3))
+        (tmp_path / "p" / ChunkStore.STATE).write_bytes(b"\xff\xfe\x00")
+        store = ChunkStore(tmp_path / "p", {"config": 1})
+        assert len(store) == 0 and not (tmp_path / "p").exists()
+
+    @pytest.mark.parametrize("state", ['{"key": {"config": 1}, "chunks": [1]}', '{"key": 1, "chunks": {"0": "x"}}',
+                                       "[]"])
+    def test_state_of_another_shape_starts_empty(self, tmp_path: Path, state: str) -> None:
+        (tmp_path / "p").mkdir()
+        (tmp_path / "p" / ChunkStore.STATE).write_text(state)
+        assert len(ChunkStore(tmp_path / "p", {"config": 1})) == 0
 
     def test_modified_chunk_is_not_trusted(self, tmp_path: Path) -> None:
         store = ChunkStore(tmp_path / "p", {"config": 1})

@@ -137,3 +137,35 @@ def test_sim_office_run_fixture(sim_office_run: Path) -> None:
     consecutive = float(np.mean(np.sum(desc[1:] * desc[:-1], axis=1)))
     far = float(np.mean(np.sum(desc[: n // 2] * desc[n - n // 2 :][::-1], axis=1)))
     assert consecutive > far + 0.1  # rendered neighbours look alike, distant frames less
+
+
+def test_checkpoints_by_time_save_a_run_shorter_than_a_frame_checkpoint(
+    run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    conf = dataclasses.replace(CONF, checkpoint_frames=512, batch_size=1)  # the default 512: no frame checkpoint
+    clock = iter(range(0, 10_000, 20))  # every reading of the clock is 20 s of work later
+    monkeypatch.setattr(embed_stage.time, "monotonic", lambda: float(next(clock)))
+
+    def interrupt_at_5(done: int, total: int | None, note: str = "") -> None:
+        if done >= 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        embed_stage.run(conf, run_dir, tmp_path / "a", progress=interrupt_at_5)
+    assert len(list((tmp_path / "a" / embed_stage.PARTIAL_DIR).glob("chunk-*.npy"))) >= 2
+    resumed = embed_stage.run(conf, run_dir, tmp_path / "a")
+    assert resumed.resumed_frames >= 4
+    embed_stage.run(conf, run_dir, tmp_path / "b")
+    assert np.array_equal(read_descriptors(tmp_path / "a").descriptors, read_descriptors(tmp_path / "b").descriptors)
+
+
+def test_partial_state_left_by_a_kill_after_the_final_write_goes_with_the_next_run(
+    run_dir: Path, tmp_path: Path
+) -> None:
+    embed_stage.run(CONF, run_dir, tmp_path)
+    leftover = tmp_path / embed_stage.PARTIAL_DIR
+    leftover.mkdir()
+    (leftover / "state.json").write_text("{}")
+    (tmp_path / ".descriptors.npz.tmp-999999999").write_bytes(b"half")
+    assert embed_stage.run(CONF, run_dir, tmp_path).skipped
+    assert not leftover.exists()

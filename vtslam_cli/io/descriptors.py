@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import re
 import shutil
 import zipfile
 from collections.abc import Iterable, Mapping
@@ -101,11 +102,12 @@ def read_descriptors(run_dir: Path) -> Descriptors:
 
 
 class ChunkStore:
-    """Finished chunks of an interrupted run: ``chunk-<index>.npy`` plus ``state.json``.
+    """Finished chunks of an interrupted run: ``chunk-<start>-<end>.npy`` (rows start…end-1) plus ``state.json``.
 
-    ``state.json`` records the key the chunks were made under (configuration, inputs, chunk size)
-    and the SHA-256 of every chunk; a store opened under another key starts empty, and a chunk
-    whose bytes no longer match is computed again.
+    ``state.json`` records the key the chunks were made under (configuration, inputs) and the SHA-256
+    of every chunk; a store opened under another key, or whose state cannot be read, starts empty, and
+    a chunk whose bytes no longer match is computed again. Chunks end wherever a checkpoint fell (by
+    frames or by time), so a resumed run continues from the end of the intact chunks that start at row 0.
     """
 
     STATE = "state.json"
@@ -113,42 +115,67 @@ class ChunkStore:
     def __init__(self, folder: Path, key: Mapping[str, Any]) -> None:
         self.folder = Path(folder)
         self.key = json.loads(json.dumps(dict(key)))
-        self._checksums: dict[str, str] = {}
+        self._checksums: dict[tuple[int, int], str] = {}
         state = self._read_state()
         if state is not None and state.get("key") == self.key:
-            self._checksums = {str(k): str(v) for k, v in dict(state.get("chunks", {})).items()}
+            self._checksums = state["chunks"]
         elif self.folder.exists():
             self.clear()
 
     def _read_state(self) -> dict[str, Any] | None:
+        """The state file, or None when it is missing, not UTF-8, not JSON or not of this layout."""
         try:
             state = json.loads((self.folder / self.STATE).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError):  # ValueError: bad JSON or bytes that are not UTF-8
             return None
-        return state if isinstance(state, dict) else None
+        chunks = state.get("chunks") if isinstance(state, dict) else None
+        if not isinstance(chunks, dict):
+            return None
+        ranges: dict[tuple[int, int], str] = {}
+        for name, checksum in chunks.items():
+            match = _RANGE.match(str(name))
+            if match is None or not isinstance(checksum, str):
+                return None
+            ranges[int(match[1]), int(match[2])] = checksum
+        return {"key": state.get("key"), "chunks": ranges}
 
-    def _path(self, index: int) -> Path:
-        return self.folder / f"chunk-{index:06d}.npy"
+    def _path(self, start: int, end: int) -> Path:
+        return self.folder / f"chunk-{start:09d}-{end:09d}.npy"
 
-    def load(self, index: int, rows: int, dim: int) -> np.ndarray | None:
-        """Chunk ``index`` as (rows, dim) float32 if it is stored intact, else None."""
-        path, checksum = self._path(index), self._checksums.get(str(index))
+    def load(self, start: int, end: int, dim: int) -> np.ndarray | None:
+        """Rows ``start…end-1`` as (end-start, dim) float32 if stored intact, else None."""
+        path, checksum = self._path(start, end), self._checksums.get((start, end))
         if checksum is None or not path.is_file() or file_sha256(path) != checksum:
             return None
         try:
             block = np.load(path, allow_pickle=False)
         except (ValueError, OSError):
             return None
-        return block if block.shape == (rows, dim) and block.dtype == np.float32 else None
+        return block if block.shape == (end - start, dim) and block.dtype == np.float32 else None
 
-    def save(self, index: int, block: np.ndarray) -> None:
-        """Store chunk ``index`` (atomically), then record its checksum."""
+    def resumable(self, dim: int) -> list[tuple[int, int]]:
+        """The intact chunks that follow each other from row 0, in order: what a resumed run reuses."""
+        ranges: list[tuple[int, int]] = []
+        position = 0
+        for start, end in sorted(self._checksums):
+            if start != position:
+                continue
+            if self.load(start, end, dim) is None:
+                break
+            ranges.append((start, end))
+            position = end
+        return ranges
+
+    def save(self, start: int, block: np.ndarray) -> None:
+        """Store the rows of ``block`` as rows ``start…`` (atomically), then record the checksum."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        path = self._path(index)
+        end = start + len(block)
+        path = self._path(start, end)
         with atomic_path(path) as tmp, open(tmp, "wb") as handle:
             np.save(handle, np.ascontiguousarray(block, dtype=np.float32), allow_pickle=False)
-        self._checksums[str(index)] = file_sha256(path)
-        write_json(self.folder / self.STATE, {"key": self.key, "chunks": self._checksums})
+        self._checksums[start, end] = file_sha256(path)
+        chunks = {f"{a}-{b}": checksum for (a, b), checksum in sorted(self._checksums.items())}
+        write_json(self.folder / self.STATE, {"key": self.key, "chunks": chunks})
 
     def __len__(self) -> int:
         return len(self._checksums)
@@ -158,3 +185,6 @@ class ChunkStore:
         self._checksums = {}
         with contextlib.suppress(FileNotFoundError):
             shutil.rmtree(self.folder)
+
+
+_RANGE = re.compile(r"^(\d+)-(\d+)$")

@@ -1,9 +1,11 @@
 """Stage ``embed``: every frame of a run through an image encoder → ``RUN/descriptors.npz``.
 
 Images are decoded and resized in worker threads while the network runs on the previous batch.
-Finished chunks of ``checkpoint_frames`` frames go to ``RUN/.embed-partial/`` with their checksums,
-so an interrupted run resumes where it stopped; at the end the chunks are streamed into the NPZ
-(memory stays flat in the number of frames) and the partial folder is removed.
+Every ``checkpoint_frames`` frames or ``checkpoint_seconds`` of work, whichever comes first, the
+finished rows go to ``RUN/.embed-partial/`` with their checksums, so an interrupted run resumes where
+it stopped and no kill loses more than that; at the end the chunks are streamed into the NPZ (memory
+stays flat in the number of frames) and the partial folder is removed (also by a later run that
+finds the descriptors already written).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import InputError, ShapeError
-from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest
+from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.descriptors import ChunkStore, write_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
@@ -98,10 +100,7 @@ def encode_images(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _chunks(count: int, size: int) -> list[tuple[int, int]]:
-    return [(start, min(start + size, count)) for start in range(0, count, size)]
-
-
+@locks_output("out_dir", "run_dir")
 def run(
     conf: EmbedConfig,
     run_dir: Path,
@@ -148,6 +147,7 @@ def run(
     inputs = {FRAMES.name: frames_manifest.sha256}
     path = DESCRIPTORS.path(out_dir)
     if not overwrite and is_fresh(path, config, inputs, DESCRIPTORS.schema_version):
+        ChunkStore(out_dir / PARTIAL_DIR, {}).clear()  # a kill after the final write left it
         report(count, count, "up to date")
         manifest = read_manifest(path, DESCRIPTORS.name, DESCRIPTORS.schema_version)
         dim = int(manifest.extra.get("dim", 0))
@@ -157,32 +157,32 @@ def run(
     if encoder is None:
         encoder = load_encoder(conf.encoder, short_side_px=conf.short_side_px)
     dim = encoder.dim
-    chunks = _chunks(count, conf.checkpoint_frames)
-    store = ChunkStore(out_dir / PARTIAL_DIR, {
-        "config": config, "inputs": inputs, "frames": count, "dim": dim, "checkpoint_frames": conf.checkpoint_frames,
-    })
+    store = ChunkStore(out_dir / PARTIAL_DIR, {"config": config, "inputs": inputs, "frames": count, "dim": dim})
     if overwrite:
         store.clear()
-    todo = [k for k, (a, b) in enumerate(chunks) if store.load(k, b - a, dim) is None]
-    resumed = count - sum(chunks[k][1] - chunks[k][0] for k in todo)
+    chunks = store.resumable(dim)
+    resumed = chunks[-1][1] if chunks else 0
     encoded = 0
     encode_started = time.perf_counter()
     report(resumed, count, "resuming" if resumed else "")
-    for k in todo:
-        start, end = chunks[k]
-        blocks = []
-        for block in encode_images(encoder, paths[start:end], batch_size=conf.batch_size, workers=conf.workers):
-            blocks.append(block)
-            encoded += len(block)
-            rate = encoded / max(time.perf_counter() - encode_started, 1e-9)
-            report(resumed + encoded, count, f"{rate:.1f} frames/s")
-        store.save(k, np.concatenate(blocks))
+    chunk_start, chunk_started, blocks = resumed, time.monotonic(), []
+    for block in encode_images(encoder, paths[resumed:], batch_size=conf.batch_size, workers=conf.workers):
+        blocks.append(block)
+        encoded += len(block)
+        position = resumed + encoded
+        if (position - chunk_start >= conf.checkpoint_frames or position == count
+                or time.monotonic() - chunk_started >= conf.checkpoint_seconds):
+            store.save(chunk_start, np.concatenate(blocks))
+            chunks.append((chunk_start, position))
+            chunk_start, chunk_started, blocks = position, time.monotonic(), []
+        rate = encoded / max(time.perf_counter() - encode_started, 1e-9)
+        report(position, count, f"{rate:.1f} frames/s")
 
     def merged() -> Iterator[np.ndarray]:
-        for k, (a, b) in enumerate(chunks):
-            block = store.load(k, b - a, dim)
+        for start, end in chunks:
+            block = store.load(start, end, dim)
             if block is None:
-                raise InputError(f"{store.folder}: chunk {k} changed while embedding; rerun vtslam embed")
+                raise InputError(f"{store.folder}: chunk {start}-{end} changed while embedding; rerun vtslam embed")
             yield block
 
     extra = {

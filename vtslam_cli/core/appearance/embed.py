@@ -56,6 +56,7 @@ class EmbedConfig:
         batch_size: images per forward pass.
         workers: threads decoding and resizing images while the network runs (0: decode in line).
         checkpoint_frames: frames per resumable chunk written to ``RUN/.embed-partial/``.
+        checkpoint_seconds: a chunk is also written after this much work, so a kill loses at most that.
     """
 
     encoder: str = "efficientnet-lite0-spp"
@@ -63,6 +64,7 @@ class EmbedConfig:
     batch_size: int = 16
     workers: int = 2
     checkpoint_frames: int = 512
+    checkpoint_seconds: float = 30.0
 
     def __post_init__(self) -> None:
         if not self.encoder:
@@ -71,6 +73,8 @@ class EmbedConfig:
             value = getattr(self, name)
             if value < low:
                 raise ConfigError(f"embed.{name} must be at least {low}, got {value}")
+        if not self.checkpoint_seconds > 0:
+            raise ConfigError(f"embed.checkpoint_seconds must be positive, got {self.checkpoint_seconds}")
 
 
 def l2_normalise(vectors: np.ndarray) -> np.ndarray:
