@@ -75,3 +75,25 @@ def test_cli_writer_refused_while_reader_runs(tmp_path: Path, capsys: pytest.Cap
         assert len(read_frames(tmp_path / "run")[0]) == 6  # a reader takes no lock
     finally:
         holder.communicate("")
+
+
+def test_vtslam_run_holds_the_lock_between_its_steps(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second ``vtslam run`` must not slip in between two steps of the first (it did: each step locked alone)."""
+    from vtslam_cli.io.config import load_config
+    from vtslam_cli.stages import frames as frames_stage
+    from vtslam_cli.stages import pipeline
+    from vtslam_cli.stages.pipeline import Step
+
+    seen: list[int | None] = []
+    real = frames_stage.run
+
+    def frames_then_look(*args: object, **kwargs: object) -> object:
+        out = real(*args, **kwargs)  # type: ignore[arg-type]
+        lock = tmp_path / "run" / LOCK_FILE
+        seen.append(json.loads(lock.read_text())["pid"] if lock.exists() else None)
+        return out
+
+    monkeypatch.setattr(frames_stage, "run", frames_then_look)
+    pipeline.run(load_config(), make_cold(tmp_path / "seq"), tmp_path / "run", until=Step.FRAMES)
+    assert seen == [os.getpid()]
+    assert not (tmp_path / "run" / LOCK_FILE).exists()

@@ -18,6 +18,7 @@ from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
+from vtslam_cli.io.artefacts import locks_output
 from vtslam_cli.io.config import section
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage
@@ -51,6 +52,7 @@ class StepReport:
     summary: str
 
 
+@locks_output("out_dir")
 def run(
     config: Mapping[str, Mapping[str, Any]],
     dataset: Path,
