@@ -140,14 +140,17 @@ train:
   # autoencoder (the same latent plus a transposed-convolution decoder; loss adds image reconstruction).
   head: cnn
   # true: train the head only, on backbone features cached once per sequence (minutes on a CPU);
-  # false: fine-tune the backbone too, at lr_backbone (thesis setting; hours on a CPU).
-  frozen_backbone: false
+  # false: fine-tune the backbone too, at lr_backbone (thesis setting; hours on a CPU; --fine-tune).
+  frozen_backbone: true
   # Short side (pixels) images are resized to before the backbone; the aspect ratio is kept.
   input_short_side_px: 224
   # Training epochs (thesis Table III: 60).
   epochs: 60
   # Frames per optimiser step (thesis: 128).
   batch_size: 128
+  # Frames per forward/backward pass: a step accumulates the gradients of its micro-batches, so memory
+  # is bounded by this, not by batch_size (fine-tuning at 224 px: about 0.1 GB per frame).
+  micro_batch_size: 16
   # Adam learning rate of the head (thesis: 1e-3).
   lr_head: 1.0e-3
   # Adam learning rate of the backbone when it is fine-tuned (thesis: 1e-5).

@@ -70,3 +70,13 @@ def test_bad_input_one_line_exit_2_nothing_written(
 def test_help(capsys: pytest.CaptureFixture[str]) -> None:
     result = run_cli(capsys, ["train", "--help"])
     assert result.code == 0 and "--frozen-backbone" in result.out and "--val" in result.out
+
+
+@pytest.mark.parametrize(("flag", "frozen"), [(None, True), ("--fine-tune", False)])
+def test_the_backbone_is_frozen_unless_fine_tuning_is_asked_for(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], rooms: dict[str, Path], flag: str | None, frozen: bool
+) -> None:
+    given = [a for a in args(rooms, tmp_path / "model", "--json", "--epochs", "2") if a != "--frozen-backbone"]
+    result = run_cli(capsys, [*given, *([flag] if flag else [])])
+    assert result.code == 0, result.err
+    assert json.loads(result.out)["frozen_backbone"] is frozen

@@ -1,4 +1,5 @@
 import dataclasses
+import itertools
 from pathlib import Path
 
 import cv2
@@ -153,3 +154,44 @@ def test_export_traces_any_batch_size(tmp_path: Path, sequences: dict) -> None:
         out = loaded(torch.randn(b, 3, 12, 16))
         assert out.shape == (b, 32)
         assert torch.allclose(out.norm(dim=1), torch.ones(b), atol=1e-5)
+
+
+class TestMicroBatches:
+    def test_steps_split_into_micro_batches(self) -> None:
+        from vtslam_cli.models.training import micro_batches
+
+        pieces = micro_batches(np.arange(21), batch_size=8, micro_batch_size=3)
+        assert [len(p) for p, _, _ in pieces] == [3, 3, 2, 3, 3, 2, 3, 2]
+        assert [last for _, _, last in pieces] == [False, False, True, False, False, True, False, True]
+        assert np.array_equal(np.concatenate([p for p, _, _ in pieces]), np.arange(21))
+        shares = [share for _, share, _ in pieces]
+        assert sum(shares[:3]) == pytest.approx(1) and sum(shares[6:]) == pytest.approx(1)
+
+    def test_accumulated_steps_train_as_one_full_batch(self, sequences: dict) -> None:
+        backbone = sequences["backbone"]
+        frames, labels = sequences["data"]["train"]
+        feats, thumbs = extract_features(backbone, [str(p) for p in frames.image_path], (12, 16), (8, 8))
+        data = FeatureData(feats, thumbs, labels)
+        heads = []
+        for micro in (16, 5):
+            conf = TrainConfig(epochs=3, batch_size=16, micro_batch_size=micro, lr_head=1e-2, descriptor_dim=16,
+                               dropout=0.0, seed=1)
+            torch.manual_seed(1)
+            head = build_head(HeadKind.CNN, 8, 3, descriptor_dim=16, dropout=0.0)
+            fit(head, data, data, conf)
+            heads.append(head.state_dict())
+        for name, p in heads[0].items():
+            assert torch.allclose(p, heads[1][name], atol=1e-5), name
+
+    def test_progress_names_the_epoch_and_the_loss(self, sequences: dict) -> None:
+        backbone = sequences["backbone"]
+        frames, labels = sequences["data"]["train"]
+        feats, thumbs = extract_features(backbone, [str(p) for p in frames.image_path], (12, 16), (8, 8))
+        data = FeatureData(feats, thumbs, labels)
+        notes: list[tuple[int, int | None, str]] = []
+        conf = TrainConfig(epochs=2, batch_size=8, micro_batch_size=4, descriptor_dim=16)
+        fit(build_head(HeadKind.CNN, 8, 3, descriptor_dim=16), data, data, conf,
+            progress=lambda done, total, note="": notes.append((done, total, note)))
+        assert notes[-1][:2] == (2 * 2 * len(data), 2 * 2 * len(data))  # frames of both passes of both epochs
+        assert notes[0][2].startswith("epoch 1/2") and "epoch 2/2" in notes[-1][2] and "loss" in notes[-1][2]
+        assert all(a[0] <= b[0] for a, b in itertools.pairwise(notes))

@@ -35,8 +35,9 @@ def train_command(
     head: Annotated[str | None, typer.Option("--head", help="cnn or autoencoder (sets train.head).")] = None,
     backbone: Annotated[str | None, typer.Option("--backbone", help="efficientnet-lite0 or torchscript:PATH "
                                                                     "(sets train.backbone).")] = None,
-    frozen_backbone: Annotated[bool, typer.Option("--frozen-backbone", help="Train the head only, on backbone "
-                                                  "features cached once (sets train.frozen_backbone).")] = False,
+    frozen_backbone: Annotated[bool | None, typer.Option(
+        "--frozen-backbone/--fine-tune", help="Train the head only, on backbone features cached once (the "
+        "default: minutes), or fine-tune the backbone too (hours on a CPU); sets train.frozen_backbone.")] = None,
     epochs: Annotated[int | None, typer.Option("--epochs", help="Sets train.epochs.")] = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
@@ -55,8 +56,8 @@ def train_command(
 
     shortcuts = [f"train.{key}={value}" for key, value in
                  (("head", head), ("backbone", backbone), ("epochs", epochs)) if value is not None]
-    if frozen_backbone:
-        shortcuts.append("train.frozen_backbone=true")
+    if frozen_backbone is not None:
+        shortcuts.append(f"train.frozen_backbone={str(frozen_backbone).lower()}")
     conf = section(resolve_config(config, [*shortcuts, *(overrides or [])]), "train", TrainConfig)
     with contextlib.ExitStack() as stack:
         bar: list[ProgressFn] = []

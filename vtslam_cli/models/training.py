@@ -257,7 +257,13 @@ def _batches(
     data: TrainingData, order: np.ndarray, batch_size: int
 ) -> Iterator[tuple[np.ndarray, torch.Tensor, torch.Tensor]]:
     """Batches ``(indices, inputs, thumbnails)`` of ``data`` in ``order``, the next loading meanwhile."""
-    chunks = [order[i : i + batch_size] for i in range(0, len(order), batch_size)]
+    return _chunk_batches(data, [order[i : i + batch_size] for i in range(0, len(order), batch_size)])
+
+
+def _chunk_batches(
+    data: TrainingData, chunks: Sequence[np.ndarray]
+) -> Iterator[tuple[np.ndarray, torch.Tensor, torch.Tensor]]:
+    """``(indices, inputs, thumbnails)`` of each chunk of frame indices, the next loading meanwhile."""
     jobs = [functools.partial(data.batch, chunk) for chunk in chunks]
     for chunk, (inputs, thumbs) in zip(chunks, _prefetched(jobs), strict=True):
         yield chunk, inputs, thumbs
@@ -342,6 +348,21 @@ class _Totals:
         return self.loss / n, self.cross_entropy / n, self.reconstruction / n, self.correct / n
 
 
+def micro_batches(order: np.ndarray, batch_size: int, micro_batch_size: int) -> list[tuple[np.ndarray, float, bool]]:
+    """Split ``order`` into optimiser steps of ``batch_size`` frames and those into micro-batches.
+
+    Returns ``(frames, share of its step, last of its step)`` per micro-batch: memory is bounded by
+    the micro-batch, whatever the batch, as a step's gradient is accumulated over its micro-batches.
+    """
+    micro = max(1, min(micro_batch_size, batch_size))
+    out: list[tuple[np.ndarray, float, bool]] = []
+    for start in range(0, len(order), batch_size):
+        step = order[start : start + batch_size]
+        pieces = [step[i : i + micro] for i in range(0, len(step), micro)]
+        out.extend((piece, len(piece) / len(step), k == len(pieces) - 1) for k, piece in enumerate(pieces))
+    return out
+
+
 def _run_epoch(
     head: CnnHead,
     backbone: nn.Module | None,
@@ -349,23 +370,36 @@ def _run_epoch(
     order: np.ndarray,
     conf: TrainConfig,
     optimiser: torch.optim.Optimizer | None,
+    on_frames: Callable[[int], None] = lambda frames: None,
 ) -> tuple[float, float, float, float]:
-    """One pass over ``data`` in ``order``; trains when an optimiser is given, else evaluates."""
+    """One pass over ``data`` in ``order``; trains when an optimiser is given, else evaluates.
+
+    Each optimiser step sees ``conf.batch_size`` frames, fed ``conf.micro_batch_size`` at a time with
+    their gradients accumulated (each micro-batch's mean loss weighted by its share of the step).
+    ``on_frames`` is told how many frames each micro-batch held.
+    """
     training = optimiser is not None
     head.train(training)
     if backbone is not None:
         backbone.train(training)
     totals = _Totals()
+    pieces = micro_batches(order, conf.batch_size, conf.micro_batch_size)
+    first = True
     with torch.set_grad_enabled(training):
-        for chunk, inputs, thumbs in _batches(data, order, conf.batch_size):
+        for (chunk, inputs, thumbs), (_, share, last) in zip(_chunk_batches(data, [c for c, _, _ in pieces]),
+                                                             pieces, strict=True):
             features = backbone(inputs) if backbone is not None else inputs
             labels = torch.from_numpy(data.labels[chunk])
             loss = head_loss(head, features, labels, thumbs, conf.recon_weight)
             if optimiser is not None:
-                optimiser.zero_grad(set_to_none=True)
-                loss.total.backward()
-                optimiser.step()
+                if first:
+                    optimiser.zero_grad(set_to_none=True)
+                (loss.total * share if share != 1.0 else loss.total).backward()
+                first = last
+                if last:
+                    optimiser.step()
             totals.add(float(loss.total.detach()), loss.cross_entropy, loss.reconstruction, loss.correct, len(chunk))
+            on_frames(len(chunk))
     return totals.means()
 
 
@@ -386,7 +420,8 @@ def fit(
         val: validation frames of the same kind, evaluated after every epoch.
         conf: learning rates, schedule, epochs, batch size, seed, reconstruction weight.
         backbone: the backbone to fine-tune at ``conf.lr_backbone``; None trains the head alone.
-        progress: called after each epoch with a note of its losses and accuracies.
+        progress: ``progress(frames done, frames of all epochs, note)`` after every micro-batch; the note
+            names the epoch and the last epoch's losses and accuracies (the bar shows the time left).
 
     Returns:
         The per-epoch history. With ``conf.restore_best`` the modules end with the weights of the
@@ -406,19 +441,28 @@ def fit(
     best: tuple[float, int, list[dict[str, torch.Tensor]]] | None = None
     history: list[EpochRecord] = []
     val_order = np.arange(len(val))
+    total_frames = conf.epochs * (len(train) + len(val))
+    seen = {"frames": 0, "note": f"epoch 1/{conf.epochs}"}
+
+    def on_frames(frames: int) -> None:
+        seen["frames"] += frames
+        progress(int(seen["frames"]), total_frames, str(seen["note"]))
+
     for epoch in range(1, conf.epochs + 1):
         start = time.perf_counter()
         lr = float(optimiser.param_groups[0]["lr"])
         order = torch.randperm(len(train), generator=generator).numpy()
-        train_means = _run_epoch(head, backbone, train, order, conf, optimiser)
+        train_means = _run_epoch(head, backbone, train, order, conf, optimiser, on_frames)
         scheduler.step()
-        val_means = _run_epoch(head, backbone, val, val_order, conf, None)
+        val_means = _run_epoch(head, backbone, val, val_order, conf, None, on_frames)
         record = EpochRecord(epoch, lr, *train_means, *val_means, time.perf_counter() - start)
         history.append(record)
         if best is None or record.val_loss < best[0]:
             best = (record.val_loss, epoch, [copy.deepcopy(m.state_dict()) for m in modules])
-        progress(epoch, conf.epochs, f"loss {record.train_loss:.3f} acc {record.train_accuracy:.2f} | "
-                                     f"val loss {record.val_loss:.3f} acc {record.val_accuracy:.2f}")
+        seen["note"] = (f"epoch {min(epoch + 1, conf.epochs)}/{conf.epochs} · last: loss {record.train_loss:.3f} "
+                        f"acc {record.train_accuracy:.2f} | val loss {record.val_loss:.3f} "
+                        f"acc {record.val_accuracy:.2f}")
+        progress(int(seen["frames"]), total_frames, str(seen["note"]))
     kept = conf.epochs
     if conf.restore_best and best is not None:
         for module, state in zip(modules, best[2], strict=True):

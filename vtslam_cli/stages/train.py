@@ -395,7 +395,7 @@ def run(
                           dropout=conf.dropout, recon_size=conf.recon_size)
         trained_backbone = None if conf.frozen_backbone else backbone.module
         result = fit(head, data[Role.TRAIN], data[Role.VAL], conf, backbone=trained_backbone, progress=progress)
-    probabilities = predict(head, data[Role.TEST], backbone=trained_backbone, batch_size=conf.batch_size)
+    probabilities = predict(head, data[Role.TEST], backbone=trained_backbone, batch_size=conf.micro_batch_size)
     predicted = probabilities.argmax(axis=1)
     truth = data[Role.TEST].labels
     matrix = confusion_matrix(truth, predicted, len(seqs.classes))

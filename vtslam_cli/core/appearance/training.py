@@ -47,7 +47,8 @@ class Role(str, enum.Enum):
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Section ``train:`` — thesis Table III defaults (Adam, StepLR 15/0.2, batch 128, 60 epochs).
+    """Section ``train:`` — thesis Table III defaults (Adam, StepLR 15/0.2, batch 128, 60 epochs), on a frozen
+    backbone by default (minutes on a CPU; the thesis fine-tuned it, ``frozen_backbone: false``).
 
     Attributes:
         backbone: encoder name giving pooled features (``efficientnet-lite0``, ``torchscript:PATH``).
@@ -57,6 +58,8 @@ class TrainConfig:
             (aspect ratio kept) before the backbone.
         epochs: training epochs.
         batch_size: frames per optimiser step.
+        micro_batch_size: frames per forward/backward pass; a step's gradient is accumulated over its
+            micro-batches, so memory is bounded by this, whatever ``batch_size`` is.
         lr_head: Adam learning rate of the head.
         lr_backbone: Adam learning rate of the backbone when it is not frozen.
         lr_step_epochs: StepLR period in epochs.
@@ -76,10 +79,11 @@ class TrainConfig:
 
     backbone: str = "efficientnet-lite0"
     head: HeadKind = HeadKind.CNN
-    frozen_backbone: bool = False
+    frozen_backbone: bool = True
     input_short_side_px: int = 224
     epochs: int = 60
     batch_size: int = 128
+    micro_batch_size: int = 16
     lr_head: float = 1e-3
     lr_backbone: float = 1e-5
     lr_step_epochs: int = 15
@@ -96,7 +100,8 @@ class TrainConfig:
     test_sequences: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        positive = ("input_short_side_px", "epochs", "batch_size", "lr_step_epochs", "descriptor_dim", "workers")
+        positive = ("input_short_side_px", "epochs", "batch_size", "micro_batch_size", "lr_step_epochs",
+                    "descriptor_dim", "workers")
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be at least 1, got {getattr(self, name)}")
