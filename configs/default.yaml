@@ -13,7 +13,7 @@ embed:
   encoder: efficientnet-lite0-spp
   # Short side (px) images are resized to, aspect ratio kept (trained: models use their own input size).
   short_side_px: 256
-  # Images per forward pass.
+  # Images decoded per job (the network always runs 8 at a time, so results do not depend on this).
   batch_size: 16
   # Threads decoding and resizing images while the network runs (0: decode in line).
   workers: 2

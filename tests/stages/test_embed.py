@@ -169,3 +169,12 @@ def test_partial_state_left_by_a_kill_after_the_final_write_goes_with_the_next_r
     (tmp_path / ".descriptors.npz.tmp-999999999").write_bytes(b"half")
     assert embed_stage.run(CONF, run_dir, tmp_path).skipped
     assert not leftover.exists()
+
+
+def test_descriptors_are_byte_identical_across_batch_sizes_and_workers(run_dir: Path, tmp_path: Path) -> None:
+    """They were not: batch 1 and batch 2 gave rows 1e-7 apart (kernels chosen by batch size)."""
+    outs = []
+    for k, (batch, workers) in enumerate(((1, 0), (2, 2), (3, 1), (16, 3))):
+        embed_stage.run(dataclasses.replace(CONF, batch_size=batch, workers=workers), run_dir, tmp_path / f"{k}")
+        outs.append(read_descriptors(tmp_path / f"{k}").descriptors.tobytes())
+    assert all(out == outs[0] for out in outs[1:])

@@ -53,14 +53,24 @@ def _load(encoder: Encoder, path: str) -> np.ndarray:
     return encoder.preprocess(read_image_bgr(path))
 
 
+#: Images per forward pass, whatever ``embed.batch_size`` is: a network's output for an image moves in
+#: its last bits with the size of the batch it ran in (1e-7, oneDNN picks kernels by batch size), so
+#: every pass holds exactly this many (a short one padded) and descriptors are byte-identical across
+#: batch sizes, worker counts and a resume that starts mid-way.
+FORWARD_ROWS = 8
+
+
 def _forward_grouped(encoder: Encoder, inputs: Sequence[np.ndarray]) -> np.ndarray:
-    """Encode a batch whose images may differ in size: one forward pass per input shape, order kept."""
+    """Encode a batch whose images may differ in size: passes of ``FORWARD_ROWS`` images of one shape, order kept."""
     groups: dict[tuple[int, ...], list[int]] = collections.defaultdict(list)
     for i, array in enumerate(inputs):
         groups[array.shape].append(i)
     out = np.empty((len(inputs), encoder.dim), np.float32)
     for members in groups.values():
-        out[members] = encoder.forward(np.stack([inputs[i] for i in members]))
+        for start in range(0, len(members), FORWARD_ROWS):
+            rows = members[start : start + FORWARD_ROWS]
+            padded = [inputs[i] for i in rows] + [inputs[rows[0]]] * (FORWARD_ROWS - len(rows))
+            out[rows] = encoder.forward(np.stack(padded))[: len(rows)]
     return out
 
 

@@ -53,7 +53,8 @@ class EmbedConfig:
             ``torchscript:PATH``, ``trained:DIR``).
         short_side_px: images are resized, aspect ratio kept, so that their short side has this many
             pixels (``trained:`` models use the input size they were trained at instead).
-        batch_size: images per forward pass.
+        batch_size: images decoded per job (the network runs ``FORWARD_ROWS`` = 8 at a time, so the
+            descriptors do not depend on it).
         workers: threads decoding and resizing images while the network runs (0: decode in line).
         checkpoint_frames: frames per resumable chunk written to ``RUN/.embed-partial/``.
         checkpoint_seconds: a chunk is also written after this much work, so a kill loses at most that.
