@@ -132,3 +132,11 @@ def test_cli_embed_partial_state_not_utf8_then_overwrite(tmp_path: Path, capsys:
     result = run_cli(capsys, args)
     assert result.code == 0, result.err
     assert not partial.exists()
+
+
+def test_numpys_short_write_on_a_full_disk_is_a_full_disk(tmp_path: Path) -> None:
+    """``np.save`` on a full disk raises an OSError with no errno: '43008 requested and 30688 written'."""
+    full = pytest.raises(ArtefactError, match=r"c\.npy: cannot write c\.npy \(No space left on device\); free some")
+    with full, atomic_path(tmp_path / "c.npy"):
+        raise OSError("43008 requested and 30688 written")
+    assert list(tmp_path.iterdir()) == []

@@ -33,12 +33,20 @@ _HINTS = {
 _ARROW_ERRNO = re.compile(r"\[errno (\d+)\]")
 
 
+#: numpy's message when a file took fewer bytes than written to it, which only a full disk does.
+_SHORT_WRITE = re.compile(r"^\d+ requested and \d+ written$")
+
+
 def errno_of(exc: OSError) -> int | None:
-    """The errno of ``exc``; pyarrow's OSErrors carry it only in their message (``… [errno 28] …``)."""
+    """The errno of ``exc``; pyarrow's OSErrors carry it only in their message (``… [errno 28] …``), and
+    numpy's short write (``43008 requested and 30688 written``, what ``np.save`` says on a full disk) none.
+    """
     if exc.errno is not None:
         return exc.errno
     match = _ARROW_ERRNO.search(str(exc))
-    return int(match[1]) if match else None
+    if match:
+        return int(match[1])
+    return errno.ENOSPC if _SHORT_WRITE.match(str(exc)) else None
 
 
 def is_write_error(exc: OSError) -> bool:
