@@ -177,3 +177,27 @@ def test_trained_dir_is_an_encoder(tmp_path: Path, rooms: dict[str, Path]) -> No
     descriptors = encoder.forward(batch)
     assert descriptors.shape == (5, 1024)
     assert np.allclose(np.linalg.norm(descriptors, axis=1), 1.0, atol=1e-5)
+
+
+def test_a_training_the_memory_cannot_hold_is_refused_before_it_starts(
+    tmp_path: Path, rooms: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from vtslam_cli.io import resources
+
+    monkeypatch.setattr(resources, "available_memory_bytes", lambda: 512 * 1024**2)
+    conf = conf_for(rooms, frozen_backbone=False, micro_batch_size=4)
+    with pytest.raises(InputError, match=r"vtslam train \(fine-tuning, micro-batches of 4, 16x12 px\) needs about "
+                                         r"1\.0 GB of memory and this machine has 0\.5 GB free; lower"):
+        train_stage.run(conf, [rooms["seq1"]], tmp_path / "m", val=[rooms["seq2"]], test=[rooms["seq3"]])
+    assert not (tmp_path / "m").exists()
+
+
+def test_memory_estimate_is_bounded_by_the_micro_batch_not_the_batch() -> None:
+    from vtslam_cli.core.appearance.training import peak_memory_bytes
+
+    fine = TrainConfig(frozen_backbone=False)
+    estimate = peak_memory_bytes(fine, (224, 299), 900)
+    assert estimate == peak_memory_bytes(dataclasses.replace(fine, batch_size=4096), (224, 299), 900)
+    assert 2.0 < estimate / 1024**3 < 4.0  # bench: 2.69 GB measured
+    assert peak_memory_bytes(dataclasses.replace(fine, micro_batch_size=128), (224, 299), 900) > 12 * 1024**3
+    assert peak_memory_bytes(TrainConfig(), (224, 299), 900) < estimate

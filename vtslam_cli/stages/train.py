@@ -33,6 +33,7 @@ from vtslam_cli.core.appearance.training import (
     class_index,
     class_metrics,
     confusion_matrix,
+    peak_memory_bytes,
 )
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -48,6 +49,7 @@ from vtslam_cli.io.artefacts import (
     write_table,
 )
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import TRAIN_CONFUSION, TRAIN_EPOCHS, TRAIN_FEATURES, TRAIN_PREDICTIONS, TRAINED_MODEL
 from vtslam_cli.models.heads import CnnHead, build_head
 from vtslam_cli.models.training import (
@@ -336,6 +338,15 @@ def _write_model(model_path: Path, common: dict[str, Any], conf: TrainConfig, ba
     )
 
 
+def _check_memory(conf: TrainConfig, seqs: _Sequences, input_size: tuple[int, int]) -> None:
+    """Refuse in one line, before the backbone loads, a training the machine's free memory cannot hold."""
+    frames = sum(len(seqs.frames[ref.name].image_path) for group in seqs.groups.values() for ref in group)
+    mode = "frozen backbone" if conf.frozen_backbone else f"fine-tuning, micro-batches of {conf.micro_batch_size}"
+    check_memory(peak_memory_bytes(conf, input_size, frames),
+                 f"vtslam train ({mode}, {input_size[1]}x{input_size[0]} px)",
+                 "lower train.micro_batch_size or train.input_short_side_px")
+
+
 @locks_output("out_dir")
 def run(
     conf: TrainConfig,
@@ -382,6 +393,7 @@ def run(
     cache_dir = Path(conf.feature_cache_dir) if conf.feature_cache_dir else out_dir / "features"
     first = read_image(str(seqs.frames[seqs.groups[Role.TRAIN][0].name].image_path[0]))
     input_size = input_size_for(first.shape[:2], conf.input_short_side_px)
+    _check_memory(conf, seqs, input_size)
     backbone = load_backbone(conf.backbone, input_size)
     for parameter in backbone.module.parameters():
         parameter.requires_grad_(not conf.frozen_backbone)

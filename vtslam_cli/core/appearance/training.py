@@ -25,6 +25,7 @@ __all__ = [
     "class_index",
     "class_metrics",
     "confusion_matrix",
+    "peak_memory_bytes",
 ]
 
 
@@ -225,3 +226,25 @@ def class_metrics(matrix: np.ndarray, classes: Sequence[str]) -> ClassMetrics:
 def class_index(labels: Sequence[str], classes: Mapping[str, int]) -> np.ndarray:
     """Class indices of ``labels``; -1 for a label that is not one of ``classes``."""
     return np.array([classes.get(label, -1) for label in labels], dtype=np.int64)
+
+
+#: Calibration of :func:`peak_memory_bytes`, from ``make bench`` (tests/bench/bench_train_memory.py): 1.56 GB
+#: peak frozen, 2.69 GB fine-tuning at micro-batch 16, efficientnet-lite0 at 224x299 px.
+_BASE_BYTES = 1.0 * 1024**3  # torch, the backbone, the optimiser state
+_TRAIN_BYTES_PER_PIXEL = 1_700  # one frame's activations kept for the backward pass, per input pixel
+_INFER_BYTES_PER_PIXEL = 300  # the same in a forward pass without gradients
+_FEATURE_BATCH = 32  # images per backbone pass when caching features (stages.train)
+
+
+def peak_memory_bytes(conf: TrainConfig, input_hw: tuple[int, int], frames: int, feature_dim: int = 1280) -> int:
+    """Estimated peak resident memory of training ``frames`` frames of ``input_hw`` pixels with ``conf``.
+
+    Fine-tuning keeps one micro-batch's activations for the backward pass; a frozen backbone runs
+    inference batches and keeps the cached features and thumbnails. ``batch_size`` does not enter:
+    a step accumulates its micro-batches.
+    """
+    pixels = input_hw[0] * input_hw[1]
+    if conf.frozen_backbone:
+        cache = frames * (feature_dim * 4 + 3 * conf.recon_size[0] * conf.recon_size[1])
+        return int(_BASE_BYTES + _FEATURE_BATCH * pixels * _INFER_BYTES_PER_PIXEL + cache)
+    return int(_BASE_BYTES + conf.micro_batch_size * pixels * _TRAIN_BYTES_PER_PIXEL)
