@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from tests.synthetic_rooms import make_labelled_sequence
+from tests.support.synthetic_rooms import make_labelled_sequence
 
 TARGET_GB = 4.0
 FRAMES_PER_ROOM = 50  # 3 rooms: 150 frames, more than one 128-frame batch

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.io.test_datasets import cold_name, make_cold
+from tests.support.datasets import cold_name, make_cold
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.datasets import read_dataset
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
-from tests.io.test_datasets import make_cold
+from tests.support.datasets import make_cold
+from tests.support.helpers import run_cli
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import LOCK_FILE, folder_lock
 from vtslam_cli.io.frames_table import read_frames

@@ -2,15 +2,15 @@
 
 ``make test`` runs a short variant (3 kills, a colour encoder); the issue's acceptance run (20 kills,
 the default CNN encoder) is marked slow: ``pytest -m slow tests/reliability/test_kill_harness.py``,
-or ``python -m tests.reliability.kill_harness`` for a report per kill.
+or ``python -m tests.support.kill_harness`` for a report per kill.
 """
 
 from pathlib import Path
 
 import pytest
 
-from tests.helpers import run_cli
-from tests.reliability.kill_harness import folder_digest, harness
+from tests.support.helpers import run_cli
+from tests.support.kill_harness import folder_digest, harness
 
 SETS = ["--set", "label.detector=groundtruth", "--set", "embed.checkpoint_frames=4"]
 
@@ -36,7 +36,7 @@ def test_folder_digest_sees_a_leftover(tmp_path: Path) -> None:
 def test_killed_runs_rerun_to_the_uninterrupted_result(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     dataset = _render(capsys, tmp_path / "office", 24)
     _, outcomes = harness(dataset, tmp_path / "work", kills=3, seed=1,
-                          extra_args=[*SETS, "--set", "embed.encoder=colour-logchroma"])
+                          extra_args=[*SETS, "--set", "embed.encoder=colour-logchroma", "--set", "segment.window=8"])
     _check(outcomes)
 
 

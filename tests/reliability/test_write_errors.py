@@ -9,8 +9,8 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from tests.helpers import run_cli
-from tests.io.test_datasets import make_cold
+from tests.support.datasets import make_cold
+from tests.support.helpers import run_cli
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io import artefacts
 from vtslam_cli.io.artefacts import atomic_path, check_writable, read_manifest, write_arrays, write_table

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -21,13 +19,13 @@ from vtslam_cli.cli.app import (
     app,
     console,
     evaluate_app,
+    flag_overrides,
+    lazy_progress_bar,
     plot_app,
     print_json,
-    progress_bar,
     resolve_config,
 )
-from vtslam_cli.core.mapping.graph import Decision
-from vtslam_cli.core.progress import ProgressFn
+from vtslam_cli.core.mapping.graph import Decision, PoseFrame
 
 PosesOption = Annotated[
     str | None,
@@ -38,20 +36,6 @@ FloorplanOption = Annotated[
     Path | None,
     typer.Option("--floorplan", help="Floor-plan folder (map.png + map.yaml …); default: the dataset's own."),
 ]
-
-
-@contextlib.contextmanager
-def lazy_progress(description: str, *, enabled: bool) -> Iterator[ProgressFn]:
-    """A progress callback whose bar opens on the first report (refused input prints only its error)."""
-    with contextlib.ExitStack() as stack:
-        bar: list[ProgressFn] = []
-
-        def progress(done: int, total: int | None, note: str = "") -> None:
-            if not bar:
-                bar.append(stack.enter_context(progress_bar(description, enabled=enabled)))
-            bar[0](done, total, note)
-
-        yield progress
 
 
 def _fmt(value: float | None, digits: int = 3, unit: str = "") -> str:
@@ -72,12 +56,12 @@ def build_graph_command(
     """Turn segments into the topological map: loop closures from odometry and appearance, a GTSAM pose graph,
     rewiring. Writes nodes, edges, node descriptors, the decision log and the per-frame trajectory."""
     from vtslam_cli.core.mapping.graph_build import GraphConfig
-    from vtslam_cli.io.config import section
+    from vtslam_cli.io.config import stage_config
     from vtslam_cli.stages import build_graph as stage
 
-    extra = [f"graph.poses={poses}"] if poses is not None else []
-    conf = section(resolve_config(config, [*(overrides or []), *extra]), "graph", GraphConfig)
-    with lazy_progress("build-graph", enabled=not as_json) as progress:
+    extra = flag_overrides("graph", poses=poses)
+    conf = stage_config(resolve_config(config, [*(overrides or []), *extra]), GraphConfig)
+    with lazy_progress_bar("build-graph", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
     if as_json:
         print_json({"run": str(run_dir), "pose_frame": result.pose_frame.value, "segments": result.segments,
@@ -100,9 +84,9 @@ def explain_command(
 ) -> None:
     """Why a place did or did not close a loop: its segments' decisions with their numbers, and the later places
     that had it as a candidate but went elsewhere."""
-    from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages.explain import explain
 
-    why = stage.explain(run_dir, node)
+    why = explain(run_dir, node)
     graph = why.graph
     row = graph.index_of(node)
 
@@ -175,8 +159,9 @@ def plot_map_command(
                                                             "objects (needs vtslam label).")] = False,
 ) -> None:
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
+    from vtslam_cli.io.floorplan import recorded_floorplan
     from vtslam_cli.io.graph_store import read_graph, read_trajectory
-    from vtslam_cli.stages.build_graph import floorplan_for
+    from vtslam_cli.io.schemas import TRAJECTORY
     from vtslam_cli.viz.graph import save_map_figure
 
     graph = read_graph(run_dir)
@@ -187,7 +172,7 @@ def plot_map_command(
         semantic = load_semantic_map(run_dir)  # refuses labels of another graph
         labels = semantic.labels
     path = out or Path(run_dir) / "map.png"
-    if graph.pose_frame.value == "aligned":  # vtslam align: the recordings before fusion, the fused map after
+    if graph.pose_frame is PoseFrame.ALIGNED:  # vtslam align: the recordings before fusion, the fused map after
         from vtslam_cli.stages.align import alignment_view
         from vtslam_cli.viz.align import save_alignment_figure
 
@@ -196,8 +181,8 @@ def plot_map_command(
                               labels=labels)
         console.print(f"wrote {path}")
         return
-    trajectory = read_trajectory(run_dir) if (Path(run_dir) / "trajectory.parquet").exists() else None
-    plan = floorplan_for(run_dir, floorplan)
+    trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).exists() else None
+    plan = recorded_floorplan(run_dir, floorplan)
     save_map_figure(path, graph, trajectory=trajectory, floorplan=plan, labels=labels)
     console.print(f"wrote {path}")
 
@@ -210,9 +195,9 @@ def evaluate_map_command(
 ) -> None:
     """Rooms covered, purity, doorways, loop-closure P/R/F1 against ground-truth revisits, false merges, node ATE
     (raw vs optimised, SE(2)-aligned), edges through walls and map size."""
-    from vtslam_cli.stages import build_graph as stage
+    from vtslam_cli.stages.evaluate_map import evaluate
 
-    result = stage.evaluate(run_dir, floorplan)
+    result = evaluate(run_dir, floorplan)
     payload = result.as_dict()
     if as_json:
         print_json(payload)

@@ -156,6 +156,22 @@ def _read_groundtruth(root: Path, names: list[str]) -> tuple[np.ndarray | None, 
     return doorway, [list(objects_col[i] or []) for i in rows], [rooms_col[i] for i in rows]
 
 
+def _parse_cold_names(names: list[str], where: Path) -> list[tuple[float, float, float, float]]:
+    """(t, x, y, theta) of each COLD name; a name not in COLD form, or holding a NaN or infinity, is refused."""
+    parsed = []
+    bad = []
+    for name in names:
+        try:
+            parsed.append(parse_cold_name(name))
+        except ValueError:
+            bad.append(name)
+    if bad:
+        raise _malformed(bad, where)
+    for name, values in zip(names, parsed, strict=True):
+        _finite(values, f"{where}/{name}", "the name's t, x, y and a")
+    return parsed
+
+
 def _read_cold(root: Path) -> Frames:
     cam = root / "std_cam"
     places_file = root / "localization" / "places.lst"
@@ -171,17 +187,7 @@ def _read_cold(root: Path) -> Frames:
         paths = [None] * len(names)
     else:
         raise InputError(f"{root}: a COLD folder needs std_cam/ images or localization/places.lst")
-    parsed = []
-    bad = []
-    for name in names:
-        try:
-            parsed.append(parse_cold_name(name))
-        except ValueError:
-            bad.append(name)
-    if bad:
-        raise _malformed(bad, cam if cam.is_dir() else places_file)
-    for name, values in zip(names, parsed, strict=True):
-        _finite(values, f"{cam if cam.is_dir() else places_file}/{name}", "the name's t, x, y and a")
+    parsed = _parse_cold_names(names, cam if cam.is_dir() else places_file)
     order = np.argsort([p[0] for p in parsed], kind="stable")
     names = [names[i] for i in order]
     paths = [paths[i] for i in order]
@@ -244,7 +250,8 @@ def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[order, 0], data[order, 1:]
 
 
-def _read_generic(root: Path) -> Frames:
+# complexity: one branch per pose-file layout (poses.csv, TUM-style poses.txt), each with its own checks
+def _read_generic(root: Path) -> Frames:  # noqa: C901
     images_dir = root / "images" if (root / "images").is_dir() else root
     csv_file = root / "poses.csv"
     tum_file = next((root / n for n in ("poses.txt", "groundtruth.txt", "poses.tum") if (root / n).exists()), None)

@@ -110,8 +110,9 @@ def encode_images(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+# complexity: a stage's steps in order (inputs, skip, resume, encode, write), as STYLE.md's stages read
 @locks_output("out_dir", "run_dir")
-def run(
+def run(  # noqa: C901
     conf: EmbedConfig,
     run_dir: Path,
     out_dir: Path | None = None,

@@ -2,7 +2,7 @@
 
 Every rerun must exit 0 and leave a run folder equal to an uninterrupted run's: the same artefact
 files, byte for byte, and the same manifests but for their ``created`` time; no temporary, lock or
-partial state left behind. ``python -m tests.reliability.kill_harness DATASET WORK --kills 20 --seed 0
+partial state left behind. ``python -m tests.support.kill_harness DATASET WORK --kills 20 --seed 0
 [--set key=value …]`` prints one line per kill and exits 1 if any run differs; the tests call
 :func:`harness`.
 """
@@ -137,7 +137,7 @@ def harness(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tests.reliability.kill_harness", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m tests.support.kill_harness", description=__doc__)
     parser.add_argument("dataset", type=Path)
     parser.add_argument("work", type=Path, help="folder for the reference run and the killed runs (made fresh)")
     parser.add_argument("--kills", type=int, default=20)
