@@ -79,7 +79,7 @@ def test_plot_floorplan_needs_a_floorplan(tmp_path: Path, capsys: pytest.Capture
 
 def test_demo_runs_the_pipeline_on_the_office(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = ["demo", "-o", tmp_path / "demo", *SMALL, "--set", "simulate.frames=20", "--set", "simulate.width=64",
-            "--set", "simulate.height=48", "--set", "label.detector=groundtruth"]
+            "--set", "simulate.height=48", "--set", "label.detector=groundtruth", "--set", "segment.window=10"]
     result = run_cli(capsys, args)
     assert result.code == 0, result.err
     for name in ("office/groundtruth/frames.parquet", "run/frames.parquet", "run/descriptors.npz",
