@@ -13,12 +13,14 @@ embed:
   encoder: efficientnet-lite0-spp
   # Short side (px) images are resized to, aspect ratio kept (trained: models use their own input size).
   short_side_px: 256
-  # Images per forward pass.
+  # Images decoded per job (the network always runs 8 at a time, so results do not depend on this).
   batch_size: 16
   # Threads decoding and resizing images while the network runs (0: decode in line).
   workers: 2
   # Frames per resumable chunk kept in RUN/.embed-partial/ until the run completes.
   checkpoint_frames: 512
+  # ... and after this many seconds of work, whichever comes first (a kill loses at most this much).
+  checkpoint_seconds: 30.0
 
 vpr:
   # Frames matched together (SeqSLAM-style, past frames only); 1 matches single images.
@@ -150,14 +152,17 @@ train:
   # autoencoder (the same latent plus a transposed-convolution decoder; loss adds image reconstruction).
   head: cnn
   # true: train the head only, on backbone features cached once per sequence (minutes on a CPU);
-  # false: fine-tune the backbone too, at lr_backbone (thesis setting; hours on a CPU).
-  frozen_backbone: false
+  # false: fine-tune the backbone too, at lr_backbone (thesis setting; hours on a CPU; --fine-tune).
+  frozen_backbone: true
   # Short side (pixels) images are resized to before the backbone; the aspect ratio is kept.
   input_short_side_px: 224
   # Training epochs (thesis Table III: 60).
   epochs: 60
   # Frames per optimiser step (thesis: 128).
   batch_size: 128
+  # Frames per forward/backward pass: a step accumulates the gradients of its micro-batches, so memory
+  # is bounded by this, not by batch_size (fine-tuning at 224 px: about 0.1 GB per frame).
+  micro_batch_size: 16
   # Adam learning rate of the head (thesis: 1e-3).
   lr_head: 1.0e-3
   # Adam learning rate of the backbone when it is fine-tuned (thesis: 1e-5).

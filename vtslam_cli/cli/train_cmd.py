@@ -34,8 +34,9 @@ def train_command(
     head: Annotated[str | None, typer.Option("--head", help="cnn or autoencoder (sets train.head).")] = None,
     backbone: Annotated[str | None, typer.Option("--backbone", help="efficientnet-lite0 or torchscript:PATH "
                                                                     "(sets train.backbone).")] = None,
-    frozen_backbone: Annotated[bool, typer.Option("--frozen-backbone", help="Train the head only, on backbone "
-                                                  "features cached once (sets train.frozen_backbone).")] = False,
+    frozen_backbone: Annotated[bool | None, typer.Option(
+        "--frozen-backbone/--fine-tune", help="Train the head only, on backbone features cached once (the "
+        "default: minutes), or fine-tune the backbone too (hours on a CPU); sets train.frozen_backbone.")] = None,
     epochs: Annotated[int | None, typer.Option("--epochs", help="Sets train.epochs.")] = None,
     config: ConfigFiles = None,
     overrides: Overrides = None,
@@ -51,8 +52,7 @@ def train_command(
     from vtslam_cli.stages import train as train_stage
     from vtslam_cli.viz.train import CONFUSION_PNG, LEARNING_CURVE_PNG, write_figures
 
-    shortcuts = flag_overrides("train", head=head, backbone=backbone, epochs=epochs,
-                               frozen_backbone=True if frozen_backbone else None)
+    shortcuts = flag_overrides("train", head=head, backbone=backbone, epochs=epochs, frozen_backbone=frozen_backbone)
     conf = stage_config(resolve_config(config, [*shortcuts, *(overrides or [])]), TrainConfig)
     with lazy_progress_bar("train", enabled=not as_json) as progress:
         result = train_stage.run(conf, datasets, out, val=val or [], test=test or [], overwrite=overwrite,

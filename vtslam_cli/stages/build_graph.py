@@ -29,7 +29,7 @@ from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest
+from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
 from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import (
@@ -71,6 +71,9 @@ class BuildGraphOutputs:
 
 def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
     """The pose frame a build uses: ``auto`` picks odometry when the recording has it."""
+    broken_odometry = np.isfinite(frames.pose_odom).any() and not frames.has_odometry
+    if broken_odometry and source is not PoseSource.GT:
+        raise InputError("the recording's odometry is not finite at every frame; fix odom_scans/odom.tdf")
     if source is PoseSource.AUTO:
         if frames.has_odometry:
             return PoseFrame.ODOMETRY
@@ -131,6 +134,7 @@ def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[fl
     return yaw
 
 
+@locks_output("out_dir", "run_dir")
 def run(
     conf: GraphConfig,
     run_dir: Path,

@@ -1,9 +1,11 @@
 """Stage ``embed``: every frame of a run through an image encoder → ``RUN/descriptors.npz``.
 
 Images are decoded and resized in worker threads while the network runs on the previous batch.
-Finished chunks of ``checkpoint_frames`` frames go to ``RUN/.embed-partial/`` with their checksums,
-so an interrupted run resumes where it stopped; at the end the chunks are streamed into the NPZ
-(memory stays flat in the number of frames) and the partial folder is removed.
+Every ``checkpoint_frames`` frames or ``checkpoint_seconds`` of work, whichever comes first, the
+finished rows go to ``RUN/.embed-partial/`` with their checksums, so an interrupted run resumes where
+it stopped and no kill loses more than that; at the end the chunks are streamed into the NPZ (memory
+stays flat in the number of frames) and the partial folder is removed (also by a later run that
+finds the descriptors already written).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import InputError, ShapeError
-from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest
+from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.descriptors import ChunkStore, write_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
@@ -64,14 +66,24 @@ def _load(encoder: Encoder, path: str) -> np.ndarray:
     return encoder.preprocess(read_image_bgr(path))
 
 
+#: Images per forward pass, whatever ``embed.batch_size`` is: a network's output for an image moves in
+#: its last bits with the size of the batch it ran in (1e-7, oneDNN picks kernels by batch size), so
+#: every pass holds exactly this many (a short one padded) and descriptors are byte-identical across
+#: batch sizes, worker counts and a resume that starts mid-way.
+FORWARD_ROWS = 8
+
+
 def forward_grouped(encoder: Encoder, inputs: Sequence[np.ndarray]) -> np.ndarray:
-    """Encode a batch whose images may differ in size: one forward pass per input shape, order kept."""
+    """Encode a batch whose images may differ in size: passes of ``FORWARD_ROWS`` images of one shape, order kept."""
     groups: dict[tuple[int, ...], list[int]] = collections.defaultdict(list)
     for i, array in enumerate(inputs):
         groups[array.shape].append(i)
     out = np.empty((len(inputs), encoder.dim), np.float32)
     for members in groups.values():
-        out[members] = encoder.forward(np.stack([inputs[i] for i in members]))
+        for start in range(0, len(members), FORWARD_ROWS):
+            rows = members[start : start + FORWARD_ROWS]
+            padded = [inputs[i] for i in rows] + [inputs[rows[0]]] * (FORWARD_ROWS - len(rows))
+            out[rows] = encoder.forward(np.stack(padded))[: len(rows)]
     return out
 
 
@@ -112,7 +124,7 @@ def encode_images(
 
 
 def chunk_spans(count: int, size: int) -> list[tuple[int, int]]:
-    """The ``[start, end)`` frame spans of the resumable chunks (each encoded in batches from its start)."""
+    """``[start, end)`` spans of ``size`` frames: how the Ray executor lays out a recording's stream of batches."""
     return [(start, min(start + size, count)) for start in range(0, count, size)]
 
 
@@ -132,6 +144,7 @@ def up_to_date(conf: EmbedConfig, run_dir: Path, out_dir: Path | None = None) ->
 
 
 # complexity: a stage's steps in order (inputs, skip, resume, encode, write), as STYLE.md's stages read
+@locks_output("out_dir", "run_dir")
 def run(  # noqa: C901
     conf: EmbedConfig,
     run_dir: Path,
@@ -180,6 +193,7 @@ def run(  # noqa: C901
     config, inputs = _lineage(identity, frames_manifest.sha256)
     path = DESCRIPTORS.path(out_dir)
     if not overwrite and is_fresh(path, config, inputs, DESCRIPTORS.schema_version):
+        ChunkStore(out_dir / PARTIAL_DIR, {}).clear()  # a kill after the final write left it
         report(count, count, "up to date")
         manifest = read_manifest(path, DESCRIPTORS.name, DESCRIPTORS.schema_version)
         dim = int(manifest.extra.get("dim", 0))
@@ -194,34 +208,34 @@ def run(  # noqa: C901
         dim = encoder.dim
         loaded = encoder
 
-        def source(chunk: Sequence[str]) -> Iterator[np.ndarray]:
-            return encode_images(loaded, chunk, batch_size=conf.batch_size, workers=conf.workers)
-    chunks = chunk_spans(count, conf.checkpoint_frames)
-    store = ChunkStore(out_dir / PARTIAL_DIR, {
-        "config": config, "inputs": inputs, "frames": count, "dim": dim, "checkpoint_frames": conf.checkpoint_frames,
-    })
+        def source(todo: Sequence[str]) -> Iterator[np.ndarray]:
+            return encode_images(loaded, todo, batch_size=conf.batch_size, workers=conf.workers)
+    store = ChunkStore(out_dir / PARTIAL_DIR, {"config": config, "inputs": inputs, "frames": count, "dim": dim})
     if overwrite:
         store.clear()
-    todo = [k for k, (a, b) in enumerate(chunks) if store.load(k, b - a, dim) is None]
-    resumed = count - sum(chunks[k][1] - chunks[k][0] for k in todo)
+    chunks = store.resumable(dim)
+    resumed = chunks[-1][1] if chunks else 0
     encoded = 0
     encode_started = time.perf_counter()
     report(resumed, count, "resuming" if resumed else "")
-    for k in todo:
-        start, end = chunks[k]
-        blocks = []
-        for block in source(paths[start:end]):
-            blocks.append(block)
-            encoded += len(block)
-            rate = encoded / max(time.perf_counter() - encode_started, 1e-9)
-            report(resumed + encoded, count, f"{rate:.1f} frames/s")
-        store.save(k, np.concatenate(blocks))
+    chunk_start, chunk_started, blocks = resumed, time.monotonic(), []
+    for block in source(paths[resumed:]):
+        blocks.append(block)
+        encoded += len(block)
+        position = resumed + encoded
+        if (position - chunk_start >= conf.checkpoint_frames or position == count
+                or time.monotonic() - chunk_started >= conf.checkpoint_seconds):
+            store.save(chunk_start, np.concatenate(blocks))
+            chunks.append((chunk_start, position))
+            chunk_start, chunk_started, blocks = position, time.monotonic(), []
+        rate = encoded / max(time.perf_counter() - encode_started, 1e-9)
+        report(position, count, f"{rate:.1f} frames/s")
 
     def merged() -> Iterator[np.ndarray]:
-        for k, (a, b) in enumerate(chunks):
-            block = store.load(k, b - a, dim)
+        for start, end in chunks:
+            block = store.load(start, end, dim)
             if block is None:
-                raise InputError(f"{store.folder}: chunk {k} changed while embedding; rerun vtslam embed")
+                raise InputError(f"{store.folder}: chunk {start}-{end} changed while embedding; rerun vtslam embed")
             yield block
 
     extra = {

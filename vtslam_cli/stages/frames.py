@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from vtslam_cli.core.frames import FramesSummary, summarise
-from vtslam_cli.io.artefacts import is_fresh, write_table
+from vtslam_cli.io.artefacts import is_fresh, locks_output, write_table
 from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
 from vtslam_cli.io.frames_table import frames_to_table, read_frames
@@ -38,6 +38,7 @@ def _images_present(frames_paths: list[str | None]) -> bool:
     return all(p is not None and Path(p).is_file() for p in frames_paths)
 
 
+@locks_output("out_dir")
 def run(dataset: Path, out_dir: Path, *, overwrite: bool = False, topics: BagTopics | None = None) -> FramesOutputs:
     """Read ``dataset`` and write ``out_dir/frames.parquet``; skip when it is already up to date.
 

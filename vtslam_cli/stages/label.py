@@ -35,7 +35,7 @@ from vtslam_cli.core.semantics.semantic import (
 )
 from vtslam_cli.core.semantics.temporal import vote_mask
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, read_manifest
+from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.images import read_image_bgr
@@ -270,6 +270,7 @@ def _summary(labels: list[NodeLabel], out_dir: Path, detector: str, encoder: str
     )
 
 
+@locks_output("out_dir", "graph_dir")
 def run(
     conf: LabelConfig,
     graph_dir: Path,

@@ -19,6 +19,7 @@ from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
 from vtslam_cli.errors import InputError
+from vtslam_cli.io.artefacts import locks_output
 from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.config import stage_config
 from vtslam_cli.io.schemas import FRAMES
@@ -72,6 +73,7 @@ def check_config(config: Mapping[str, Mapping[str, Any]], until: Step = Step.LAB
     return confs
 
 
+@locks_output("out_dir")
 def run(
     config: Mapping[str, Mapping[str, Any]],
     dataset: Path,

@@ -16,7 +16,7 @@ from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segm
 from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, lambda2_max, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
-from vtslam_cli.io.artefacts import check_lineage, is_fresh, read_manifest, write_table
+from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest, write_table
 from vtslam_cli.io.config import section
 from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
@@ -44,6 +44,7 @@ def _config_dict(conf: SegmentConfig) -> dict[str, Any]:
     return {k: (v.value if hasattr(v, "value") else v) for k, v in dataclasses.asdict(conf).items()}
 
 
+@locks_output("out_dir", "run_dir")
 def run(
     conf: SegmentConfig,
     run_dir: Path,
@@ -70,6 +71,8 @@ def run(
 
     desc = read_frame_descriptors(run_dir, frames_manifest.extra.get("frames"))
     n_frames = len(desc)
+    if conf.window > n_frames:
+        raise InputError(f"segment.window is {conf.window} frames, longer than the recording ({n_frames})")
     start = time.perf_counter()
     result = segment_descriptors(desc, conf, progress)
     elapsed = max(time.perf_counter() - start, 1e-9)

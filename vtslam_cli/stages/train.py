@@ -33,6 +33,7 @@ from vtslam_cli.core.appearance.training import (
     class_index,
     class_metrics,
     confusion_matrix,
+    peak_memory_bytes,
 )
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -40,6 +41,7 @@ from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import (
     atomic_path,
     is_fresh,
+    locks_output,
     read_arrays,
     read_manifest,
     write_arrays,
@@ -47,6 +49,7 @@ from vtslam_cli.io.artefacts import (
     write_table,
 )
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import TRAIN_CONFUSION, TRAIN_EPOCHS, TRAIN_FEATURES, TRAIN_PREDICTIONS, TRAINED_MODEL
 from vtslam_cli.models.heads import CnnHead, build_head
 from vtslam_cli.models.training import (
@@ -335,6 +338,16 @@ def _write_model(model_path: Path, common: dict[str, Any], conf: TrainConfig, ba
     )
 
 
+def _check_memory(conf: TrainConfig, seqs: _Sequences, input_size: tuple[int, int]) -> None:
+    """Refuse in one line, before the backbone loads, a training the machine's free memory cannot hold."""
+    frames = sum(len(seqs.frames[ref.name].image_path) for group in seqs.groups.values() for ref in group)
+    mode = "frozen backbone" if conf.frozen_backbone else f"fine-tuning, micro-batches of {conf.micro_batch_size}"
+    check_memory(peak_memory_bytes(conf, input_size, frames),
+                 f"vtslam train ({mode}, {input_size[1]}x{input_size[0]} px)",
+                 "lower train.micro_batch_size or train.input_short_side_px")
+
+
+@locks_output("out_dir")
 def run(
     conf: TrainConfig,
     train: Sequence[Path],
@@ -380,6 +393,7 @@ def run(
     cache_dir = Path(conf.feature_cache_dir) if conf.feature_cache_dir else out_dir / "features"
     first = read_image(str(seqs.frames[seqs.groups[Role.TRAIN][0].name].image_path[0]))
     input_size = input_size_for(first.shape[:2], conf.input_short_side_px)
+    _check_memory(conf, seqs, input_size)
     backbone = load_backbone(conf.backbone, input_size)
     for parameter in backbone.module.parameters():
         parameter.requires_grad_(not conf.frozen_backbone)
@@ -393,7 +407,7 @@ def run(
                           dropout=conf.dropout, recon_size=conf.recon_size)
         trained_backbone = None if conf.frozen_backbone else backbone.module
         result = fit(head, data[Role.TRAIN], data[Role.VAL], conf, backbone=trained_backbone, progress=progress)
-    probabilities = predict(head, data[Role.TEST], backbone=trained_backbone, batch_size=conf.batch_size)
+    probabilities = predict(head, data[Role.TEST], backbone=trained_backbone, batch_size=conf.micro_batch_size)
     predicted = probabilities.argmax(axis=1)
     truth = data[Role.TEST].labels
     matrix = confusion_matrix(truth, predicted, len(seqs.classes))

@@ -25,6 +25,7 @@ __all__ = [
     "class_index",
     "class_metrics",
     "confusion_matrix",
+    "peak_memory_bytes",
 ]
 
 
@@ -47,7 +48,8 @@ class Role(str, enum.Enum):
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """Section ``train:`` — thesis Table III defaults (Adam, StepLR 15/0.2, batch 128, 60 epochs).
+    """Section ``train:`` — thesis Table III defaults (Adam, StepLR 15/0.2, batch 128, 60 epochs), on a frozen
+    backbone by default (minutes on a CPU; the thesis fine-tuned it, ``frozen_backbone: false``).
 
     Attributes:
         backbone: encoder name giving pooled features (``efficientnet-lite0``, ``torchscript:PATH``).
@@ -57,6 +59,8 @@ class TrainConfig:
             (aspect ratio kept) before the backbone.
         epochs: training epochs.
         batch_size: frames per optimiser step.
+        micro_batch_size: frames per forward/backward pass; a step's gradient is accumulated over its
+            micro-batches, so memory is bounded by this, whatever ``batch_size`` is.
         lr_head: Adam learning rate of the head.
         lr_backbone: Adam learning rate of the backbone when it is not frozen.
         lr_step_epochs: StepLR period in epochs.
@@ -76,10 +80,11 @@ class TrainConfig:
 
     backbone: str = "efficientnet-lite0"
     head: HeadKind = HeadKind.CNN
-    frozen_backbone: bool = False
+    frozen_backbone: bool = True
     input_short_side_px: int = 224
     epochs: int = 60
     batch_size: int = 128
+    micro_batch_size: int = 16
     lr_head: float = 1e-3
     lr_backbone: float = 1e-5
     lr_step_epochs: int = 15
@@ -96,7 +101,8 @@ class TrainConfig:
     test_sequences: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        positive = ("input_short_side_px", "epochs", "batch_size", "lr_step_epochs", "descriptor_dim", "workers")
+        positive = ("input_short_side_px", "epochs", "batch_size", "micro_batch_size", "lr_step_epochs",
+                    "descriptor_dim", "workers")
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"train.{name} must be at least 1, got {getattr(self, name)}")
@@ -220,3 +226,25 @@ def class_metrics(matrix: np.ndarray, classes: Sequence[str]) -> ClassMetrics:
 def class_index(labels: Sequence[str], classes: Mapping[str, int]) -> np.ndarray:
     """Class indices of ``labels``; -1 for a label that is not one of ``classes``."""
     return np.array([classes.get(label, -1) for label in labels], dtype=np.int64)
+
+
+#: Calibration of :func:`peak_memory_bytes`, from ``make bench`` (tests/bench/bench_train_memory.py): 1.56 GB
+#: peak frozen, 2.69 GB fine-tuning at micro-batch 16, efficientnet-lite0 at 224x299 px.
+_BASE_BYTES = 1.0 * 1024**3  # torch, the backbone, the optimiser state
+_TRAIN_BYTES_PER_PIXEL = 1_700  # one frame's activations kept for the backward pass, per input pixel
+_INFER_BYTES_PER_PIXEL = 300  # the same in a forward pass without gradients
+_FEATURE_BATCH = 32  # images per backbone pass when caching features (stages.train)
+
+
+def peak_memory_bytes(conf: TrainConfig, input_hw: tuple[int, int], frames: int, feature_dim: int = 1280) -> int:
+    """Estimated peak resident memory of training ``frames`` frames of ``input_hw`` pixels with ``conf``.
+
+    Fine-tuning keeps one micro-batch's activations for the backward pass; a frozen backbone runs
+    inference batches and keeps the cached features and thumbnails. ``batch_size`` does not enter:
+    a step accumulates its micro-batches.
+    """
+    pixels = input_hw[0] * input_hw[1]
+    if conf.frozen_backbone:
+        cache = frames * (feature_dim * 4 + 3 * conf.recon_size[0] * conf.recon_size[1])
+        return int(_BASE_BYTES + _FEATURE_BATCH * pixels * _INFER_BYTES_PER_PIXEL + cache)
+    return int(_BASE_BYTES + conf.micro_batch_size * pixels * _TRAIN_BYTES_PER_PIXEL)
