@@ -39,7 +39,7 @@ def test_panoramic_values() -> None:
     assert config["embed"]["encoder"] == "efficientnet-lite0-pano"
     assert config["embed"]["short_side_px"] == config["simulate"]["panorama_height"]
     seg = section(config, "segment", SegmentConfig)
-    assert seg.valley_rule is ValleyRule.ADAPTIVE and seg.boundary is BoundaryPlacement.NCUT
+    assert seg.valley_rule is ValleyRule.FIXED and seg.delta == 0.01 and seg.boundary is BoundaryPlacement.NCUT
     graph = section(config, "graph", GraphConfig)
     assert graph.evidence is Evidence.FRAMES and graph.loop_heading is LoopHeading.PANORAMA
     assert graph.evidence_max_dtheta_rad == pytest.approx(math.pi, abs=1e-4)
