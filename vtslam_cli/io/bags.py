@@ -32,7 +32,8 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import unwrap_interp, wrap_angle
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.bag_messages import OdometryFields, compressed_image_fields, odometry_fields
-from vtslam_cli.io.datasets import GROUNDTRUTH_FILE, _read_groundtruth
+from vtslam_cli.io.datasets import read_groundtruth
+from vtslam_cli.io.simulated import GROUNDTRUTH
 
 __all__ = [
     "BAG_FILE_SUFFIXES",
@@ -429,10 +430,10 @@ def _sidecar(path: Path, names: list[str]) -> tuple[np.ndarray | None, np.ndarra
                                                       list[list[str]] | None, list[str | None] | None]:
     """Ground truth a ROS 2 bag folder carries beside its storage (``groundtruth/frames.parquet``, keyed by the
     image names of this reader): poses (x, y, theta in the trajectory frame), doorways, objects, rooms."""
-    if not path.is_dir() or not (path / GROUNDTRUTH_FILE).exists():
+    if not path.is_dir() or not (path / GROUNDTRUTH).exists():
         return None, None, None, None
-    doorway, objects, rooms = _read_groundtruth(path, names)
-    table = pq.read_table(path / GROUNDTRUTH_FILE, columns=["image_name", "x", "y", "theta"])
+    doorway, objects, rooms = read_groundtruth(path, names)
+    table = pq.read_table(path / GROUNDTRUTH, columns=["image_name", "x", "y", "theta"])
     index = {name: i for i, name in enumerate(table.column("image_name").to_pylist())}
     rows = [index[n] for n in names]
     poses = np.column_stack([table.column(c).to_numpy(zero_copy_only=False).astype(float)[rows]

@@ -32,6 +32,7 @@ __all__ = [
     "find_floorplan",
     "parse_cold_name",
     "read_dataset",
+    "read_groundtruth",
     "read_odometry_tdf",
 ]
 
@@ -139,7 +140,7 @@ def _labels(place: str | None, where: str) -> tuple[str | None, str | None]:
         raise InputError(f"{where}: {place!r} is not a COLD place name") from None
 
 
-def _read_groundtruth(root: Path, names: list[str]) -> tuple[np.ndarray | None, list[list[str]] | None,
+def read_groundtruth(root: Path, names: list[str]) -> tuple[np.ndarray | None, list[list[str]] | None,
                                                                 list[str | None] | None]:
     """Doorway flags, visible objects and rooms from a simulator's ground-truth sidecar, if present."""
     path = root / GROUNDTRUTH
@@ -210,7 +211,7 @@ def _read_cold(root: Path) -> Frames:
         t_odom, poses = read_odometry_tdf(odom_file)
         _covered(timestamps, t_odom, odom_file)
         pose_odom = unwrap_interp(timestamps, t_odom, poses)
-    doorway, objects, gt_rooms = _read_groundtruth(root, names)
+    doorway, objects, gt_rooms = read_groundtruth(root, names)
     if gt_rooms is not None and not any(rooms):
         labels = [_labels(r, str(root / GROUNDTRUTH)) for r in gt_rooms]
         rooms = [r for r, _ in labels]
