@@ -278,7 +278,7 @@ class TestAdaptiveRule:
 
     @pytest.mark.parametrize(("depth", "noise"), [(0.06, 0.002), (0.3, 0.002)])
     def test_quiet_and_sharp_dips_both_count(self, depth: float, noise: float) -> None:
-        conf = sg.SegmentConfig(window=11)
+        conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=11)
         series = self._series(depth, noise, 1) * sg.lambda2_max(11)
         valleys = sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))
         assert len(valleys) == 3 and np.all(np.abs(valleys - [150, 300, 450]) <= 4)
@@ -289,7 +289,7 @@ class TestAdaptiveRule:
     def test_noise_under_the_floor_makes_no_valley(self) -> None:
         """Smooth noise of σ = 0.002 swings by about 0.01 = min_prominence: at most one valley in 600 frames.
         (3 × MAD is about 2σ of the plateau's own noise: above the floor the rule alone does not reject it.)"""
-        conf = sg.SegmentConfig(window=11)
+        conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=11)
         for seed in range(5):
             series = (0.95 + _smooth_noise(0.002, 600, seed)) * sg.lambda2_max(11)
             assert len(sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))) <= 1
@@ -301,7 +301,8 @@ class TestAdaptiveRule:
                                                     warm_up: int) -> None:
         """With γ = 0 and no floor the adaptive rule sees the series only through its own scale: a · x + b
         (a > 0) has the same valleys. Values on a binary grid keep every difference exact."""
-        conf = sg.SegmentConfig(window=10, gamma=0.0, min_prominence=0.0, scale_frames=40)
+        conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=10, gamma=0.0, min_prominence=0.0,
+                                scale_frames=40)
         x = np.array([np.nan] * warm_up + [c / 1024 for c in codes])
         y = x * 2.0 ** power + shift / 1024
         found = [sg.detect_valleys(s, 10, 0.0, sg.valley_thresholds(s, conf)) for s in (x, y)]
@@ -311,7 +312,7 @@ class TestAdaptiveRule:
     @given(values=st.lists(st.floats(0.3, 1.1, allow_nan=False), min_size=0, max_size=300),
            warm_up=st.integers(0, 20), block=st.integers(1, 64))
     def test_batch_equals_online_with_per_frame_delta(self, values: list[float], warm_up: int, block: int) -> None:
-        conf = sg.SegmentConfig(window=10, scale_frames=30)
+        conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=10, scale_frames=30)
         series = np.array([np.nan] * warm_up + values)
         deltas = sg.valley_thresholds(series, conf)
         det = sg.ValleyDetector(10, conf.gamma, conf.delta)
