@@ -11,7 +11,7 @@ recordings:
   - cold-saarbruecken_part_a_seq2_cloudy1
 conditions: [cloudy]
 cameras: [forward]
-odometry_noise: [protocol]
+odometry_noise: [realistic]
 draws: [17, 18, 19]
 set: [label.detector=groundtruth]
 queries: ../../tests/data/queries_cold_a.yaml

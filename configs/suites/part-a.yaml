@@ -12,8 +12,8 @@ recordings:
   - cold-saarbruecken_part_a_seq2_cloudy1
 conditions: [cloudy, sunny, night]
 cameras: [forward, panoramic]
-# simulate.odometry_noise levels; "protocol" is the TopoSIGMA odometry model (alpha 0.025, 0.005, 0.01, 0.0025)
-odometry_noise: [protocol]
+# simulate.odometry_noise levels: realistic (the default), 2x, protocol (TopoSIGMA's alpha), none
+odometry_noise: [realistic]
 # seeds of the odometry noise (simulate.odometry_seed); 17 is the protocol's own
 draws: [17, 18, 19]
 # the simulator knows what each frame shows: label with its ground truth, not the SSD detector

@@ -27,6 +27,7 @@ def _write_spec(folder: Path, trajectory: Path, **changes: object) -> Path:
             "conditions": ["cloudy"], "cameras": ["forward"], "odometry_noise": ["protocol"], "draws": [17],
             "set": FAST, "queries": str(REPO / "tests" / "data" / "queries.yaml"), "cache": "cache"}
     spec.update(changes)
+    spec = {key: value for key, value in spec.items() if value is not None}  # None: the key left out
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "spec.yaml"
     path.write_text(yaml.safe_dump(spec, allow_unicode=True), encoding="utf-8")
@@ -58,16 +59,13 @@ def test_unknown_key_missing_recording_and_bad_level_are_one_line_and_write_noth
         assert not out.exists()
 
 
-def test_odometry_levels_map_to_the_config_key_when_it_exists(sim_office: Path, tmp_path: Path) -> None:
-    spec_path = _write_spec(tmp_path, sim_office, odometry_noise=["2x"])
-    if "odometry_noise" in suite.load_config()["simulate"]:
-        plans = suite.plan_runs(suite.load_spec(spec_path))
-        assert plans[0].config["simulate"]["odometry_noise"] == "2x"
-    else:
-        with pytest.raises(InputError, match=r"simulate\.odometry_noise"):
-            suite.load_spec(spec_path)
-        protocol = suite.load_spec(_write_spec(tmp_path / "p", sim_office))
-        assert suite.plan_runs(protocol)[0].config["simulate"]["odometry_seed"] == 17
+def test_odometry_levels_map_to_the_config_key(sim_office: Path, tmp_path: Path) -> None:
+    plans = suite.plan_runs(suite.load_spec(_write_spec(tmp_path, sim_office, odometry_noise=["2x"])))
+    assert plans[0].config["simulate"]["odometry_noise"] == "2x"
+    default = suite.plan_runs(suite.load_spec(_write_spec(tmp_path / "d", sim_office, odometry_noise=None)))
+    assert default[0].config["simulate"]["odometry_noise"] == "realistic"
+    with pytest.raises(InputError, match="odometry_noise"):
+        suite.load_spec(_write_spec(tmp_path / "b", sim_office, odometry_noise=["3x"]))
 
 
 def test_suite_writes_figures_per_run_mean_and_worst_and_the_report_files(suite_report: tuple[Path, Path]) -> None:

@@ -39,6 +39,7 @@ from vtslam_cli.core.evaluation.suite import (
 from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import QueryConfig
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import atomic_path, file_sha256, write_json
@@ -71,10 +72,8 @@ __all__ = [
 CACHE_ENV = "VTSLAM_SUITE_CACHE"
 CONDITIONS = ("cloudy", "sunny", "night")
 CAMERAS = ("forward", "panoramic")
-#: the agreed values of ``simulate.odometry_noise`` (the key may not exist yet in this version)
-ODOMETRY_LEVELS = ("realistic", "2x", "protocol", "none")
-#: the level that reproduces this version's odometry when ``simulate.odometry_noise`` does not exist
-TODAYS_LEVEL = "protocol"
+#: the values of ``simulate.odometry_noise``
+ODOMETRY_LEVELS = tuple(level.value for level in OdometryNoise)
 _CAMERA_PRESET = {"forward": (), "panoramic": ("panoramic",)}
 _SPEC_KEYS = frozenset({"name", "description", "data_root", "cache", "recordings", "conditions", "cameras",
                         "odometry_noise", "draws", "config", "set", "queries", "vpr", "segments_tolerance"})
@@ -86,9 +85,10 @@ _FORMAT = 1  # of suite.json and the completion markers; a change invalidates bo
 #: the figures ``suite.md`` shows (every figure is in ``suite.json``)
 HEADLINE = (
     "segments.boundary_f1", "segments.purity", "segments.rooms_covered", "segments.over_segmentation",
-    "map.nodes", "map.rooms_covered", "map.node_purity", "map.doorway_coverage", "map.loop_closures",
-    "map.lc_precision", "map.lc_recall", "map.false_merge_rate", "map.ate_raw_m", "map.ate_opt_m",
-    "map.edges_through_walls", "query.all.recall_at_1", "query.all.accepted_precision",
+    "map.nodes", "map.rooms_covered", "map.nodes_per_room_instance", "map.node_purity", "map.doorway_coverage",
+    "map.loop_closures", "map.lc_precision", "map.lc_recall", "map.lc_recall_camera", "map.false_merge_rate",
+    "map.ate_raw_m", "map.ate_opt_m", "map.nodes_in_own_room", "map.edges_through_walls",
+    "map.edge_paths_through_walls", "query.all.recall_at_1", "query.all.accepted_precision",
 )
 
 
@@ -232,11 +232,6 @@ def _read_recordings(spec_path: Path, entries: object, data_root: Path) -> tuple
     return tuple(out)
 
 
-def _has_noise_key() -> bool:
-    """Whether this version's config has ``simulate.odometry_noise`` (added by the odometry-levels work)."""
-    return "odometry_noise" in load_config()["simulate"]
-
-
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -253,14 +248,8 @@ def _read_yaml(path: Path) -> dict[str, Any]:
 
 
 def _read_levels(path: Path, data: Mapping[str, Any]) -> tuple[str, ...]:
-    levels = _choices(path, "odometry_noise", _list_of(path, data, "odometry_noise", str, [TODAYS_LEVEL]),
-                      ODOMETRY_LEVELS)
-    if not _has_noise_key():
-        other = next((lv for lv in levels if lv != TODAYS_LEVEL), None)
-        if other is not None:
-            raise _fail(path, f"odometry_noise {other!r} needs simulate.odometry_noise, which this version does "
-                              f"not have; only {TODAYS_LEVEL!r} (today's odometry model) runs here")
-    return levels
+    default = [str(load_config()["simulate"]["odometry_noise"])]
+    return _choices(path, "odometry_noise", _list_of(path, data, "odometry_noise", str, default), ODOMETRY_LEVELS)
 
 
 def _read_evaluation_inputs(path: Path, data: Mapping[str, Any], here: Path) -> tuple[Path | None, tuple[Path, ...]]:
@@ -325,8 +314,7 @@ def _run_config(spec: SuiteSpec, camera: str, condition: str | None, level: str,
     extra = [f"simulate.odometry_seed={seed}"]
     if condition is not None:
         extra.append(f"simulate.condition={condition}")
-    if _has_noise_key():
-        extra.append(f"simulate.odometry_noise={level}")
+    extra.append(f"simulate.odometry_noise={level}")
     return load_config([*_CAMERA_PRESET[camera], *spec.config], [*spec.overrides, *extra])
 
 

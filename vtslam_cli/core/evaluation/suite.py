@@ -37,11 +37,12 @@ _HIGHER = frozenset({
     "boundary_precision", "boundary_recall", "boundary_f1", "purity", "rooms_covered", "node_purity",
     "doorway_coverage", "lc_precision", "lc_recall", "lc_f1", "lc_precision_segments", "lc_recall_segments",
     "recall_at_1", "recall_at_3", "recall_at_5", "recall_at_10", "mrr", "rejection_auroc", "true_accept_rate",
-    "coverage", "accepted_precision", "pr_auc", "recall_at_100_precision",
+    "coverage", "accepted_precision", "pr_auc", "recall_at_100_precision", "lc_recall_camera", "nodes_in_own_room",
 })
 _LOWER = frozenset({
     "over_segmentation", "false_merge_rate", "ate_raw_m", "ate_opt_m", "edges_through_walls", "map_bytes",
-    "false_accept_rate", "lc_pair_gt_distance_median_m", "lc_pair_gt_distance_max_m",
+    "false_accept_rate", "lc_pair_gt_distance_median_m", "lc_pair_gt_distance_max_m", "nodes_per_room_instance",
+    "edge_paths_through_walls",
 })
 
 
