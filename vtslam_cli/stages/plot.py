@@ -1,4 +1,5 @@
-"""``vtslam plot map``, ``plot segments`` and ``plot floorplan``: what a figure draws, read from the artefacts.
+"""``vtslam plot map``, ``plot segments``, ``plot lambda2`` and ``plot floorplan``: what a figure draws, read
+from the artefacts.
 
 The plot commands hand these views to :mod:`vtslam_cli.viz`; they read no file themselves, so that the
 artefacts a figure shows are read (and checked) the way every other stage reads them.
@@ -24,7 +25,8 @@ from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 if TYPE_CHECKING:
     from vtslam_cli.stages.align import AlignmentView
 
-__all__ = ["FloorplanView", "MapView", "SegmentsView", "floorplan_view", "map_view", "segments_view"]
+__all__ = ["FloorplanView", "Lambda2View", "MapView", "SegmentsView", "floorplan_view", "lambda2_view", "map_view",
+           "segments_view"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +84,31 @@ def segments_view(run_dir: Path, floorplan_dir: Path | None = None) -> SegmentsV
         raise InputError(f"{run_dir}: the frames have neither ground-truth nor odometry poses to draw")
     plan = recorded_floorplan(run_dir, floorplan_dir) if frames.has_gt else None
     return SegmentsView(xy, per_frame.segment, np.asarray(segments.representative), pose_frame, plan, frames.sequence)
+
+
+@dataclasses.dataclass(frozen=True)
+class Lambda2View:
+    """λ2 per frame with what the λ2 figure marks: the threshold the valley rule used, valleys, segment starts."""
+
+    lambda2: np.ndarray  # (N,)
+    window: int
+    gamma: float
+    levels: np.ndarray  # (N,) the value λ2 had to cross at each frame (NaN where no valley can open)
+    rule: str  # the valley rule in a few words
+    valleys: np.ndarray  # (V,) int64 frames
+    boundaries: np.ndarray  # (S-1,) int64 first frame of every segment but the first
+
+
+def lambda2_view(run_dir: Path) -> Lambda2View:
+    """The λ2 series of ``run_dir``'s segments, with the configuration they were computed with."""
+    from vtslam_cli.core.mapping.segment import valley_levels
+    from vtslam_cli.stages.segment import recorded_config, rule_text
+
+    per_frame, _ = read_segment_frames(run_dir)
+    segments, _ = read_segments(run_dir)
+    conf = recorded_config(run_dir)
+    return Lambda2View(per_frame.lambda2, conf.window, conf.gamma, valley_levels(per_frame.lambda2, conf),
+                       rule_text(conf), per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
 
 
 @dataclasses.dataclass(frozen=True)

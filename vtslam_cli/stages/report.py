@@ -19,7 +19,6 @@ import numpy as np
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.mapping.graph import Graph, Trajectory
-from vtslam_cli.core.mapping.segment import valley_levels
 from vtslam_cli.core.semantics.semantic import QueryConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.config import load_config, section
@@ -31,8 +30,9 @@ from vtslam_cli.io.schemas import FRAMES, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 from vtslam_cli.stages import evaluate_map
 from vtslam_cli.stages import segment as segment_stage
+from vtslam_cli.stages.plot import Lambda2View, lambda2_view
 
-__all__ = ["EVALUATION_FILE", "Lambda2Series", "ReportTable", "RunContent", "collect", "evaluation_tables",
+__all__ = ["EVALUATION_FILE", "ReportTable", "RunContent", "collect", "evaluation_tables",
            "keyframe_paths"]
 
 #: where ``vtslam evaluate suite`` leaves a run's evaluations (read instead of recomputing them)
@@ -49,26 +49,13 @@ class ReportTable:
 
 
 @dataclasses.dataclass(frozen=True)
-class Lambda2Series:
-    """λ2 per frame with what the λ2 figure marks."""
-
-    lambda2: np.ndarray
-    window: int
-    gamma: float
-    levels: np.ndarray  # (N,) the value λ2 had to cross at each frame (NaN where no valley can open)
-    rule: str  # the valley rule in a few words
-    valleys: np.ndarray
-    boundaries: np.ndarray
-
-
-@dataclasses.dataclass(frozen=True)
 class RunContent:
     """Everything the report of one run folder shows (None: the stage did not run)."""
 
     run_dir: Path
     frames: Frames
     floorplan: Floorplan | None
-    lambda2: Lambda2Series | None
+    lambda2: Lambda2View | None
     segment_of_frame: np.ndarray | None  # (N,) segment per frame
     representatives: np.ndarray | None
     graph: Graph | None
@@ -142,12 +129,9 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
     lambda2 = segment_of_frame = representatives = None
     has_segments = SEGMENTS.path(run_dir).is_file()
     if has_segments:
-        per_frame, manifest = read_segment_frames(run_dir)
+        per_frame, _ = read_segment_frames(run_dir)
         segments, _ = read_segments(run_dir)
-        conf = segment_stage.recorded_config(run_dir)
-        lambda2 = Lambda2Series(per_frame.lambda2, int(manifest.extra["window"]), conf.gamma,
-                                valley_levels(per_frame.lambda2, conf), segment_stage.rule_text(conf),
-                                per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
+        lambda2 = lambda2_view(run_dir)
         segment_of_frame, representatives = per_frame.segment, np.asarray(segments.representative)
     else:
         missing.append("segments (vtslam segment)")
