@@ -30,6 +30,7 @@ __all__ = [
     "COLD_NAME",
     "dataset_fingerprint",
     "find_floorplan",
+    "looks_like_dataset",
     "parse_cold_name",
     "read_dataset",
     "read_groundtruth",
@@ -255,11 +256,26 @@ def _read_tum(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[order, 0], data[order, 1:]
 
 
+#: The pose files of a generic dataset folder: CSV, then the TUM-style names in the order they are looked for.
+CSV_POSE_FILE = "poses.csv"
+TUM_POSE_FILES = ("poses.txt", "groundtruth.txt", "poses.tum")
+
+
+def looks_like_dataset(path: Path) -> bool:
+    """Whether ``path`` holds a recording a reader takes (a bag, a COLD folder, images with a pose file) rather
+    than, say, a run folder; it checks only which files are there, not that they read."""
+    from vtslam_cli.io.bags import is_bag
+
+    path = Path(path)
+    marks = ("std_cam", "localization", CSV_POSE_FILE, *TUM_POSE_FILES)
+    return is_bag(path) or (path.is_dir() and any((path / mark).exists() for mark in marks))
+
+
 # complexity: one branch per pose-file layout (poses.csv, TUM-style poses.txt), each with its own checks
 def _read_generic(root: Path) -> Frames:  # noqa: C901
     images_dir = root / "images" if (root / "images").is_dir() else root
-    csv_file = root / "poses.csv"
-    tum_file = next((root / n for n in ("poses.txt", "groundtruth.txt", "poses.tum") if (root / n).exists()), None)
+    csv_file = root / CSV_POSE_FILE
+    tum_file = next((root / n for n in TUM_POSE_FILES if (root / n).exists()), None)
     if csv_file.exists():
         records = []
         reader = csv.DictReader(io.StringIO(_read_text(csv_file), newline=""))

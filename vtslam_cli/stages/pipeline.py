@@ -20,8 +20,9 @@ from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.semantic import LabelConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import locks_output
-from vtslam_cli.io.bags import BagTopics, is_bag
+from vtslam_cli.io.bags import BagTopics
 from vtslam_cli.io.config import stage_config
+from vtslam_cli.io.datasets import looks_like_dataset
 from vtslam_cli.io.schemas import FRAMES
 from vtslam_cli.stages import build_graph as graph_stage
 from vtslam_cli.stages import embed as embed_stage
@@ -134,14 +135,6 @@ def run(
     return reports
 
 
-#: What marks a folder as a dataset rather than a run folder (see data/README.md).
-_DATASET_MARKS = ("std_cam", "localization", "poses.csv", "poses.txt", "groundtruth.txt", "poses.tum")
-
-
-def _looks_like_dataset(path: Path) -> bool:
-    return is_bag(path) or (path.is_dir() and any((path / mark).exists() for mark in _DATASET_MARKS))
-
-
 def prepare_run(
     config: Mapping[str, Mapping[str, Any]],
     source: Path,
@@ -160,14 +153,14 @@ def prepare_run(
     source = Path(source)
     order = list(Step)
     if out_dir is None:
-        if not FRAMES.path(source).exists() and _looks_like_dataset(source):
+        if not FRAMES.path(source).exists() and looks_like_dataset(source):
             raise InputError(f"{source} is a dataset, not a run folder: add -o RUN to run the steps before "
                              f"{step.value} into RUN first")
         return source
     out_dir = Path(out_dir)
     if source.resolve() == out_dir.resolve():
         return out_dir
-    if FRAMES.path(source).exists() and not _looks_like_dataset(source):
+    if FRAMES.path(source).exists() and not looks_like_dataset(source):
         raise InputError(f"{source} is a run folder: -o RUN is for a dataset (run {step.value} on the run folder "
                          "itself)")
     run(config, source, out_dir, until=order[order.index(step) - 1], overwrite=overwrite, progress=progress,
