@@ -44,7 +44,7 @@ SECTIONS: dict[str, str] = {
     "align": "vtslam_cli.core.mapping.align.types:AlignConfig",
     "label": "vtslam_cli.core.semantics.semantic:LabelConfig",
     "query": "vtslam_cli.core.semantics.semantic:QueryConfig",
-    "graph": "vtslam_cli.core.mapping.graph_build:GraphConfig",
+    "graph": "vtslam_cli.core.mapping.graph_build.types:GraphConfig",
     "simulate": "vtslam_cli.core.simulation.simulation:SimulateConfig",
     "segment": "vtslam_cli.core.mapping.segment:SegmentConfig",
 }

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
-from vtslam_cli.core.mapping.graph_build import traversal_paths
+from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
 from vtslam_cli.errors import ShapeError
 
 

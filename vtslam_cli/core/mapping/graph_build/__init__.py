@@ -1,0 +1,56 @@
+"""Online topological-map building: segments → places, loop closures, a pose graph, rewiring.
+
+Segments arrive in time order. Each segment's representative frame is a candidate place. Existing
+places that are geometrically compatible (Mahalanobis distance under the propagated covariance
+with odometry poses; the node-fusion distance with ground-truth poses) are found through a k-d tree
+of the visited place poses, ranked by the thesis's combined score (heading difference Δθ, visual
+weight w = 0.5 (1 − Δθ/π), score = (1 − w)·distance + w·visual distance) and the best one is
+accepted only with visual confirmation: the keyframes of both places must look alike, by a margin
+over every other candidate. An accepted closure fuses the places (both keyframe sets kept), adds a
+loop edge and a robust loop factor, and the GTSAM pose graph is re-optimised. Otherwise a new node
+is linked to the previous one. The "passing close" rule links the current place to an existing one
+the trajectory passes within ``passing_close_m`` of; rewiring splits an edge that a new place lies
+close to. Every decision is logged with the numbers it was taken on.
+
+What places are compared on (``evidence``): the keyframes of the places whose visits lie within the
+gate (``segments``), or frame-level evidence (``frames``): frames every ``evidence_spacing_m`` of
+travel of the new segment against those of every older segment nearby, previous place included,
+only pairs facing the same way (a camera sees a place again only so), scored by a SeqSLAM-style
+sequence similarity. On rendered COLD frames close same-facing revisits with ground-truth poses
+that segments miss, but with odometry a gate wide enough for the drift lets frames of look-alike
+places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
+they find fewer closures than segments: ``segments`` is the default.
+
+The loop factor ties the matched pair of frames as taken from one spot. With a forward camera the pair
+also faced the same way; a rotation-invariant panorama descriptor matches a revisit facing any way (on
+rendered COLD 80–90 % of true panoramic revisit pairs face the opposite way), so then the inputs carry
+``compass``: the pair's heading difference measured from the images (the visual compass of
+:mod:`vtslam_cli.core.mapping.panorama`), which the factor is composed with, and how well the two images line up
+at that turn — a closure whose pair lines up worse than ``min_compass_agreement`` is refused (the views
+were not taken at one spot).
+
+The pose graph has one variable per segment (the pose at its representative frame): a node that
+fused several segments owns several variables, tied by loop factors, and its pose is their mean.
+"""
+
+from vtslam_cli.core.mapping.graph_build.builder import build_graph, combined_score, visual_similarity
+from vtslam_cli.core.mapping.graph_build.types import (
+    BuildResult,
+    Evidence,
+    GraphConfig,
+    GraphInputs,
+    LoopHeading,
+    PoseSource,
+)
+
+__all__ = [
+    "BuildResult",
+    "Evidence",
+    "GraphConfig",
+    "GraphInputs",
+    "LoopHeading",
+    "PoseSource",
+    "build_graph",
+    "combined_score",
+    "visual_similarity",
+]

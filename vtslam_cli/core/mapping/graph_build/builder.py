@@ -1,0 +1,534 @@
+"""The online step of the map builder: loop-closure candidates, their scoring and the closure itself.
+
+See :mod:`vtslam_cli.core.mapping.graph_build` for the method.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
+from vtslam_cli.core.mapping.graph_build.state import MapState
+from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
+from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
+from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.errors import ShapeError
+
+
+def visual_similarity(query: np.ndarray, place: np.ndarray) -> tuple[float, int, int]:
+    """How alike two places look: mean over the query keyframes of their best cosine match.
+
+    Args:
+        query: (k, D) L2-normalised keyframe descriptors of the new place.
+        place: (m, D) L2-normalised keyframe descriptors of an existing place.
+    Returns:
+        (similarity in [−1, 1], row of the best-matching query keyframe, row of its match in ``place``).
+    """
+    sims = query @ place.T  # (k, m)
+    best_per_query = sims.max(axis=1)
+    i, j = np.unravel_index(int(np.argmax(sims)), sims.shape)
+    return float(best_per_query.mean()), int(i), int(j)
+
+
+def combined_score(dist: np.ndarray | float, similarity: np.ndarray | float, dtheta_rad: np.ndarray | float,
+                   position_scale_m: float = 1.0) -> np.ndarray | float:
+    """The thesis's ranking (eq. 3–5): w = 0.5 (1 − Δθ/π), score = (1 − w)·distance + w·(1 − similarity).
+
+    ``dtheta_rad`` is wrapped into [0, π] first, so headings of 179° and −179° differ by 2°.
+    """
+    dtheta = np.abs(wrap_angle(np.asarray(dtheta_rad, dtype=float)))  # in [0, π]
+    w = 0.5 * (1.0 - dtheta / np.pi)
+    score = (1.0 - w) * (np.asarray(dist, float) / position_scale_m) + w * (1.0 - np.asarray(similarity, float))
+    return float(score) if np.ndim(score) == 0 else score
+
+
+#: a candidate place is compared on this many of its most recent keyframes (all are kept in the
+#: map); bounds the cost of a comparison for places visited very often.
+_MATCH_KEYFRAMES = 30
+
+#: after a closure a node of the loop is examined for rewiring again once the optimisation has
+#: moved it this far (m) since it was last examined; unmoved nodes would give the same answer.
+_REWIRE_MOVE_M = 0.2
+
+
+class _Builder(MapState):
+    """The decisions of one build over the :class:`MapState`; :func:`build_graph` is its only user."""
+
+    def sequence_similarity(self, query: np.ndarray, other: np.ndarray) -> np.ndarray:
+        """SeqSLAM-style similarity (Q, E): mean cosine of the frames around each pair, stepped together.
+
+        Frames ``query[i] + k·stride`` and ``other[j] + k·stride`` are compared for the
+        ``sequence_frames`` offsets k centred on 0 (clipped to the recording), so a pair scores high
+        only when the views before and after it agree as well.
+        """
+        conf = self.conf
+        half = conf.sequence_frames // 2
+        n = len(self.desc)
+        total = np.zeros((len(query), len(other)))
+        for k in range(-half, half + 1):
+            qa = np.clip(query + k * conf.sequence_stride_frames, 0, n - 1)
+            ob = np.clip(other + k * conf.sequence_stride_frames, 0, n - 1)
+            total += self.desc[qa] @ self.desc[ob].T
+        return total / (2 * half + 1)
+
+    def gate_radius_m(self, seg: int, gt_radius_m: float) -> float:
+        """Search radius (m) around ``seg``: ``gt_radius_m`` with ground-truth poses, else the chi-square
+        gate on its own and the largest node position variance plus the place spread, capped."""
+        conf = self.conf
+        if self.gt_mode:
+            return gt_radius_m
+        own = float(np.linalg.eigvalsh(self.var_cov[seg][:2, :2]).max())
+        return min(conf.max_gate_radius_m,
+                   math.sqrt(conf.gate_chi2 * (own + self.max_var_xy + conf.place_sigma_m**2)))
+
+    def candidates(self, seg: int, exclude: set[int]) -> list[tuple[int, int, float, float]]:
+        """Gated candidates: (node, best member variable, Mahalanobis distance or NaN, distance_m)."""
+        conf = self.conf
+        p = self.var_pose[seg]
+        radius = self.gate_radius_m(seg, conf.fusion_distance_m)
+        tree, indexed = self.tree()
+        rows = indexed[np.asarray(tree.query_ball_point(p[:2], radius), dtype=np.int64)]
+        nodes = self.var_node[rows]
+        away_m = self.path_m[self.inp.seg_start[seg]] - self.path_m[np.asarray(self.inp.seg_end)[rows]]
+        keep = (rows != seg) & (nodes >= 0) & ~np.isin(nodes, list(exclude)) & (away_m >= conf.min_revisit_path_m)
+        rows, nodes = rows[keep], nodes[keep]
+        e = self.var_pose[rows, :2] - p[:2]  # (M, 2)
+        dist = np.hypot(e[:, 0], e[:, 1])
+        if self.gt_mode:
+            keep = dist <= conf.fusion_distance_m
+            key, maha = dist, np.full(len(rows), np.nan)
+        else:
+            cov = self.gate_covariance(seg, rows)
+            det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+            ex, ey = e[:, 0], e[:, 1]
+            d2 = (cov[:, 1, 1] * ex**2 - 2 * cov[:, 0, 1] * ex * ey + cov[:, 0, 0] * ey**2) / det
+            keep = d2 <= conf.gate_chi2
+            key, maha = d2, np.sqrt(np.maximum(d2, 0.0))
+        rows, nodes, key, maha, dist = rows[keep], nodes[keep], key[keep], maha[keep], dist[keep]
+        order = np.lexsort((key, nodes))  # per node, the closest member variable first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = nodes[order][1:] != nodes[order][:-1]
+        pick = order[first]
+        return [(int(nodes[i]), int(rows[i]), float(maha[i]), float(dist[i])) for i in pick]
+
+    def gate_covariance(self, seg: int, rows: np.ndarray) -> np.ndarray:
+        """Covariance (M, 2, 2) of the position difference between segment ``seg`` and variables ``rows``.
+
+        Two upper bounds on the true relative covariance, whichever is tighter: the sum of both
+        marginals (ignores that they are positively correlated — loose for a place seen shortly
+        before), and the odometry chain between the two visits (ignores the closures in between —
+        loose for a place seen long ago). The spread of one place's visits is added to both.
+        """
+        spread = self.conf.place_sigma_m**2 * np.eye(2)
+        summed = self.var_cov[seg][None, :2, :2] + self.var_cov[rows, :2, :2]
+        if self.dr is None or not len(rows):
+            return summed + spread
+        chain = self.dr.relative_covariance(self.rep[rows], np.full(len(rows), self.rep[seg]))[:, :2, :2]
+        c, s_ = np.cos(self.var_pose[rows, 2]), np.sin(self.var_pose[rows, 2])
+        rot = np.stack([np.stack([c, -s_], axis=1), np.stack([s_, c], axis=1)], axis=1)  # (M, 2, 2) map ← frame
+        chain = rot @ chain @ np.transpose(rot, (0, 2, 1))
+        tighter = np.trace(chain, axis1=1, axis2=2) < np.trace(summed, axis1=1, axis2=2)
+        return np.where(tighter[:, None, None], chain, summed) + spread
+
+    def score(self, seg: int, query: np.ndarray, found: list[tuple[int, int, float, float]]
+              ) -> list[tuple[float, int, int, float, float, float, int, int]]:
+        """Visual similarity and combined score of each gated candidate, best score first.
+
+        Rows: (score, node, member variable, Mahalanobis, distance_m, similarity, best-matching
+        frame of the new place, its match in the candidate). All candidates are compared in one
+        matrix product, each on its ``_MATCH_KEYFRAMES`` most recent keyframes.
+        """
+        if not found:
+            return []
+        desc = [self.node_desc[node][-_MATCH_KEYFRAMES:] for node, *_ in found]
+        frames = [self.node_desc_frame[node][-_MATCH_KEYFRAMES:] for node, *_ in found]
+        starts = np.cumsum([0] + [len(d) for d in desc[:-1]])
+        sims = query @ np.vstack(desc).T  # (k, M) over every candidate's keyframes
+        best_per_query = np.maximum.reduceat(sims, starts, axis=1)  # (k, C)
+        similarity = best_per_query.mean(axis=0)  # (C,)
+        rows_var = np.array([var for _, var, _, _ in found])
+        dist = np.array([d for *_, d in found])
+        score = combined_score(dist, similarity, self.var_pose[seg, 2] - self.var_pose[rows_var, 2],
+                               self.conf.position_scale_m)
+        kf = self.keyframes[seg]
+        out = []
+        for c, (node, var, maha, d) in enumerate(found):
+            block = sims[:, starts[c]: starts[c] + len(desc[c])]
+            i, j = np.unravel_index(int(np.argmax(block)), block.shape)
+            out.append((float(score[c]), node, var, maha, d, float(similarity[c]), int(kf[i]), int(frames[c][j])))
+        out.sort(key=lambda row: (row[0], row[1]))
+        return out
+
+    def frame_candidates(self, seg: int) -> list[tuple[float, int, int, float, float, float, int, int]]:
+        """Candidates from frame-level evidence, one row per node, in the rows of :meth:`score`.
+
+        Every evidence frame of the new segment is compared with the evidence frames of older
+        segments nearby: a pair counts when the robot travelled ``min_revisit_path_m`` between the
+        two frames (the previous place too, when the robot left it and came back), the frames'
+        positions pass the gate (Mahalanobis under the segments' gate covariance;
+        ``evidence_gate_m`` with ground-truth poses) and their headings differ by at most
+        ``evidence_max_dtheta_rad`` (a camera sees a place again only facing the same way). Each
+        node keeps its pair of highest sequence similarity.
+        """
+        conf = self.conf
+        query = self.evidence[seg]
+        q_pose = self.frame_in_map(seg, query)  # (Q, 3)
+        radius = self.gate_radius_m(seg, conf.evidence_gate_m)
+        tree, indexed = self.tree()
+        reach = radius + self.extent_m[seg] + float(self.extent_m[:seg].max(initial=0.0))
+        rows = np.unique(indexed[np.asarray(tree.query_ball_point(self.var_pose[seg, :2], reach), dtype=np.int64)])
+        rows = rows[(rows < seg) & (self.var_node[rows] >= 0)]
+        if not len(rows):
+            return []
+        other = np.concatenate([self.evidence[t] for t in rows])  # (E,)
+        other_row = np.concatenate([np.full(len(self.evidence[t]), i) for i, t in enumerate(rows)])
+        o_pose = np.vstack([self.frame_in_map(int(t), self.evidence[t]) for t in rows])  # (E, 3)
+        e = o_pose[None, :, :2] - q_pose[:, None, :2]  # (Q, E, 2)
+        dist = np.hypot(e[..., 0], e[..., 1])
+        dtheta = np.abs(wrap_angle(q_pose[:, None, 2] - o_pose[None, :, 2]))
+        away = self.path_m[query][:, None] - self.path_m[other][None, :]
+        ok = (away >= conf.min_revisit_path_m) & (dtheta <= conf.evidence_max_dtheta_rad)
+        if self.gt_mode:
+            maha = np.full(dist.shape, np.nan)
+            ok &= dist <= conf.evidence_gate_m
+        else:
+            cov = self.gate_covariance(seg, rows)[other_row]  # (E, 2, 2)
+            det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+            d2 = (cov[None, :, 1, 1] * e[..., 0] ** 2 - 2 * cov[None, :, 0, 1] * e[..., 0] * e[..., 1]
+                  + cov[None, :, 0, 0] * e[..., 1] ** 2) / det[None]
+            ok &= d2 <= conf.gate_chi2
+            maha = np.sqrt(np.maximum(d2, 0.0))
+        qi, ei = np.nonzero(ok)
+        if not len(qi):
+            return []
+        cols = np.unique(ei)
+        sims = np.full(dist.shape, -np.inf)
+        sims[:, cols] = self.sequence_similarity(query, other[cols])
+        sim = sims[qi, ei]
+        nodes = self.var_node[rows[other_row[ei]]]
+        order = np.lexsort((-sim, nodes))  # per node, the most similar pair first
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = nodes[order][1:] != nodes[order][:-1]
+        out = []
+        for i in order[first].tolist():
+            q, o = int(qi[i]), int(ei[i])
+            score = float(combined_score(dist[q, o], sim[i], dtheta[q, o], conf.position_scale_m))
+            out.append((score, int(nodes[i]), int(rows[other_row[o]]), float(maha[q, o]), float(dist[q, o]),
+                        float(sim[i]), int(query[q]), int(other[o])))
+        out.sort(key=lambda row: (row[0], row[1]))
+        return out
+
+    def step(self, seg: int) -> None:
+        conf = self.conf
+        self.add_variable(seg)
+        kf = self.keyframes[seg]
+        query = self.desc[kf]  # (k, D)
+        if seg == 0:
+            self.new_node(seg)
+            self.decisions.append(Decision(seg, 0, (), -1, float("nan"), float("nan"), float("nan"), False,
+                                           DecisionKind.FIRST, "first place of the map"))
+            self.passing_close(seg)
+            return
+        prev_node = int(self.var_node[seg - 1])
+        if self.frame_evidence:
+            scored = self.frame_candidates(seg)
+            min_similarity = conf.frame_min_similarity
+        else:
+            scored = self.score(seg, query, self.candidates(seg, exclude={prev_node}))
+            min_similarity = conf.min_similarity
+        if not scored:
+            node = self.new_node(seg)
+            self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
+            self.rewire(node, conf.rewire_distance_m)
+            gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
+            gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
+            what = "no same-facing frame" if self.frame_evidence else "no place"
+            self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
+                                           DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
+            self.passing_close(seg)
+            return
+        passing = [row for row in scored if row[5] >= min_similarity]
+        chosen = passing[0] if passing else max(scored, key=lambda row: row[5])
+        _, best, var, maha, dist, sim, frame_new, frame_old = chosen
+        near = {best} | {v for v, _ in self.neighbours(best)}
+        best_xy = self.node_pose(best)[:2]
+        rivals = [row for row in scored if row[1] not in near
+                  and float(np.linalg.norm(self.node_pose(row[1])[:2] - best_xy)) > conf.rival_distance_m]
+        rival_sim = max((row[5] for row in rivals), default=float("nan"))
+        margin = sim - rival_sim if rivals else float("nan")  # NaN: no rival to be confused with
+        cand = tuple(row[1] for row in scored)
+        numbers = dict(
+            distance_m=dist,
+            candidate_mahalanobis=tuple(row[3] for row in scored),
+            candidate_similarity=tuple(row[5] for row in scored),
+            candidate_score=tuple(row[0] for row in scored),
+            frame_new=int(frame_new), frame_old=int(frame_old),
+        )
+        if not passing:
+            reason = (f"no candidate looks alike: best similarity {sim:.3f} (node {best}) < "
+                      f"{min_similarity:.3f}")
+        elif rivals and margin < conf.min_margin:
+            rival = max(rivals, key=lambda row: row[5])[1]
+            reason = (f"ambiguous: similarity {sim:.3f} to node {best} is only {margin:.3f} above node {rival} "
+                      f"(< margin {conf.min_margin:.3f})")
+        elif (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
+            reason = (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {best}) were not taken at "
+                      f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
+                      f"{conf.min_compass_agreement:.2f})")
+        elif (rejected := self.close_loop(seg, best, var, frame_new, frame_old, prev_node)) is not None:
+            reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
+                      f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
+                      f"{rejected.residual:.1f} σ){self.heading_note()}")
+        else:
+            over = (f"margin {margin:.3f} >= {conf.min_margin:.3f} over node {max(rivals, key=lambda r: r[5])[1]}"
+                    if rivals else "no rival")
+            why = (f"loop closed with node {best}: similarity {sim:.3f} >= {min_similarity:.3f}, {over}, "
+                   f"distance {dist:.2f} m")
+            if not self.gt_mode:
+                why += f", Mahalanobis {maha:.2f}"
+            why += self.heading_note()
+            self.decisions.append(Decision(seg, best, cand, best, maha, sim, margin, True, DecisionKind.LOOP, why,
+                                           **numbers))
+            self.passing_close(seg)
+            return
+        node = self.new_node(seg)
+        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
+        self.rewire(node, conf.rewire_distance_m)
+        self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, DecisionKind.NEW,
+                                       reason + "; new place", **numbers))
+        self.passing_close(seg)
+
+    def new_node(self, seg: int) -> int:
+        node = len(self.node_members)
+        self.node_members.append([seg])
+        self.node_desc.append(self.desc[self.keyframes[seg]])
+        self.node_desc_frame.append(self.keyframes[seg])
+        self.join(seg, node)
+        self.checked_xy[node] = self.var_pose[seg, :2]
+        self.invalidate()
+        return node
+
+    def compass_check(self, frame_new: int, frame_old: int) -> float:
+        """Ask the inputs' compass about the pair: keeps the turn for the loop factor, returns the agreement.
+
+        NaN without a compass (a NaN agreement passes every threshold check).
+        """
+        self.loop_yaw_rad = self.loop_agreement = float("nan")
+        if self.inp.compass is None:
+            return float("nan")
+        yaw_rad, agreement = (float(v) for v in self.inp.compass(int(frame_new), int(frame_old)))
+        if not (math.isfinite(yaw_rad) and math.isfinite(agreement)):
+            raise ShapeError(f"compass({frame_new}, {frame_old}) must give a finite turn (rad) and agreement, got "
+                             f"{yaw_rad}, {agreement}")
+        self.loop_yaw_rad, self.loop_agreement = yaw_rad, agreement
+        return agreement
+
+    def heading_note(self) -> str:
+        """The latest loop attempt's heading from the images, for its decision's reason ("" without one)."""
+        if math.isnan(self.loop_yaw_rad):
+            return ""
+        return (f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}° (compass agreement "
+                f"{self.loop_agreement:.2f})")
+
+    def loop_measurement(self, seg: int, member: int, frame_new: int, frame_old: int) -> np.ndarray:
+        """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
+        ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
+
+        The two frames faced the same way, unless the inputs carry a ``compass``: then ``frame_new``'s
+        view is turned from ``frame_old``'s by what :meth:`compass_check` measured.
+        """
+        offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
+        offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
+        turned = (offset_old if self.inp.compass is None  # frame_new's pose seen from member's
+                  else compose(offset_old, np.array([0.0, 0.0, self.loop_yaw_rad])))
+        return compose(turned, relative(offset_new, np.zeros(3)))
+
+    def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
+                   prev_node: int) -> LoopResidual | None:
+        """Fuse segment ``seg`` into ``node`` and constrain it to the visit seen in ``frame_old``.
+
+        The loop factor is added and the graph optimised first; if the optimised graph still
+        gives the factor less robust weight than ``min_loop_weight`` (odometry and the other loops
+        disagree with it), the factor is taken out again, the poses are put back and nothing is
+        fused — the rejected factor's residual is returned. ``None`` means the closure stands.
+        """
+        conf = self.conf
+        member = next(m for m in self.node_members[node]
+                      if self.inp.seg_start[m] <= frame_old <= self.inp.seg_end[m])
+        if self.gt_mode and self.frame_evidence:  # the frame gate placed the pair; ground truth says where
+            rel = relative(self.raw[self.rep[member]], self.raw[self.rep[seg]])
+        else:
+            rel = self.loop_measurement(seg, member, frame_new, frame_old)
+        cov = (np.diag([conf.loop_sigma_m**2, conf.loop_sigma_m**2, conf.loop_sigma_rad**2])
+               + self.rel_cov(min(self.rep[member], frame_old), max(self.rep[member], frame_old))
+               + self.rel_cov(min(self.rep[seg], frame_new), max(self.rep[seg], frame_new)))
+        window = np.arange(max(0, seg - conf.window_segments + 1), seg + 1)
+        moved_rows = window if conf.solver is Solver.WINDOW else np.arange(self.n_vars)
+        self.pg.update()  # the new segment's variable joins the graph at its predicted pose
+        saved = {int(k): self.pg.pose(int(k)) for k in moved_rows}
+        fid = self.pg.add_loop(member, seg, rel, cov)
+        self.pg.update(free=window)
+        check = self.pg.loop_weight(fid)
+        if check.weight < conf.min_loop_weight:
+            self.pg.remove_loop(fid, restore=saved)
+            return check
+        self.node_members[node].append(seg)
+        self.node_desc[node] = np.vstack([self.node_desc[node], self.desc[self.keyframes[seg]]])
+        self.node_desc_frame[node] = np.concatenate([self.node_desc_frame[node], self.keyframes[seg]])
+        self.join(seg, node)
+        self.loop_count += 1
+        self.add_edge(prev_node, node, EdgeKind.LOOP)
+        self.move(moved_rows, np.array([self.pg.pose(int(k)) for k in moved_rows]))
+        if not self.gt_mode:  # now known through the visit it matched, as well as through odometry
+            rot = pose_rotation(float(self.var_pose[member, 2]))
+            via_loop = self.var_cov[member] + rot @ cov @ rot.T
+            if np.trace(via_loop) < np.trace(self.var_cov[seg]):
+                self.var_cov[seg] = via_loop
+        self.invalidate()
+        loop_nodes = np.unique(self.var_node[moved_rows[moved_rows >= min(var, member)]])
+        moved = np.linalg.norm(self.node_poses[loop_nodes, :2] - self.checked_xy[loop_nodes], axis=1)
+        for other in loop_nodes[(moved > _REWIRE_MOVE_M) & (loop_nodes != node)].tolist():
+            self.checked_xy[other] = self.node_poses[other, :2]
+            self.rewire(other, conf.rewire_distance_loop_m)
+        return None
+
+    def passing_close(self, seg: int) -> None:
+        """Link the segment's place to existing places its frames pass within ``passing_close_m`` of."""
+        conf = self.conf
+        if conf.passing_close_m <= 0 or self.n_vars < 2:
+            return
+        frames = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
+        xy = self.frame_in_map(seg, frames)[:, :2]
+        here = int(self.var_node[seg])
+        previous = int(self.var_node[seg - 1]) if seg > 0 else -1
+        tree, indexed = self.tree()
+        near = tree.query_ball_point(xy, conf.passing_close_m)
+        found = [np.asarray(r, dtype=np.int64) for r in near if len(r)]
+        if not found:
+            return
+        nodes = np.unique(self.var_node[indexed[np.unique(np.concatenate(found))]])
+        for node in nodes[(nodes != here) & (nodes != previous) & (nodes >= 0)].tolist():
+            self.add_edge(here, node, EdgeKind.PROXIMITY)
+
+    # -- the result -------------------------------------------------------------------------------
+    def finish(self) -> BuildResult:
+        inp = self.inp
+        raw_seg = self.raw[self.rep].copy()
+        self.pg.optimise()
+        keys = list(range(self.n_vars))
+        self.var_pose[: self.n_vars] = self.pg.poses(keys)
+        self.refresh_all_nodes()
+        k = len(self.node_members)
+        pose = self.node_poses[:k].copy()
+        cov = self.pg.joint_world_covariances([members[-1] for members in self.node_members]).reshape(k, 3, 3)
+        n_frames = len(self.raw)
+        gt = np.full((n_frames, 3), np.nan) if inp.gt is None else np.asarray(inp.gt, dtype=np.float64)
+        gt_xy = np.array([np.nanmean(gt[self.rep[m], :2], axis=0) if np.isfinite(gt[self.rep[m], :2]).any()
+                          else np.full(2, np.nan) for m in self.node_members]).reshape(k, 2)
+        frame_seg = _frame_segments(np.asarray(inp.seg_start), np.asarray(inp.seg_end), n_frames)
+        frame_node = np.where(frame_seg >= 0, self.var_node[np.maximum(frame_seg, 0)], -1)
+        room, category = _majority_labels(frame_node, k, inp.room, inp.category)
+        keyframes = tuple(tuple(int(f) for f in np.sort(self.node_desc_frame[n])) for n in range(k))
+        names = list(inp.image_name)
+        images = tuple(tuple(names[f] for f in kf) if names else () for kf in keyframes)
+        if not names:
+            images = tuple(("",) * len(kf) for kf in keyframes)
+        desc_frame = np.concatenate(self.node_desc_frame) if k else np.zeros(0, np.int64)
+        desc_node = np.concatenate([np.full(len(f), n) for n, f in enumerate(self.node_desc_frame)])
+        opt = _hang_frames(self.raw, self.rep, self.var_pose[: self.n_vars])
+        frame_rep = np.where(frame_seg >= 0, self.rep[np.maximum(frame_seg, 0)], -1)
+        edges, paths = traversal_paths(self.edges, self.var_node[: self.n_vars], self.rep[: self.n_vars],
+                                       frame_node, frame_rep, opt, pose, self.conf.passing_close_m)
+        edge_keys = sorted(edges, key=lambda e: (e[1], e[0]))
+        eu = np.array([e[0] for e in edge_keys], dtype=np.int64)
+        ev = np.array([e[1] for e in edge_keys], dtype=np.int64)
+        edge_path = tuple(paths[e] for e in edge_keys)
+        length = np.linalg.norm(pose[eu, :2] - pose[ev, :2], axis=1) if len(eu) else np.zeros(0)
+        graph = Graph(
+            node_id=np.arange(k), pose=pose, cov=cov, keyframes=keyframes, keyframe_images=images,
+            segments=tuple(tuple(m) for m in self.node_members), gt_xy=gt_xy, room=room, category=category,
+            edge_u=eu, edge_v=ev, edge_kind=tuple(edges[e] for e in edge_keys), edge_length_m=length,
+            descriptors=self.desc[desc_frame], descriptor_node=desc_node, descriptor_frame=desc_frame,
+            pose_frame=inp.pose_frame, sequence=inp.sequence, edge_path=edge_path,
+        )
+        trajectory = Trajectory(np.arange(n_frames), self.raw.copy(), opt, gt, frame_node)
+        weights = np.array([r.weight for r in self.pg.loop_residuals()])
+        return BuildResult(graph, self.decisions, trajectory, self.var_node.copy(), raw_seg,
+                           self.var_pose.copy(), weights, self.loop_count)
+
+
+
+def _frame_segments(start: np.ndarray, end: np.ndarray, n: int) -> np.ndarray:
+    """Segment of each frame (N,), -1 for frames no segment covers."""
+    frames = np.arange(n)
+    idx = np.searchsorted(start, frames, side="right") - 1
+    inside = (idx >= 0) & (frames <= end[np.maximum(idx, 0)])
+    return np.where(inside, idx, -1)
+
+
+def _majority_labels(frame_node: np.ndarray, k: int, room: Sequence[str | None],
+                     category: Sequence[str | None]) -> tuple[tuple[str | None, ...], tuple[str | None, ...]]:
+    """Majority ground-truth room instance over each node's frames, and that room's category."""
+    if not len(room):
+        return (None,) * k, (None,) * k
+    counts: list[dict[str, int]] = [{} for _ in range(k)]
+    cat_of: dict[str, str | None] = {}
+    for node, r, c in zip(frame_node.tolist(), room, category if len(category) else [None] * len(room),
+                          strict=True):
+        if node < 0 or r is None:
+            continue
+        counts[node][r] = counts[node].get(r, 0) + 1
+        cat_of.setdefault(r, c)
+    rooms = tuple(max(sorted(c), key=c.__getitem__) if c else None for c in counts)
+    return rooms, tuple(cat_of.get(r) if r is not None else None for r in rooms)
+
+
+def _hang_frames(raw: np.ndarray, rep: np.ndarray, var_pose: np.ndarray) -> np.ndarray:
+    """Per-frame optimised poses (N, 3): raw poses moved by a correction interpolated between representatives.
+
+    Each segment variable defines the rigid correction C_s = opt_s ∘ raw_s⁻¹ (rotation dθ, translation t)
+    that moves its representative from the raw to the optimised pose; frames between two
+    representatives take the linear blend of the two corrections, frames outside take the nearest.
+    """
+    dtheta = np.unwrap(wrap_angle(var_pose[:, 2] - raw[rep, 2]))  # (S,)
+    c, s = np.cos(dtheta), np.sin(dtheta)
+    rx, ry = raw[rep, 0], raw[rep, 1]
+    tx = var_pose[:, 0] - (c * rx - s * ry)
+    ty = var_pose[:, 1] - (s * rx + c * ry)
+    frames = np.arange(len(raw))
+    order = np.argsort(rep, kind="stable")
+    rep_sorted = rep[order].astype(float)
+    th = np.interp(frames, rep_sorted, dtheta[order])
+    tx_f, ty_f = np.interp(frames, rep_sorted, tx[order]), np.interp(frames, rep_sorted, ty[order])
+    cf, sf = np.cos(th), np.sin(th)
+    x = cf * raw[:, 0] - sf * raw[:, 1] + tx_f
+    y = sf * raw[:, 0] + cf * raw[:, 1] + ty_f
+    return np.column_stack([x, y, np.asarray(wrap_angle(raw[:, 2] + th))])
+
+
+def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn | None = None) -> BuildResult:
+    """Build the topological map of one recording online over its segments.
+
+    Args:
+        inputs: poses, descriptors and segments of the recording (see :class:`GraphInputs`).
+        config: the ``graph`` configuration.
+        progress: called as ``progress(done_segments, total_segments)``.
+    Returns:
+        The graph (poses in ``inputs.pose_frame``), one decision per segment and the trajectory.
+    """
+    if inputs.pose_frame not in (PoseFrame.ODOMETRY, PoseFrame.GT):
+        raise ShapeError(f"build_graph needs odometry or gt poses, got {inputs.pose_frame.value}")
+    report = progress or no_progress
+    builder = _Builder(inputs, config)
+    total = len(inputs.seg_start)
+    every = max(1, total // 200)
+    for seg in range(total):
+        builder.step(seg)
+        if (seg + 1) % every == 0 or seg + 1 == total:
+            report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops")
+    return builder.finish()

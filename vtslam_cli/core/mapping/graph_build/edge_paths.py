@@ -1,0 +1,171 @@
+"""Edge paths: the path the robot drove between two places, from the optimised per-frame poses.
+
+An edge the traversal does not support is dropped; see :func:`traversal_paths`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from vtslam_cli.core.mapping.graph import EdgeKind
+
+_PATH_SPACING_M = 0.1
+
+
+def _thin(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
+    """``path`` (P, 2) with a point kept every ``spacing_m`` of its length, and both ends."""
+    if len(path) <= 2:
+        return path
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    _, first = np.unique(np.floor(arc / spacing_m), return_index=True)
+    keep = np.union1d(first, [0, len(path) - 1])
+    return path[keep]
+
+
+def _densify(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
+    """``path`` (P, 2) with points added so that consecutive ones lie at most ``spacing_m`` apart."""
+    if len(path) < 2:
+        return path
+    step = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    count = np.maximum(1, np.ceil(step / spacing_m).astype(np.int64))
+    seg = np.repeat(np.arange(len(step)), count)
+    frac = (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)) / np.repeat(count, count)
+    return np.vstack([path[seg] + frac[:, None] * (path[seg + 1] - path[seg]), path[-1:]])
+
+
+def _passages(var_node: np.ndarray, rep: np.ndarray) -> dict[tuple[int, int], tuple[int, int]]:
+    """Each pair of nodes the robot went between directly (consecutive segments), key (u, v) with u < v, and the
+    frames (at u's side, at v's side) of the shortest such passage."""
+    passages: dict[tuple[int, int], tuple[int, int]] = {}
+    for s in range(len(var_node) - 1):
+        a, b = int(var_node[s]), int(var_node[s + 1])
+        if a == b or a < 0 or b < 0:
+            continue
+        key = (min(a, b), max(a, b))
+        ends = (int(rep[s]), int(rep[s + 1])) if a < b else (int(rep[s + 1]), int(rep[s]))
+        best = passages.get(key)
+        if best is None or abs(ends[1] - ends[0]) < abs(best[1] - best[0]):
+            passages[key] = ends
+    return passages
+
+
+def _frames_between(a: int, b: int) -> np.ndarray:
+    """Frame indices from ``a`` to ``b`` inclusive, in that order (either way)."""
+    return np.arange(a, b + 1) if a <= b else np.arange(a, b - 1, -1)
+
+
+class _Traversal:
+    """The optimised frame positions grouped by node, to find where the robot came close to a node."""
+
+    def __init__(self, xy: np.ndarray, frame_node: np.ndarray, frame_rep: np.ndarray, k: int,
+                 passages: dict[tuple[int, int], tuple[int, int]], hop_m: float) -> None:
+        self.xy, self.frame_rep, self.hop_m = xy, frame_rep, hop_m
+        self.order = np.argsort(frame_node, kind="stable")
+        self.bounds = np.searchsorted(frame_node[self.order], np.arange(k + 1))
+        self.trees: dict[int, tuple[cKDTree, np.ndarray] | None] = {}
+        self.leaving: dict[int, list[np.ndarray]] = {}  # node → frame sequences (F,) leaving it
+        for (u, v), (a, b) in passages.items():
+            self.leaving.setdefault(u, []).append(_frames_between(a, b))
+            self.leaving.setdefault(v, []).append(_frames_between(b, a))
+
+    def along(self, a: int, b: int) -> np.ndarray:
+        """Positions (F, 2) of frames ``a`` to ``b``, in that order."""
+        return self.xy[a: b + 1] if a <= b else self.xy[b: a + 1][::-1]
+
+    def frames_of(self, node: int) -> np.ndarray:
+        return self.order[self.bounds[node]: self.bounds[node + 1]]
+
+    def tree_of(self, node: int) -> tuple[cKDTree, np.ndarray] | None:
+        if node not in self.trees:
+            frames = self.frames_of(node)
+            self.trees[node] = (cKDTree(self.xy[frames]), frames) if len(frames) else None
+        return self.trees[node]
+
+    def _to_rep(self, g: int) -> np.ndarray:
+        return self.along(g, int(self.frame_rep[g]))
+
+    def approach(self, side: int, other: int) -> tuple[float, np.ndarray] | None:
+        """Closest way from ``side`` to ``other``'s frames: (hop length, path side → other), None beyond hop_m."""
+        target = self.tree_of(other)
+        if target is None:
+            return None
+        tree, frames = target
+        best: tuple[float, np.ndarray] | None = None
+        own = self.frames_of(side)
+        if len(own):  # among its own frames
+            dist, idx = tree.query(self.xy[own], distance_upper_bound=self.hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]):
+                f, g = int(own[i]), int(frames[idx[i]])
+                best = (float(dist[i]), np.vstack([self.along(int(self.frame_rep[f]), f), self._to_rep(g)]))
+        for walk in self.leaving.get(side, []):  # along a passage out of it
+            points = _densify(self.xy[walk])
+            dist, idx = tree.query(points, distance_upper_bound=self.hop_m)
+            i = int(np.argmin(dist))
+            if np.isfinite(dist[i]) and (best is None or dist[i] < best[0]):
+                best = (float(dist[i]), np.vstack([points[: i + 1], self._to_rep(int(frames[idx[i]]))]))
+        return best
+
+    def path(self, u: int, v: int) -> np.ndarray | None:
+        """The middle of edge (u, v)'s path (u's side first) by the closer approach either way; None if neither."""
+        forward, backward = self.approach(u, v), self.approach(v, u)
+        if forward is None and backward is None:
+            return None
+        if backward is None or (forward is not None and forward[0] <= backward[0]):
+            return forward[1]  # type: ignore[index]
+        return backward[1][::-1]
+
+
+def _reconnect(kept: dict[tuple[int, int], EdgeKind], passages: dict[tuple[int, int], tuple[int, int]],
+               k: int) -> list[tuple[int, int]]:
+    """Passages to restore as sequential edges so that consecutive places dropped apart are connected again."""
+    parent = list(range(k))
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for u, v in kept:
+        parent[root(u)] = root(v)
+    restored = []
+    for key, _ in sorted(passages.items(), key=lambda item: min(item[1])):
+        u, v = key
+        if root(u) != root(v):
+            parent[root(u)] = root(v)
+            restored.append(key)
+    return restored
+
+
+def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray, rep: np.ndarray,
+                    frame_node: np.ndarray, frame_rep: np.ndarray, opt: np.ndarray, node_pose: np.ndarray,
+                    hop_m: float) -> tuple[dict[tuple[int, int], EdgeKind], dict[tuple[int, int], np.ndarray]]:
+    """The edges a traversal supports, each with the path the robot drove between its nodes.
+
+    A *passage* is the robot going from one node straight to another (consecutive segments; its path
+    is the optimised poses ``opt`` from one segment's representative to the other's). An edge (u, v),
+    u < v, is supported by a passage between u and v (the shortest one is its path), else by the
+    robot coming within ``hop_m`` of v's frames on its way out of u (or of u's frames leaving v): along
+    a passage out of the one node, or among its own frames (each frame's path starting from its
+    segment's representative ``frame_rep``), to the closest point, across, and along the other node's
+    frames to their representative. Unsupported edges are dropped; where that leaves two consecutive
+    places unconnected, the passage between them becomes a sequential edge again. Paths run from node
+    u's pose to node v's.
+    """
+    passages = _passages(var_node, rep)
+    walk = _Traversal(opt[:, :2], frame_node, frame_rep, len(node_pose), passages, hop_m)
+
+    def framed(u: int, v: int, middle: np.ndarray) -> np.ndarray:
+        return _thin(np.vstack([node_pose[u, :2], middle, node_pose[v, :2]]))
+
+    kept: dict[tuple[int, int], EdgeKind] = {}
+    paths: dict[tuple[int, int], np.ndarray] = {}
+    for key, kind in edges.items():
+        middle = walk.along(*passages[key]) if key in passages else walk.path(*key)
+        if middle is not None:
+            kept[key], paths[key] = kind, framed(*key, middle)
+    for key in _reconnect(kept, passages, len(node_pose)):
+        kept[key], paths[key] = EdgeKind.SEQUENTIAL, framed(*key, walk.along(*passages[key]))
+    return kept, paths

@@ -1,0 +1,168 @@
+"""Configuration, inputs and result of the online map builder (:mod:`vtslam_cli.core.mapping.graph_build`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.pose_graph import RobustKernel, Solver
+from vtslam_cli.errors import ConfigError, ShapeError
+
+
+class Evidence(str, enum.Enum):
+    """What a new place is compared on for a loop closure."""
+
+    FRAMES = "frames"  # evidence frames of every older segment nearby, same-facing, sequence similarity
+    SEGMENTS = "segments"  # keyframes of the places whose visits lie within the gate
+
+
+class LoopHeading(str, enum.Enum):
+    """Where a loop factor's heading difference between the matched frames comes from."""
+
+    AUTO = "auto"  # panorama when the recording's images are 360° panoramas, else odometry
+    ODOMETRY = "odometry"  # the matched frames faced the same way (a forward camera sees a place again so)
+    PANORAMA = "panorama"  # measured from the two panoramas (visual compass)
+
+
+class PoseSource(str, enum.Enum):
+    """Which poses the map is built from."""
+
+    AUTO = "auto"  # odometry when the recording has it, else ground truth
+    ODOMETRY = "odometry"
+    GT = "gt"
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphConfig:
+    """Hyperparameters of ``vtslam build-graph`` (section ``graph`` of configs/default.yaml)."""
+
+    fusion_distance_m: float = 3.5
+    rewire_distance_loop_m: float = 3.0
+    rewire_distance_m: float = 2.5
+    passing_close_m: float = 0.7
+    rewire_max_detour: float = 1.2
+    poses: PoseSource = PoseSource.AUTO
+    odometry_alpha: tuple[float, float, float, float] = (0.025, 0.005, 0.01, 0.0025)
+    gate_chi2: float = 9.21
+    place_sigma_m: float = 1.0
+    max_gate_radius_m: float = 10.0
+    min_similarity: float = 0.92
+    min_margin: float = 0.02
+    rival_distance_m: float = 2.0
+    min_revisit_path_m: float = 3.0
+    position_scale_m: float = 1.0
+    loop_sigma_m: float = 0.7
+    loop_sigma_rad: float = 0.35
+    robust_kernel: RobustKernel = RobustKernel.CAUCHY
+    robust_k: float = 1.0
+    min_loop_weight: float = 0.3
+    gt_sigma_m: float = 0.05
+    gt_sigma_rad: float = 0.02
+    solver: Solver = Solver.WINDOW
+    window_segments: int = 60
+    evidence: Evidence = Evidence.SEGMENTS
+    evidence_gate_m: float = 1.5
+    evidence_spacing_m: float = 0.3
+    evidence_max_dtheta_rad: float = 0.8
+    sequence_frames: int = 11
+    sequence_stride_frames: int = 2
+    frame_min_similarity: float = 0.75
+    loop_heading: LoopHeading = LoopHeading.AUTO
+    min_compass_agreement: float = 0.36
+
+    # complexity: one independent range check per field, read top to bottom like the YAML section
+    def __post_init__(self) -> None:  # noqa: C901
+        positive = ("fusion_distance_m", "gate_chi2", "place_sigma_m", "max_gate_radius_m", "position_scale_m",
+                    "loop_sigma_m", "loop_sigma_rad", "robust_k", "gt_sigma_m", "gt_sigma_rad")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"graph.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("rewire_distance_loop_m", "rewire_distance_m", "passing_close_m", "rival_distance_m",
+                     "min_revisit_path_m"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
+        if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
+            raise ConfigError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
+                             f"(0, π], got {self.evidence_gate_m}, {self.evidence_spacing_m}, "
+                             f"{self.evidence_max_dtheta_rad}")
+        if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
+            raise ConfigError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
+                             f"{self.sequence_frames}, {self.sequence_stride_frames}")
+        if not -1.0 <= self.min_compass_agreement <= 1.0:
+            raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+        if self.window_segments < 2:
+            raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
+        if self.rewire_max_detour < 1.0:
+            raise ConfigError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
+        if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
+            raise ConfigError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphInputs:
+    """What the builder needs, as arrays over the N frames and S segments of one recording."""
+
+    poses: np.ndarray  # (N, 3) raw poses (odometry or ground truth), x_m, y_m, theta_rad
+    pose_frame: PoseFrame  # ODOMETRY or GT: which poses ``poses`` are
+    descriptors: np.ndarray  # (N, D) float32 L2-normalised, one per frame
+    seg_start: np.ndarray  # (S,) int64 first frame of each segment
+    seg_end: np.ndarray  # (S,) int64 last frame (inclusive)
+    seg_representative: np.ndarray  # (S,) int64
+    seg_keyframes: tuple[np.ndarray, ...]  # (S,) int64 arrays of keyframes
+    image_name: Sequence[str] = ()  # (N,) or empty
+    gt: np.ndarray | None = None  # (N, 3) ground truth in the trajectory frame, NaN if unknown
+    room: Sequence[str | None] = ()  # (N,) or empty
+    category: Sequence[str | None] = ()  # (N,) or empty
+    sequence: str = ""
+    #: compass(a, b) of frames a, b: (heading of a's view minus b's in rad, agreement in [−1, 1] of the two
+    #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
+    #: same way. Asked once per loop-closure attempt.
+    compass: Callable[[int, int], tuple[float, float]] | None = None
+
+    # complexity: one independent shape check per input array, each with its own message
+    def __post_init__(self) -> None:  # noqa: C901
+        n = len(self.poses)
+        if np.shape(self.poses) != (n, 3) or not np.all(np.isfinite(self.poses)):
+            raise ShapeError(f"poses must be finite (N, 3), got {np.shape(self.poses)}")
+        if np.ndim(self.descriptors) != 2 or len(self.descriptors) != n:
+            raise ShapeError(f"descriptors must be ({n}, D), got {np.shape(self.descriptors)}")
+        s = len(self.seg_start)
+        for name in ("seg_end", "seg_representative", "seg_keyframes"):
+            if len(getattr(self, name)) != s:
+                raise ShapeError(f"{name} has {len(getattr(self, name))} entries, expected {s} segments")
+        if s == 0:
+            raise ShapeError("there are no segments to build a graph from")
+        start, end, rep = (np.asarray(a, dtype=np.int64) for a in (self.seg_start, self.seg_end,
+                                                                     self.seg_representative))
+        if np.any(start > end) or np.any(rep < start) or np.any(rep > end) or start.min() < 0 or end.max() >= n:
+            raise ShapeError(f"segments must satisfy 0 <= start <= representative <= end < {n}")
+        if s > 1 and np.any(np.diff(start) <= 0):
+            raise ShapeError("segments must be in time order")
+        for k, kf in enumerate(self.seg_keyframes):
+            kf = np.asarray(kf)
+            if len(kf) == 0 or kf.min() < start[k] or kf.max() > end[k]:
+                raise ShapeError(f"segment {k}: keyframes must be non-empty and inside [{start[k]}, {end[k]}]")
+        for name in ("image_name", "room", "category"):
+            if len(getattr(self, name)) not in (0, n):
+                raise ShapeError(f"{name} has {len(getattr(self, name))} entries, expected 0 or {n}")
+        if self.gt is not None and np.shape(self.gt) != (n, 3):
+            raise ShapeError(f"gt must be ({n}, 3), got {np.shape(self.gt)}")
+
+
+@dataclasses.dataclass(frozen=True)
+class BuildResult:
+    """The map, the decision log and the per-frame trajectory, plus headline counts."""
+
+    graph: Graph
+    decisions: list[Decision]
+    trajectory: Trajectory
+    segment_node: np.ndarray  # (S,) node id of each segment
+    segment_pose_raw: np.ndarray  # (S, 3) representative poses before optimisation
+    segment_pose_opt: np.ndarray  # (S, 3) after optimisation
+    loop_weights: np.ndarray  # (L,) robust weight of each loop factor at the solution
+    loop_closures: int
