@@ -5,6 +5,7 @@ See :mod:`vtslam_cli.core.mapping.graph_build` for the method.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -12,6 +13,7 @@ import numpy as np
 
 from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
 from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
 from vtslam_cli.core.mapping.graph_build.state import MapState
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
@@ -292,6 +294,8 @@ class _Builder(MapState):
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
             why += self.heading_note()
+            self.closures.append((int(frame_new), int(frame_old),
+                                  0.0 if math.isnan(self.loop_yaw_rad) else self.loop_yaw_rad))
             self.decisions.append(Decision(seg, best, cand, best, maha, sim, margin, True, DecisionKind.LOOP, why,
                                            **numbers))
             self.passing_close(seg)
@@ -514,6 +518,11 @@ def _hang_frames(raw: np.ndarray, rep: np.ndarray, var_pose: np.ndarray) -> np.n
 def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn | None = None) -> BuildResult:
     """Build the topological map of one recording online over its segments.
 
+    With odometry poses and ``calibrate_odometry``, a map with at least ``calibration_min_loops``
+    closures is built a second time from odometry corrected by the systematic error those closures
+    reveal (:mod:`vtslam_cli.core.mapping.graph_build.calibration`); the result keeps the raw
+    odometry as its raw poses.
+
     Args:
         inputs: poses, descriptors and segments of the recording (see :class:`GraphInputs`).
         config: the ``graph`` configuration.
@@ -524,11 +533,40 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
     if inputs.pose_frame not in (PoseFrame.ODOMETRY, PoseFrame.GT):
         raise ShapeError(f"build_graph needs odometry or gt poses, got {inputs.pose_frame.value}")
     report = progress or no_progress
+    first, closures = _build_once(inputs, config, report)
+    calibration = _calibration(inputs, config, closures)
+    if calibration is None:
+        return first
+    fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
+    second, _ = _build_once(fixed, config, report, " (odometry calibrated)")
+    raw = np.asarray(inputs.poses, dtype=np.float64)
+    return dataclasses.replace(second, trajectory=dataclasses.replace(second.trajectory, odom=raw.copy()),
+                               segment_pose_raw=raw[np.asarray(inputs.seg_representative)].copy(),
+                               calibration=calibration.as_tuple())
+
+
+def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
+                ) -> tuple[BuildResult, list[tuple[int, int, float]]]:
+    """One online pass over the segments; also the accepted closures' (frame new, frame old, turn)."""
     builder = _Builder(inputs, config)
     total = len(inputs.seg_start)
     every = max(1, total // 200)
     for seg in range(total):
         builder.step(seg)
         if (seg + 1) % every == 0 or seg + 1 == total:
-            report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops")
-    return builder.finish()
+            report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops{note}")
+    return builder.finish(), builder.closures
+
+
+def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, float]]
+                 ) -> Calibration | None:
+    """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
+    if (inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry
+            or len(closures) < config.calibration_min_loops):
+        return None
+    pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
+    turns = np.array([turn for *_, turn in closures])
+    fit = fit_calibration(inputs.poses, pairs, turns, config.calibration_prior, *config.calibration_sigma)
+    if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
+        return None
+    return fit

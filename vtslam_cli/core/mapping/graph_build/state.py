@@ -59,6 +59,7 @@ class MapState:
         self.adjacency: dict[int, set[int]] = {}
         self.decisions: list[Decision] = []
         self.loop_count = 0
+        self.closures: list[tuple[int, int, float]] = []  # accepted: frame new, frame old, turn (rad)
         self.loop_yaw_rad = float("nan")  # heading from the images of the latest loop attempt (rad)
         self.loop_agreement = float("nan")  # and how well its two images lined up at that turn
         self.max_var_xy = 0.0  # largest xy variance among the variables (bounds the search radius)

@@ -74,6 +74,11 @@ class GraphConfig:
     frame_min_similarity: float = 0.75
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
+    calibrate_odometry: bool = True
+    calibration_min_loops: int = 2
+    calibration_prior: tuple[float, float, float] = (0.02, 0.05, 0.02)
+    calibration_max: tuple[float, float, float] = (0.05, 0.2, 0.05)
+    calibration_sigma: tuple[float, float] = (0.3, 0.15)
 
     # complexity: one independent range check per field, read top to bottom like the YAML section
     def __post_init__(self) -> None:  # noqa: C901
@@ -101,6 +106,14 @@ class GraphConfig:
             raise ConfigError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
         if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
             raise ConfigError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
+        self._check_calibration()
+
+    def _check_calibration(self) -> None:
+        if self.calibration_min_loops < 1:
+            raise ConfigError(f"graph.calibration_min_loops must be >= 1, got {self.calibration_min_loops}")
+        for name, count in (("calibration_prior", 3), ("calibration_max", 3), ("calibration_sigma", 2)):
+            if len(getattr(self, name)) != count or not all(v > 0 for v in getattr(self, name)):
+                raise ConfigError(f"graph.{name} must be {count} numbers > 0, got {getattr(self, name)}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,3 +179,5 @@ class BuildResult:
     segment_pose_opt: np.ndarray  # (S, 3) after optimisation
     loop_weights: np.ndarray  # (L,) robust weight of each loop factor at the solution
     loop_closures: int
+    #: systematic odometry error (scale, base, curvature rad/m) the map was rebuilt without; None: not rebuilt
+    calibration: tuple[float, float, float] | None = None

@@ -1,0 +1,67 @@
+"""Odometry self-calibration from a map's closures: correct closures must not leave a systematic drift."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tests.support.graph_world import make_world
+from vtslam_cli.core.evaluation.graph_eval import evaluate_map
+from vtslam_cli.core.mapping.graph import PoseFrame
+from vtslam_cli.core.mapping.graph_build import GraphConfig, build_graph
+from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
+from vtslam_cli.errors import ConfigError
+
+
+def test_apply_calibration_keeps_the_path_without_error() -> None:
+    w = make_world(seed=3, laps=1)
+    gt = w.frames.pose_gt
+    np.testing.assert_allclose(apply_calibration(gt, Calibration(0.0, 0.0, 0.0)), gt, atol=1e-9)
+
+
+def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    biased = apply_calibration(gt, Calibration(0.0, 0.06, 0.01))
+    # revisits: frames far apart in time whose ground-truth poses coincide
+    rng = np.random.default_rng(0)
+    pairs = []
+    for a in rng.choice(len(gt) // 2, 400, replace=False):
+        d = np.hypot(*(gt[len(gt) // 2:, :2] - gt[a, :2]).T)
+        b = int(np.argmin(d)) + len(gt) // 2
+        if d[b - len(gt) // 2] < 0.05 and abs(np.angle(np.exp(1j * (gt[b, 2] - gt[a, 2])))) < 0.1:
+            pairs.append((b, int(a)))
+    assert len(pairs) >= 5
+    fit = fit_calibration(biased, np.array(pairs), np.zeros(len(pairs)), (0.02, 0.05, 0.02), 0.3, 0.15)
+    fixed = apply_calibration(biased, fit)
+    err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
+    assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_correct_closures_undo_a_systematic_drift(seed: int) -> None:
+    """Wheel-base and curvature errors: without calibration the closures leave most of the drift."""
+    w = make_world(seed=seed, laps=2)
+    biased = apply_calibration(w.frames.pose_gt, Calibration(0.02, 0.06, 0.01))
+    inputs = dataclasses.replace(w.inputs(PoseFrame.ODOMETRY), poses=biased)
+    result = build_graph(inputs, GraphConfig())
+    ev = evaluate_map(result.graph, result.decisions, result.trajectory, w.seg_start, w.seg_end, w.seg_rep,
+                      w.frames.room)
+    assert result.calibration is not None
+    assert ev.lc_precision == 1.0
+    assert ev.ate_opt_m <= 0.5 * ev.ate_raw_m
+    np.testing.assert_array_equal(result.trajectory.odom, biased)  # raw stays raw
+    plain = build_graph(inputs, GraphConfig(calibrate_odometry=False))
+    assert plain.calibration is None
+
+
+def test_calibration_is_skipped_with_ground_truth_poses() -> None:
+    w = make_world(seed=0, laps=2)
+    assert build_graph(w.inputs(PoseFrame.GT), GraphConfig()).calibration is None
+
+
+def test_bad_calibration_settings_are_refused() -> None:
+    with pytest.raises(ConfigError):
+        GraphConfig(calibration_min_loops=0)
+    with pytest.raises(ConfigError):
+        GraphConfig(calibration_sigma=(0.3, 0.0))

@@ -1,0 +1,81 @@
+"""The odometry's systematic error, estimated from a map's own loop closures.
+
+Wheel odometry drifts mostly by per-recording systematic errors: a wheel-scale error stretches every
+distance, a wheel-base error scales every turn and a left/right wheel mismatch curves straight runs
+(the realistic model of :mod:`vtslam_cli.core.simulation.odometry`). A pose graph with white odometry
+noise cannot undo them: a closure corrects the loop it closes, but the trajectory outside it keeps
+its drift, and on rendered COLD correct closures left the map worse than raw odometry in some draws
+(Saarbrücken seq2 panoramic at 2x: node ATE 7.8 → 9.1 m; with the loop measurement replaced by the
+ground truth still 7.8 → 8.8 m). Each accepted closure says that its two matched frames were taken
+at one spot (turned by the compass's angle with panoramas). :func:`fit_calibration` finds the
+scale, base and curvature errors that best make the re-integrated odometry agree with that, under a
+prior on each; :func:`apply_calibration` re-integrates the odometry with them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from vtslam_cli.core.geometry import relative, wrap_angle
+
+__all__ = ["Calibration", "apply_calibration", "fit_calibration"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """Systematic odometry errors: relative distance error, relative turn error, heading drift (rad/m)."""
+
+    scale: float
+    base: float
+    curvature_rad_m: float
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.scale, self.base, self.curvature_rad_m)
+
+
+def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray:
+    """Odometry poses (N, 3) re-integrated from the robot-frame steps of ``poses`` with the errors removed.
+
+    Step k moves (dx, dy) in the robot's frame and turns dθ; it becomes (dx, dy)·(1 + scale) and
+    dθ·(1 + base) + curvature·|step|, integrated from the first pose.
+    """
+    poses = np.asarray(poses, dtype=np.float64)
+    if len(poses) < 2:
+        return poses.copy()
+    inc = relative(poses[:-1], poses[1:])
+    dist = np.hypot(inc[:, 0], inc[:, 1])
+    turn = inc[:, 2] * (1.0 + calibration.base) + calibration.curvature_rad_m * dist
+    theta = poses[0, 2] + np.concatenate([[0.0], np.cumsum(turn)])
+    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
+    dx, dy = inc[:, 0] * (1.0 + calibration.scale), inc[:, 1] * (1.0 + calibration.scale)
+    x = poses[0, 0] + np.concatenate([[0.0], np.cumsum(c * dx - s * dy)])
+    y = poses[0, 1] + np.concatenate([[0.0], np.cumsum(s * dx + c * dy)])
+    return np.column_stack([x, y, np.asarray(wrap_angle(theta))])
+
+
+def fit_calibration(poses: np.ndarray, pairs: np.ndarray, turns_rad: np.ndarray,
+                    prior: tuple[float, float, float], sigma_m: float, sigma_rad: float) -> Calibration:
+    """The systematic errors that best put each closure's matched frames at one spot.
+
+    Args:
+        poses: (N, 3) raw odometry.
+        pairs: (L, 2) int frames (new, old) of each accepted closure.
+        turns_rad: (L,) heading of the new frame minus the old one's (0 with a forward camera).
+        prior: standard deviations of scale, base and curvature (rad/m) around 0.
+        sigma_m, sigma_rad: how far (m, rad) the matched frames may lie from one spot.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    turns = np.asarray(turns_rad, dtype=np.float64)
+    prior_sd = np.asarray(prior, dtype=np.float64)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        fixed = apply_calibration(poses, Calibration(*p))
+        rel = relative(fixed[pairs[:, 1]], fixed[pairs[:, 0]])  # (L, 3) new frame seen from old
+        head = np.asarray(wrap_angle(rel[:, 2] - turns))
+        return np.concatenate([rel[:, 0] / sigma_m, rel[:, 1] / sigma_m, head / sigma_rad, p / prior_sd])
+
+    fit = least_squares(residuals, np.zeros(3))
+    return Calibration(*(float(v) for v in fit.x))
