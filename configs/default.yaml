@@ -144,8 +144,8 @@ graph:
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
   # 0.37-0.92, matched look-alike pairs 2-3.4 m apart 0.26-0.35.
   min_compass_agreement: 0.36
-  # Odometry self-calibration: with at least calibration_min_loops accepted closures, the wheel-scale,
-  # wheel-base and curvature (rad/m) errors that best put the closures' matched frames at one spot are
+  # Odometry self-calibration: with at least calibration_min_loops accepted closures, the wheel-base
+  # (relative turn) and curvature (rad/m) errors that best put the closures' matched frames at one spot are
   # fitted (prior sd calibration_prior around 0), and the map is rebuilt from the corrected odometry
   # unless a fitted error exceeds calibration_max (white-noise odometry then overfits); calibration_sigma
   # (m, rad) is how far from one spot a closure's matched frames may lie (rendered COLD: 0.04-0.47 m, the
@@ -153,8 +153,8 @@ graph:
   # loops it closes.
   calibrate_odometry: true
   calibration_min_loops: 2
-  calibration_prior: [0.02, 0.05, 0.02]
-  calibration_max: [0.05, 0.2, 0.05]
+  calibration_prior: [0.05, 0.02]
+  calibration_max: [0.2, 0.05]
   calibration_sigma: [0.3, 0.15]
 
 train:

@@ -191,7 +191,7 @@ def run(
                "segments": len(segments), "run_dir": str(run_dir.resolve()),
                "odometry": frames_manifest.extra.get("odometry"),
                "odometry_calibration": None if result.calibration is None else dict(
-                   zip(("scale", "base", "curvature_rad_m"), result.calibration, strict=True))},
+                   zip(("base", "curvature_rad_m"), result.calibration, strict=True))},
     )
     return BuildGraphOutputs(paths, pose_frame, len(segments), result.graph.num_nodes, result.graph.num_edges,
                              result.loop_closures, skipped=False)

@@ -16,13 +16,13 @@ from vtslam_cli.errors import ConfigError
 def test_apply_calibration_keeps_the_path_without_error() -> None:
     w = make_world(seed=3, laps=1)
     gt = w.frames.pose_gt
-    np.testing.assert_allclose(apply_calibration(gt, Calibration(0.0, 0.0, 0.0)), gt, atol=1e-9)
+    np.testing.assert_allclose(apply_calibration(gt, Calibration(0.0, 0.0)), gt, atol=1e-9)
 
 
 def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
     w = make_world(seed=4, laps=2)
     gt = w.frames.pose_gt
-    biased = apply_calibration(gt, Calibration(0.0, 0.06, 0.01))
+    biased = apply_calibration(gt, Calibration(0.06, 0.01))
     # revisits: frames far apart in time whose ground-truth poses coincide
     rng = np.random.default_rng(0)
     pairs = []
@@ -32,7 +32,7 @@ def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
         if d[b - len(gt) // 2] < 0.05 and abs(np.angle(np.exp(1j * (gt[b, 2] - gt[a, 2])))) < 0.1:
             pairs.append((b, int(a)))
     assert len(pairs) >= 5
-    fit = fit_calibration(biased, np.array(pairs), np.zeros(len(pairs)), (0.02, 0.05, 0.02), 0.3, 0.15)
+    fit = fit_calibration(biased, np.array(pairs), np.zeros(len(pairs)), (0.05, 0.02), 0.3, 0.15)
     fixed = apply_calibration(biased, fit)
     err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
     assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
@@ -42,7 +42,7 @@ def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
 def test_correct_closures_undo_a_systematic_drift(seed: int) -> None:
     """Wheel-base and curvature errors: without calibration the closures leave most of the drift."""
     w = make_world(seed=seed, laps=2)
-    biased = apply_calibration(w.frames.pose_gt, Calibration(0.02, 0.06, 0.01))
+    biased = apply_calibration(w.frames.pose_gt, Calibration(0.06, 0.01))
     inputs = dataclasses.replace(w.inputs(PoseFrame.ODOMETRY), poses=biased)
     result = build_graph(inputs, GraphConfig())
     ev = evaluate_map(result.graph, result.decisions, result.trajectory, w.seg_start, w.seg_end, w.seg_rep,

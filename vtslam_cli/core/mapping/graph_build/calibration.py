@@ -8,8 +8,10 @@ its drift, and on rendered COLD correct closures left the map worse than raw odo
 (Saarbrücken seq2 panoramic at 2x: node ATE 7.8 → 9.1 m; with the loop measurement replaced by the
 ground truth still 7.8 → 8.8 m). Each accepted closure says that its two matched frames were taken
 at one spot (turned by the compass's angle with panoramas). :func:`fit_calibration` finds the
-scale, base and curvature errors that best make the re-integrated odometry agree with that, under a
-prior on each; :func:`apply_calibration` re-integrates the odometry with them.
+wheel-base and curvature errors that best make the re-integrated odometry agree with that, under a
+prior on each; :func:`apply_calibration` re-integrates the odometry with them. The wheel scale is
+left alone: shrinking the whole trajectory towards a point puts every pair at one spot, so a closure
+cannot tell a scale error (on the bench's 10k-frame synthetic tour a fitted scale error went to −0.9995).
 """
 
 from __future__ import annotations
@@ -26,21 +28,20 @@ __all__ = ["Calibration", "apply_calibration", "fit_calibration"]
 
 @dataclasses.dataclass(frozen=True)
 class Calibration:
-    """Systematic odometry errors: relative distance error, relative turn error, heading drift (rad/m)."""
+    """Systematic odometry errors: relative turn error (wheel base), heading drift per metre (wheel mismatch)."""
 
-    scale: float
     base: float
     curvature_rad_m: float
 
-    def as_tuple(self) -> tuple[float, float, float]:
-        return (self.scale, self.base, self.curvature_rad_m)
+    def as_tuple(self) -> tuple[float, float]:
+        return (self.base, self.curvature_rad_m)
 
 
 def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray:
     """Odometry poses (N, 3) re-integrated from the robot-frame steps of ``poses`` with the errors removed.
 
-    Step k moves (dx, dy) in the robot's frame and turns dθ; it becomes (dx, dy)·(1 + scale) and
-    dθ·(1 + base) + curvature·|step|, integrated from the first pose.
+    Step k moves (dx, dy) in the robot's frame and turns dθ; the turn becomes dθ·(1 + base) +
+    curvature·|step|, integrated from the first pose.
     """
     poses = np.asarray(poses, dtype=np.float64)
     if len(poses) < 2:
@@ -50,21 +51,21 @@ def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray
     turn = inc[:, 2] * (1.0 + calibration.base) + calibration.curvature_rad_m * dist
     theta = poses[0, 2] + np.concatenate([[0.0], np.cumsum(turn)])
     c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
-    dx, dy = inc[:, 0] * (1.0 + calibration.scale), inc[:, 1] * (1.0 + calibration.scale)
+    dx, dy = inc[:, 0], inc[:, 1]
     x = poses[0, 0] + np.concatenate([[0.0], np.cumsum(c * dx - s * dy)])
     y = poses[0, 1] + np.concatenate([[0.0], np.cumsum(s * dx + c * dy)])
     return np.column_stack([x, y, np.asarray(wrap_angle(theta))])
 
 
 def fit_calibration(poses: np.ndarray, pairs: np.ndarray, turns_rad: np.ndarray,
-                    prior: tuple[float, float, float], sigma_m: float, sigma_rad: float) -> Calibration:
+                    prior: tuple[float, float], sigma_m: float, sigma_rad: float) -> Calibration:
     """The systematic errors that best put each closure's matched frames at one spot.
 
     Args:
         poses: (N, 3) raw odometry.
         pairs: (L, 2) int frames (new, old) of each accepted closure.
         turns_rad: (L,) heading of the new frame minus the old one's (0 with a forward camera).
-        prior: standard deviations of scale, base and curvature (rad/m) around 0.
+        prior: standard deviations of base and curvature (rad/m) around 0.
         sigma_m, sigma_rad: how far (m, rad) the matched frames may lie from one spot.
     """
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
@@ -77,5 +78,5 @@ def fit_calibration(poses: np.ndarray, pairs: np.ndarray, turns_rad: np.ndarray,
         head = np.asarray(wrap_angle(rel[:, 2] - turns))
         return np.concatenate([rel[:, 0] / sigma_m, rel[:, 1] / sigma_m, head / sigma_rad, p / prior_sd])
 
-    fit = least_squares(residuals, np.zeros(3))
+    fit = least_squares(residuals, np.zeros(2))
     return Calibration(*(float(v) for v in fit.x))

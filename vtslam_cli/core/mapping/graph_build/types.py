@@ -76,8 +76,8 @@ class GraphConfig:
     min_compass_agreement: float = 0.36
     calibrate_odometry: bool = True
     calibration_min_loops: int = 2
-    calibration_prior: tuple[float, float, float] = (0.02, 0.05, 0.02)
-    calibration_max: tuple[float, float, float] = (0.05, 0.2, 0.05)
+    calibration_prior: tuple[float, float] = (0.05, 0.02)
+    calibration_max: tuple[float, float] = (0.2, 0.05)
     calibration_sigma: tuple[float, float] = (0.3, 0.15)
 
     # complexity: one independent range check per field, read top to bottom like the YAML section
@@ -111,7 +111,7 @@ class GraphConfig:
     def _check_calibration(self) -> None:
         if self.calibration_min_loops < 1:
             raise ConfigError(f"graph.calibration_min_loops must be >= 1, got {self.calibration_min_loops}")
-        for name, count in (("calibration_prior", 3), ("calibration_max", 3), ("calibration_sigma", 2)):
+        for name, count in (("calibration_prior", 2), ("calibration_max", 2), ("calibration_sigma", 2)):
             if len(getattr(self, name)) != count or not all(v > 0 for v in getattr(self, name)):
                 raise ConfigError(f"graph.{name} must be {count} numbers > 0, got {getattr(self, name)}")
 
@@ -179,5 +179,5 @@ class BuildResult:
     segment_pose_opt: np.ndarray  # (S, 3) after optimisation
     loop_weights: np.ndarray  # (L,) robust weight of each loop factor at the solution
     loop_closures: int
-    #: systematic odometry error (scale, base, curvature rad/m) the map was rebuilt without; None: not rebuilt
-    calibration: tuple[float, float, float] | None = None
+    #: systematic odometry error (wheel base, curvature rad/m) the map was rebuilt without; None: not rebuilt
+    calibration: tuple[float, float] | None = None
