@@ -31,6 +31,11 @@ were not taken at one spot).
 
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
+
+With odometry poses, a map whose pass found at least ``calibration_min_loops`` closures is built a
+second time from odometry corrected by the wheel-base and curvature errors those closures reveal
+(:mod:`vtslam_cli.core.mapping.graph_build.calibration`): white odometry noise in the pose graph
+cannot undo a systematic drift outside the loops it closes.
 """
 
 from vtslam_cli.core.mapping.graph_build.builder import build_graph, combined_score, visual_similarity
