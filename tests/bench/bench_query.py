@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from tests.support.semantic_maps import write_world
-from vtslam_cli.core.semantics.semantic import LabelConfig, QueryConfig
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.stages import label as label_stage
 from vtslam_cli.stages.query import QueryEngine, load_semantic_map

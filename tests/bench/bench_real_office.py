@@ -12,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from tests.support.real_office_objects import detect_labelled, labelled_frames
+from vtslam_cli.core.semantics.config import LabelConfig
 from vtslam_cli.core.semantics.detection_eval import score_detections
-from vtslam_cli.core.semantics.semantic import LabelConfig
 from vtslam_cli.io.config import load_config, section
 
 ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "real-office"

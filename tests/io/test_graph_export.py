@@ -38,7 +38,7 @@ def _labelled_world(tmp_path: Path) -> Path:
     import dataclasses
 
     from tests.support.semantic_maps import write_world
-    from vtslam_cli.core.semantics.semantic import LabelConfig
+    from vtslam_cli.core.semantics.config import LabelConfig
     from vtslam_cli.io.config import load_config, section
     from vtslam_cli.stages import label as label_stage
 

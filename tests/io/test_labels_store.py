@@ -4,7 +4,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtslam_cli.core.semantics.semantic import NodeObjects, RoomType, build_vocabulary
+from vtslam_cli.core.semantics.config import RoomType
+from vtslam_cli.core.semantics.presence import NodeObjects
+from vtslam_cli.core.semantics.semantic import build_vocabulary
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.labels_store import (
     LabelEmbeddings,

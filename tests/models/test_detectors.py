@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtslam_cli.core.semantics.semantic import COCO_CLASSES
+from vtslam_cli.core.semantics.config import COCO_CLASSES
 from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.models.detectors import (
     SSD_CLASS_IDS,

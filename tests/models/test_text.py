@@ -3,7 +3,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtslam_cli.core.semantics.semantic import TextEncoderName
+from vtslam_cli.core.semantics.config import TextEncoderName
 from vtslam_cli.errors import ModelUnavailableError
 from vtslam_cli.models import text
 from vtslam_cli.models.text import load_text_encoder

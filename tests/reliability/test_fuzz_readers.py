@@ -29,7 +29,7 @@ from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
-from vtslam_cli.core.semantics.semantic import LabelConfig, QueryConfig
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import VtslamError
 from vtslam_cli.io.config import load_config, section

@@ -6,7 +6,7 @@ import pytest
 
 from tests.support.semantic_maps import make_world_graph, write_world
 from vtslam_cli.core.mapping.segment import Segments
-from vtslam_cli.core.semantics.semantic import FrameSource, LabelConfig
+from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import read_manifest, write_table
 from vtslam_cli.io.config import load_config, section

@@ -4,7 +4,7 @@ from pathlib import Path
 import pytest
 
 from tests.support.semantic_maps import write_world
-from vtslam_cli.core.semantics.semantic import LabelConfig, QueryConfig, QueryMethod
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig, QueryMethod
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries

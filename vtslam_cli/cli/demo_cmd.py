@@ -25,7 +25,7 @@ def demo_command(
 ) -> None:
     """Simulate the built-in office (OUT/office), run every stage on it (OUT/run), draw its figures, answer
     requests in English and Spanish and route to the first place found (OUT/route.png)."""
-    from vtslam_cli.core.semantics.semantic import QueryConfig
+    from vtslam_cli.core.semantics.config import QueryConfig
     from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.errors import NoMatchError
     from vtslam_cli.io.config import stage_config

@@ -64,7 +64,7 @@ def _map_and_text(first: str, second: str | None) -> tuple[Path, str]:
 
 
 def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) -> QueryEngine:
-    from vtslam_cli.core.semantics.semantic import QueryConfig
+    from vtslam_cli.core.semantics.config import QueryConfig
     from vtslam_cli.errors import ArtefactError
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.schemas import LABELS
@@ -150,7 +150,7 @@ def label_command(
 ) -> None:
     """Detect objects in every node's frames (label.frames: its segments' or its keyframes), fit each node to room
     types, describe it in a sentence and embed it. A .vtmap (a fused map from `align`, say) is labelled in place."""
-    from vtslam_cli.core.semantics.semantic import LabelConfig
+    from vtslam_cli.core.semantics.config import LabelConfig
     from vtslam_cli.io.bags import BagTopics
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.vtmap import is_vtmap

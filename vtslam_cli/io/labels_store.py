@@ -18,7 +18,8 @@ import pyarrow.parquet as pq
 import yaml
 
 from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery
-from vtslam_cli.core.semantics.semantic import NodeObjects, Vocabulary
+from vtslam_cli.core.semantics.presence import NodeObjects
+from vtslam_cli.core.semantics.semantic import Vocabulary
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_arrays, read_table, write_arrays, write_table
 from vtslam_cli.io.schemas import LABEL_EMBEDDINGS, LABELS, NODES

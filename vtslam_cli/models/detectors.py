@@ -25,7 +25,7 @@ from typing import Protocol
 
 import numpy as np
 
-from vtslam_cli.core.semantics.semantic import COCO_CLASSES
+from vtslam_cli.core.semantics.config import COCO_CLASSES
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models.ssd_files import ssd_mobilenet_files
 

@@ -24,7 +24,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from vtslam_cli.core.semantics.semantic import TextEncoderName
+from vtslam_cli.core.semantics.config import TextEncoderName
 from vtslam_cli.errors import ModelUnavailableError
 
 __all__ = ["TextEncoder", "load_text_encoder"]

@@ -22,17 +22,10 @@ import numpy as np
 
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
+from vtslam_cli.core.semantics.presence import NodeAreas, NodeDetections, node_frames, presence_from_detections
 from vtslam_cli.core.semantics.room_shape import CorridorShape, corridor_shaped, place_shapes
-from vtslam_cli.core.semantics.semantic import (
-    FrameSource,
-    LabelConfig,
-    NodeAreas,
-    NodeDetections,
-    build_vocabulary,
-    describe,
-    node_frames,
-    presence_from_detections,
-)
+from vtslam_cli.core.semantics.semantic import build_vocabulary, describe
 from vtslam_cli.core.semantics.temporal import vote_mask
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, locks_output, read_manifest

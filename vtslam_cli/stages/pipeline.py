@@ -17,7 +17,7 @@ from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.semantics.semantic import LabelConfig
+from vtslam_cli.core.semantics.config import LabelConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import locks_output
 from vtslam_cli.io.bags import BagTopics

@@ -16,15 +16,8 @@ import numpy as np
 from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery, QueryEvaluation, evaluate_queries
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.route import Route, nearest_node, shortest_route
-from vtslam_cli.core.semantics.semantic import (
-    LabelConfig,
-    QueryConfig,
-    QueryMethod,
-    QueryScores,
-    TextEncoderName,
-    rank_nodes,
-    score_queries,
-)
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig, QueryMethod, TextEncoderName
+from vtslam_cli.core.semantics.semantic import QueryScores, rank_nodes, score_queries
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_label_embeddings, read_labels

@@ -19,7 +19,7 @@ import numpy as np
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.mapping.graph import Graph, Trajectory
-from vtslam_cli.core.semantics.semantic import QueryConfig
+from vtslam_cli.core.semantics.config import QueryConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.floorplan import recorded_floorplan

@@ -38,7 +38,7 @@ from vtslam_cli.core.evaluation.suite import (
 )
 from vtslam_cli.core.evaluation.vpr import VprConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
-from vtslam_cli.core.semantics.semantic import QueryConfig
+from vtslam_cli.core.semantics.config import QueryConfig
 from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import InputError

@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
+from vtslam_cli.core.semantics.config import LabelConfig, RoomType
+from vtslam_cli.core.semantics.presence import presence_from_detections
 from vtslam_cli.core.semantics.room_shape import CorridorShape, PlaceShape, corridor_shaped, place_shapes
-from vtslam_cli.core.semantics.semantic import LabelConfig, RoomType, build_vocabulary, presence_from_detections
+from vtslam_cli.core.semantics.semantic import build_vocabulary
 from vtslam_cli.errors import ShapeError
 
 

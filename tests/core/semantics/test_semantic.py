@@ -5,25 +5,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vtslam_cli.core.semantics.semantic import (
-    COCO_CLASSES,
-    LabelConfig,
+from vtslam_cli.core.semantics.config import COCO_CLASSES, LabelConfig, QueryConfig, QueryMethod, RoomType
+from vtslam_cli.core.semantics.presence import (
     NodeObjects,
-    QueryConfig,
-    QueryMethod,
-    RoomType,
     aggregate_node,
-    build_vocabulary,
-    describe,
     frame_room_affinity,
     node_frames,
     node_presence,
     presence_from_detections,
     prominence_weights,
-    rank_nodes,
     room_affinity,
-    score_queries,
 )
+from vtslam_cli.core.semantics.semantic import build_vocabulary, describe, rank_nodes, score_queries
 from vtslam_cli.errors import ConfigError, ShapeError
 
 ROOMS = (

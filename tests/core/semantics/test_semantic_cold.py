@@ -23,13 +23,9 @@ import yaml
 
 from vtslam_cli.core.evaluation.semantic_eval import QueryEvaluation, evaluate_queries, fit_threshold
 from vtslam_cli.core.places import normalise_category
-from vtslam_cli.core.semantics.semantic import (
-    LabelConfig,
-    QueryConfig,
-    build_vocabulary,
-    presence_from_detections,
-    score_queries,
-)
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig
+from vtslam_cli.core.semantics.presence import presence_from_detections
+from vtslam_cli.core.semantics.semantic import build_vocabulary, score_queries
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
 from vtslam_cli.models.text import load_text_encoder
