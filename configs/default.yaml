@@ -292,6 +292,10 @@ label:
   ignore_classes: [car, motorcycle, airplane, bus, train, truck, boat, traffic light, fire hydrant, stop sign,
                    parking meter, bird, cat, dog, horse, sheep, cow, elephant, bear, zebra, giraffe, kite, skis,
                    snowboard, surfboard]
+  # Vocabulary files of other languages (configs/languages/<name>.yaml, or paths): Spanish names of the room
+  # types, the COCO classes and the query's background places, embedded as written next to the English ones
+  # (see configs/languages/es.yaml). [] leaves English names only, which the multilingual encoder bridges.
+  languages: [es]
   # A class is kept for a node when seen in at least this many of its labelled frames (see frames).
   min_keyframes: 1
   # Objects judged over time (image detectors; groundtruth is not voted on): a detection counts when its class is
@@ -388,9 +392,10 @@ query:
   temperature: 0.03
   # Calibrated rejection: a query whose best node score (probability, 0–1) is below this gets "no place in
   # this map matches" (exit 1). Fitted by Youden's J on tests/data/queries_cold_a_calibration.yaml, pooled over
-  # rendered COLD part-A maps, each with its lab configuration (tests/core/semantics/test_semantic_cold.py);
-  # `vtslam evaluate query` reports the fit for your data.
-  min_score: 0.64
+  # rendered COLD part-A maps, each with its lab configuration: 0.67 on the node lists of
+  # tests/core/semantics/test_semantic_cold.py, 0.56 on maps of build-graph at realistic odometry; J is within
+  # 0.01 of its best at 0.65 on both. `vtslam evaluate query` reports the fit for your data.
+  min_score: 0.65
   # Route goals: every node scoring within this much (probability) of the best is a goal; the nearest by
   # path length wins.
   route_margin: 0.05

@@ -35,6 +35,7 @@ from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
 from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
+from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
@@ -237,6 +238,7 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
     check_lineage(manifests)
     inputs = {name: m.sha256 for name, m in manifests.items()}
     check_config(conf)
+    inputs.update(read_languages(conf.languages)[1])
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.YOLO_ONNX and spec.path is not None:
         inputs["detector_model"] = file_sha256(spec.path)
@@ -303,7 +305,7 @@ def run(
         encoder = load_text_encoder(conf.text_encoder)
     elif encoder.name != conf.text_encoder.value:
         raise InputError(f"text encoder {encoder.name!r} given, the config asks for {conf.text_encoder.value!r}")
-    vocabulary = build_vocabulary(conf.rooms, conf.object_names)
+    vocabulary = build_vocabulary(conf.rooms, conf.object_names, languages=read_languages(conf.languages)[0])
     room_names = [r.name for r in conf.rooms]
     nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary, areas,
                                      corridor=_corridor_nodes(conf, graph, graph_dir))

@@ -22,6 +22,7 @@ from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_label_embeddings, read_labels
 from vtslam_cli.io.schemas import LABELS, NODES
+from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
 __all__ = [
@@ -44,6 +45,7 @@ class SemanticMap:
     embeddings: LabelEmbeddings
     text_encoder: TextEncoderName
     run_dir: Path
+    languages: tuple[str, ...] = ()  # label.languages the labels were made with (their background places too)
 
 
 def load_semantic_map(run_dir: Path) -> SemanticMap:
@@ -70,7 +72,7 @@ def load_semantic_map(run_dir: Path) -> SemanticMap:
         raise ArtefactError(f"{LABELS.path(run_dir)}: labels do not cover the graph's nodes; rerun vtslam label")
     ordered = tuple(by_node[int(n)] for n in graph.node_id.tolist())
     encoder = TextEncoderName(labels_manifest.extra.get("text_encoder", label_conf.text_encoder.value))
-    return SemanticMap(graph, ordered, embeddings, encoder, run_dir)
+    return SemanticMap(graph, ordered, embeddings, encoder, run_dir, label_conf.languages)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,7 +151,8 @@ class QueryEngine:
         self.map = smap
         self.conf = conf
         self.encoder = encoder
-        self._background = encoder.encode(list(conf.background))
+        languages, _ = read_languages(smap.languages)
+        self._background = encoder.encode([*conf.background, *(b for lang in languages for b in lang.background)])
 
     def score(self, texts: Sequence[str]) -> QueryScores:
         """Scores (Q, K) of ``texts`` against every node."""

@@ -10,7 +10,8 @@ chosen on tests/data/queries_cold_a_calibration.yaml. Issue targets: Recall@1 �
 rejection AUROC ≥ 0.9, room-type accuracy ≥ 0.85; the thresholds below hold the level reached (means over the
 12 maps, see each test), short where a node in a doorway shows the next room throughout (Freiburg's stairs
 looking into the toilet), where corridors show only a plant (the map's shape, which tells corridors, is not
-in these node lists) and in Spanish phrasings the multilingual encoder places far from the English names.
+in these node lists) and in Spanish phrasings that neither the English nor the Spanish names
+(configs/languages/es.yaml) reach.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from vtslam_cli.core.semantics.presence import presence_from_detections
 from vtslam_cli.core.semantics.semantic import build_vocabulary, score_queries
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
+from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.text import load_text_encoder
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -55,15 +57,17 @@ def _frames(runs: list[str]) -> tuple[list[list[tuple[str, float]]], list[list[f
 def scored() -> dict[str, tuple]:
     """Per map and query set: (queries, scores, support, node categories)."""
     query = section(load_config(), "query", QueryConfig)
-    encoder = load_text_encoder(section(load_config(), "label", LabelConfig).text_encoder)
-    background_emb = encoder.encode(list(query.background))
+    default_label = section(load_config(), "label", LabelConfig)
+    encoder = load_text_encoder(default_label.text_encoder)
+    languages, _ = read_languages(default_label.languages)
+    background_emb = encoder.encode([*query.background, *(b for lang in languages for b in lang.background)])
     sets = {name: read_queries(DATA / f"{name}.yaml") for name in QUERY_SETS}
     query_emb = {name: encoder.encode([q.text for q in queries]) for name, queries in sets.items()}
     maps = yaml.safe_load((DATA / "cold_a_nodes.yaml").read_text(encoding="utf-8"))["maps"]
     out = {}
     for name, entries in maps.items():
         label = section(load_config([lab_config(name)]), "label", LabelConfig)
-        vocabulary = build_vocabulary(label.rooms, label.object_names)
+        vocabulary = build_vocabulary(label.rooms, label.object_names, languages=read_languages(label.languages)[0])
         phrase_emb = encoder.encode(list(vocabulary.phrases))
         frames = [_frames(e["frames"]) for e in entries]
         nodes = presence_from_detections(list(range(len(entries))), [d for d, _ in frames], label, vocabulary,
@@ -95,9 +99,10 @@ def test_recall_and_rejection_hold_the_level_reached(scored: dict, lang: str) ->
     assert all(r[lang].recall_at_3 >= 0.9 for r in results.values())
 
 
-@pytest.mark.parametrize(("lang", "recall", "auroc"), [("en", 0.9, 0.93), ("es", 0.77, 0.87)])
+@pytest.mark.parametrize(("lang", "recall", "auroc"), [("en", 0.9, 0.93), ("es", 0.87, 0.93)])
 def test_second_held_out_set_holds_the_level_reached(scored: dict, lang: str, recall: float, auroc: float) -> None:
-    """Mean over the maps, English: Recall@1 0.91, AUROC 0.94; Spanish: 0.78, 0.88 (targets: 0.9 each)."""
+    """Mean over the maps, English: Recall@1 0.91, AUROC 0.95; Spanish: 0.89, 0.95 with the Spanish vocabulary
+    (configs/languages/es.yaml; 0.78, 0.88 without it). Targets: 0.9 each."""
     results = _evaluate(scored, "queries_cold_a_heldout2")
     assert np.mean([r[lang].recall_at_1 for r in results.values()]) >= recall
     assert np.mean([r[lang].rejection_auroc for r in results.values()]) >= auroc

@@ -20,6 +20,7 @@ __all__ = [
     "OUTDOOR_CLASSES",
     "FrameSource",
     "LabelConfig",
+    "LanguageVocabulary",
     "ObjectNames",
     "QueryConfig",
     "QueryMethod",
@@ -98,6 +99,43 @@ class ObjectNames:
     names: tuple[str, ...]
 
 
+@dataclasses.dataclass(frozen=True)
+class LanguageVocabulary:
+    """Names in one more language, embedded as written next to the English ones (a ``label.languages`` file).
+
+    ``rooms`` and ``objects`` map a room type's English name or a COCO class to its phrases in the language
+    (``"corridor": ("el pasillo", …)``); ``background`` are the query's background places in it.
+    """
+
+    language: str
+    rooms: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    objects: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    background: tuple[str, ...] = ()
+
+    @classmethod
+    def from_mapping(cls, data: Any, source: str) -> LanguageVocabulary:
+        """Parse a vocabulary file's YAML mapping; ``source`` names it in errors."""
+        if not isinstance(data, Mapping) or not isinstance(data.get("language"), str):
+            raise ConfigError(f"{source}: a vocabulary file is a mapping with a language code (language: es)")
+        unknown = sorted(set(data) - {"language", "rooms", "objects", "background"})
+        if unknown:
+            raise ConfigError(f"{source}: unknown keys {unknown} (known: background, language, objects, rooms)")
+        parts = {}
+        for key in ("rooms", "objects"):
+            entries = data.get(key) or {}
+            if not isinstance(entries, Mapping) or not all(
+                    isinstance(v, list) and all(isinstance(x, str) and x.strip() for x in v) for v in entries.values()):
+                raise ConfigError(f"{source}: {key} must map each name to a list of phrases")
+            parts[key] = tuple((str(k), tuple(v)) for k, v in entries.items())
+        stray = sorted({name for name, _ in parts["objects"]} - set(COCO_CLASSES))
+        if stray:
+            raise ConfigError(f"{source}: objects lists names that are not COCO classes: {stray}")
+        background = data.get("background") or []
+        if not isinstance(background, list) or not all(isinstance(b, str) and b.strip() for b in background):
+            raise ConfigError(f"{source}: background must be a list of phrases")
+        return cls(data["language"], parts["rooms"], parts["objects"], tuple(background))
+
+
 def _tuple_of(cls: type, values: Any, key: str) -> tuple[Any, ...]:
     """Config lists of mappings → tuple of frozen dataclasses (idempotent)."""
     out = []
@@ -130,6 +168,7 @@ class LabelConfig:
     nms_iou: float = 0.45
     tiles: bool = True
     ignore_classes: tuple[str, ...] = OUTDOOR_CLASSES
+    languages: tuple[str, ...] = ("es",)
     min_keyframes: int = 1
     vote_window: int = 2
     vote_min: int = 2
@@ -158,6 +197,7 @@ class LabelConfig:
         object.__setattr__(self, "rooms", rooms)
         object.__setattr__(self, "object_names", object_names)
         object.__setattr__(self, "ignore_classes", tuple(str(c) for c in self.ignore_classes))
+        object.__setattr__(self, "languages", tuple(str(lang) for lang in self.languages))
         object.__setattr__(self, "text_encoder", TextEncoderName(self.text_encoder))
         try:
             object.__setattr__(self, "frames", FrameSource(self.frames))
@@ -218,7 +258,7 @@ class QueryConfig:
     method: QueryMethod = QueryMethod.CONCEPTS
     top_k: int = 3
     temperature: float = 0.03
-    min_score: float = 0.64
+    min_score: float = 0.65
     route_margin: float = 0.05
     background: tuple[str, ...] = ()
 

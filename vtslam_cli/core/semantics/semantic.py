@@ -36,7 +36,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vtslam_cli.core.semantics.config import COCO_CLASSES, ObjectNames, QueryMethod, RoomType
+from vtslam_cli.core.semantics.config import COCO_CLASSES, LanguageVocabulary, ObjectNames, QueryMethod, RoomType
 from vtslam_cli.errors import ShapeError
 
 __all__ = [
@@ -86,23 +86,34 @@ class Vocabulary:
 
 
 def build_vocabulary(
-    rooms: Sequence[RoomType], object_names: Sequence[ObjectNames] = (), classes: Sequence[str] = COCO_CLASSES
+    rooms: Sequence[RoomType], object_names: Sequence[ObjectNames] = (), classes: Sequence[str] = COCO_CLASSES,
+    languages: Sequence[LanguageVocabulary] = (),
 ) -> Vocabulary:
-    """Concepts and phrases: ``"the <room name>"`` for each name of each room, ``"a <object>"`` for each class."""
+    """Concepts and phrases: ``"the <room name>"`` for each name of each room, ``"a <object>"`` for each class.
+
+    Each of ``languages`` adds its phrases of the rooms and classes it names, as written (names of rooms
+    not in ``rooms`` are ignored: a building's configuration says which room types it has).
+    """
     aliases: dict[str, list[str]] = {}
     for entry in object_names:
-        aliases.setdefault(entry.object, []).extend(entry.names)
+        aliases.setdefault(entry.object, []).extend(f"{_article(n)} {n}" for n in entry.names)
+    room_phrases: dict[str, list[str]] = {}
+    for language in languages:
+        for name, written in language.rooms:
+            room_phrases.setdefault(name, []).extend(written)
+        for name, written in language.objects:
+            aliases.setdefault(name, []).extend(written)
     keys: list[str] = []
     phrases: list[str] = []
     owner: list[int] = []
     for room in rooms:
-        for name in room.names:
-            phrases.append(f"the {name}")
+        for phrase in (*(f"the {name}" for name in room.names), *room_phrases.get(room.name, [])):
+            phrases.append(phrase)
             owner.append(len(keys))
         keys.append(f"room:{room.name}")
     for name in classes:
-        for alias in (name, *aliases.get(name, [])):
-            phrases.append(f"{_article(alias)} {alias}")
+        for phrase in (f"{_article(name)} {name}", *aliases.get(name, [])):
+            phrases.append(phrase)
             owner.append(len(keys))
         keys.append(f"object:{name}")
     return Vocabulary(tuple(keys), tuple(phrases), np.asarray(owner, dtype=np.int64), tuple(rooms))
