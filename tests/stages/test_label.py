@@ -7,7 +7,7 @@ import pytest
 from tests.support.semantic_maps import make_world_graph, write_world
 from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
-from vtslam_cli.errors import ArtefactError, InputError
+from vtslam_cli.errors import ArtefactError, ConfigError, InputError
 from vtslam_cli.io.artefacts import read_manifest, write_table
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, write_graph
@@ -153,3 +153,9 @@ def test_missing_segments_say_why_keyframes_were_used(tmp_path: Path) -> None:
     assert result.fallback == "no segments.parquet next to the graph"
     assert label_stage.run(_conf(detector="groundtruth", frames=FrameSource.KEYFRAMES),
                            tmp_path / "run").fallback is None
+
+
+def test_label_refuses_a_missing_vocabulary_before_any_work() -> None:
+    with pytest.raises(ConfigError, match="no vocabulary file for 'xx'"):
+        label_stage.check_config(LabelConfig(languages=("es", "xx")))
+    label_stage.check_config(LabelConfig())

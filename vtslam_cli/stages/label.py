@@ -218,7 +218,8 @@ def _corridor_nodes(conf: LabelConfig, graph: Graph, graph_dir: Path) -> list[bo
 
 
 def check_config(conf: LabelConfig) -> None:
-    """Refuse an unknown detector or a missing model file before any work starts."""
+    """Refuse an unknown detector, a missing model file or vocabulary file before any work starts."""
+    read_languages(conf.languages)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.YOLO_ONNX and (spec.path is None or not spec.path.is_file()):
         raise InputError(f"YOLO ONNX model not found: {spec.path}")
