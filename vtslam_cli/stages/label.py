@@ -22,17 +22,10 @@ import numpy as np
 
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
+from vtslam_cli.core.semantics.presence import NodeAreas, NodeDetections, node_frames, presence_from_detections
 from vtslam_cli.core.semantics.room_shape import CorridorShape, corridor_shaped, place_shapes
-from vtslam_cli.core.semantics.semantic import (
-    FrameSource,
-    LabelConfig,
-    NodeAreas,
-    NodeDetections,
-    build_vocabulary,
-    describe,
-    node_frames,
-    presence_from_detections,
-)
+from vtslam_cli.core.semantics.semantic import build_vocabulary, describe
 from vtslam_cli.core.semantics.temporal import vote_mask
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, locks_output, read_manifest
@@ -42,6 +35,7 @@ from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
 from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
+from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
@@ -224,7 +218,8 @@ def _corridor_nodes(conf: LabelConfig, graph: Graph, graph_dir: Path) -> list[bo
 
 
 def check_config(conf: LabelConfig) -> None:
-    """Refuse an unknown detector or a missing model file before any work starts."""
+    """Refuse an unknown detector, a missing model file or vocabulary file before any work starts."""
+    read_languages(conf.languages)
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.YOLO_ONNX and (spec.path is None or not spec.path.is_file()):
         raise InputError(f"YOLO ONNX model not found: {spec.path}")
@@ -244,6 +239,7 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
     check_lineage(manifests)
     inputs = {name: m.sha256 for name, m in manifests.items()}
     check_config(conf)
+    inputs.update(read_languages(conf.languages)[1])
     spec = parse_detector(conf.detector)
     if spec.kind is DetectorKind.YOLO_ONNX and spec.path is not None:
         inputs["detector_model"] = file_sha256(spec.path)
@@ -310,7 +306,7 @@ def run(
         encoder = load_text_encoder(conf.text_encoder)
     elif encoder.name != conf.text_encoder.value:
         raise InputError(f"text encoder {encoder.name!r} given, the config asks for {conf.text_encoder.value!r}")
-    vocabulary = build_vocabulary(conf.rooms, conf.object_names)
+    vocabulary = build_vocabulary(conf.rooms, conf.object_names, languages=read_languages(conf.languages)[0])
     room_names = [r.name for r in conf.rooms]
     nodes = presence_from_detections(graph.node_id.tolist(), detections, conf, vocabulary, areas,
                                      corridor=_corridor_nodes(conf, graph, graph_dir))
