@@ -28,6 +28,7 @@ __all__ = [
     "bundled_config_dir",
     "load_config",
     "parse_override",
+    "read_config_file",
     "section",
     "section_class",
     "stage_config",
@@ -58,7 +59,8 @@ def bundled_config_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "configs"
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
+def read_config_file(path: Path) -> dict[str, Any]:
+    """One YAML config file as a mapping (duplicate keys refused); a bad file is one :class:`ConfigError` line."""
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -175,10 +177,10 @@ def load_config(
 ) -> dict[str, dict[str, Any]]:
     """Resolve the configuration: default, then each file in order, then each ``--set``."""
     default_path = bundled_config_dir() / "default.yaml"
-    resolved = _read_yaml(default_path)
+    resolved = read_config_file(default_path)
     for name in config_files:
         path = _resolve_config_path(name)
-        _layer(resolved, _read_yaml(path), str(path))
+        _layer(resolved, read_config_file(path), str(path))
     for text in overrides:
         section_name, key, value = parse_override(text)
         _layer(resolved, {section_name: {key: value}}, f"--set {text}")

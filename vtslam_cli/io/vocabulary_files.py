@@ -13,7 +13,7 @@ from pathlib import Path
 from vtslam_cli.core.semantics.config import LanguageVocabulary
 from vtslam_cli.errors import ConfigError
 from vtslam_cli.io.artefacts import file_sha256
-from vtslam_cli.io.config import _read_yaml, bundled_config_dir
+from vtslam_cli.io.config import bundled_config_dir, read_config_file
 
 __all__ = ["language_file", "read_languages"]
 
@@ -39,6 +39,6 @@ def read_languages(names: Sequence[str]) -> tuple[tuple[LanguageVocabulary, ...]
     checksums = {}
     for name in names:
         path = language_file(name)
-        vocabularies.append(LanguageVocabulary.from_mapping(_read_yaml(path), str(path)))
+        vocabularies.append(LanguageVocabulary.from_mapping(read_config_file(path), str(path)))
         checksums[f"vocabulary:{name}"] = file_sha256(path)
     return tuple(vocabularies), checksums
