@@ -28,15 +28,13 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from tests.support.segment_data import rooms_sequence
-from vtslam_cli.core.mapping.segment import (
+from vtslam_cli.core.mapping.lambda2 import (
     LAMBDA2_TOLERANCE,
-    SegmentConfig,
     SimilarityMapping,
-    ValleyRule,
-    segment_descriptors,
     window_lambda2,
     window_lambda2_reference,
 )
+from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, segment_descriptors
 
 WINDOW = 30
 ENCODER_DIM = 2688  # efficientnet-lite0-spp, the default encoder

@@ -10,7 +10,7 @@ import pytest
 
 from tests.support.helpers import count_process_pools, run_cli
 from tests.support.segment_data import make_segment_run
-from vtslam_cli.core.mapping.segment import _PARALLEL_FROM
+from vtslam_cli.core.mapping.lambda2 import _PARALLEL_FROM
 from vtslam_cli.io.segments_table import read_segments
 
 SETTINGS = ["--set", "segment.window=12", "--set", "segment.delta=0.03", "--set", "segment.valley_rule=fixed",

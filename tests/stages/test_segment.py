@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from tests.support.segment_data import make_segment_run
-from vtslam_cli.core.mapping.segment import BoundaryPlacement, SegmentConfig, SimilarityMapping, ValleyRule
+from vtslam_cli.core.mapping.lambda2 import SimilarityMapping
+from vtslam_cli.core.mapping.segment import BoundaryPlacement, SegmentConfig, ValleyRule
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import read_manifest
 from vtslam_cli.io.descriptors import write_descriptors

@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
-from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, lambda2_max, segment_descriptors
+from vtslam_cli.core.mapping.lambda2 import lambda2_max
+from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, segment_descriptors
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest, write_table

@@ -11,7 +11,7 @@ from matplotlib.axes import Axes
 
 from vtslam_cli.core.evaluation.segment_eval import true_boundaries
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.mapping.segment import lambda2_max
+from vtslam_cli.core.mapping.lambda2 import lambda2_max
 from vtslam_cli.io.artefacts import atomic_path
 
 __all__ = ["save_lambda2_figure", "save_segments_figure"]

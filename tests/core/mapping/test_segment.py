@@ -11,33 +11,34 @@ from hypothesis import strategies as st
 
 from tests.support.helpers import count_process_pools
 from tests.support.segment_data import rooms_sequence
+from vtslam_cli.core.mapping import lambda2 as l2
 from vtslam_cli.core.mapping import segment as sg
 from vtslam_cli.errors import ConfigError, ShapeError
 
-MAPPINGS = list(sg.SimilarityMapping)
+MAPPINGS = list(l2.SimilarityMapping)
 
 
 class TestWindowLambda2:
     @pytest.mark.parametrize("mapping", MAPPINGS)
-    def test_equals_thesis_loop(self, mapping: sg.SimilarityMapping) -> None:
+    def test_equals_thesis_loop(self, mapping: l2.SimilarityMapping) -> None:
         desc, _ = rooms_sequence(1, 300)
-        fast, stats = sg.window_lambda2(desc, 12, mapping, 0.1, chunk_frames=97, workers=2)
-        ref = sg.window_lambda2_reference(desc, 12, mapping, 0.1)
+        fast, stats = l2.window_lambda2(desc, 12, mapping, 0.1, chunk_frames=97, workers=2)
+        ref = l2.window_lambda2_reference(desc, 12, mapping, 0.1)
         np.testing.assert_array_equal(np.isnan(fast), np.isnan(ref))
         # half_cosine's windows are nearly complete graphs (clustered spectra): one Lanczos start missed the
         # top eigenvalue there by 1e-3 with a small residual; the second start catches it
-        assert np.nanmax(np.abs(fast - ref)) < sg.LAMBDA2_TOLERANCE
+        assert np.nanmax(np.abs(fast - ref)) < l2.LAMBDA2_TOLERANCE
         assert stats.windows == 300 - 11 and stats.certified + stats.dense == stats.windows
         assert stats.certified > 0.8 * stats.windows  # structured data: Lanczos settles most
 
     def test_forked_and_threaded_workers_agree(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        desc, _ = rooms_sequence(3, sg._PARALLEL_FROM + 200, dim=16)
-        one, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=1)
+        desc, _ = rooms_sequence(3, l2._PARALLEL_FROM + 200, dim=16)
+        one, _ = l2.window_lambda2(desc, 30, chunk_frames=500, workers=1)
         pools = count_process_pools(monkeypatch)
-        forked, stats = sg.window_lambda2(desc, 30, chunk_frames=500, workers=2)
+        forked, stats = l2.window_lambda2(desc, 30, chunk_frames=500, workers=2)
         assert pools == [1]  # this process and one forked worker
-        monkeypatch.setattr(sg, "_can_fork", lambda: False)
-        threaded, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=2)
+        monkeypatch.setattr(l2, "_can_fork", lambda: False)
+        threaded, _ = l2.window_lambda2(desc, 30, chunk_frames=500, workers=2)
         np.testing.assert_array_equal(forked, threaded)
         # chunks for two workers are cut elsewhere, and the float32 products of a chunk round by its blocks
         np.testing.assert_allclose(forked, one, rtol=0, atol=1e-6)
@@ -47,36 +48,36 @@ class TestWindowLambda2:
         rng = np.random.default_rng(0)
         desc = rng.standard_normal((120, 40))
         desc /= np.linalg.norm(desc, axis=1, keepdims=True)
-        fast, stats = sg.window_lambda2(desc, 20)
+        fast, stats = l2.window_lambda2(desc, 20)
         assert stats.dense > 0
-        assert np.nanmax(np.abs(fast - sg.window_lambda2_reference(desc, 20))) < sg.LAMBDA2_TOLERANCE
+        assert np.nanmax(np.abs(fast - l2.window_lambda2_reference(desc, 20))) < l2.LAMBDA2_TOLERANCE
 
     def test_warm_up_is_nan_and_short_sequences(self) -> None:
         desc, _ = rooms_sequence(2, 40)
-        lam, _ = sg.window_lambda2(desc, 10)
+        lam, _ = l2.window_lambda2(desc, 10)
         assert np.isnan(lam[:9]).all() and np.isfinite(lam[9:]).all()
-        short, stats = sg.window_lambda2(desc[:5], 10)
+        short, stats = l2.window_lambda2(desc[:5], 10)
         assert np.isnan(short).all() and stats.windows == 0
 
     def test_identical_frames_reach_the_maximum(self) -> None:
         desc = np.tile(np.array([[0.6, 0.8]], np.float32), (25, 1))
-        lam, _ = sg.window_lambda2(desc, 10)
-        np.testing.assert_allclose(lam[9:], sg.lambda2_max(10), atol=sg.LAMBDA2_TOLERANCE)
+        lam, _ = l2.window_lambda2(desc, 10)
+        np.testing.assert_allclose(lam[9:], l2.lambda2_max(10), atol=l2.LAMBDA2_TOLERANCE)
 
     def test_two_orthogonal_places_give_a_low_lambda2(self) -> None:
         desc = np.zeros((20, 2), np.float32)
         desc[:10, 0] = 1.0
         desc[10:, 1] = 1.0
-        lam, _ = sg.window_lambda2(desc, 20, sg.SimilarityMapping.CLIPPED_COSINE)
+        lam, _ = l2.window_lambda2(desc, 20, l2.SimilarityMapping.CLIPPED_COSINE)
         assert lam[19] < 1e-6  # two components joined by floor affinities only
 
     def test_bounds_and_no_mutation(self) -> None:
         desc, _ = rooms_sequence(3, 200)
         before = desc.copy()
-        lam, _ = sg.window_lambda2(desc, 15, sg.SimilarityMapping.GAUSSIAN, 0.05)
+        lam, _ = l2.window_lambda2(desc, 15, l2.SimilarityMapping.GAUSSIAN, 0.05)
         np.testing.assert_array_equal(desc, before)
         finite = lam[np.isfinite(lam)]
-        assert finite.min() >= 0.0 and finite.max() <= sg.lambda2_max(15)
+        assert finite.min() >= 0.0 and finite.max() <= l2.lambda2_max(15)
 
     def test_rendered_office_within_tolerance_and_same_valleys(self, request: pytest.FixtureRequest) -> None:
         """Default encoder descriptors of the rendered office: every window within the tolerance of the dense
@@ -91,19 +92,19 @@ class TestWindowLambda2:
         conf = section(load_config(), "segment", sg.SegmentConfig)
         desc = read_descriptors(run).descriptors
         n = conf.window
-        fast, _ = sg.window_lambda2(desc, n, conf.similarity, conf.kernel_width, workers=2)
+        fast, _ = l2.window_lambda2(desc, n, conf.similarity, conf.kernel_width, workers=2)
         exact = np.full(len(desc), np.nan)
-        exact[n - 1:] = [sg.window_matrix_lambda2(sg._window_affinity(desc[t - n + 1:t + 1], conf.similarity,
+        exact[n - 1:] = [l2.window_matrix_lambda2(l2.window_affinity(desc[t - n + 1:t + 1], conf.similarity,
                                                                         conf.kernel_width))
                          for t in range(n - 1, len(desc))]
-        assert np.nanmax(np.abs(fast - exact)) < sg.LAMBDA2_TOLERANCE
+        assert np.nanmax(np.abs(fast - exact)) < l2.LAMBDA2_TOLERANCE
         np.testing.assert_array_equal(sg.detect_valleys(fast, n, conf.gamma, conf.delta),
                                       sg.detect_valleys(exact, n, conf.gamma, conf.delta))
 
     @pytest.mark.parametrize("bad", [np.zeros(5), np.zeros((4, 0)), np.zeros((4, 3), dtype=np.int64)])
     def test_bad_shapes(self, bad: np.ndarray) -> None:
         with pytest.raises(ShapeError):
-            sg.window_lambda2(bad, 3)
+            l2.window_lambda2(bad, 3)
 
     @settings(max_examples=40, deadline=None)
     @given(
@@ -116,19 +117,19 @@ class TestWindowLambda2:
     )
     # a window of three frames whose cosines are all negative: every affinity at the floor, degrees 2e-12,
     # which a difference of prefix sums over the band got wrong by ~1e-4 (λ2 off by 3e-5)
-    @example(seed=32292, n_frames=38, dim=6, window=3, chunk=3, mapping=sg.SimilarityMapping.CLIPPED_COSINE)
+    @example(seed=32292, n_frames=38, dim=6, window=3, chunk=3, mapping=l2.SimilarityMapping.CLIPPED_COSINE)
     def test_batch_equals_online_on_random_sequences(
-        self, seed: int, n_frames: int, dim: int, window: int, chunk: int, mapping: sg.SimilarityMapping,
+        self, seed: int, n_frames: int, dim: int, window: int, chunk: int, mapping: l2.SimilarityMapping,
     ) -> None:
         rng = np.random.default_rng(seed)
         desc = rng.standard_normal((n_frames, dim)) + rng.standard_normal(dim) * rng.uniform(0, 3)
         desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
-        batch, _ = sg.window_lambda2(desc, window, mapping, 0.2, chunk_frames=chunk)
+        batch, _ = l2.window_lambda2(desc, window, mapping, 0.2, chunk_frames=chunk)
         online = sg.OnlineSegmenter(sg.SegmentConfig(window=window, similarity=mapping, kernel_width=0.2))
         values = np.array([online.push(x) for x in desc])
         np.testing.assert_array_equal(np.isnan(batch), np.isnan(values))
         if np.isfinite(values).any():
-            assert np.nanmax(np.abs(batch - values)) < sg.LAMBDA2_TOLERANCE
+            assert np.nanmax(np.abs(batch - values)) < l2.LAMBDA2_TOLERANCE
 
 
 class TestValleyDetector:
@@ -165,7 +166,7 @@ class TestValleyDetector:
         series = np.array([np.nan] * warm_up + values)
         det = sg.ValleyDetector(10, gamma, delta)
         online = [v for v in (det.update(x) for x in series) if v is not None]
-        x = series / sg.lambda2_max(10)
+        x = series / l2.lambda2_max(10)
         finite = np.flatnonzero(np.isfinite(x))
         blocked = finite[sg.detect_valleys_compact(x[finite], gamma, delta, block=block)]
         np.testing.assert_array_equal(sg.detect_valleys(series, 10, gamma, delta), online)
@@ -188,18 +189,18 @@ class TestSegments:
 
     def test_keyframes(self) -> None:
         desc, _ = rooms_sequence(4, 120)
-        rep, keys = sg.select_keyframes(desc, 10, 69, 4, sg.SimilarityMapping.HALF_COSINE, 0.1)
+        rep, keys = sg.select_keyframes(desc, 10, 69, 4, l2.SimilarityMapping.HALF_COSINE, 0.1)
         assert keys.min() >= 10 and keys.max() <= 69 and rep in keys and len(keys) == 4
         assert np.all(np.diff(keys) > 0)
         x = desc[10:70].astype(np.float64)
         degree = (0.5 * (1 + x @ x.T)).sum(axis=1) - 1.0
         assert rep == 10 + int(np.argmax(degree))
-        rep1, keys1 = sg.select_keyframes(desc, 5, 5, 3, sg.SimilarityMapping.HALF_COSINE, 0.1)
+        rep1, keys1 = sg.select_keyframes(desc, 5, 5, 3, l2.SimilarityMapping.HALF_COSINE, 0.1)
         assert rep1 == 5 and keys1.tolist() == [5]
 
     def test_pipeline_covers_all_frames_and_finds_rooms(self) -> None:
         desc, room = rooms_sequence(5, 500)
-        conf = sg.SegmentConfig(window=15, gamma=0.5, delta=0.03, similarity=sg.SimilarityMapping.GAUSSIAN,
+        conf = sg.SegmentConfig(window=15, gamma=0.5, delta=0.03, similarity=l2.SimilarityMapping.GAUSSIAN,
                                 boundary=sg.BoundaryPlacement.NCUT)
         result = sg.segment_descriptors(desc, conf)
         seg = result.segments
@@ -228,7 +229,7 @@ class TestSegments:
         np.testing.assert_array_equal(segs.representative, batch.segments.representative)
         for a, b in zip(segs.keyframes, batch.segments.keyframes, strict=True):
             np.testing.assert_array_equal(a, b)
-        assert np.nanmax(np.abs(np.array(online.lambda2) - batch.lambda2)) < sg.LAMBDA2_TOLERANCE
+        assert np.nanmax(np.abs(np.array(online.lambda2) - batch.lambda2)) < l2.LAMBDA2_TOLERANCE
 
 
 class TestConfig:
@@ -241,8 +242,8 @@ class TestConfig:
     def test_affinity_in_unit_interval(self) -> None:
         c = np.linspace(-1, 1, 11)
         for mapping in MAPPINGS:
-            a = sg.affinity(c, mapping, 0.1)
-            assert a.min() >= sg.AFFINITY_FLOOR and a.max() <= 1.0 and np.all(np.diff(a) >= 0)
+            a = l2.affinity(c, mapping, 0.1)
+            assert a.min() >= l2.AFFINITY_FLOOR and a.max() <= 1.0 and np.all(np.diff(a) >= 0)
 
 
 def _smooth_noise(std: float, n: int, seed: int, frames: int = 11) -> np.ndarray:
@@ -279,7 +280,7 @@ class TestAdaptiveRule:
     @pytest.mark.parametrize(("depth", "noise"), [(0.06, 0.002), (0.3, 0.002)])
     def test_quiet_and_sharp_dips_both_count(self, depth: float, noise: float) -> None:
         conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=11)
-        series = self._series(depth, noise, 1) * sg.lambda2_max(11)
+        series = self._series(depth, noise, 1) * l2.lambda2_max(11)
         valleys = sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))
         assert len(valleys) == 3 and np.all(np.abs(valleys - [150, 300, 450]) <= 4)
         fixed = dataclasses.replace(conf, valley_rule=sg.ValleyRule.FIXED, delta=0.1)
@@ -291,7 +292,7 @@ class TestAdaptiveRule:
         (3 × MAD is about 2σ of the plateau's own noise: above the floor the rule alone does not reject it.)"""
         conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=11)
         for seed in range(5):
-            series = (0.95 + _smooth_noise(0.002, 600, seed)) * sg.lambda2_max(11)
+            series = (0.95 + _smooth_noise(0.002, 600, seed)) * l2.lambda2_max(11)
             assert len(sg.detect_valleys(series, 11, conf.gamma, sg.valley_thresholds(series, conf))) <= 1
 
     @settings(max_examples=40, deadline=None)
@@ -317,7 +318,7 @@ class TestAdaptiveRule:
         deltas = sg.valley_thresholds(series, conf)
         det = sg.ValleyDetector(10, conf.gamma, conf.delta)
         online = [v for v in (det.update(x, d) for x, d in zip(series, deltas, strict=True)) if v is not None]
-        x = series / sg.lambda2_max(10)
+        x = series / l2.lambda2_max(10)
         finite = np.flatnonzero(np.isfinite(x))
         blocked = finite[sg.detect_valleys_compact(x[finite], conf.gamma, deltas[finite], block=block)]
         np.testing.assert_array_equal(sg.detect_valleys(series, 10, conf.gamma, deltas), online)
@@ -325,7 +326,7 @@ class TestAdaptiveRule:
 
     def test_levels_follow_the_detector(self) -> None:
         conf = sg.SegmentConfig(window=11, valley_rule=sg.ValleyRule.FIXED, delta=0.2, gamma=0.8)
-        series = np.array([np.nan, 0.9, 1.0, 0.7, 0.6, 0.9]) * sg.lambda2_max(11)
+        series = np.array([np.nan, 0.9, 1.0, 0.7, 0.6, 0.9]) * l2.lambda2_max(11)
         levels = sg.valley_levels(series, conf)
         assert np.isnan(levels[0])
         np.testing.assert_allclose(levels[1:], [0.7, 0.8, 0.9, 0.8, 0.7])
