@@ -31,8 +31,15 @@ vpr:
   recall_k: [1, 5, 10]
 
 segment:
-  # Sliding window length n in frames over which the affinity graph is built.
+  # Sliding window length n in frames over which the affinity graph is built (at most: see window_change).
   window: 30
+  # window_change > 0 fits the window to the frame spacing: the fewest frames (at least 3, at most window)
+  # whose first and last differ by this median cosine distance of descriptors, and the adaptive rule's
+  # scale_frames in proportion; 0 keeps window. With 0.3, part-A renders (10 Hz) and the Corridor keep 30
+  # frames and the real office tour's keyframes (~7 images apart) get 9: its boundary recall (+-2) rises from
+  # 1/12 to 3/12. It is opt-in because the test suite's 3 Hz rendered office gets 8 frames and 2.3
+  # segments per room visit (boundary F1 0.53 -> 0.30).
+  window_change: 0.0
   # gamma: minimum peak of lambda2, as a fraction of its maximum n/(n-1), before a fall can open a valley.
   gamma: 0.5
   # delta: with valley_rule fixed, the minimum fall (to open) and rise (to close) of a valley, as a

@@ -34,7 +34,7 @@ from vtslam_cli.core.mapping.lambda2 import (
     window_lambda2,
     window_lambda2_reference,
 )
-from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, segment_descriptors
+from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, segment_descriptors, spacing_window
 
 WINDOW = 30
 ENCODER_DIM = 2688  # efficientnet-lite0-spp, the default encoder
@@ -107,8 +107,8 @@ def _peak_bytes(frames: int) -> int:
 def _rule_cost(report: Callable[..., None], desc: np.ndarray) -> None:
     """The whole batch stage (λ2, valleys, boundaries, keyframes) with the adaptive rule against the fixed δ:
     interleaved, best of each; the adaptive rule's running MAD must add under 10 %."""
-    adaptive = SegmentConfig(window=WINDOW)
-    fixed = dataclasses.replace(adaptive, valley_rule=ValleyRule.FIXED)
+    fixed = SegmentConfig(window=WINDOW, valley_rule=ValleyRule.FIXED)
+    adaptive = dataclasses.replace(fixed, valley_rule=ValleyRule.ADAPTIVE)
     segment_descriptors(desc[:2000], adaptive)  # warm caches and workers
     runs: dict[str, list[float]] = {"fixed": [], "adaptive": []}
     for _ in range(REPEATS):
@@ -121,6 +121,14 @@ def _rule_cost(report: Callable[..., None], desc: np.ndarray) -> None:
     report(f"segment stage, adaptive valley rule vs fixed δ (encoder-like, {len(desc):,} frames)",
            f"{fixed_s:.2f} s → {adaptive_s:.2f} s ({extra:+.1%}, load {os.getloadavg()[0]:.1f})", "< +10 %",
            extra < 0.10)
+    fit_runs = []
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        spacing_window(desc, WINDOW, 0.3)
+        fit_runs.append(time.perf_counter() - start)
+    fit_s = min(fit_runs)
+    report(f"segment window fitted to the frame spacing (window_change 0.3, {len(desc):,} frames)",
+           f"{fit_s * 1e3:.0f} ms ({fit_s / fixed_s:+.1%} of the fixed-δ stage)", "< +10 %", fit_s / fixed_s < 0.10)
 
 
 def run(report: Callable[..., None]) -> None:

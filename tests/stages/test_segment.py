@@ -90,6 +90,25 @@ def test_descriptors_for_other_frames_are_refused(tmp_path: Path) -> None:
         stage.run(CONF, run)
 
 
+def test_window_fitted_to_sparse_frames_is_recorded(tmp_path: Path) -> None:
+    """Keyframes several frames apart get a shorter window; the manifest and the λ2 figure's view use it."""
+    from tests.support.segment_data import rooms_sequence
+    from vtslam_cli.stages.plot import lambda2_view
+
+    run = make_segment_run(tmp_path)
+    desc = rooms_sequence(0, 2400)[0][::10]  # every tenth frame of a denser walk: 240 keyframes
+    write_descriptors(DESCRIPTORS.path(run), [desc], count=240, dim=desc.shape[1], frame=np.arange(240),
+                      stage="embed", config={}, inputs={FRAMES.name: read_manifest(FRAMES.path(run)).sha256})
+    conf = dataclasses.replace(CONF, window=20, window_change=0.3, valley_rule=ValleyRule.ADAPTIVE)
+    stage.run(conf, run)
+    per_frame, manifest = read_segment_frames(run)
+    window = manifest.extra["window"]
+    assert 3 <= window < 20 and manifest.config["window"] == 20
+    assert manifest.extra["scale_frames"] == round(conf.scale_frames * window / 20)
+    assert np.isnan(per_frame.lambda2[:window - 1]).all() and np.isfinite(per_frame.lambda2[window - 1:]).all()
+    assert stage.recorded_config(run).window == window and lambda2_view(run).window == window
+
+
 def test_missing_descriptors(tmp_path: Path) -> None:
     run = make_segment_run(tmp_path)
     DESCRIPTORS.path(run).unlink()

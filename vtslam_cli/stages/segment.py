@@ -82,8 +82,9 @@ def run(
         "frames": n_frames,
         "segments": len(segments),
         "valleys": len(result.valleys),
-        "window": conf.window,
-        "lambda2_max": lambda2_max(conf.window),
+        "window": result.config.window,  # fitted to the frame spacing (at most segment.window)
+        "scale_frames": result.config.scale_frames,
+        "lambda2_max": lambda2_max(result.config.window),
         "certified_windows": result.stats.certified,
         "dense_windows": result.stats.dense,
         "encoder": str(desc_manifest.extra.get("encoder", "")),
@@ -114,10 +115,13 @@ def evaluate(run_dir: Path, *, tolerance: int = 5) -> SegmentScores:
 
 
 def recorded_config(run_dir: Path) -> SegmentConfig:
-    """The configuration ``RUN/segments.parquet`` was computed with (from its manifest). Manifests written
-    before the adaptive rule existed hold no ``valley_rule``: they used the fixed δ."""
-    config = dict(read_manifest(SEGMENTS.path(Path(run_dir))).config)
+    """The configuration ``RUN/segments.parquet`` was computed with (from its manifest), with the window and
+    scale_frames fitted to the frame spacing. Manifests written before the adaptive rule existed hold no
+    ``valley_rule``: they used the fixed δ."""
+    manifest = read_manifest(SEGMENTS.path(Path(run_dir)))
+    config = dict(manifest.config)
     config.setdefault("valley_rule", ValleyRule.FIXED.value)
+    config.update({k: manifest.extra[k] for k in ("window", "scale_frames") if k in manifest.extra})
     return section({"segment": config}, "segment", SegmentConfig)
 
 

@@ -232,9 +232,31 @@ class TestSegments:
         assert np.nanmax(np.abs(np.array(online.lambda2) - batch.lambda2)) < l2.LAMBDA2_TOLERANCE
 
 
+class TestSpacing:
+    def test_dense_frames_keep_the_window_and_keyframes_get_a_shorter_one(self) -> None:
+        desc, _ = rooms_sequence(9, 3000)  # rooms of 30-90 frames
+        assert sg.spacing_window(desc, 20, 0.3) == 20
+        sparse = desc[::10]  # the same walk, every tenth frame: rooms of 3-9 frames
+        window = sg.spacing_window(sparse, 20, 0.3)
+        assert 3 <= window <= 6
+        assert sg.spacing_window(sparse, 20, 0.0) == 20  # 0: the configured window
+
+    def test_fit_scales_the_running_scale_and_is_idempotent(self) -> None:
+        desc, _ = rooms_sequence(9, 3000)
+        conf = sg.SegmentConfig(window=20, scale_frames=300, window_change=0.3)
+        assert sg.fit_to_spacing(desc, conf) is conf
+        fitted = sg.fit_to_spacing(desc[::10], conf)
+        assert fitted.window < 20 and fitted.scale_frames == round(300 * fitted.window / 20)
+        assert sg.fit_to_spacing(desc[::10], fitted) == fitted
+        result = sg.segment_descriptors(desc[::10], conf)
+        assert result.config == fitted
+        assert np.isnan(result.lambda2[:fitted.window - 1]).all() and np.isfinite(result.lambda2[fitted.window - 1])
+
+
 class TestConfig:
     @pytest.mark.parametrize("change", [{"window": 2}, {"gamma": 1.5}, {"delta": 0.0}, {"kernel_width": 0.0},
-                                        {"keyframes": 0}, {"workers": 0}, {"degree_frames": 1}])
+                                        {"keyframes": 0}, {"workers": 0}, {"degree_frames": 1},
+                                        {"window_change": -0.1}, {"window_change": 2.5}])
     def test_rejects(self, change: dict[str, float]) -> None:
         with pytest.raises(ConfigError):
             dataclasses.replace(sg.SegmentConfig(), **change)

@@ -43,13 +43,17 @@ __all__ = [
     "best_split",
     "boundaries_from_valleys",
     "detect_valleys",
+    "fit_to_spacing",
     "segment_descriptors",
     "segments_from_boundaries",
     "select_keyframes",
+    "spacing_window",
     "valley_levels",
     "valley_thresholds",
 ]
 
+#: Frame pairs per lag whose median distance measures the frame spacing (evenly spread over the sequence).
+SPACING_PAIRS = 512
 #: The adaptive rule's running scale is recomputed every this many values (it changes slowly; a median per
 #: value would cost more than λ2 itself).
 SCALE_STRIDE = 16
@@ -73,7 +77,8 @@ class BoundaryPlacement(str, enum.Enum):
 class SegmentConfig:
     """Configuration of ``vtslam segment`` (section ``segment:`` of the config)."""
 
-    window: int = 30  # frames n in the sliding window
+    window: int = 30  # frames n in the sliding window (at most: fewer on sparse frames, see window_change)
+    window_change: float = 0.0  # > 0: fewest frames whose ends differ by this median cosine distance; 0: window
     gamma: float = 0.5  # minimum peak of λ2 before a valley, as a fraction of n/(n−1)
     delta: float = 0.05  # valley_rule fixed: minimum fall (opens) and rise (closes), as a fraction of n/(n−1)
     valley_rule: ValleyRule = ValleyRule.FIXED
@@ -92,6 +97,8 @@ class SegmentConfig:
     def __post_init__(self) -> None:
         if self.window < 3:
             raise ConfigError(f"segment.window must be at least 3 frames, got {self.window}")
+        if not 0.0 <= self.window_change <= 2.0:
+            raise ConfigError(f"segment.window_change must lie in [0, 2] (a cosine distance), got {self.window_change}")
         if not 0.0 <= self.gamma <= 1.0 or not 0.0 < self.delta <= 1.0:
             raise ConfigError(f"segment.gamma must lie in [0, 1] and delta in (0, 1], got {self.gamma}, {self.delta}")
         if self.kernel_width <= 0:
@@ -418,6 +425,7 @@ class SegmentResult:
     boundaries: np.ndarray  # (S−1,) int64 first frames of segments 1 … S−1
     segments: Segments
     stats: Lambda2Stats
+    config: SegmentConfig  # the configuration used: window and scale_frames fitted to the frame spacing
 
     @property
     def is_valley(self) -> np.ndarray:
@@ -433,9 +441,39 @@ def _valley_splits(desc: np.ndarray, valleys: np.ndarray, config: SegmentConfig)
             for v in valleys]
 
 
+def spacing_window(desc: np.ndarray, window: int, change: float) -> int:
+    """The window fitted to the frame spacing: the fewest frames n (3 ≤ n ≤ ``window``) whose first and last
+    differ by a median cosine distance of at least ``change``; ``window`` when none does or ``change`` is 0.
+
+    Dense frames (a render at 10 Hz) change little from one to the next and keep ``window``; keyframes several
+    images apart (a real tour's) reach the same change of view in a few frames, and a window of ``window``
+    of them would span several places. The median is over :data:`SPACING_PAIRS` pairs per lag.
+    """
+    n_frames = len(desc)
+    if change <= 0:
+        return window
+    for lag in range(2, min(window, n_frames)):
+        t = np.unique(np.linspace(0, n_frames - 1 - lag, min(SPACING_PAIRS, n_frames - lag)).round().astype(np.int64))
+        cosine = np.einsum("ij,ij->i", np.asarray(desc[t], np.float64), np.asarray(desc[t + lag], np.float64))
+        if np.median(1.0 - cosine) >= change:
+            return lag + 1
+    return window
+
+
+def fit_to_spacing(desc: np.ndarray, config: SegmentConfig) -> SegmentConfig:
+    """``config`` with its window (:func:`spacing_window`) and the adaptive rule's running-scale length
+    (in proportion) fitted to the frame spacing of ``desc``. Fitting a fitted configuration changes nothing."""
+    window = spacing_window(desc, config.window, config.window_change)
+    if window == config.window:
+        return config
+    scale_frames = max(2, round(config.scale_frames * window / config.window))
+    return dataclasses.replace(config, window=window, scale_frames=scale_frames)
+
+
 def segment_descriptors(desc: np.ndarray, config: SegmentConfig, progress: ProgressFn = no_progress
                         ) -> SegmentResult:
-    """The batch stage on arrays: λ2 of every window, valleys, boundaries, segments and keyframes.
+    """The batch stage on arrays: window fitted to the spacing, λ2 of every window, valleys, boundaries,
+    segments and keyframes.
 
     Args:
         desc: (N, D) L2-normalised descriptors in frame order.
@@ -443,6 +481,7 @@ def segment_descriptors(desc: np.ndarray, config: SegmentConfig, progress: Progr
         progress: called with (frames done, N) while λ2 is computed.
     """
     desc = check_descriptors(desc)
+    config = fit_to_spacing(desc, config)
     with threadpool_limits(limits=1, user_api="blas"):  # many small products: BLAS threads only contend
         lam, stats = window_lambda2(desc, config.window, config.similarity, config.kernel_width,
                                     chunk_frames=config.chunk_frames, workers=config.workers, progress=progress)
@@ -450,7 +489,7 @@ def segment_descriptors(desc: np.ndarray, config: SegmentConfig, progress: Progr
         boundaries = boundaries_from_valleys(valleys, _valley_splits(desc, valleys, config), config.window,
                                              config.boundary, config.min_segment_frames)
         segments = segments_from_boundaries(desc, boundaries, config)
-    return SegmentResult(lam, valleys, boundaries, segments, stats)
+    return SegmentResult(lam, valleys, boundaries, segments, stats, config)
 
 
 class OnlineSegmenter:
@@ -459,6 +498,8 @@ class OnlineSegmenter:
     Each frame's window matrix is solved on its own with a dense symmetric eigensolver, the valley
     detector is fed the value at once, and a segment is closed (with its keyframes) as soon as the next
     one starts. :meth:`finish` closes the last one. It keeps the descriptors of the open segment only.
+    The window is ``config.window`` as given: it cannot see the frame spacing ahead (pass the configuration
+    :func:`fit_to_spacing` gives on the first frames, or set ``window_change`` to 0 to compare with the batch).
     """
 
     def __init__(self, config: SegmentConfig) -> None:
