@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 #: Frame pairs per lag whose median distance measures the frame spacing (evenly spread over the sequence).
-SPACING_PAIRS = 512
+SPACING_PAIRS = 256
 #: The adaptive rule's running scale is recomputed every this many values (it changes slowly; a median per
 #: value would cost more than λ2 itself).
 SCALE_STRIDE = 16
@@ -454,7 +454,8 @@ def spacing_window(desc: np.ndarray, window: int, change: float) -> int:
         return window
     for lag in range(2, min(window, n_frames)):
         t = np.unique(np.linspace(0, n_frames - 1 - lag, min(SPACING_PAIRS, n_frames - lag)).round().astype(np.int64))
-        cosine = np.einsum("ij,ij->i", np.asarray(desc[t], np.float64), np.asarray(desc[t + lag], np.float64))
+        # float32 is ample for a median against a threshold, and copies half the bytes
+        cosine = np.einsum("ij,ij->i", np.asarray(desc[t], np.float32), np.asarray(desc[t + lag], np.float32))
         if np.median(1.0 - cosine) >= change:
             return lag + 1
     return window
