@@ -29,11 +29,9 @@ def demo_command(
     from vtslam_cli.core.simulation.simulation import SimulateConfig
     from vtslam_cli.errors import NoMatchError
     from vtslam_cli.io.config import stage_config
-    from vtslam_cli.io.datasets import read_dataset
-    from vtslam_cli.io.floorplan import read_floorplan
-    from vtslam_cli.io.simulated import read_place_names
     from vtslam_cli.stages import pipeline
     from vtslam_cli.stages import simulate as simulate_stage
+    from vtslam_cli.stages.plot import floorplan_view, frames_view
     from vtslam_cli.stages.query import QueryEngine, load_semantic_map
     from vtslam_cli.viz.semantic import save_route_figure
     from vtslam_cli.viz.simulate import save_contact_sheet, save_floorplan_figure
@@ -53,11 +51,10 @@ def demo_command(
                  f"{summary.revisit_frames} revisit frames"))
     for report in pipeline.run(resolved, sequence, run_dir, overwrite=overwrite, progress=lazy_progress_bar):
         rows.append((report.step.value, report.skipped, str(report.output), report.summary))
-    frames = read_dataset(sequence)
-    sheet = save_contact_sheet(frames, sequence, out / "frames.png")
-    plan = read_floorplan(sequence / "floorplan")
-    figure = save_floorplan_figure(plan, out / "floorplan.png", place_names=read_place_names(sequence),
-                                   trajectory_xy_map=plan.to_map(frames.pose_gt[:, :2]),
+    sheet = save_contact_sheet(frames_view(sequence), out / "frames.png")
+    plan = floorplan_view(sequence, sequence)
+    figure = save_floorplan_figure(plan.floorplan, out / "floorplan.png", place_names=plan.place_names,
+                                   trajectory_xy_map=plan.trajectory_xy_map,
                                    title=f"{summary.source}: floor plan and trajectory")
     rows.append(("plot frames", False, str(sheet), "contact sheet"))
     rows.append(("plot floorplan", False, str(figure), "occupancy map, outlines, trajectory"))

@@ -102,17 +102,14 @@ def evaluate_segments_command(
 @plot_app.command("lambda2")
 def plot_lambda2_command(run_dir: RunDir, out: OutOption = None) -> None:
     """λ2 per frame with the detected valleys and, where the frames carry rooms, the true room changes."""
-    from vtslam_cli.io.frames_table import read_frames
     from vtslam_cli.stages.plot import lambda2_view
     from vtslam_cli.viz.segment import save_lambda2_figure
 
     view = lambda2_view(run_dir)
-    frames, _ = read_frames(run_dir)
-    room = frames.room if any(r is not None for r in frames.room) else None
     path = save_lambda2_figure(
         out or Path(run_dir) / "lambda2.png", view.lambda2, window=view.window, gamma=view.gamma,
-        valleys=view.valleys, boundaries=view.boundaries, levels=view.levels, rule=view.rule, room=room,
-        title=f"{frames.sequence}: λ2 of the last {view.window} frames",
+        valleys=view.valleys, boundaries=view.boundaries, levels=view.levels, rule=view.rule, room=view.room,
+        title=f"{view.sequence}: λ2 of the last {view.window} frames",
     )
     console.print(f"wrote {path}")
 

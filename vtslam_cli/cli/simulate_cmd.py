@@ -129,14 +129,14 @@ def plot_frames_command(
     max_frames: Annotated[int, typer.Option("--max-frames", help="At most this many tiles.")] = 48,
 ) -> None:
     """A contact sheet: a frame every few seconds, labelled with its time, room and lighting condition."""
-    from vtslam_cli.io.datasets import read_dataset
+    from vtslam_cli.stages.plot import frames_view
     from vtslam_cli.viz.simulate import save_contact_sheet
 
     if not every > 0 or columns < 1 or max_frames < 1:  # NaN is not positive either
         raise InputError("--every must be positive, --columns and --max-frames at least 1")
-    frames = read_dataset(sequence)
+    view = frames_view(sequence, every_s=every, max_frames=max_frames)
     path = out or sequence.parent / f"{sequence.name}_frames.png"
-    save_contact_sheet(frames, sequence, path, every_s=every, columns=columns, max_frames=max_frames)
+    save_contact_sheet(view, path, columns=columns)
     console.print(f"wrote {path}")
 
 

@@ -1,5 +1,5 @@
-"""``vtslam plot map``, ``plot segments``, ``plot lambda2`` and ``plot floorplan``: what a figure draws, read
-from the artefacts.
+"""``vtslam plot map``, ``plot segments``, ``plot lambda2``, ``plot floorplan`` and ``plot frames``: what a
+figure draws, read from the artefacts.
 
 The plot commands hand these views to :mod:`vtslam_cli.viz`; they read no file themselves, so that the
 artefacts a figure shows are read (and checked) the way every other stage reads them.
@@ -25,8 +25,8 @@ from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 if TYPE_CHECKING:
     from vtslam_cli.stages.align import AlignmentView
 
-__all__ = ["FloorplanView", "Lambda2View", "MapView", "SegmentsView", "floorplan_view", "lambda2_view", "map_view",
-           "segments_view"]
+__all__ = ["FloorplanView", "FramesView", "Lambda2View", "MapView", "SegmentsView", "floorplan_view", "frames_view",
+           "lambda2_view", "map_view", "segments_view"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,18 +97,24 @@ class Lambda2View:
     rule: str  # the valley rule in a few words
     valleys: np.ndarray  # (V,) int64 frames
     boundaries: np.ndarray  # (S-1,) int64 first frame of every segment but the first
+    room: list[str | None] | None  # each frame's true room; None when no frame carries one
+    sequence: str
 
 
 def lambda2_view(run_dir: Path) -> Lambda2View:
-    """The λ2 series of ``run_dir``'s segments, with the configuration they were computed with."""
+    """The λ2 series of ``run_dir``'s segments, with the configuration they were computed with and the frames'
+    true rooms (where the recording has them)."""
     from vtslam_cli.core.mapping.segment import valley_levels
     from vtslam_cli.stages.segment import recorded_config, rule_text
 
+    frames, _ = read_frames(run_dir)
     per_frame, _ = read_segment_frames(run_dir)
     segments, _ = read_segments(run_dir)
     conf = recorded_config(run_dir)
+    room = frames.room if any(r is not None for r in frames.room) else None
     return Lambda2View(per_frame.lambda2, conf.window, conf.gamma, valley_levels(per_frame.lambda2, conf),
-                       rule_text(conf), per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]))
+                       rule_text(conf), per_frame.is_valley.nonzero()[0], np.asarray(segments.start[1:]), room,
+                       frames.sequence)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,3 +148,50 @@ def floorplan_view(folder: Path, trajectory: Path | None = None) -> FloorplanVie
         if not names:
             names = majority_places(plan.room_of(xy), frames.room)
     return FloorplanView(plan, names, xy)
+
+
+@dataclasses.dataclass(frozen=True)
+class FramesView:
+    """The frames a contact sheet shows, one every ``every_s`` seconds: each one's image and its label."""
+
+    sequence: str
+    frames: int  # frames in the whole sequence
+    every_s: float
+    images: list[np.ndarray]  # (H, W, 3) uint8 BGR, one per tile
+    labels: list[str]  # time since the first frame · room (place name) · lighting condition of a simulation
+
+
+def frames_view(sequence_dir: Path, *, every_s: float = 3.0, max_frames: int = 48) -> FramesView:
+    """A frame of ``sequence_dir`` every ``every_s`` seconds, at most ``max_frames`` of them spread evenly over
+    the recording, read with their labels."""
+    from vtslam_cli.io.datasets import read_dataset
+    from vtslam_cli.io.images import read_image_bgr
+
+    frames = read_dataset(sequence_dir)
+    if not frames.has_images:
+        raise InputError(f"{sequence_dir}: the sequence has no images to show")
+    t = frames.timestamp_s - frames.timestamp_s[0]
+    picks: list[int] = []
+    next_t = 0.0
+    for i, ti in enumerate(t):
+        if ti >= next_t:
+            picks.append(i)
+            next_t = ti + every_s
+    if len(picks) > max_frames:
+        picks = [picks[int(k)] for k in np.linspace(0, len(picks) - 1, max_frames)]
+    conditions = _conditions(sequence_dir, frames.image_name)
+    labels = [" · ".join(x for x in (f"{t[i]:.0f} s", frames.room[i] or "?", conditions[i] or "") if x)
+              for i in picks]
+    images = [read_image_bgr(frames.image_path[i]) for i in picks]
+    return FramesView(frames.sequence, len(frames), every_s, images, labels)
+
+
+def _conditions(sequence_dir: Path, names: list[str]) -> list[str | None]:
+    """Each frame's lighting condition from a simulated sequence's ground truth; None for a real one."""
+    from vtslam_cli.io.simulated import GROUNDTRUTH, read_ground_truth
+
+    if not (Path(sequence_dir) / GROUNDTRUTH).is_file():
+        return [None] * len(names)
+    table = read_ground_truth(sequence_dir)
+    by_name = dict(zip(table.column("image_name").to_pylist(), table.column("condition").to_pylist(), strict=True))
+    return [by_name.get(n) for n in names]

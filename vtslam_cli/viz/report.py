@@ -122,11 +122,10 @@ def _figures(content: RunContent, folder: Path) -> list[tuple[str, bytes, str]]:
                                               "edges over the floor plan"))
     if content.lambda2 is not None:
         series = content.lambda2
-        room = frames.room if any(r is not None for r in frames.room) else None
         path = save_lambda2_figure(folder / "lambda2.png", series.lambda2, window=series.window, gamma=series.gamma,
                                    levels=series.levels, rule=series.rule, valleys=series.valleys,
-                                   boundaries=series.boundaries, room=room,
-                                   title=f"{frames.sequence}: λ2 of the last {series.window} frames")
+                                   boundaries=series.boundaries, room=series.room,
+                                   title=f"{series.sequence}: λ2 of the last {series.window} frames")
         out.append(("lambda2", path.read_bytes(), "λ2 per frame, valleys and segment starts"))
     if content.segment_of_frame is not None and content.representatives is not None:
         if frames.has_gt:

@@ -8,17 +8,18 @@ by category, named by place), doorway boxes and, optionally, a trajectory in the
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Polygon
 
 from vtslam_cli.core.floorplan import UNKNOWN, Floorplan
-from vtslam_cli.core.frames import Frames
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import atomic_path
-from vtslam_cli.io.simulated import GROUNDTRUTH, read_ground_truth
+
+if TYPE_CHECKING:
+    from vtslam_cli.stages.plot import FramesView
 
 __all__ = ["CATEGORY_COLOURS", "save_contact_sheet", "save_floorplan_figure"]
 
@@ -38,46 +39,17 @@ def _save(fig: plt.Figure, path: Path, dpi: int) -> Path:
     return path
 
 
-def _conditions(sequence_dir: Path, names: list[str]) -> list[str | None]:
-    sidecar = Path(sequence_dir) / GROUNDTRUTH
-    if not sidecar.is_file():
-        return [None] * len(names)
-    table = read_ground_truth(sequence_dir)
-    by_name = dict(zip(table.column("image_name").to_pylist(), table.column("condition").to_pylist(), strict=True))
-    return [by_name.get(n) for n in names]
-
-
-def save_contact_sheet(frames: Frames, sequence_dir: Path, path: Path, *, every_s: float = 3.0,
-                       columns: int = 6, max_frames: int = 48) -> Path:
-    """A grid of frames, one every ``every_s`` seconds (at most ``max_frames``), labelled.
-
-    Each tile is titled with the time since the first frame, the room (place name) and the
-    lighting condition of a simulated sequence.
-    """
-    if not frames.has_images:
-        raise InputError(f"{sequence_dir}: the sequence has no images to show")
-    t = frames.timestamp_s - frames.timestamp_s[0]
-    picks: list[int] = []
-    next_t = 0.0
-    for i, ti in enumerate(t):
-        if ti >= next_t:
-            picks.append(i)
-            next_t = ti + every_s
-    if len(picks) > max_frames:
-        picks = [picks[int(k)] for k in np.linspace(0, len(picks) - 1, max_frames)]
-    conditions = _conditions(sequence_dir, frames.image_name)
-    rows = int(np.ceil(len(picks) / columns))
+def save_contact_sheet(view: FramesView, path: Path, *, columns: int = 6) -> Path:
+    """A grid of the frames of ``view`` (see :func:`vtslam_cli.stages.plot.frames_view`), ``columns`` a row,
+    each titled with its label: the time since the first frame, the room and a simulation's lighting."""
+    rows = int(np.ceil(len(view.images) / columns))
     fig, axes = plt.subplots(rows, columns, figsize=(2.4 * columns, 2.05 * rows), squeeze=False)
     for ax in axes.ravel():
         ax.axis("off")
-    for ax, i in zip(axes.ravel(), picks, strict=False):
-        bgr = cv2.imread(str(frames.image_path[i]), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise InputError(f"{frames.image_path[i]}: missing or not a readable image")
+    for ax, bgr, label in zip(axes.ravel(), view.images, view.labels, strict=False):
         ax.imshow(bgr[:, :, ::-1])
-        label = " · ".join(x for x in (f"{t[i]:.0f} s", frames.room[i] or "?", conditions[i] or "") if x)
         ax.set_title(label, fontsize=8)
-    fig.suptitle(f"{frames.sequence}: {len(frames)} frames, one every {every_s:g} s", fontsize=10)
+    fig.suptitle(f"{view.sequence}: {view.frames} frames, one every {view.every_s:g} s", fontsize=10)
     fig.tight_layout()
     return _save(fig, path, dpi=110)
 
