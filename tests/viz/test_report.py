@@ -52,3 +52,15 @@ def test_report_of_a_partial_run_says_what_is_missing(sim_office: Path, tmp_path
 def test_report_of_a_folder_that_is_no_run_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     result = run_cli(capsys, ["report", tmp_path, "-o", tmp_path / "r.html"])
     assert result.code == 2 and "not a run folder" in result.err and not (tmp_path / "r.html").exists()
+
+
+def test_a_suite_runs_unreadable_evaluation_is_one_line(sim_office: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from vtslam_cli.stages.suite import EVALUATION_FILE
+
+    run = tmp_path / "run"
+    pipeline.run(load_config((), FAST), sim_office, run, until=pipeline.Step.FRAMES)
+    (run / EVALUATION_FILE).write_text("{not json", encoding="utf-8")
+    result = run_cli(capsys, ["report", run, "-o", tmp_path / "r.html"])
+    assert result.code == 2 and f"{EVALUATION_FILE}: unreadable" in result.err
+    assert len(result.err.strip().splitlines()) == 1 and not (tmp_path / "r.html").exists()

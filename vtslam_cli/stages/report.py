@@ -8,7 +8,6 @@ there and says which parts are missing.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -32,11 +31,8 @@ from vtslam_cli.stages import evaluate_map
 from vtslam_cli.stages import segment as segment_stage
 from vtslam_cli.stages.plot import Lambda2View, lambda2_view
 
-__all__ = ["EVALUATION_FILE", "ReportTable", "RunContent", "collect", "evaluation_tables",
+__all__ = ["ReportTable", "RunContent", "collect", "evaluation_tables",
            "keyframe_paths"]
-
-#: where ``vtslam evaluate suite`` leaves a run's evaluations (read instead of recomputing them)
-EVALUATION_FILE = "evaluation.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,12 +146,10 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
         labels = load_semantic_map(run_dir).labels
     else:
         missing.append("labels (vtslam label)")
-    saved = run_dir / EVALUATION_FILE
-    if saved.is_file() and queries is None:
-        try:
-            evaluation = json.loads(saved.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            raise InputError(f"{saved}: unreadable; delete it or rerun the suite") from None
+    from vtslam_cli.stages.suite import EVALUATION_FILE, read_evaluation  # a suite's run: its saved evaluations
+
+    if (run_dir / EVALUATION_FILE).is_file() and queries is None:
+        evaluation = read_evaluation(run_dir)
     else:
         evaluation = _evaluate(run_dir, queries, has_segments, has_graph, has_labels)
     return RunContent(run_dir, frames, floorplan, lambda2, segment_of_frame, representatives, graph, trajectory,

@@ -79,7 +79,8 @@ _SPEC_KEYS = frozenset({"name", "description", "data_root", "cache", "recordings
                         "odometry_noise", "draws", "config", "set", "queries", "vpr", "segments_tolerance"})
 _RECORDING_KEYS = frozenset({"name", "trajectory", "dataset"})
 _DONE = ".suite-done.json"
-_EVALUATION = "evaluation.json"
+#: a suite run's figures, saved in its run folder (what ``vtslam report`` shows of a run made by a suite)
+EVALUATION_FILE = "evaluation.json"
 _FORMAT = 1  # of suite.json and the completion markers; a change invalidates both
 
 #: the figures ``suite.md`` shows (every figure is in ``suite.json``)
@@ -393,10 +394,19 @@ def _read_done(run_dir: Path, key: str) -> dict[str, Any] | None:
     """The evaluation of a completed run whose marker carries ``key``, else None."""
     try:
         marker = json.loads((run_dir / _DONE).read_text(encoding="utf-8"))
-        evaluation = json.loads((run_dir / _EVALUATION).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        evaluation = read_evaluation(run_dir)
+    except (OSError, ValueError, InputError):
         return None
     return evaluation if marker.get("key") == key else None
+
+
+def read_evaluation(run_dir: Path) -> dict[str, Any]:
+    """The figures a suite saved in ``run_dir`` (:data:`EVALUATION_FILE`); unreadable: an InputError naming it."""
+    path = Path(run_dir) / EVALUATION_FILE
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise InputError(f"{path}: unreadable; delete it or rerun the suite") from None
 
 
 def _vpr(spec: SuiteSpec, report_dir: Path, progress: ProgressFn) -> dict[str, dict[str, float | None]]:
@@ -464,7 +474,7 @@ def run(
             pipeline.run(plan.config, dataset, run_dir, progress=step_progress)
             evaluation = _evaluate_run(plan, spec, run_dir)
             seconds = time.perf_counter() - t0
-            write_json(run_dir / _EVALUATION, evaluation)
+            write_json(run_dir / EVALUATION_FILE, evaluation)
             if on_run_done is not None:
                 on_run_done(run_dir)
             write_json(run_dir / _DONE, {"key": key, "seconds": seconds, "format": _FORMAT})
