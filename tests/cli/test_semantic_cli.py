@@ -36,6 +36,9 @@ def test_query_json_and_table(labelled: Path, capsys: pytest.CaptureFixture[str]
     assert payload["accepted"] and len(payload["matches"]) == 2
     assert payload["matches"][0]["category"] == "TL" and "toilet" in payload["matches"][0]["objects"]
     assert {u["concept"].split(":")[0] for u in payload["understood"]} <= {"room", "object"}
+    # --top-k is query.top_k, given over --set as every command's flags are
+    flagged = run_cli(capsys, ["query", labelled, "llévame al baño", "--json", "-k", "1", "--set", "query.top_k=4"])
+    assert len(json.loads(flagged.out)["matches"]) == 1
     table = run_cli(capsys, ["query", labelled, "go to the kitchen"])
     assert table.code == 0 and "kitchen (room)" in table.out and "understood as" in table.out
 

@@ -74,7 +74,7 @@ def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) 
     conf = stage_config(resolve_config(config, overrides), QueryConfig)
     folder = map_folder(graph)
     if is_vtmap(graph) and not LABELS.path(folder).exists():  # name the file, not its unpacked cache folder
-        raise ArtefactError(f"{graph}: the map has no labels.parquet; run `vtslam label {graph}` first")
+        raise ArtefactError(f"{graph}: the map has no {LABELS.filename}; run `vtslam label {graph}` first")
     return QueryEngine(load_semantic_map(folder), conf)
 
 
@@ -200,8 +200,8 @@ def query_command(
     """Find the places of a labelled map that answer a natural-language request; exit 1 when none does.
     Without a map, the one ``$VTSLAM_MAP`` names."""
     graph, text = _map_and_text(first, second)
-    engine = _engine(graph, config, overrides)
-    answer = engine.answer(text, top_k)
+    engine = _engine(graph, config, [*(overrides or []), *flag_overrides("query", top_k=top_k)])
+    answer = engine.answer(text)
     if as_json:  # printed before the refusal below, so that scripts read the scores of a rejected request too
         emit(Result(_answer_json(answer)), as_json=True, console=console)
     if not answer.accepted:
