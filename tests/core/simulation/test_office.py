@@ -3,22 +3,11 @@ import pytest
 
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, UNKNOWN
 from vtslam_cli.core.places import parse_place
+from vtslam_cli.core.semantics.semantic import COCO_CLASSES
 from vtslam_cli.core.simulation.furnish import ROOM_OBJECTS
 from vtslam_cli.core.simulation.office import OFFICE_CATEGORIES, generate_office, place_names_for
 from vtslam_cli.errors import ShapeError
 
-#: The 80 COCO class names detectors report.
-COCO = {
-    "person", "bicycle", "car", "motorcycle", "airplane", "bus", "train", "truck", "boat", "traffic light",
-    "fire hydrant", "stop sign", "parking meter", "bench", "bird", "cat", "dog", "horse", "sheep", "cow",
-    "elephant", "bear", "zebra", "giraffe", "backpack", "umbrella", "handbag", "tie", "suitcase", "frisbee",
-    "skis", "snowboard", "sports ball", "kite", "baseball bat", "baseball glove", "skateboard", "surfboard",
-    "tennis racket", "bottle", "wine glass", "cup", "fork", "knife", "spoon", "bowl", "banana", "apple",
-    "sandwich", "orange", "broccoli", "carrot", "hot dog", "pizza", "donut", "cake", "chair", "couch",
-    "potted plant", "bed", "dining table", "toilet", "tv", "laptop", "mouse", "remote", "keyboard",
-    "cell phone", "microwave", "oven", "toaster", "sink", "refrigerator", "book", "clock", "vase", "scissors",
-    "teddy bear", "hair drier", "toothbrush",
-}
 SEEDS = [0, 1, 4, 6]
 
 
@@ -75,7 +64,7 @@ def test_room_outlines_do_not_overlap(office) -> None:
 
 
 def test_objects_are_coco_and_stand_in_their_room(office) -> None:
-    assert set().union(*ROOM_OBJECTS.values()) <= COCO
+    assert set().union(*ROOM_OBJECTS.values()) <= set(COCO_CLASSES)  # names the detectors report
     rects = {r.place: r.rect_m for r in office.rooms} | {c.place: c.rect_m for c in office.corridors}
     categories = {r.place: r.category for r in office.rooms} | {c.place: "CR" for c in office.corridors}
     assert office.objects
