@@ -26,10 +26,9 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_trajectory
 from vtslam_cli.io.labels_store import NodeLabel, read_queries
 from vtslam_cli.io.schemas import FRAMES, LABELS, NODES, SEGMENTS, TRAJECTORY
-from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 from vtslam_cli.stages import evaluate_map
 from vtslam_cli.stages import segment as segment_stage
-from vtslam_cli.stages.plot import Lambda2View, lambda2_view
+from vtslam_cli.stages.plot import Lambda2View, SegmentsView, lambda2_view, segments_view
 
 __all__ = ["ReportTable", "RunContent", "collect", "evaluation_tables",
            "keyframe_paths"]
@@ -52,8 +51,7 @@ class RunContent:
     frames: Frames
     floorplan: Floorplan | None
     lambda2: Lambda2View | None
-    segment_of_frame: np.ndarray | None  # (N,) segment per frame
-    representatives: np.ndarray | None
+    segments: SegmentsView | None  # None also when the frames have no poses to draw the segments at
     graph: Graph | None
     trajectory: Trajectory | None
     labels: tuple[NodeLabel, ...] | None
@@ -122,13 +120,11 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
     frames, _ = read_frames(run_dir)
     missing: list[str] = []
     floorplan = recorded_floorplan(run_dir)  # the graph's, else the dataset's
-    lambda2 = segment_of_frame = representatives = None
+    lambda2 = segments = None
     has_segments = SEGMENTS.path(run_dir).is_file()
     if has_segments:
-        per_frame, _ = read_segment_frames(run_dir)
-        segments, _ = read_segments(run_dir)
         lambda2 = lambda2_view(run_dir)
-        segment_of_frame, representatives = per_frame.segment, np.asarray(segments.representative)
+        segments = segments_view(run_dir) if frames.has_gt or frames.has_odometry else None
     else:
         missing.append("segments (vtslam segment)")
     graph = trajectory = None
@@ -152,7 +148,7 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
         evaluation = read_evaluation(run_dir)
     else:
         evaluation = _evaluate(run_dir, queries, has_segments, has_graph, has_labels)
-    return RunContent(run_dir, frames, floorplan, lambda2, segment_of_frame, representatives, graph, trajectory,
+    return RunContent(run_dir, frames, floorplan, lambda2, segments, graph, trajectory,
                       labels, evaluation_tables(evaluation), tuple(missing))
 
 

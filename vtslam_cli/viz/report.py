@@ -17,7 +17,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import atomic_path
+from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.stages.report import ReportTable, RunContent, collect, keyframe_paths
 from vtslam_cli.viz.graph import save_map_figure
 from vtslam_cli.viz.segment import save_lambda2_figure, save_segments_figure
@@ -102,8 +104,9 @@ def _figure(name: str, png: bytes, caption: str) -> str:
 
 def _thumbnail(path: Path, height: int = 72) -> bytes | None:
     """A small PNG of one keyframe image (None when it cannot be read)."""
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
+    try:
+        image = read_image_bgr(path)
+    except InputError:
         return None
     h, w = image.shape[:2]
     small = cv2.resize(image, (max(1, round(w * height / h)), height), interpolation=cv2.INTER_AREA)
@@ -114,7 +117,6 @@ def _thumbnail(path: Path, height: int = 72) -> bytes | None:
 def _figures(content: RunContent, folder: Path) -> list[tuple[str, bytes, str]]:
     """(name, PNG, caption) of the map, the λ2 series and the segments, drawn by the ``plot`` functions."""
     out: list[tuple[str, bytes, str]] = []
-    frames = content.frames
     if content.graph is not None:
         path = save_map_figure(folder / "map.png", content.graph, trajectory=content.trajectory,
                                floorplan=content.floorplan, labels=content.labels)
@@ -127,17 +129,12 @@ def _figures(content: RunContent, folder: Path) -> list[tuple[str, bytes, str]]:
                                    boundaries=series.boundaries, room=series.room,
                                    title=f"{series.sequence}: λ2 of the last {series.window} frames")
         out.append(("lambda2", path.read_bytes(), "λ2 per frame, valleys and segment starts"))
-    if content.segment_of_frame is not None and content.representatives is not None:
-        if frames.has_gt:
-            xy, pose_frame = frames.pose_gt[:, :2], "ground-truth"
-        else:
-            xy, pose_frame = frames.pose_odom[:, :2], "odometry"
-        if np.isfinite(xy).any():
-            count = len(content.representatives)
-            path = save_segments_figure(folder / "segments.png", xy, content.segment_of_frame,
-                                        content.representatives, floorplan=content.floorplan if frames.has_gt
-                                        else None, pose_frame=pose_frame, title=f"{frames.sequence}: {count} segments")
-            out.append(("segments", path.read_bytes(), f"trajectory by segment ({pose_frame} poses)"))
+    if content.segments is not None:  # what `vtslam plot segments` draws
+        view = content.segments
+        path = save_segments_figure(folder / "segments.png", view.xy, view.segment, view.representative,
+                                    floorplan=view.floorplan, pose_frame=view.pose_frame,
+                                    title=f"{view.sequence}: {len(view.representative)} segments")
+        out.append(("segments", path.read_bytes(), f"trajectory by segment ({view.pose_frame} poses)"))
     return out
 
 
