@@ -148,10 +148,7 @@ def export_command(
 ) -> None:
     """Export the graph for networkx, ROS topological navigation or Hydra, or pack the map into one .vtmap file."""
     from vtslam_cli.errors import InputError
-    from vtslam_cli.io.graph_export import ExportFormat, export_graph
-    from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
-    from vtslam_cli.io.labels_store import read_labels
-    from vtslam_cli.io.schemas import LABELS
+    from vtslam_cli.io.graph_export import ExportFormat, export_map
     from vtslam_cli.io.vtmap import VTMAP_SUFFIX, beside, map_folder, pack_map
 
     formats = [f.value for f in ExportFormat] + ["vtmap"]
@@ -164,10 +161,8 @@ def export_command(
         console.print(f"wrote {path} ({packed.files} artefacts, {packed.bytes / 1024:.1f} KiB)")
         return
     kind = ExportFormat(fmt.lower())
-    graph = read_graph(folder)
-    labels = read_labels(folder, read_graph_manifest(folder))[0] if LABELS.path(folder).exists() else None
     path = out or beside(run_dir, f"graph{kind.suffix}")
-    export_graph(graph, path, kind, labels)
+    graph = export_map(folder, path, kind)
     console.print(f"wrote {path} ({graph.num_nodes} nodes, {graph.num_edges} edges, {kind.value})")
 
 

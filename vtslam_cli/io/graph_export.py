@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 __all__ = [
     "ExportFormat",
     "export_graph",
+    "export_map",
     "graph_to_node_link",
     "graph_to_scene_graph",
     "graph_to_tmap2",
@@ -294,3 +295,16 @@ def export_graph(graph: Graph, path: Path, fmt: ExportFormat, labels: Sequence[N
     with atomic_path(path) as tmp:
         tmp.write_bytes(payload)
     return path
+
+
+def export_map(run_dir: Path, path: Path, fmt: ExportFormat) -> Graph:
+    """Write the map of ``run_dir`` to ``path`` in ``fmt``: its graph, with the node labels of ``vtslam label``
+    where the folder has them (checked against the graph, as every reader of the labels checks them)."""
+    from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
+    from vtslam_cli.io.labels_store import read_labels
+    from vtslam_cli.io.schemas import LABELS
+
+    graph = read_graph(run_dir)
+    labels = read_labels(run_dir, read_graph_manifest(run_dir))[0] if LABELS.path(run_dir).exists() else None
+    export_graph(graph, path, fmt, labels)
+    return graph
