@@ -22,14 +22,16 @@ COMMAND_MODULES = (
 for _module in COMMAND_MODULES:
     importlib.import_module(f"vtslam_cli.cli.{_module}")
 
-try:  # typer < 0.29 runs on click; later releases carry their own copy of it
-    from click.exceptions import Abort as _Abort
-    from click.exceptions import ClickException as _UsageProblem
-    from click.exceptions import Exit as _Exit
-except ImportError:  # pragma: no cover - depends on the installed typer
+# typer >= 0.29 carries its own copy of click and raises its own exceptions; click may still be installed beside
+# it (ray and spark-dsg bring it), so typer's own are tried first, click's only for a typer that runs on click
+try:
     from typer import Abort as _Abort
     from typer import Exit as _Exit
     from typer import TyperException as _UsageProblem
+except ImportError:  # pragma: no cover - depends on the installed typer
+    from click.exceptions import Abort as _Abort
+    from click.exceptions import ClickException as _UsageProblem
+    from click.exceptions import Exit as _Exit
 
 __all__ = ["main"]
 
