@@ -8,7 +8,6 @@ there and says which parts are missing.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -27,16 +26,12 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_trajectory
 from vtslam_cli.io.labels_store import NodeLabel, read_queries
 from vtslam_cli.io.schemas import FRAMES, LABELS, NODES, SEGMENTS, TRAJECTORY
-from vtslam_cli.io.segments_table import read_segment_frames, read_segments
 from vtslam_cli.stages import evaluate_map
 from vtslam_cli.stages import segment as segment_stage
-from vtslam_cli.stages.plot import Lambda2View, lambda2_view
+from vtslam_cli.stages.plot import Lambda2View, SegmentsView, lambda2_view, segments_view
 
-__all__ = ["EVALUATION_FILE", "ReportTable", "RunContent", "collect", "evaluation_tables",
+__all__ = ["ReportTable", "RunContent", "collect", "evaluation_tables",
            "keyframe_paths"]
-
-#: where ``vtslam evaluate suite`` leaves a run's evaluations (read instead of recomputing them)
-EVALUATION_FILE = "evaluation.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,8 +51,7 @@ class RunContent:
     frames: Frames
     floorplan: Floorplan | None
     lambda2: Lambda2View | None
-    segment_of_frame: np.ndarray | None  # (N,) segment per frame
-    representatives: np.ndarray | None
+    segments: SegmentsView | None  # None also when the frames have no poses to draw the segments at
     graph: Graph | None
     trajectory: Trajectory | None
     labels: tuple[NodeLabel, ...] | None
@@ -126,13 +120,11 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
     frames, _ = read_frames(run_dir)
     missing: list[str] = []
     floorplan = recorded_floorplan(run_dir)  # the graph's, else the dataset's
-    lambda2 = segment_of_frame = representatives = None
+    lambda2 = segments = None
     has_segments = SEGMENTS.path(run_dir).is_file()
     if has_segments:
-        per_frame, _ = read_segment_frames(run_dir)
-        segments, _ = read_segments(run_dir)
         lambda2 = lambda2_view(run_dir)
-        segment_of_frame, representatives = per_frame.segment, np.asarray(segments.representative)
+        segments = segments_view(run_dir) if frames.has_gt or frames.has_odometry else None
     else:
         missing.append("segments (vtslam segment)")
     graph = trajectory = None
@@ -150,15 +142,13 @@ def collect(run_dir: Path, *, queries: Path | None = None) -> RunContent:
         labels = load_semantic_map(run_dir).labels
     else:
         missing.append("labels (vtslam label)")
-    saved = run_dir / EVALUATION_FILE
-    if saved.is_file() and queries is None:
-        try:
-            evaluation = json.loads(saved.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            raise InputError(f"{saved}: unreadable; delete it or rerun the suite") from None
+    from vtslam_cli.stages.suite import EVALUATION_FILE, read_evaluation  # a suite's run: its saved evaluations
+
+    if (run_dir / EVALUATION_FILE).is_file() and queries is None:
+        evaluation = read_evaluation(run_dir)
     else:
         evaluation = _evaluate(run_dir, queries, has_segments, has_graph, has_labels)
-    return RunContent(run_dir, frames, floorplan, lambda2, segment_of_frame, representatives, graph, trajectory,
+    return RunContent(run_dir, frames, floorplan, lambda2, segments, graph, trajectory,
                       labels, evaluation_tables(evaluation), tuple(missing))
 
 
