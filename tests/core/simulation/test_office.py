@@ -3,7 +3,7 @@ import pytest
 
 from vtslam_cli.core.floorplan import FREE, OCCUPIED, UNKNOWN
 from vtslam_cli.core.places import parse_place
-from vtslam_cli.core.semantics.semantic import COCO_CLASSES
+from vtslam_cli.core.semantics.config import COCO_CLASSES
 from vtslam_cli.core.simulation.furnish import ROOM_OBJECTS
 from vtslam_cli.core.simulation.office import OFFICE_CATEGORIES, generate_office, place_names_for
 from vtslam_cli.errors import ShapeError
