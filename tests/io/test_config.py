@@ -31,6 +31,12 @@ class TestLoadConfig:
         assert config["graph"]["fusion_distance_m"] == fusion
         assert config["graph"]["passing_close_m"] == close
 
+    def test_each_load_is_a_fresh_copy_of_the_cached_default(self) -> None:
+        first = load_config(overrides=["segment.window=7"])
+        first["label"]["rooms"].clear()
+        again = load_config()
+        assert again["segment"]["window"] == 30 and again["label"]["rooms"]
+
     def test_lab_by_path(self) -> None:
         config = load_config([bundled_config_dir() / "labs" / "saarbruecken_a.yaml"])
         assert config["graph"]["rewire_distance_loop_m"] == 1.25

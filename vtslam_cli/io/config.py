@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import enum
+import functools
 import importlib
 import math
 import types
@@ -56,6 +57,21 @@ def bundled_config_dir() -> Path:
     if (packaged / "default.yaml").is_file():
         return packaged
     return Path(__file__).resolve().parents[2] / "configs"
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed_default(path: Path, mtime_ns: int, size: int) -> dict[str, Any]:
+    """The packaged default, parsed once per process and file version (the fuzzers load it 10,000 times)."""
+    return _read_yaml(path)
+
+
+def _read_default(path: Path) -> dict[str, Any]:
+    """A fresh copy of the default config (callers layer onto it)."""
+    try:
+        stat = path.stat()
+    except OSError:
+        return _read_yaml(path)  # the reader's own one-line error
+    return copy.deepcopy(_parsed_default(path, stat.st_mtime_ns, stat.st_size))
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
@@ -175,7 +191,7 @@ def load_config(
 ) -> dict[str, dict[str, Any]]:
     """Resolve the configuration: default, then each file in order, then each ``--set``."""
     default_path = bundled_config_dir() / "default.yaml"
-    resolved = _read_yaml(default_path)
+    resolved = _read_default(default_path)
     for name in config_files:
         path = _resolve_config_path(name)
         _layer(resolved, _read_yaml(path), str(path))
@@ -229,13 +245,18 @@ def _coerce_scalar(key: str, value: Any, annotation: Any) -> Any:
     return value
 
 
+@functools.cache
+def _fields_of(cls: type) -> tuple[dict[str, Any], frozenset[str]]:
+    """A config dataclass's resolved type hints and field names (resolving them is slow; they never change)."""
+    return typing.get_type_hints(cls), frozenset(f.name for f in dataclasses.fields(cls))
+
+
 def section(config: Mapping[str, Mapping[str, Any]], name: str, cls: type[T]) -> T:
     """Build the frozen dataclass ``cls`` from section ``name``; keys must match its fields exactly."""
     if name not in config:
         raise ConfigError(f"config has no section {name!r}")
     values = dict(copy.deepcopy(config[name]))
-    hints = typing.get_type_hints(cls)
-    fields = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    hints, fields = _fields_of(cls)
     unknown = sorted(set(values) - fields)
     if unknown:
         raise ConfigError(f"unknown config key(s) in section {name!r}: {', '.join(unknown)}")

@@ -19,7 +19,11 @@ class DuplicateKeyError(yaml.constructor.ConstructorError):
     """A mapping that names one key twice (a :class:`yaml.YAMLError`, with the second key's mark)."""
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
+#: libyaml's parser when PyYAML was built with it (about 10x faster than the pure-Python one), else that one
+_SAFE_LOADER: type = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _UniqueKeyLoader(_SAFE_LOADER):  # type: ignore[misc,valid-type]
     """The safe loader, refusing duplicate keys (a ``<<`` merge may still be overridden explicitly)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
