@@ -1,17 +1,20 @@
 """The memory this process may still use, read from the kernel, and the one-line refusal when a stage needs more.
 
-A stage estimates its peak (a pure function of its configuration, in ``core``) and calls
-:func:`check_memory` before any work, so a run that cannot fit says so at once instead of driving
-the machine into swap.
+A stage estimates its peak (a pure function of its inputs' sizes and its configuration, in
+:mod:`vtslam_cli.core.memory`) and calls :func:`check_memory` before any work or write, so a run that
+cannot fit says so at once instead of driving the machine into swap. This is the one place that reads
+how much memory is free (tests replace :func:`available_memory_bytes` to force a refusal).
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterable
 from pathlib import Path
 
 from vtslam_cli.errors import InputError
 
-__all__ = ["available_memory_bytes", "check_memory"]
+__all__ = ["available_memory_bytes", "check_memory", "files_bytes"]
 
 GB = 1024**3
 
@@ -41,8 +44,22 @@ def available_memory_bytes() -> int | None:
     return available
 
 
+def files_bytes(folders: Iterable[Path], pattern: str) -> int:
+    """Bytes on disk of the files matching ``pattern`` in ``folders`` (what an estimate scales a table by)."""
+    total = 0
+    for folder in folders:
+        for path in Path(folder).glob(pattern):
+            with contextlib.suppress(OSError):
+                total += path.stat().st_size
+    return total
+
+
 def check_memory(needed_bytes: int, what: str, hint: str) -> None:
-    """Refuse in one line when ``needed_bytes`` exceed what the machine has free (unknown: no check)."""
+    """Refuse in one line when ``needed_bytes`` exceed what the machine has free (unknown: no check).
+
+    ``what`` names the stage and what sizes it (``vtslam embed (batches of 16, 256x341 px)``), ``hint``
+    the keys that lower the need.
+    """
     available = available_memory_bytes()
     if available is not None and needed_bytes > available:
         raise InputError(f"{what} needs about {needed_bytes / GB:.1f} GB of memory and this machine has "

@@ -57,6 +57,7 @@ from vtslam_cli.core.mapping.align import (
     transform_graph,
 )
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.memory import align_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, file_sha256, locks_output, read_manifest, read_table, write_table
@@ -72,6 +73,7 @@ from vtslam_cli.io.graph_store import (
     read_trajectory,
     write_graph,
 )
+from vtslam_cli.io.resources import check_memory, files_bytes
 from vtslam_cli.io.schemas import (
     DECISIONS,
     EDGES,
@@ -611,6 +613,9 @@ def run(
         except (KeyError, TypeError, ValueError):
             pass  # an output of an older vtslam: recompute
 
+    check_memory(align_peak_bytes([int(m.extra.get("nodes", 0)) for m in manifests], files_bytes(dirs, "*.npz"),
+                                  files_bytes(dirs, "*.parquet")), f"vtslam align ({len(dirs)} graphs)",
+                 "fuse fewer graphs at a time")
     graphs = [read_graph(d) for d in dirs]
     encoders = {str(read_manifest(NODE_DESCRIPTORS.path(d)).extra.get("encoder")) for d in dirs} - {"None"}
     if len(encoders) > 1:

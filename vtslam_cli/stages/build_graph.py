@@ -27,6 +27,7 @@ from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
+from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
@@ -39,6 +40,7 @@ from vtslam_cli.io.graph_store import (
     write_graph,
 )
 from vtslam_cli.io.images import read_image_bgr
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import DECISIONS, DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.io.simulated import GROUNDTRUTH
@@ -171,6 +173,8 @@ def run(
         return BuildGraphOutputs(paths, pose_frame, len(segments), int(manifest.extra.get("nodes", 0)),
                                  int(manifest.extra.get("edges", 0)), int(manifest.extra.get("loop_closures", 0)),
                                  skipped=True)
+    check_memory(build_graph_peak_bytes(len(frames), int(desc_manifest.extra.get("dim", 0)), len(segments)),
+                 f"vtslam build-graph ({len(frames)} frames)", "build the map of a shorter recording")
     descriptors = read_frame_descriptors(run_dir, len(frames))
     poses = frames.pose_odom if pose_frame is PoseFrame.ODOMETRY else frames.pose_gt
     try:

@@ -20,14 +20,16 @@ from pathlib import Path
 import numpy as np
 
 from vtslam_cli.core.appearance.embed import EmbedConfig
+from vtslam_cli.core.memory import embed_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.descriptors import ChunkStore, write_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES
-from vtslam_cli.models.encoders import Encoder, encoder_identity, load_encoder
+from vtslam_cli.models.encoders import Encoder, encoder_identity, load_encoder, size_for_short_side
 
 __all__ = [
     "PARTIAL_DIR",
@@ -200,9 +202,13 @@ def run(  # noqa: C901
         return EmbedOutputs(path, count, dim, identity, skipped=True, resumed_frames=0,
                             seconds=time.perf_counter() - started, frames_per_s=0.0)
 
-    if block_source is not None:
+    if block_source is not None:  # encoded elsewhere (a Ray cluster): its workers hold the network
         source, dim = block_source
     else:
+        input_hw = size_for_short_side(read_image_bgr(paths[0]).shape[:2], conf.short_side_px)
+        check_memory(embed_peak_bytes(conf, count, input_hw), f"vtslam embed ({conf.encoder}, batches of "
+                     f"{conf.batch_size} at {input_hw[1]}x{input_hw[0]} px)", "lower embed.batch_size, "
+                     "embed.workers or embed.short_side_px")
         if encoder is None:
             encoder = load_encoder(conf.encoder, short_side_px=conf.short_side_px)
         dim = encoder.dim

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from vtslam_cli.core.mapping.graph import Graph
+from vtslam_cli.core.memory import label_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.semantics.room_shape import CorridorShape, corridor_shaped, place_shapes
 from vtslam_cli.core.semantics.semantic import (
@@ -40,6 +41,7 @@ from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
@@ -301,6 +303,8 @@ def run(
     fallback = _segments_fallback(conf, graph_dir, nodes_manifest)
     images = frame_image_paths(graph, graph_dir, frames_per_node)
     spec = parse_detector(conf.detector)
+    check_memory(label_peak_bytes(spec.kind is not DetectorKind.GROUNDTRUTH, sum(map(len, frames_per_node))),
+                 f"vtslam label ({spec.kind.value}, {conf.text_encoder.value})", "label on a machine with more memory")
     if spec.kind is DetectorKind.GROUNDTRUTH:
         detections, areas = _groundtruth_detections(graph, graph_dir, frames_per_node, images, progress)
         detector_name = spec.kind.value

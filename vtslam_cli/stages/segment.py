@@ -14,12 +14,14 @@ from typing import Any
 
 from vtslam_cli.core.evaluation.segment_eval import SegmentScores, evaluate_segments
 from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, lambda2_max, segment_descriptors
+from vtslam_cli.core.memory import segment_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest, write_table
 from vtslam_cli.io.config import section
 from vtslam_cli.io.descriptors import read_frame_descriptors
 from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES, SEGMENT_FRAMES, SEGMENTS
 from vtslam_cli.io.segments_table import read_segments, segment_frames_table, segments_table
 
@@ -69,6 +71,8 @@ def run(
         return SegmentOutputs(frames_path, segments_path, int(extra.get("frames", 0)), int(extra.get("segments", 0)),
                               int(extra.get("valleys", 0)), None, int(extra.get("dense_windows", 0)), skipped=True)
 
+    check_memory(segment_peak_bytes(conf, int(desc_manifest.extra.get("frames", 0)), int(desc_manifest.extra.get(
+        "dim", 0))), f"vtslam segment ({conf.workers} workers)", "lower segment.workers or segment.chunk_frames")
     desc = read_frame_descriptors(run_dir, frames_manifest.extra.get("frames"))
     n_frames = len(desc)
     if conf.window > n_frames:

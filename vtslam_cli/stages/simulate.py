@@ -40,6 +40,7 @@ from scipy.spatial import cKDTree
 
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.geometry import wrap_angle
+from vtslam_cli.core.memory import simulate_peak_bytes
 from vtslam_cli.core.places import parse_place, room_visits
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.simulation.odometry import OdometryNoise, simulate_odometry
@@ -60,6 +61,7 @@ from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_writable, is_fresh, read_manifest, write_json, write_manifest
 from vtslam_cli.io.datasets import dataset_fingerprint, read_dataset
 from vtslam_cli.io.floorplan import read_floorplan, write_floorplan
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.simulated import GROUNDTRUTH, PLACE_NAMES, REVISITS, ground_truth_schema, revisits_schema
 
 __all__ = ["SimulateOutputs", "render_frames", "run"]
@@ -214,6 +216,9 @@ def run(conf: SimulateConfig, out_dir: Path, *, trajectory: Path | None = None, 
     if not overwrite and _images_fresh(gt_path, config, inputs):
         return SimulateOutputs(out_dir, gt_path, _redraw_odometry(out_dir, sequence, conf, config, inputs),
                                skipped=False)
+    check_memory(simulate_peak_bytes(len(sequence.names), conf.camera.width, conf.camera.height, conf.workers),
+                 f"vtslam simulate ({len(sequence.names)} frames of {conf.camera.width}x{conf.camera.height} px)",
+                 "lower simulate.workers or the image size")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
     if tmp.exists():

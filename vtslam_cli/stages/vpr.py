@@ -16,9 +16,12 @@ import numpy as np
 
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.evaluation.vpr import VprConfig, VprMetrics, fit_whitening, sequence_similarity, vpr_metrics
+from vtslam_cli.core.memory import vpr_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.io.images import read_image_bgr
+from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.vpr_dataset import read_vpr_dataset
-from vtslam_cli.models.encoders import Encoder, load_encoder
+from vtslam_cli.models.encoders import Encoder, load_encoder, size_for_short_side
 from vtslam_cli.stages.embed import encode_images
 
 __all__ = ["VPR_BENCH_CORRIDOR", "VprReport", "evaluate"]
@@ -67,6 +70,10 @@ def evaluate(
     started = time.perf_counter()
     report = progress or no_progress
     data = read_vpr_dataset(dataset)
+    input_hw = size_for_short_side(read_image_bgr(data.references[0]).shape[:2], embed_conf.short_side_px)
+    check_memory(vpr_peak_bytes(embed_conf, len(data.references), len(data.queries), input_hw),
+                 f"vtslam evaluate vpr ({len(data.queries)} queries x {len(data.references)} references)",
+                 "evaluate on fewer images or lower embed.batch_size")
     if encoder is None:
         encoder = load_encoder(embed_conf.encoder, short_side_px=embed_conf.short_side_px)
     total = len(data.references) + len(data.queries)
