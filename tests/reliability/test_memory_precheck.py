@@ -56,7 +56,8 @@ def _refused(capsys: pytest.CaptureFixture[str], args: list[str | Path], stage: 
     result = run_cli(capsys, args)
     errors = [line for line in result.err.splitlines() if line.startswith("vtslam: error:")]
     assert result.code == 2 and len(errors) == 1, result.err  # (a progress bar may have opened before)
-    assert f"vtslam {stage} (" in errors[0] and f"GB of memory and this machine has {free} GB free;" in errors[0], errors
+    assert f"vtslam {stage} (" in errors[0], errors
+    assert f"GB of memory and this machine has {free} GB free;" in errors[0], errors
 
 
 @pytest.mark.parametrize(("stage", "args"), [

@@ -48,12 +48,14 @@ PARQUET_EXPANSION = 12
 #: λ2 of one frame's window per window frame: the band of affinities in float64 and float32, its prefix
 #: sums, the degrees, the Gram blocks and the Lanczos vectors.
 SEGMENT_BYTES_PER_WINDOW_FRAME = 160
-#: A worker process of segment or simulate beyond what it shares with its parent (copy-on-write).
+#: A λ2 worker process of segment beyond what it shares with its parent (copy-on-write).
 WORKER_BYTES = 60 * MB
 #: The SSD-MobileNetV2 detector (cv2.dnn) or a YOLO ONNX model, with a frame and its four tiles.
 DETECTOR_BYTES = 250 * MB
 #: The multilingual sentence encoder (TensorFlow) the label and query stages load.
 TEXT_ENCODER_BYTES = 900 * MB
+#: A rendering worker: forked with the scene, it soon holds its own copy of the pages it touches.
+RENDER_WORKER_BYTES = 180 * MB
 #: The renderer's per-pixel buffers (rays, depths, colours in float64, the JPEG) of one frame.
 RENDER_BYTES_PER_PIXEL = 200
 
@@ -76,11 +78,13 @@ def embed_peak_bytes(conf: EmbedConfig, frames: int, input_hw: tuple[int, int]) 
 
 def segment_peak_bytes(conf: SegmentConfig, frames: int, dim: int) -> int:
     """``segment`` of ``frames`` descriptors of ``dim`` float32: the descriptors (shared with the forked
-    workers), and per process one chunk's windows."""
+    workers), per process one chunk's windows, and the keyframe choice's copies of the longest segment's
+    descriptors (gathered in float32, then in float64: 12 bytes a value; one segment may be the recording)."""
     workers = max(1, conf.workers)
     chunk = min(conf.chunk_frames, -(-frames // workers)) + conf.window
     per_process = chunk * conf.window * SEGMENT_BYTES_PER_WINDOW_FRAME
-    return int(PYTHON_BYTES + frames * dim * 4 + workers * per_process + (workers - 1) * WORKER_BYTES
+    descriptors = frames * dim * (4 + 12)
+    return int(PYTHON_BYTES + descriptors + workers * per_process + (workers - 1) * WORKER_BYTES
                + frames * FRAME_ROW_BYTES)
 
 
@@ -112,7 +116,7 @@ def simulate_peak_bytes(frames: int, width: int, height: int, workers: int) -> i
     workers = max(1, workers)
     render = RENDER_BYTES_PER_PIXEL * width * height
     queued = 3 * 16 * width * height * 3  # JPEG bytes are smaller; bound them by the raw frame
-    return int(PYTHON_BYTES + workers * (WORKER_BYTES + render + queued) + frames * FRAME_ROW_BYTES)
+    return int(PYTHON_BYTES + workers * (RENDER_WORKER_BYTES + render + queued) + frames * FRAME_ROW_BYTES)
 
 
 def vpr_peak_bytes(conf: EmbedConfig, references: int, queries: int, input_hw: tuple[int, int]) -> int:

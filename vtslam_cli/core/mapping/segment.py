@@ -673,7 +673,7 @@ def window_lambda2(
     chunks = -(-windows // max(1, chunk_frames))
     if windows < _PARALLEL_FROM:
         workers = 1
-    chunks = -(-chunks // workers) * workers  # equal chunks, as many as workers or a multiple
+    chunks = chunks if windows < _PARALLEL_FROM else max(chunks, 8)  # not cut by workers: same bytes for any count
     size = -(-windows // chunks)
     spans = [(start, min(start + size, n_frames)) for start in range(window - 1, n_frames, size)]
     task = _ChunkTask(desc, window, mapping, kernel_width)
