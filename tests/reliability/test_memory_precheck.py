@@ -100,7 +100,7 @@ def test_run_refuses_at_the_stage_that_does_not_fit(runs: list[Path], tmp_path: 
     monkeypatch.setattr(resources, "available_memory_bytes", lambda: label_peak_bytes(False, 0) - 1)
     run = shutil.copytree(runs[0], tmp_path / "run")
     office = runs[0].parent / "office1"
-    _refused(capsys, ["run", office, "-o", run, *FAST], "label", free="1.1")
+    _refused(capsys, ["run", office, "-o", run, *FAST], "label", free=f"{label_peak_bytes(False, 0) / 1024**3:.1f}")
     assert not (run / "labels.parquet").exists() and not (run / ".vtslam.lock").exists()
 
 

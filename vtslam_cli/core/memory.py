@@ -51,9 +51,11 @@ SEGMENT_BYTES_PER_WINDOW_FRAME = 160
 #: A λ2 worker process of segment beyond what it shares with its parent (copy-on-write).
 WORKER_BYTES = 60 * MB
 #: The SSD-MobileNetV2 detector (cv2.dnn) or a YOLO ONNX model, with a frame and its four tiles.
-DETECTOR_BYTES = 250 * MB
-#: The multilingual sentence encoder (TensorFlow) the label and query stages load.
-TEXT_ENCODER_BYTES = 900 * MB
+DETECTOR_BYTES = 150 * MB
+#: The multilingual sentence encoder the label and query stages load (label with both measured 483 MB in all).
+TEXT_ENCODER_BYTES = 250 * MB
+#: align's pose-graph solver, RANSAC and floor-plan code over the interpreter (322 MB measured on two small maps).
+ALIGN_BYTES = 100 * MB
 #: A rendering worker: forked with the scene, it soon holds its own copy of the pages it touches.
 RENDER_WORKER_BYTES = 180 * MB
 #: The renderer's per-pixel buffers (rays, depths, colours in float64, the JPEG) of one frame.
@@ -100,7 +102,7 @@ def align_peak_bytes(nodes: list[int], npz_bytes: int, parquet_bytes: int) -> in
     read, shifted and fused (three copies), the tables decoded and concatenated, and the similarities
     between every pair of inputs' nodes."""
     pairs = sum(a * b for i, a in enumerate(nodes) for b in nodes[i + 1:])
-    return int(PYTHON_BYTES + 3 * npz_bytes + PARQUET_EXPANSION * parquet_bytes + pairs * 8 * 4)
+    return int(PYTHON_BYTES + ALIGN_BYTES + 3 * npz_bytes + PARQUET_EXPANSION * parquet_bytes + pairs * 8 * 4)
 
 
 def label_peak_bytes(detector_runs: bool, frames: int) -> int:
