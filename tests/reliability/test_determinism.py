@@ -20,7 +20,7 @@ import pytest
 from tests.support.helpers import run_cli
 from tests.support.segment_data import rooms_sequence
 from vtslam_cli.cli.main import main
-from vtslam_cli.core.mapping import segment as sg
+from vtslam_cli.core.mapping import lambda2 as l2
 from vtslam_cli.io import resources
 
 #: The defaults (the CNN encoder included) but a smaller image, a window for 40 frames, the ground-truth detector.
@@ -92,10 +92,10 @@ def test_embed_batch_size_decoding_threads_and_segment_workers_change_no_byte(
 def test_lambda2_is_the_same_bytes_for_any_worker_count() -> None:
     """Above ``_PARALLEL_FROM`` windows the chunks run in forked workers: the chunks are cut the same for
     any count, so every λ2 is bit for bit the same (a run of 40 frames never forks)."""
-    desc, _ = rooms_sequence(3, sg._PARALLEL_FROM + 200, dim=16)
-    one, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=1)
+    desc, _ = rooms_sequence(3, l2._PARALLEL_FROM + 200, dim=16)
+    one, _ = l2.window_lambda2(desc, 30, chunk_frames=500, workers=1)
     for workers in (2, 3):
-        values, _ = sg.window_lambda2(desc, 30, chunk_frames=500, workers=workers)
+        values, _ = l2.window_lambda2(desc, 30, chunk_frames=500, workers=workers)
         assert values.tobytes() == one.tobytes(), workers
 
 
