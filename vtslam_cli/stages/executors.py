@@ -33,6 +33,7 @@ __all__ = [
     "cpu_count",
     "make_executor",
     "no_batch_progress",
+    "prepare_worker",
     "run_job",
 ]
 
@@ -148,14 +149,17 @@ def run_job(job: Job, report: StepReporter | None = None,
 
 # --- local processes -------------------------------------------------------------------------------------------
 
-def _init_worker(threads: int) -> None:
-    """A worker process: as many torch threads as its share of the CPUs, and the CLI's allocator policy."""
+def prepare_worker(threads: int | None = None) -> None:
+    """Set up a process that runs stages for an executor as the ``vtslam`` command sets up its own: the
+    allocator policy (without it the encoder runs 2–2.5× slower, see :mod:`vtslam_cli.allocator`) and,
+    when given, the process's share of the CPUs as torch threads."""
     from vtslam_cli.allocator import retain_freed_memory
 
     retain_freed_memory()
-    import torch
+    if threads is not None:
+        import torch
 
-    torch.set_num_threads(threads)
+        torch.set_num_threads(max(1, threads))
 
 
 def _run_in_worker(job: Job, events: Any) -> JobResult:
@@ -212,7 +216,7 @@ class LocalExecutor:
             relay_thread.start()
             results: dict[int, JobResult] = {}
             try:
-                with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context, initializer=prepare_worker,
                                                             initargs=(threads,)) as pool:
                     futures = {pool.submit(_run_in_worker, job, events): i for i, job in enumerate(jobs)}
                     for future in concurrent.futures.as_completed(futures):

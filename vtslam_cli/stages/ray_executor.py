@@ -2,13 +2,14 @@
 
 * The cheap stages run as one Ray task per recording: ``frames`` first, then, once a recording's
   descriptors are written, ``segment → build-graph → label``, each as :func:`pipeline.run` there.
-* The embed stage of every recording whose descriptors are stale runs as one Ray Data pipeline: rows are
-  the batches of image paths, cut exactly as the local stage cuts them (resumable chunks, then
-  ``embed.batch_size``), so every descriptor comes out of the same forward pass; ``map_batches`` with a
-  class keeps the encoder resident in a pool of actors (one GPU each when the cluster has GPUs), which
-  read their images themselves, so no node ever holds more than a few batches of a recording. The driver
-  consumes the stream in order and hands each recording's blocks to :func:`embed_stage.run`, which writes
-  ``descriptors.npz`` and its manifest as it does locally.
+* The embed stage of every recording whose descriptors are stale runs as one Ray Data pipeline: a row is
+  one resumable chunk of a recording's image paths (``embed.checkpoint_frames``), which an actor encodes
+  as the local stage does (batches of ``embed.batch_size``, images decoded ahead by ``embed.workers``
+  threads), so every descriptor comes out of the same forward pass; ``map_batches`` with a class keeps
+  the encoder resident in a pool of actors (one GPU each when the cluster has GPUs), which read their
+  images themselves, so no node ever holds more than a few batches of images and a few chunks of
+  descriptors. The driver consumes the stream in order and hands each recording's blocks to
+  :func:`embed_stage.run`, which writes ``descriptors.npz`` and its manifest as it does locally.
 
 Every node must see the datasets and the output folder at the same paths (a shared file system).
 """
@@ -28,10 +29,17 @@ from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.errors import InputError, VtslamError
 from vtslam_cli.io.config import stage_config
 from vtslam_cli.io.frames_table import read_frames
-from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.stages import embed as embed_stage
 from vtslam_cli.stages import pipeline
-from vtslam_cli.stages.executors import BatchProgress, Job, JobResult, failure_reason, no_batch_progress, run_job
+from vtslam_cli.stages.executors import (
+    BatchProgress,
+    Job,
+    JobResult,
+    failure_reason,
+    no_batch_progress,
+    prepare_worker,
+    run_job,
+)
 
 __all__ = ["EmbedActor", "RayExecutor"]
 
@@ -41,29 +49,32 @@ LOCAL_OBJECT_STORE_BYTES = 256 * 1024**2
 
 def _remote_job(job: Job) -> JobResult:
     """One recording's pipeline (up to ``job.until``) in a Ray worker."""
-    from vtslam_cli.allocator import retain_freed_memory
-
-    retain_freed_memory()
+    prepare_worker()
     return run_job(job)
 
 
 class EmbedActor:
-    """Holds one encoder for its lifetime; each call encodes batches of image paths (one row each)."""
+    """Holds one encoder for its lifetime; each call encodes rows of image paths (one resumable chunk each).
 
-    def __init__(self, encoder: str, short_side_px: int, threads: int) -> None:
-        import torch
+    A row is encoded as the local stage encodes it (:func:`embed_stage.encode_images`: batches of the
+    recording's ``embed.batch_size``, images decoded ahead by ``decode_workers`` threads while the network
+    runs), so every descriptor comes out of the same forward pass as in ``vtslam embed``.
+    """
 
+    def __init__(self, encoder: str, short_side_px: int, threads: int, decode_workers: int) -> None:
         from vtslam_cli.models.encoders import load_encoder
 
-        torch.set_num_threads(max(1, threads))
+        prepare_worker(threads)
         self.encoder = load_encoder(encoder, short_side_px=short_side_px)
+        self.decode_workers = decode_workers
 
     def __call__(self, batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         descriptors, errors = [], []
-        for paths in batch["paths"]:
+        for paths, size in zip(batch["paths"], batch["batch_size"], strict=True):
             try:
-                images = [self.encoder.preprocess(read_image_bgr(str(p))) for p in paths]
-                descriptors.append(embed_stage.forward_grouped(self.encoder, images).tobytes())
+                blocks = embed_stage.encode_images(self.encoder, [str(p) for p in paths], batch_size=int(size),
+                                                   workers=self.decode_workers)
+                descriptors.append(np.concatenate(list(blocks)).tobytes())
                 errors.append("")
             except VtslamError as exc:  # that recording fails, not the stream
                 descriptors.append(b"")
@@ -94,21 +105,25 @@ class _Stream:
         return int(self.pending["dim"])
 
     def blocks(self, job: int, first: int, count: int) -> Iterator[np.ndarray]:
-        """The descriptors of frames ``first … first+count-1`` of ``job``; rows before them are passed over."""
+        """The descriptors of frames ``first … first+count-1`` of ``job``; rows before them are passed over, and
+        a row that begins before ``first`` (a chunk this recording resumed inside) gives its tail."""
         end = first + count
         while first < end:
             row = self._next()
             if row is None:
                 raise InputError(f"the embed stream ended before frame {first}")
             row_job, row_first = int(row["job"]), int(row["first"])
-            if row_job < job or (row_job == job and row_first < first):
-                continue  # a recording that failed, or a chunk this one resumed from its partial folder
-            if row_job != job or row_first != first:
+            if row_job < job:
+                continue  # a recording that failed
+            if row_job != job or row_first > first:
                 self.pending = row
                 raise InputError(f"the embed stream has no batch at frame {first}")
             if row["error"]:
                 raise InputError(str(row["error"]))
             block = np.frombuffer(row["descriptors"], dtype=np.float32).reshape(-1, int(row["dim"]))
+            if row_first + len(block) <= first:
+                continue  # a chunk this recording resumed from its partial folder
+            block = block[first - row_first :]
             first += len(block)
             yield block
 
@@ -194,11 +209,10 @@ class RayExecutor:
                 if any(p is None for p in frames.image_path):
                     continue  # no rows: the embed stage on the driver says which frames lack images
                 paths[i] = [str(p) for p in frames.image_path]
-                size = confs[i].batch_size
-                for start, end in embed_stage.chunk_spans(len(paths[i]), confs[i].checkpoint_frames):
-                    rows.extend({"job": i, "first": first, "paths": paths[i][first : min(first + size, end)]}
-                                for first in range(start, end, size))
-            stream = _Stream(self._stream(rows, encoder, short_side_px) if rows else iter(()))
+                rows.extend({"job": i, "first": start, "paths": paths[i][start:end], "batch_size": confs[i].batch_size}
+                            for start, end in embed_stage.chunk_spans(len(paths[i]), confs[i].checkpoint_frames))
+            decode_workers = max(confs[i].workers for i in members)
+            stream = _Stream(self._stream(rows, encoder, short_side_px, decode_workers) if rows else iter(()))
             for i in members:
                 job = jobs[i]
                 index = {p: k for k, p in enumerate(paths.get(i, []))}
@@ -218,7 +232,8 @@ class RayExecutor:
                 yield i, run_job(dataclasses.replace(job, until=pipeline.Step.EMBED), report,
                                  embed_source=embed_source)
 
-    def _stream(self, rows: list[dict[str, Any]], encoder: str, short_side_px: int) -> Iterator[dict[str, Any]]:
+    def _stream(self, rows: list[dict[str, Any]], encoder: str, short_side_px: int,
+                decode_workers: int) -> Iterator[dict[str, Any]]:
         context = ray.data.DataContext.get_current()
         context.execution_options.preserve_order = True
         context.enable_progress_bars = False
@@ -235,6 +250,7 @@ class RayExecutor:
             cpu=actors * per_actor["num_cpus"], gpu=actors * per_actor.get("num_gpus", 0))
         logging.getLogger("ray.data").setLevel(logging.WARNING)  # its per-dataset notes are not the user's business
         dataset = ray.data.from_items(rows, override_num_blocks=max(1, min(len(rows), 4 * actors))).map_batches(
-            EmbedActor, fn_constructor_kwargs={"encoder": encoder, "short_side_px": short_side_px, "threads": 1},
+            EmbedActor, fn_constructor_kwargs={"encoder": encoder, "short_side_px": short_side_px, "threads": 1,
+                                   "decode_workers": decode_workers},
             batch_size=1, batch_format="numpy", compute=ray.data.ActorPoolStrategy(size=actors), **per_actor)
         return iter(dataset.iter_rows())
