@@ -194,6 +194,10 @@ class LocalExecutor:
     def _in_processes(self, jobs: Sequence[Job], progress: BatchProgress) -> list[JobResult]:
         method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
         context = multiprocessing.get_context(method)
+        if method == "forkserver":  # the server imports the pipeline (torch included) once, and each worker forks
+            # from it with the modules loaded; the server runs no torch op, so no thread is forked (no effect
+            # if this process has started its forkserver already)
+            context.set_forkserver_preload([pipeline.__name__])
         workers = min(self.workers, len(jobs))
         threads = max(1, cpu_count() // workers)
         with context.Manager() as manager:
