@@ -12,12 +12,12 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
 from tests.support.helpers import run_cli
+from tests.support.kill_harness import without_created
 from tests.support.segment_data import rooms_sequence
 from vtslam_cli.cli.main import main
 from vtslam_cli.core.mapping import lambda2 as l2
@@ -29,21 +29,13 @@ SETS = ["--set", "label.detector=groundtruth", "--set", "segment.window=8", "--s
 HOW_IT_RAN = {"batch_size", "workers"}
 
 
-def _timeless(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _timeless(v) for k, v in value.items() if k != "created"}
-    if isinstance(value, list):
-        return [_timeless(v) for v in value]
-    return value
-
-
 def digest(folder: Path, root: Path) -> dict[str, str]:
     """Relative path → SHA-256 of every file under ``folder``; manifests without times, ``root`` and HOW_IT_RAN."""
     out = {}
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
         data = path.read_bytes()
         if path.name.endswith(".manifest.json"):
-            manifest = _timeless(json.loads(data.decode("utf-8").replace(str(root), "ROOT")))
+            manifest = without_created(json.loads(data.decode("utf-8").replace(str(root), "ROOT")))
             for part in ("config", "extra"):
                 manifest[part] = {k: v for k, v in manifest[part].items() if k not in HOW_IT_RAN}
             data = json.dumps(manifest, sort_keys=True).encode()

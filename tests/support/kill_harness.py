@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["KillOutcome", "folder_digest", "harness", "vtslam_command"]
+__all__ = ["KillOutcome", "folder_digest", "harness", "vtslam_command", "without_created"]
 
 #: What a finished run folder must not hold.
 LEFTOVERS = (".vtslam.lock", ".embed-partial")
@@ -38,12 +38,12 @@ def vtslam_command() -> list[str]:
     return [sys.executable, "-c", "from vtslam_cli.cli.main import entry; entry()"]
 
 
-def _timeless(value: Any) -> Any:
+def without_created(value: Any) -> Any:
     """``value`` without any ``created`` key, at any depth (a manifest quotes its inputs' manifests)."""
     if isinstance(value, dict):
-        return {k: _timeless(v) for k, v in value.items() if k != "created"}
+        return {k: without_created(v) for k, v in value.items() if k != "created"}
     if isinstance(value, list):
-        return [_timeless(v) for v in value]
+        return [without_created(v) for v in value]
     return value
 
 
@@ -62,7 +62,7 @@ def folder_digest(run_dir: Path) -> dict[str, str]:
         name = str(path.relative_to(run_dir))
         data = path.read_bytes()
         if name.endswith(".manifest.json"):
-            manifest = _timeless(json.loads(data.decode("utf-8").replace(str(run_dir), "RUN")))
+            manifest = without_created(json.loads(data.decode("utf-8").replace(str(run_dir), "RUN")))
             data = json.dumps(manifest, sort_keys=True).encode()
         digest[name] = hashlib.sha256(data).hexdigest()
     return digest
