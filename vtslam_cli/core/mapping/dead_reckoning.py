@@ -29,6 +29,7 @@ __all__ = [
     "compose_jacobians",
     "increment_covariance",
     "increments",
+    "integrate",
     "propagate",
     "propagate_sequential",
     "relative_covariance",
@@ -189,13 +190,13 @@ def propagate(pose0: np.ndarray, inc: np.ndarray, inc_cov: np.ndarray) -> tuple[
     inc_cov = np.asarray(inc_cov, dtype=np.float64)
     if inc_cov.shape != (len(inc), 3, 3):
         raise ShapeError(f"inc_cov must be ({len(inc)}, 3, 3), got {inc_cov.shape}")
-    poses = _integrate(np.asarray(pose0, float), inc)
+    poses = integrate(np.asarray(pose0, float), inc)
     n = len(poses)
     covs = _CovarianceTables(poses, _world_noise(poses, inc_cov)).window(np.zeros(n, dtype=np.int64), np.arange(n))
     return poses, 0.5 * (covs + np.transpose(covs, (0, 2, 1)))
 
 
-def _integrate(pose0: np.ndarray, inc: np.ndarray) -> np.ndarray:
+def integrate(pose0: np.ndarray, inc: np.ndarray) -> np.ndarray:
     """Compose increments (M, 3) onto ``pose0`` → (M+1, 3), vectorised through cumulative headings."""
     theta = pose0[2] + np.concatenate([[0.0], np.cumsum(inc[:, 2])])  # unwrapped heading at each pose
     c, s = np.cos(theta[:-1]), np.sin(theta[:-1])

@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from vtslam_cli.core.geometry import relative, wrap_angle
+from vtslam_cli.core.mapping.dead_reckoning import integrate
 
 __all__ = ["Calibration", "apply_calibration", "fit_calibration"]
 
@@ -48,13 +49,9 @@ def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray
         return poses.copy()
     inc = relative(poses[:-1], poses[1:])
     dist = np.hypot(inc[:, 0], inc[:, 1])
-    turn = inc[:, 2] * (1.0 + calibration.base) + calibration.curvature_rad_m * dist
-    theta = poses[0, 2] + np.concatenate([[0.0], np.cumsum(turn)])
-    c, s = np.cos(theta[:-1]), np.sin(theta[:-1])
-    dx, dy = inc[:, 0], inc[:, 1]
-    x = poses[0, 0] + np.concatenate([[0.0], np.cumsum(c * dx - s * dy)])
-    y = poses[0, 1] + np.concatenate([[0.0], np.cumsum(s * dx + c * dy)])
-    return np.column_stack([x, y, np.asarray(wrap_angle(theta))])
+    corrected = inc.copy()
+    corrected[:, 2] = inc[:, 2] * (1.0 + calibration.base) + calibration.curvature_rad_m * dist
+    return integrate(poses[0], corrected)
 
 
 def fit_calibration(poses: np.ndarray, pairs: np.ndarray, turns_rad: np.ndarray,
