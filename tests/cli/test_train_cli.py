@@ -80,3 +80,24 @@ def test_the_backbone_is_frozen_unless_fine_tuning_is_asked_for(
     result = run_cli(capsys, [*given, *([flag] if flag else [])])
     assert result.code == 0, result.err
     assert json.loads(result.out)["frozen_backbone"] is frozen
+
+
+def test_a_flag_beats_set_as_in_every_other_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--epochs 3 --set train.epochs=7`` trains 3 epochs: flags are applied after ``--set``, as embed, vpr,
+    build-graph and label apply theirs."""
+    from vtslam_cli.errors import InputError
+    from vtslam_cli.stages import train as train_stage
+
+    seen = {}
+
+    def capture(conf: object, *args: object, **kwargs: object) -> None:
+        seen["conf"] = conf
+        raise InputError("stopped after the configuration")
+
+    monkeypatch.setattr(train_stage, "run", capture)
+    result = run_cli(capsys, ["train", tmp_path, "-o", tmp_path / "model", "--epochs", "3",
+                              "--set", "train.epochs=7", "--head", "cnn", "--set", "train.head=autoencoder"])
+    assert result.code == 2 and "stopped after the configuration" in result.err
+    assert seen["conf"].epochs == 3 and seen["conf"].head.value == "cnn"

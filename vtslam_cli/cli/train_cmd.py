@@ -53,7 +53,7 @@ def train_command(
     from vtslam_cli.viz.train import CONFUSION_PNG, LEARNING_CURVE_PNG, write_figures
 
     shortcuts = flag_overrides("train", head=head, backbone=backbone, epochs=epochs, frozen_backbone=frozen_backbone)
-    conf = stage_config(resolve_config(config, [*shortcuts, *(overrides or [])]), TrainConfig)
+    conf = stage_config(resolve_config(config, [*(overrides or []), *shortcuts]), TrainConfig)
     with lazy_progress_bar("train", enabled=not as_json) as progress:
         result = train_stage.run(conf, datasets, out, val=val or [], test=test or [], overwrite=overwrite,
                                  progress=progress)
