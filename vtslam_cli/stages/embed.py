@@ -126,7 +126,7 @@ def encode_images(
 
 
 def chunk_spans(count: int, size: int) -> list[tuple[int, int]]:
-    """``[start, end)`` spans of ``size`` frames: how the Ray executor lays out a recording's stream of batches."""
+    """``[start, end)`` spans of ``size`` frames: a recording's rows in the Ray stream, one resumable chunk each."""
     return [(start, min(start + size, count)) for start in range(0, count, size)]
 
 
