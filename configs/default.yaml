@@ -143,6 +143,12 @@ graph:
   sequence_stride_frames: 2
   # Frame evidence: visual confirmation needs at least this sequence similarity (mean cosine).
   frame_min_similarity: 0.75
+  # Frame evidence, forward camera (no compass): the matched old frame is, among the closing node's
+  # frames within pair_search_m (m of travel) of the best-looking one and facing the same way, the one
+  # nearest the new frame in the map whose sequence similarity is within pair_tolerance of the best (a
+  # forward view fixes the line of sight, poorly where along it). 0: the best-looking frame.
+  pair_tolerance: 0.03
+  pair_search_m: 3.0
   # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass) or
   # auto (panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano).

@@ -366,3 +366,52 @@ class TestPanoramaHeading:
             build_graph(dataclasses.replace(inputs, compass=lambda a, b: (float("nan"), 1.0)), self.conf)
         with pytest.raises(ConfigError, match="min_compass_agreement"):
             GraphConfig(min_compass_agreement=1.5)
+
+
+def forward_revisit(lag_m: float = 2.0, seed: int = 0) -> GraphInputs:
+    """Exact odometry: out along a 6 m corridor facing +x, back along a parallel one, out along the first again.
+
+    Forward views change slowly along a corridor (descriptors interpolate codes 24 m apart), and on the
+    second pass each frame looks most like the first pass's frame ``lag_m`` further on (the views of a
+    few metres down a corridor look alike), so the best-looking pair is not the pair at one spot.
+    """
+    rng = np.random.default_rng(seed)
+    x = np.linspace(0.0, 6.0, 61)
+
+    def views(at: np.ndarray, codes: np.ndarray) -> np.ndarray:
+        knots = np.arange(len(codes)) * 24.0
+        d = np.column_stack([np.interp(at, knots, codes[:, k]) for k in range(codes.shape[1])])
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    corridor, other = rng.normal(size=(4, 32)), rng.normal(size=(4, 32))
+    poses = np.vstack([np.column_stack([x, np.full(61, 0.5), np.zeros(61)]),
+                       np.column_stack([x[::-1], np.full(61, 4.0), np.full(61, np.pi)]),
+                       np.column_stack([x, np.full(61, 0.5), np.zeros(61)])])
+    desc = np.vstack([views(x, corridor), views(x, other), views(np.minimum(x + lag_m, 9.0), corridor)])
+    start, end = np.array([0, 61, 122]), np.array([60, 121, 182])
+    return GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc.astype(np.float32),
+                       seg_start=start, seg_end=end, seg_representative=np.array([30, 91, 152]),
+                       seg_keyframes=(np.array([20, 30, 40]), np.array([81, 91, 101]), np.array([142, 152, 162])))
+
+
+class TestForwardPair:
+    """A forward camera's best-looking revisit pair lies along the track; the map decides where along it."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1)
+
+    def test_the_pair_tied_is_the_nearest_that_looks_as_alike(self) -> None:
+        inputs = forward_revisit()
+        last = build_graph(inputs, self.conf).decisions[2]
+        assert last.kind is DecisionKind.LOOP, last.reason
+        gap = abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0])
+        assert gap <= 0.3, (last.frame_new, last.frame_old)
+
+    def test_without_it_the_best_looking_pair_lies_metres_apart(self) -> None:
+        inputs = forward_revisit()
+        last = build_graph(inputs, dataclasses.replace(self.conf, pair_tolerance=0.0)).decisions[2]
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) >= 1.5, last.reason
+
+    def test_a_panorama_keeps_the_pair_its_compass_was_asked_about(self) -> None:
+        inputs = dataclasses.replace(forward_revisit(), compass=lambda a, b: (0.0, 0.9))
+        last = build_graph(inputs, self.conf).decisions[2]
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) >= 1.5, last.reason

@@ -225,6 +225,37 @@ class _Builder(MapState):
         out.sort(key=lambda row: (row[0], row[1]))
         return out
 
+    def nearest_alike(self, seg: int, node: int, frame_new: int, frame_old: int, sim: float) -> int:
+        """The frame of ``node`` that ``frame_new`` was taken nearest to, among those that look as alike.
+
+        A forward view fixes where the camera looked from across its line of sight, much less along
+        it: down a corridor the views of a few metres look alike (on rendered COLD the best-looking
+        frame of a true revisit lay 1.8–2.3 m along the track from the revisited spot). So among the
+        frames of ``node``'s visits within ``pair_search_m`` of travel of ``frame_old``, facing the same
+        way as ``frame_new``, whose sequence similarity to it is within ``pair_tolerance`` of ``sim``,
+        the one nearest to ``frame_new`` in the map is taken: the views decide the place, the map where
+        in it.
+        """
+        conf = self.conf
+        if conf.pair_tolerance <= 0:
+            return frame_old
+        frame_parts, pose_parts = [], []
+        for m in self.node_members[node]:
+            frames = np.arange(int(self.inp.seg_start[m]), int(self.inp.seg_end[m]) + 1)
+            frames = frames[(np.abs(self.path_m[frames] - self.path_m[frame_old]) <= conf.pair_search_m)
+                            & (self.path_m[frame_new] - self.path_m[frames] >= conf.min_revisit_path_m)]
+            frame_parts.append(frames)
+            pose_parts.append(self.frame_in_map(m, frames))
+        frames, pose = np.concatenate(frame_parts), np.vstack(pose_parts)
+        here = self.frame_in_map(seg, np.array([frame_new]))[0]
+        ok = np.abs(wrap_angle(pose[:, 2] - here[2])) <= conf.evidence_max_dtheta_rad
+        if not ok.any():
+            return frame_old
+        ok &= self.sequence_similarity(np.array([frame_new]), frames)[0] >= sim - conf.pair_tolerance
+        dist = np.where(ok, np.hypot(pose[:, 0] - here[0], pose[:, 1] - here[1]), np.inf)
+        nearest = int(np.argmin(dist))
+        return int(frames[nearest]) if np.isfinite(dist[nearest]) else frame_old
+
     def step(self, seg: int) -> None:
         conf = self.conf
         self.add_variable(seg)
@@ -257,6 +288,8 @@ class _Builder(MapState):
         passing = [row for row in scored if row[5] >= min_similarity]
         chosen = passing[0] if passing else max(scored, key=lambda row: row[5])
         _, best, var, maha, dist, sim, frame_new, frame_old = chosen
+        if passing and self.frame_evidence and self.inp.compass is None:
+            frame_old = self.nearest_alike(seg, best, frame_new, frame_old, sim)
         near = {best} | {v for v, _ in self.neighbours(best)}
         best_xy = self.node_pose(best)[:2]
         rivals = [row for row in scored if row[1] not in near

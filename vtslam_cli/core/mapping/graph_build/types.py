@@ -72,6 +72,8 @@ class GraphConfig:
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.75
+    pair_tolerance: float = 0.03
+    pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
     calibrate_odometry: bool = True
@@ -98,6 +100,9 @@ class GraphConfig:
         if self.sequence_frames < 1 or self.sequence_frames % 2 == 0 or self.sequence_stride_frames < 1:
             raise ConfigError(f"graph.sequence_frames must be odd and >= 1, sequence_stride_frames >= 1, got "
                              f"{self.sequence_frames}, {self.sequence_stride_frames}")
+        if self.pair_tolerance < 0 or self.pair_search_m < 0:
+            raise ConfigError(f"graph.pair_tolerance and pair_search_m must be >= 0, got {self.pair_tolerance}, "
+                             f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
         if self.window_segments < 2:
