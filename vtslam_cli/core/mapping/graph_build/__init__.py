@@ -19,7 +19,10 @@ only pairs facing the same way (a camera sees a place again only so), scored by 
 sequence similarity. On rendered COLD frames close same-facing revisits with ground-truth poses
 that segments miss, but with odometry a gate wide enough for the drift lets frames of look-alike
 places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
-they find fewer closures than segments: ``segments`` is the default.
+they find fewer closures than segments: ``segments`` is the default. With frame evidence and a forward
+camera the pair a closure ties is, among the closing place's frames that look as alike as the best one
+(``pair_tolerance``), the one nearest the new frame in the map: a forward view fixes the line of sight,
+not where along it the camera stood.
 
 The loop factor ties the matched pair of frames as taken from one spot. With a forward camera the pair
 also faced the same way; a rotation-invariant panorama descriptor matches a revisit facing any way (on
