@@ -146,8 +146,11 @@ graph:
   # Frame evidence, forward camera (no compass): the matched old frame is, among the closing node's
   # frames within pair_search_m (m of travel) of the best-looking one and facing the same way, the one
   # nearest the new frame in the map whose sequence similarity is within pair_tolerance of the best (a
-  # forward view fixes the line of sight, poorly where along it). 0: the best-looking frame.
-  pair_tolerance: 0.03
+  # forward view fixes the line of sight, poorly where along it). 0: the best-looking frame. Opt-in: with
+  # graph.evidence=frames, 0.03 took Freiburg seq1 forward (tuned on) from opt/raw ATE 0.90 to 0.62 and paths
+  # through walls 0.58 to 0.31, but not held-out recordings (Freiburg seq2 / Saarbrücken seq1: 2.32 -> 2.26,
+  # Freiburg seq1 night: 1.12 -> 1.52).
+  pair_tolerance: 0.0
   pair_search_m: 3.0
   # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass) or

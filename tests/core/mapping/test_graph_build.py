@@ -397,7 +397,7 @@ def forward_revisit(lag_m: float = 2.0, seed: int = 0) -> GraphInputs:
 class TestForwardPair:
     """A forward camera's best-looking revisit pair lies along the track; the map decides where along it."""
 
-    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1)
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, pair_tolerance=0.03)
 
     def test_the_pair_tied_is_the_nearest_that_looks_as_alike(self) -> None:
         inputs = forward_revisit()

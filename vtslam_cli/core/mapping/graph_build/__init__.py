@@ -21,7 +21,7 @@ that segments miss, but with odometry a gate wide enough for the drift lets fram
 places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
 they find fewer closures than segments: ``segments`` is the default. With frame evidence and a forward
 camera the pair a closure ties is, among the closing place's frames that look as alike as the best one
-(``pair_tolerance``), the one nearest the new frame in the map: a forward view fixes the line of sight,
+(``pair_tolerance``, opt-in), the one nearest the new frame in the map: a forward view fixes the line of sight,
 not where along it the camera stood.
 
 The loop factor ties the matched pair of frames as taken from one spot. With a forward camera the pair

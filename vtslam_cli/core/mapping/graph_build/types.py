@@ -72,7 +72,7 @@ class GraphConfig:
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.75
-    pair_tolerance: float = 0.03
+    pair_tolerance: float = 0.0
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
