@@ -234,6 +234,13 @@ align:
   # doorway the best single recording covers, with fewer nodes per room than it, 16 of 30 against 6; fused
   # node ATE below the recordings' mean 18 of 30 against 17. With 2 or 3, more nodes per room.
   match_min_views: 1
+  # A shared view counts only when the two cameras lie within this (m) in the current joint estimate (the
+  # registration in the first round, the optimised maps after): a view match that the geometry contradicts is
+  # perceptual aliasing, not evidence that two places are one.
+  fusion_view_offset_m: 3.0
+  # Two nodes of one input share a fused place only when the input's own map (its odometry and closures) puts
+  # them within this (m); farther apart, the recording itself says they are different places.
+  same_input_gap_m: 3.0
   # Association rounds: each after the first associates again at the jointly optimised positions.
   association_rounds: 2
   # Least place similarity of a mutual-nearest-neighbour match used for registration.
@@ -252,6 +259,10 @@ align:
   reroute_distance_m: 1.0
   # Re-routing: least cosine between u→node and node→v for the edge u–v to be split (thesis: 0.9).
   reroute_cosine: 0.9
+  # Re-routing: least views the inserted node must share with an end of the edge (views of that edge's own
+  # recording, consistent with the geometry) and the edge's driven path must pass within reroute_distance_m of
+  # the node: the recording drove through the place, so the split invents no link (0: position alone).
+  reroute_min_views: 1
   # Most keyframes a fused node keeps (spread over appearance), so its images do not grow without bound.
   max_keyframes_per_node: 24
   # Standard deviation (m) of the relative position of an odometry step between consecutive visits of a
@@ -287,6 +298,12 @@ align:
   # What registration and appearance factors match between recordings: frames (every frame of a recording's
   # segments, from its descriptors.npz; keyframes where that is missing) or keyframes (the nodes' keyframes).
   match_views: frames
+  # Guard after the joint optimisation: when a recording's own odometry and closures disagree with the fused
+  # map by more than this quantile of a χ² with three degrees of freedom per tie to another recording, the tie
+  # with the largest residual is undone and the map optimised again (logged in decisions.parquet, see explain).
+  guard_quantile: 0.99
+  # Most guard rounds (each undoes the worst tie of every disagreeing recording and optimises again); 0: off.
+  guard_max_rounds: 10
 
 label:
   # Object detector run on every keyframe of every node: ssd-mobilenet-v2-coco (COCO SSD-MobileNetV2 from

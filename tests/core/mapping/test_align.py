@@ -327,14 +327,23 @@ def _line_graph(xy: np.ndarray, sequence: str, frame0: int, appearance: np.ndarr
     )
 
 
-def test_rerouting_splits_an_edge_through_an_inserted_node():
-    """A's corridor has nodes 6 m apart; B passes the middle: A's long edge is split through B's node."""
-    rng = np.random.default_rng(0)
-    look = rng.normal(size=(4, 8))
-    look /= np.linalg.norm(look, axis=1, keepdims=True)
+def _looks(n: int) -> np.ndarray:
+    """``n`` views that do not look alike at all (orthogonal descriptors)."""
+    return np.eye(8)[:n]
+
+
+def test_rerouting_splits_an_edge_through_a_node_its_recording_saw():
+    """A's corridor has nodes 6 m apart; B passes the middle, and A's frames on the way saw B's middle place
+    (a view of node 0 taken at 2.8 m): A's long edge is split through B's node, each half along A's path."""
+    look = _looks(4)
     a = _line_graph(np.array([[0.0, 0.0], [6.0, 0.0]]), "a", 0, look[[0, 2]])
+    a = dataclasses.replace(a, descriptors=look[[0, 1, 2]].astype(np.float32), descriptor_node=np.array([0, 0, 1]),
+                            descriptor_frame=np.array([0, 5, 1]),
+                            edge_path=(np.array([[0.0, 0.0], [2.8, 0.1], [6.0, 0.0]]),))
+    a_views = np.array([[0.0, 0.0, 0.0], [2.8, 0.1, 0.0], [6.0, 0.0, 0.0]])
     b = _line_graph(np.array([[0.0, 0.3], [3.0, 0.4], [6.0, 0.3], [6.0, 4.0]]), "b", 100, look[[0, 1, 2, 3]])
-    result = align_graphs([a, b], AlignConfig(match_distance_m=2.0), assume_same_frame=True)
+    result = align_graphs([a, b], AlignConfig(match_distance_m=2.0), assume_same_frame=True,
+                          keyframe_pose=[a_views, None])
     g = result.graph
     assert result.rerouted_edges == 1
     middle = int(np.argmin(np.linalg.norm(g.pose[:, :2] - [3.0, 0.4], axis=1)))
@@ -342,16 +351,54 @@ def test_rerouting_splits_an_edge_through_an_inserted_node():
     links = {(min(u, v), max(u, v)) for u, v in zip(g.edge_u.tolist(), g.edge_v.tolist(), strict=True)}
     assert (min(ends), max(ends)) not in links  # A's long edge is gone …
     assert all((min(e, middle), max(e, middle)) in links for e in ends)  # … replaced by the way through B's node
+    rewired = [g.path_of(e) for e, kind in enumerate(g.edge_kind) if kind is EdgeKind.REWIRED]
+    assert len(rewired) == 2 and all(len(p) >= 3 for p in rewired)  # the halves keep A's driven path
+
+
+def test_no_edge_between_places_no_recording_drove_between():
+    """The issue's KT ↔ PA case: B's place PA sits, by B's drift, on A's corridor KT → next (0.4 m off it) but
+    lies 12.2 m away in truth; A never saw it. Splitting A's edge there would make a 3 m edge between places
+    12 m apart through walls: no edge may join places that no recording drove between."""
+    look = _looks(5)
+    a = _line_graph(np.array([[0.0, 0.0], [6.0, 0.0]]), "a", 0, look[[0, 2]])  # KT → the next place
+    b = _line_graph(np.array([[3.0, 4.0], [3.0, 0.4]]), "b", 100, look[[3, 4]])  # … → PA
+    b = dataclasses.replace(b, gt_xy=np.array([[3.0, 16.0], [3.0, 12.2]]))
+    config = AlignConfig(match_distance_m=2.0)
+    driven = {frozenset(p) for g in (a, b) for p in zip(g.gt_xy[g.edge_u].round(1).tolist(),
+                                                          g.gt_xy[g.edge_v].round(1).tolist(), strict=True)
+              for p in [tuple(map(tuple, p))]}
+
+    def undriven(result: AlignResult) -> int:
+        g = result.graph
+        ends = zip(g.gt_xy[g.rows_of(g.edge_u)].round(1).tolist(), g.gt_xy[g.rows_of(g.edge_v)].round(1).tolist(),
+                   strict=True)
+        return sum(frozenset((tuple(u), tuple(v))) not in driven for u, v in ends)
+
+    assert undriven(align_graphs([a, b], config, assume_same_frame=True)) == 0
+    # by position alone (the thesis's rule, and this module's before the fix) the invented edges appear
+    by_position = align_graphs([a, b], dataclasses.replace(config, reroute_min_views=0), assume_same_frame=True)
+    assert by_position.rerouted_edges == 1 and undriven(by_position) == 2
+
+
+def test_fused_edges_keep_the_driven_path():
+    """An edge whose recording drove round a corner keeps that path in the fused map, moved with its nodes."""
+    look = _looks(3)
+    a = _line_graph(np.array([[0.0, 0.0], [6.0, 0.0]]), "a", 0, look[[0, 1]])
+    a = dataclasses.replace(a, edge_path=(np.array([[0.0, 0.0], [3.0, 2.0], [6.0, 0.0]]),))
+    b = _line_graph(np.array([[0.0, 0.1], [6.0, 0.1]]), "b", 100, look[[0, 1]])
+    g = align_graphs([a, b], AlignConfig(match_distance_m=2.0), assume_same_frame=True).graph
+    assert g.num_edges == 1
+    path = g.path_of(0)
+    assert len(path) == 3 and abs(path[1, 1] - 2.0) < 0.2  # the corner, not the straight line
+    assert g.edge_path_length_m[0] > 7.0
 
 
 def test_rerouting_respects_the_direction_cosine():
-    rng = np.random.default_rng(0)
-    look = rng.normal(size=(4, 8))
-    look /= np.linalg.norm(look, axis=1, keepdims=True)
+    look = _looks(4)
     a = _line_graph(np.array([[0.0, 0.0], [2.0, 0.0]]), "a", 0, look[[0, 2]])
     # B's middle node is 0.9 m off the edge: u→n and n→v turn by ~84°, cosine ≈ 0.1.
     b = _line_graph(np.array([[0.0, 0.2], [1.0, 0.9], [2.0, 0.2]]), "b", 100, look[[0, 1, 2]])
-    result = align_graphs([a, b], AlignConfig(match_distance_m=2.0), assume_same_frame=True)
+    result = align_graphs([a, b], AlignConfig(match_distance_m=2.0, reroute_min_views=0), assume_same_frame=True)
     assert result.rerouted_edges == 0
     assert EdgeKind.REWIRED not in result.graph.edge_kind
 

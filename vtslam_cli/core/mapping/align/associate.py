@@ -26,15 +26,22 @@ from vtslam_cli.errors import ShapeError
 
 
 class _Clusters:
-    """Union-find over fused places with complete linkage on their members' positions."""
+    """Union-find over fused places with complete linkage on their members' positions.
+
+    Each member also keeps its input and its position in that input's own map: two members of one input
+    share a place only when their own map puts them within ``same_input_gap_m`` (the recording's own
+    odometry and closures say they may be one place).
+    """
 
     def __init__(self) -> None:
         self.parent: list[int] = []
         self.xy: list[list[np.ndarray]] = []
+        self.own: list[list[tuple[int, np.ndarray]]] = []
 
-    def add(self, xy: np.ndarray) -> int:
+    def add(self, xy: np.ndarray, source: int = -1, own_xy: np.ndarray | None = None) -> int:
         self.parent.append(len(self.parent))
         self.xy.append([np.asarray(xy, dtype=float)])
+        self.own.append([(source, np.asarray(xy if own_xy is None else own_xy, dtype=float))])
         return len(self.parent) - 1
 
     def find(self, i: int) -> int:
@@ -45,17 +52,23 @@ class _Clusters:
             self.parent[i], i = root, self.parent[i]
         return root
 
-    def union(self, i: int, j: int, max_extent_m: float) -> bool:
+    def _own_conflict(self, ri: int, rj: int, gap_m: float) -> bool:
+        """Whether the two places hold members of one input that its own map puts more than ``gap_m`` apart."""
+        return any(ka == kb and ka >= 0 and float(np.linalg.norm(pa - pb)) > gap_m
+                   for ka, pa in self.own[ri] for kb, pb in self.own[rj])
+
+    def union(self, i: int, j: int, max_extent_m: float, gap_m: float = np.inf) -> bool:
         ri, rj = self.find(i), self.find(j)
         if ri == rj:
             return True
         a, b = np.array(self.xy[ri]), np.array(self.xy[rj])
-        if np.max(np.linalg.norm(a[:, None] - b[None], axis=2)) > max_extent_m:
+        if np.max(np.linalg.norm(a[:, None] - b[None], axis=2)) > max_extent_m or self._own_conflict(ri, rj, gap_m):
             return False
         keep, drop = min(ri, rj), max(ri, rj)
         self.parent[drop] = keep
         self.xy[keep].extend(self.xy[drop])
-        self.xy[drop] = []
+        self.own[keep].extend(self.own[drop])
+        self.xy[drop], self.own[drop] = [], []
         return True
 
 
@@ -275,11 +288,13 @@ def _associate(
 
     Each input's nodes link to their best counterpart among the places fused so far and vice versa
     (a place's similarity to a node is the best of its members', ``pair_sim[(j, k)]`` (K_j, K_k));
-    links merge places, best score first, while a place spans at most ``match_distance_m``. Returns
+    links merge places, best score first, while a place spans at most ``match_distance_m`` and holds no
+    two nodes of one input that its own map (``graphs[k].pose``) puts more than ``same_input_gap_m`` apart. Returns
     the members (input, row) of every place, in order of first appearance (reference nodes first).
     """
     clusters = _Clusters()
-    node_cluster = [np.array([clusters.add(p) for p in xy[0]], dtype=np.int64)]
+    node_cluster = [np.array([clusters.add(p, 0, o) for p, o in zip(xy[0], graphs[0].pose[:, :2], strict=True)],
+                             dtype=np.int64)]
     for k in range(1, len(graphs)):
         roots = sorted({clusters.find(int(c)) for arr in node_cluster for c in arr})
         root_row = {r: i for i, r in enumerate(roots)}
@@ -288,12 +303,13 @@ def _associate(
         for j in range(k):
             place = np.array([root_row[clusters.find(int(c))] for c in node_cluster[j]], dtype=np.int64)
             np.maximum.at(sim, place, pair_sim[(j, k)])
-        ids = np.array([clusters.add(p) for p in xy[k]], dtype=np.int64)
+        ids = np.array([clusters.add(p, k, o) for p, o in zip(xy[k], graphs[k].pose[:, :2], strict=True)],
+                       dtype=np.int64)
         node_cluster.append(ids)
         links = [(score, int(ids[q]), roots[t]) for score, q, t in _best_links(xy[k], fused_xy, sim.T, config)]
         links += [(score, roots[q], int(ids[t])) for score, q, t in _best_links(fused_xy, xy[k], sim, config)]
         for _, a, b in sorted(links):
-            clusters.union(a, b, config.match_distance_m)
+            clusters.union(a, b, config.match_distance_m, config.same_input_gap_m)
     order: dict[int, int] = {}
     members: list[list[tuple[int, int]]] = []
     for k, arr in enumerate(node_cluster):
@@ -304,3 +320,24 @@ def _associate(
                 members.append([])
             members[order[root]].append((k, r))
     return members
+
+
+def view_variables(variables: _Variables, owner: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """The variable (M,) each view stands on: the nearest (own frame) of those of its node ``owner`` (M,) rows."""
+    out = np.zeros(len(owner), dtype=np.int64)
+    for r in np.unique(owner):
+        views = np.flatnonzero(owner == r)
+        rows = np.flatnonzero(variables.node_row == r)
+        dist = np.linalg.norm(variables.own_pose[rows][None, :, :2] - np.asarray(pose)[views][:, None, :2], axis=2)
+        out[views] = rows[np.argmin(dist, axis=1)]
+    return out
+
+
+def view_positions(var_pose: np.ndarray, variables: _Variables, var_of_view: np.ndarray,
+                   pose: np.ndarray) -> np.ndarray:
+    """Camera positions (M, 2) of an input's views in the common frame, carried by their variables' poses
+    ``var_pose`` (V_k, 3): each view keeps its offset from its variable in the input's own map."""
+    if len(var_of_view) == 0:
+        return np.zeros((0, 2))
+    local = relative(variables.own_pose[var_of_view], np.asarray(pose, dtype=float))
+    return compose(var_pose[var_of_view], local)[:, :2]

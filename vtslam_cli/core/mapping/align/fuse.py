@@ -4,10 +4,9 @@ association, optimisation and fusion."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import (
     apply_se2,
@@ -18,11 +17,22 @@ from vtslam_cli.core.geometry import (
     pose_rotation,
     wrap_angle,
 )
-from vtslam_cli.core.mapping.align.associate import _appearance_factors, _associate, _Between, _optimise, _variables
+from vtslam_cli.core.mapping.align.associate import (
+    _appearance_factors,
+    _associate,
+    _Between,
+    _optimise,
+    _PairMatch,
+    _Variables,
+    _variables,
+    view_positions,
+    view_variables,
+)
+from vtslam_cli.core.mapping.align.edges import fused_edges
+from vtslam_cli.core.mapping.align.guard import GuardStep, PlaceTie, guard_fusions
 from vtslam_cli.core.mapping.align.register import (
     _grouped_pair_match,
     _match_inputs,
-    _PairMatch,
     _register_in_order,
     _reorder_matches,
     _within_match,
@@ -30,8 +40,15 @@ from vtslam_cli.core.mapping.align.register import (
     shared_views,
     transform_graph,
 )
-from vtslam_cli.core.mapping.align.types import AlignConfig, AlignResult, OdometryChain, Registration, Views
-from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
+from vtslam_cli.core.mapping.align.types import (
+    AlignConfig,
+    AlignResult,
+    OdometryChain,
+    Registration,
+    UndoneFusion,
+    Views,
+)
+from vtslam_cli.core.mapping.graph import Graph, PoseFrame
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ShapeError
 
@@ -67,102 +84,13 @@ def _majority(values: list[str | None], weights: list[int]) -> int | None:
     return min(first[v] for v, t in totals.items() if t == top)
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Projection parameter t (E,) and distance (E,) of point p (2,) to segments a→b (E, 2)."""
-    ab = b - a
-    length2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    t = np.sum((p[None] - a) * ab, axis=1) / length2
-    proj = a + np.clip(t, 0.0, 1.0)[:, None] * ab
-    return t, np.linalg.norm(proj - p[None], axis=1)
-
-
-def _reroute(
-    xy: np.ndarray,
-    edges: list[tuple[int, int, EdgeKind, int]],
-    inserted: dict[int, int],
-    config: AlignConfig,
-) -> tuple[list[tuple[int, int, EdgeKind, int]], int]:
-    """Split edges (u, v, kind, origin input) through nodes only one input inserted (node → its input).
-
-    Candidate edges come from a k-d tree on the edges' midpoints (an edge within
-    ``reroute_distance_m`` of a node has its midpoint within half the longest edge plus that); an
-    edge split earlier is replaced by its two halves.
-    """
-    edges = list(edges)
-    if not edges or not inserted:
-        return edges, 0
-    alive = [True] * len(edges)
-    children: dict[int, tuple[int, int]] = {}
-    u0 = np.array([e[0] for e in edges])
-    v0 = np.array([e[1] for e in edges])
-    half = 0.5 * np.linalg.norm(xy[u0] - xy[v0], axis=1)
-    tree = cKDTree(0.5 * (xy[u0] + xy[v0]))
-    radius = float(half.max()) + config.reroute_distance_m
-    splits = 0
-    for node in sorted(inserted):
-        stack = list(tree.query_ball_point(xy[node], radius))
-        cand: list[int] = []
-        while stack:
-            e = stack.pop()
-            if alive[e]:
-                cand.append(e)
-            else:
-                stack.extend(children.get(e, ()))
-        cand = sorted(e for e in cand if edges[e][3] != inserted[node] and node not in edges[e][:2])
-        if not cand:
-            continue
-        u = np.array([edges[e][0] for e in cand])
-        v = np.array([edges[e][1] for e in cand])
-        p = xy[node]
-        t, dist = _segment_distance(p, xy[u], xy[v])
-        d_in, d_out = p[None] - xy[u], xy[v] - p[None]
-        n_in, n_out = np.linalg.norm(d_in, axis=1), np.linalg.norm(d_out, axis=1)
-        cosine = np.sum(d_in * d_out, axis=1) / np.maximum(n_in * n_out, 1e-12)
-        ok = ((t > 0) & (t < 1) & (dist <= config.reroute_distance_m) & (cosine > config.reroute_cosine)
-              & (n_in > 1e-6) & (n_out > 1e-6))
-        if not np.any(ok):
-            continue
-        e = cand[int(np.flatnonzero(ok)[np.argmin(dist[ok])])]
-        alive[e] = False
-        eu, ev, _, eo = edges[e]
-        edges.extend([(eu, node, EdgeKind.REWIRED, eo), (node, ev, EdgeKind.REWIRED, eo)])
-        alive.extend([True, True])
-        children[e] = (len(edges) - 2, len(edges) - 1)
-        splits += 1
-    return [e for e, keep in zip(edges, alive, strict=True) if keep], splits
-
-
-def _fused_edges(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, int]]], node_row: Sequence[np.ndarray],
-                 xy: np.ndarray, config: AlignConfig) -> tuple[list[int], list[int], list[EdgeKind], int]:
-    """Every input edge between the fused places of its ends (once per pair), after re-routing through
-    places only one input saw; returns the ends, kinds and how many edges were split."""
-    edges: list[tuple[int, int, EdgeKind, int]] = []
-    for k, g in enumerate(graphs):
-        eu, ev = node_row[k][g.rows_of(g.edge_u)], node_row[k][g.rows_of(g.edge_v)]
-        edges.extend((int(a), int(b), kind, k) for a, b, kind in zip(eu, ev, g.edge_kind, strict=True) if a != b)
-    inserted = {c: group[0][0] for c, group in enumerate(members) if len({k for k, _ in group}) == 1}
-    edges, splits = _reroute(xy, edges, inserted, config)
-    seen: set[tuple[int, int]] = set()
-    edge_u: list[int] = []
-    edge_v: list[int] = []
-    edge_kind: list[EdgeKind] = []
-    for a, b, kind, _ in edges:
-        key = (min(a, b), max(a, b))
-        if a == b or key in seen:
-            continue
-        seen.add(key)
-        edge_u.append(a)
-        edge_v.append(b)
-        edge_kind.append(kind)
-    return edge_u, edge_v, edge_kind, splits
-
-
 def _fused_graph(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, int]]],
                  node_pose: Sequence[np.ndarray], node_cov: Sequence[np.ndarray], desc_owner: Sequence[np.ndarray],
-                 config: AlignConfig, dim: int, sequence: str) -> tuple[Graph, int]:
+                 config: AlignConfig, dim: int, sequence: str, shared: _Shared) -> tuple[Graph, int]:
     """The fused map: a node per place (members' mean pose and covariance, their keyframes up to
-    ``max_keyframes_per_node``, the majority room) and the inputs' edges between places; returns it and
-    how many edges re-routing split."""
+    ``max_keyframes_per_node``, the majority room) and the inputs' edges between places along their driven
+    paths (see :mod:`.edges`); returns it and how many edges re-routing split. ``graphs`` are the registered
+    inputs, ``node_pose`` their nodes' optimised poses."""
     n_fused = len(members)
     node_row = [np.zeros(g.num_nodes, dtype=np.int64) for g in graphs]
     for c, group in enumerate(members):
@@ -212,13 +140,17 @@ def _fused_graph(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, 
         desc_nodes.append(np.full(len(d_c), c, dtype=np.int64))
         desc_frames.append(f_c.astype(np.int64))
 
-    edge_u, edge_v, edge_kind, splits = _fused_edges(graphs, members, node_row, pose[:, :2], config)
-    eu_arr, ev_arr = np.array(edge_u, dtype=np.int64), np.array(edge_v, dtype=np.int64)
+    # Each input's edge paths follow its nodes to their optimised poses, then to their fused places.
+    moved = [g.with_poses(node_pose[k]).with_poses(pose[node_row[k]]) for k, g in enumerate(graphs)]
+    edges, splits = fused_edges(moved, members, node_row, pose[:, :2], shared, config)
+    eu_arr = np.array([e.a for e in edges], dtype=np.int64)
+    ev_arr = np.array([e.b for e in edges], dtype=np.int64)
     length = np.linalg.norm(pose[eu_arr, :2] - pose[ev_arr, :2], axis=1) if len(eu_arr) else np.zeros(0)
     return Graph(
         node_id=np.arange(n_fused, dtype=np.int64), pose=pose, cov=cov, keyframes=tuple(keyframes),
         keyframe_images=tuple(keyframe_images), segments=tuple(segments), gt_xy=gt_xy, room=tuple(room),
-        category=tuple(category), edge_u=eu_arr, edge_v=ev_arr, edge_kind=tuple(edge_kind), edge_length_m=length,
+        category=tuple(category), edge_u=eu_arr, edge_v=ev_arr, edge_kind=tuple(e.kind for e in edges),
+        edge_length_m=length, edge_path=tuple(e.path for e in edges),
         descriptors=np.concatenate(desc_rows, axis=0) if desc_rows else np.zeros((0, dim), np.float32),
         descriptor_node=np.concatenate(desc_nodes), descriptor_frame=np.concatenate(desc_frames),
         pose_frame=PoseFrame.ALIGNED,
@@ -241,32 +173,54 @@ def _check_inputs(graphs: Sequence[Graph], chains: Sequence[OdometryChain | None
     return next(iter(dims)) if dims else 0
 
 
-def _pair_similarity(graphs: Sequence[Graph], matches: dict[tuple[int, int], _PairMatch],
-                     match_owner: Sequence[np.ndarray], config: AlignConfig) -> dict[tuple[int, int], np.ndarray]:
-    """Per pair of inputs, the node similarity association scores by; −1 where two places share fewer than
-    ``match_min_views`` views (a place fuses a node only when enough of their views look alike)."""
-    pair_sim = {key: m.node_sim for key, m in matches.items()}
-    if config.match_min_views:
+class _Shared:
+    """Views each pair of places of two inputs shares: mutual view matches alike enough
+    (``appearance_min_similarity``) whose cameras lie within ``fusion_view_offset_m`` in the current joint
+    estimate (a match the geometry contradicts is aliasing, not evidence)."""
+
+    def __init__(self, graphs: Sequence[Graph], matches: dict[tuple[int, int], _PairMatch],
+                 match_owner: Sequence[np.ndarray], view_xy: Sequence[np.ndarray], config: AlignConfig) -> None:
+        self.counts: dict[tuple[int, int], np.ndarray] = {}
         for (j, k), m in matches.items():
-            shared = shared_views(m.pairs, m.cosine, match_owner[j], match_owner[k], graphs[j].num_nodes,
-                                  graphs[k].num_nodes, config.appearance_min_similarity)
-            pair_sim[(j, k)] = np.where(shared >= config.match_min_views, m.node_sim, np.float32(-1.0))
-    return pair_sim
+            near = np.linalg.norm(view_xy[j][m.pairs[:, 0]] - view_xy[k][m.pairs[:, 1]], axis=1)
+            ok = near <= config.fusion_view_offset_m
+            self.counts[(j, k)] = shared_views(m.pairs[ok], m.cosine[ok], match_owner[j], match_owner[k],
+                                               graphs[j].num_nodes, graphs[k].num_nodes,
+                                               config.appearance_min_similarity)
+
+    def __call__(self, node: tuple[int, int], k: int, rows: np.ndarray) -> np.ndarray:
+        """Views node ``node`` (input, row) shares with rows ``rows`` of input ``k``."""
+        i, r = node
+        if i == k:
+            return np.zeros(len(rows), dtype=np.int64)
+        return self.counts[(i, k)][r, rows] if i < k else self.counts[(k, i)][rows, r]
 
 
-def _same_place_factors(members: Sequence[Sequence[tuple[int, int]]], head_of: Sequence[np.ndarray],
-                        init: np.ndarray, config: AlignConfig) -> list[_Between]:
+def _pair_similarity(matches: dict[tuple[int, int], _PairMatch], shared: _Shared,
+                     config: AlignConfig) -> dict[tuple[int, int], np.ndarray]:
+    """Per pair of inputs, the node similarity association scores by; −1 where two places share fewer than
+    ``match_min_views`` consistent views (a place fuses a node only when enough of their views look alike
+    where the maps put them)."""
+    if not config.match_min_views:
+        return {key: m.node_sim for key, m in matches.items()}
+    return {key: np.where(shared.counts[key] >= config.match_min_views, m.node_sim, np.float32(-1.0))
+            for key, m in matches.items()}
+
+
+def _place_ties(members: Sequence[Sequence[tuple[int, int]]], head_of: Sequence[np.ndarray],
+                init: np.ndarray, config: AlignConfig) -> list[PlaceTie]:
     """A robust "same place" factor from the first member of each fused node to each other member (zero
     translation, the heading difference of the initial poses)."""
-    factors = []
-    for group in members:
+    ties = []
+    for c, group in enumerate(members):
         head = int(head_of[group[0][0]][group[0][1]])
         for k, r in group[1:]:
             other = int(head_of[k][r])
             dtheta = float(wrap_angle(init[other, 2] - init[head, 2]))
-            factors.append(_Between(head, other, np.array([0.0, 0.0, dtheta]), config.match_sigma_xy_m,
-                                    config.match_sigma_theta_rad, robust=True))
-    return factors
+            factor = _Between(head, other, np.array([0.0, 0.0, dtheta]), config.match_sigma_xy_m,
+                              config.match_sigma_theta_rad, robust=True)
+            ties.append(PlaceTie(factor, c, (k, r), group[0]))
+    return ties
 
 
 def _in_first_frame(graphs: Sequence[Graph], first: int, node_pose: list[np.ndarray], node_cov: list[np.ndarray],
@@ -291,6 +245,55 @@ def _in_first_frame(graphs: Sequence[Graph], first: int, node_pose: list[np.ndar
         registered = [transform_graph(g, r.transform) if r.estimated else g
                       for g, r in zip(graphs, registrations, strict=True)]
     return node_pose, node_cov, registrations, registered
+
+
+class _Joint:
+    """The joint pose graph of all inputs (in processing order) and the association rounds over it."""
+
+    def __init__(self, variables: Sequence[_Variables], graphs: Sequence[Graph],
+                 matches: dict[tuple[int, int], _PairMatch], match_owner: Sequence[np.ndarray],
+                 kf_pose: Sequence[np.ndarray], config: AlignConfig) -> None:
+        self.variables, self.graphs, self.matches, self.config = variables, graphs, matches, config
+        self.match_owner, self.kf_pose = match_owner, kf_pose
+        self.offsets = np.cumsum([0] + [len(v.node_row) for v in variables])
+        self.init = np.concatenate([v.init for v in variables], axis=0)  # (V, 3)
+        self.own = [[dataclasses.replace(f, i=f.i + int(self.offsets[k]), j=f.j + int(self.offsets[k]))
+                     for f in v.factors] for k, v in enumerate(variables)]
+        self.factors: list[_Between] = [f for own in self.own for f in own]  # + appearance factors (caller)
+        self.head_of = [int(self.offsets[k]) + v.head for k, v in enumerate(variables)]
+        self.var_of_view = [view_variables(v, match_owner[k], kf_pose[k]) for k, v in enumerate(variables)]
+
+    def shared(self, opt: np.ndarray) -> _Shared:
+        """Consistent shared views at the joint estimate ``opt``."""
+        o = self.offsets
+        view_xy = [view_positions(opt[o[k]:o[k + 1]], v, self.var_of_view[k], self.kf_pose[k])
+                   for k, v in enumerate(self.variables)]
+        return _Shared(self.graphs, self.matches, self.match_owner, view_xy, self.config)
+
+    def ties(self, members: Sequence[Sequence[tuple[int, int]]]) -> list[PlaceTie]:
+        return _place_ties(members, self.head_of, self.init, self.config)
+
+    def optimise(self, start: np.ndarray, ties: Sequence[PlaceTie], covariances: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        return _optimise(start, self.factors + [t.factor for t in ties], self.config, covariances=covariances)
+
+    def run(self, progress: Callable[[int], None]
+            ) -> tuple[list[list[tuple[int, int]]], np.ndarray, np.ndarray, list[GuardStep], _Shared]:
+        """Association rounds, then the guard; returns members, poses, covariances, undone ties and the
+        consistent shared views at the final poses."""
+        config, o = self.config, self.offsets
+        opt = self.init
+        members: list[list[tuple[int, int]]] = []
+        for round_ in range(config.association_rounds):
+            shared = self.shared(opt)
+            node_xy = [v.node_pose(opt[o[k]:o[k + 1]])[:, :2] for k, v in enumerate(self.variables)]
+            members = _associate(self.graphs, _pair_similarity(self.matches, shared, config), node_xy, config)
+            opt, _ = self.optimise(self.init if round_ == 0 else opt, self.ties(members))
+            progress(round_)
+        members, opt, steps = guard_fusions(members, self.own, self.ties,
+                                            lambda start, ties: self.optimise(start, ties)[0], self.init, opt, config)
+        opt, cov = self.optimise(opt, self.ties(members), covariances=True)
+        return members, opt, cov, steps, self.shared(opt)
 
 
 def align_graphs(
@@ -359,23 +362,13 @@ def align_graphs(
     # 2.–3. Association and joint optimisation; later rounds associate at the optimised positions.
     variables = [_variables(graphs[k], registrations[k], None if chains is None else chains[k], config)
                  for k in range(len(graphs))]
-    offsets = np.cumsum([0] + [len(v.node_row) for v in variables])
-    init = np.concatenate([v.init for v in variables], axis=0)  # (V, 3)
-    own_factors = [dataclasses.replace(f, i=f.i + int(offsets[k]), j=f.j + int(offsets[k]))
-                   for k, v in enumerate(variables) for f in v.factors]
-    own_factors += _appearance_factors({**matches, **within}, match_owner, kf_pose, variables, offsets, config)
-    head_of = [int(offsets[k]) + v.head for k, v in enumerate(variables)]  # (K_k,) variable of each node
-    node_pose = [v.node_pose(init[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
-    pair_sim = _pair_similarity(graphs, matches, match_owner, config)
-    opt = init
-    opt_cov = np.full((len(init), 3, 3), np.nan)
-    for round_ in range(config.association_rounds):
-        members = _associate(graphs, pair_sim, [p[:, :2] for p in node_pose], config)
-        factors = own_factors + _same_place_factors(members, head_of, init, config)
-        last = round_ == config.association_rounds - 1
-        opt, opt_cov = _optimise(init if round_ == 0 else opt, factors, config, covariances=last)
-        node_pose = [v.node_pose(opt[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
-        progress(len(graphs) + round_, total_steps, f"association round {round_ + 1}")
+    joint = _Joint(variables, graphs, matches, match_owner, kf_pose, config)
+    joint.factors += _appearance_factors({**matches, **within}, match_owner, kf_pose, variables, joint.offsets,
+                                         config)
+    members, opt, opt_cov, steps, shared = joint.run(lambda r: progress(len(graphs) + r, total_steps,
+                                                                        f"association round {r + 1}"))
+    offsets = joint.offsets
+    node_pose = [v.node_pose(opt[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
     node_cov = []
     for k, v in enumerate(variables):
         cov_k = v.node_cov(opt_cov[offsets[k]:offsets[k + 1]])
@@ -384,11 +377,17 @@ def align_graphs(
         node_pose, node_cov, registrations, registered = _in_first_frame(graphs, int(position[0]), node_pose,
                                                                          node_cov, registrations, registered)
     sequences = list(dict.fromkeys(s for g in given for s in g.sequence.split("+") if s))
-    fused, splits = _fused_graph(graphs, members, node_pose, node_cov, desc_owner, config, dim, "+".join(sequences))
+    fused, splits = _fused_graph(graphs, members, node_pose, node_cov, desc_owner, config, dim, "+".join(sequences),
+                                 shared)
     progress(total_steps, total_steps, "fused")
     member_ids = tuple(tuple((int(order[k]), int(graphs[k].node_id[r])) for k, r in group) for group in members)
     multi = sum(1 for group in members if len({k for k, _ in group}) > 1)
     merged = sum(len(group) - 1 for group in members)
     optimised = tuple(node_pose[p].copy() for p in position)
+    undone = tuple(UndoneFusion(int(order[st.member[0]]), int(graphs[st.member[0]].node_id[st.member[1]]),
+                                tuple((int(order[k]), int(graphs[k].node_id[r])) for k, r in st.place),
+                                graphs[st.input].sequence, st.value, st.limit, st.residual,
+                                st.reason)
+                   for st in steps)
     return AlignResult(fused, tuple(registrations[p] for p in position), tuple(registered[p] for p in position),
-                       optimised, member_ids, multi, merged, splits)
+                       optimised, member_ids, multi, merged, splits, undone)

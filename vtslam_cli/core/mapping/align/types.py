@@ -12,7 +12,7 @@ from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.pose_graph import RobustKernel
 from vtslam_cli.errors import ConfigError, ShapeError
 
-__all__ = ["AlignConfig", "AlignResult", "MatchViews", "OdometryChain", "Registration", "Views"]
+__all__ = ["AlignConfig", "AlignResult", "MatchViews", "OdometryChain", "Registration", "UndoneFusion", "Views"]
 
 
 class MatchViews(str, enum.Enum):
@@ -33,6 +33,8 @@ class AlignConfig:
     match_min_similarity: float = 0.5
     match_max_score: float = 0.7
     match_min_views: int = 1
+    fusion_view_offset_m: float = 3.0
+    same_input_gap_m: float = 3.0
     association_rounds: int = 2
     registration_min_similarity: float = 0.6
     ransac_iterations: int = 2000
@@ -42,6 +44,7 @@ class AlignConfig:
     seed: int = 0
     reroute_distance_m: float = 1.0
     reroute_cosine: float = 0.9
+    reroute_min_views: int = 1
     max_keyframes_per_node: int = 24
     edge_sigma_xy_m: float = 0.05
     edge_sigma_xy_per_m: float = 0.05
@@ -57,18 +60,25 @@ class AlignConfig:
     anchor_sigma_m: float = 100.0
     max_iterations: int = 100
     match_views: MatchViews = MatchViews.FRAMES
+    guard_quantile: float = 0.99
+    guard_max_rounds: int = 10
 
     def __post_init__(self) -> None:
         positive = ("k_nearest", "association_rounds", "match_distance_m", "ransac_iterations", "ransac_inlier_m",
                     "edge_sigma_xy_m", "edge_sigma_theta_rad", "match_sigma_xy_m", "match_sigma_theta_rad",
                     "appearance_sigma_xy_m", "appearance_sigma_theta_rad", "robust_threshold",
                     "anchor_sigma_m",
-                    "max_iterations", "max_keyframes_per_node")
+                    "max_iterations", "max_keyframes_per_node", "fusion_view_offset_m")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"align.{name} must be positive, got {getattr(self, name)!r}")
         if self.match_min_views < 0:
             raise ConfigError(f"align.match_min_views must be at least 0, got {self.match_min_views}")
+        for name in ("reroute_min_views", "guard_max_rounds", "same_input_gap_m"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"align.{name} must be at least 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.guard_quantile < 1.0:
+            raise ConfigError(f"align.guard_quantile must lie in (0, 1), got {self.guard_quantile}")
         if self.registration_min_inliers < 2:
             raise ConfigError(f"align.registration_min_inliers must be at least 2, got {self.registration_min_inliers}")
         if self.pose_weight < 0 or self.visual_weight < 0 or self.pose_weight + self.visual_weight <= 0:
@@ -155,6 +165,28 @@ class Views:
 
 
 @dataclasses.dataclass(frozen=True)
+class UndoneFusion:
+    """A fusion the guard undid after the joint optimisation, with the numbers it decided on.
+
+    ``reason`` "odometry": the fused map bent ``sequence``'s own odometry and closures further than their
+    covariances allow — its χ² rose by ``value``, above ``limit`` (the ``guard_quantile`` of a χ² with three
+    degrees of freedom per tie to another recording) — and this was its tie with the largest whitened
+    residual (``residual``, standard deviations). "apart": the tie's two members stayed ``value`` metres
+    apart, more than ``limit`` (``fusion_view_offset_m``): the recordings' odometry kept them apart. Node
+    ``node`` of input ``input`` (given order) left the place whose remaining members are ``place``.
+    """
+
+    input: int
+    node: int
+    place: tuple[tuple[int, int], ...]  # (input, node id) of the place's remaining members
+    sequence: str  # the recording whose own factors disagreed
+    value: float
+    limit: float
+    residual: float  # whitened residual of the undone tie (standard deviations)
+    reason: str  # "odometry" or "apart"
+
+
+@dataclasses.dataclass(frozen=True)
 class AlignResult:
     """The fused map and how it came about.
 
@@ -169,3 +201,4 @@ class AlignResult:
     fused_nodes: int  # fused nodes with members from at least two inputs
     merged_input_nodes: int  # input nodes beyond the first of each fused node
     rerouted_edges: int
+    undone: tuple[UndoneFusion, ...] = ()  # fusions the guard undid, in the order it undid them
