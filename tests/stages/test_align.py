@@ -349,3 +349,25 @@ def test_frame_descriptors_are_matched_and_checked(runs_per_frame, tmp_path):
     assert align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped
     _write_frame_descriptors(copies[1], nudge=0.01)
     assert not align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped
+
+
+def test_undone_fusions_are_logged_and_explained(runs_per_frame, tmp_path, monkeypatch):
+    """Fusions the guard undoes (here: every tie's members made to look 10 m apart, one round) are each a
+    rejected decision that ``vtslam explain`` shows on the node that left and on the place it left."""
+    from vtslam_cli.core.mapping.align import guard
+    from vtslam_cli.stages.explain import explain
+
+    out = tmp_path / "guarded"
+    with monkeypatch.context() as patch:
+        patch.setattr(guard, "translation_residuals", lambda factors, poses: np.full(len(factors), 10.0))
+        align_stage.run(AlignConfig(guard_max_rounds=1), runs_per_frame[:2], out)
+    undone = read_graph_manifest(out).extra["undone_fusions"]
+    logged = [d for d in read_decisions(out) if d.reason.startswith("align guard")]
+    assert undone and len(logged) == len(undone)
+    assert not any(d.accepted for d in logged)
+    first = logged[0]
+    assert first.reason in [d.reason for d in explain(out, first.node).own]
+    assert first.reason in [d.reason for d in explain(out, first.best_candidate).considered]
+    relaxed = tmp_path / "relaxed"
+    align_stage.run(AlignConfig(guard_max_rounds=0), runs_per_frame[:2], relaxed)
+    assert read_graph_manifest(relaxed).extra["undone_fusions"] == []

@@ -56,7 +56,7 @@ from vtslam_cli.core.mapping.align import (
     offset_frames,
     transform_graph,
 )
-from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import Graph, PoseFrame, Trajectory
 from vtslam_cli.core.memory import align_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ArtefactError, InputError
@@ -67,7 +67,6 @@ from vtslam_cli.io.frames_table import concat_frames_tables
 from vtslam_cli.io.graph_store import (
     GraphPaths,
     graph_is_fresh,
-    read_decisions,
     read_graph,
     read_graph_manifest,
     read_trajectory,
@@ -84,6 +83,7 @@ from vtslam_cli.io.schemas import (
     TRAJECTORY,
 )
 from vtslam_cli.io.segments_table import concat_segments_tables
+from vtslam_cli.stages.align_decisions import fusion_decisions
 from vtslam_cli.stages.align_inputs import (
     PER_FRAME,
     Expansion,
@@ -406,62 +406,6 @@ def _trajectory(inputs: list[_Input], trajectories: Sequence[Trajectory], result
                       np.concatenate(gt).reshape(-1, 3), np.concatenate(node))
 
 
-def _representatives(item: _Input, table: pa.Table | None) -> dict[int, int]:
-    """Input segment id → its representative frame, both in the fused numbering (empty without a table)."""
-    if table is None:
-        return {}
-    segments = table.column("segment").to_numpy().astype(np.int64) + item.segment_offset
-    frames = table.column("representative").to_numpy().astype(np.int64) + item.frame_offset
-    return dict(zip(segments.tolist(), frames.tolist(), strict=True))
-
-
-def _decisions(inputs: list[_Input], result: AlignResult, fused_of: list[dict[int, int]],
-               segments_tables: Sequence[pa.Table | None]) -> list[Decision]:
-    """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused.
-
-    A fused place's earliest member on the fused timeline is the place; every other member (of another
-    input, or another node of the same input) was fused into it. Its decision records the frame pair the
-    fusion asserts were taken at one spot — the representatives of the two nodes' first visits, the poses
-    the association factor ties — so that ``vtslam evaluate map`` judges it like any loop closure.
-    """
-    out: list[Decision] = []
-    for k, item in enumerate(inputs):
-        for d in read_decisions(item.run_dir):
-            out.append(dataclasses.replace(
-                d,
-                segment=d.segment + item.segment_offset,
-                node=fused_of[k].get(d.node, -1),
-                candidates=tuple(fused_of[k].get(c, -1) for c in d.candidates),
-                best_candidate=fused_of[k].get(d.best_candidate, -1),
-                frame_new=d.frame_new + item.frame_offset if d.frame_new >= 0 else -1,
-                frame_old=d.frame_old + item.frame_offset if d.frame_old >= 0 else -1,
-            ))
-    representative = [_representatives(item, table) for item, table in zip(inputs, segments_tables, strict=True)]
-    for row, group in enumerate(result.members):
-        fused_id = int(result.graph.node_id[row])
-        visits: list[tuple[int, int, int]] = []  # (first segment on the fused timeline, input, its representative)
-        for k, node in group:
-            own = inputs[k].graph.segments[result.registered[k].index_of(node)]
-            if own:
-                first = min(own) + inputs[k].segment_offset
-                visits.append((first, k, representative[k].get(first, -1)))
-        if not visits:
-            continue
-        visits.sort()
-        _, k_old, frame_old = visits[0]
-        for segment, k, frame in visits[1:]:
-            paired = frame >= 0 and frame_old >= 0
-            out.append(Decision(
-                segment=segment, node=fused_id, candidates=(fused_id,),
-                best_candidate=fused_id, mahalanobis=float("nan"), visual_similarity=float("nan"),
-                margin=float("nan"), accepted=True, kind=DecisionKind.LOOP,
-                reason=f"align: {inputs[k].graph.sequence or k} fused into a place of "
-                       f"{inputs[k_old].graph.sequence or k_old}",
-                frame_new=frame if paired else -1, frame_old=frame_old if paired else -1,
-            ))
-    return sorted(out, key=lambda d: d.segment)
-
-
 def _checked_inputs(graph_dirs: Sequence[Path], out_dir: Path, expand: bool
                     ) -> tuple[list[Path], tuple[Expansion, ...]]:
     """The input folders, resolved and expanded; refuses fewer than two, repeats, and ``out_dir`` among them."""
@@ -558,6 +502,7 @@ def _manifest_extra(dirs: Sequence[Path], manifests: Sequence[Manifest], items: 
         "fused_nodes": result.fused_nodes,
         "merged_input_nodes": result.merged_input_nodes,
         "rerouted_edges": result.rerouted_edges,
+        "undone_fusions": [dataclasses.asdict(u) for u in result.undone],
     }
     if expansions:
         extra["incremental"] = (Incremental.FALLBACK if any(e.mode is Incremental.FALLBACK for e in expansions)
@@ -640,7 +585,7 @@ def run(
         extra["timestamp_shifts_s"] = shifts
     paths = write_graph(
         out_dir, result.graph, stage=STAGE, config=config, inputs=inputs, extra=extra,
-        decisions=_decisions(items, result, fused_of, segments_tables) if present[DECISIONS.name] else None,
+        decisions=fusion_decisions(items, result, fused_of, segments_tables) if present[DECISIONS.name] else None,
         trajectory=_trajectory(items, trajectories, result, fused_of) if trajectories is not None else None,
     )
     linked = {**inputs, NODES.name: read_graph_manifest(out_dir).sha256}
