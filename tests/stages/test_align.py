@@ -244,7 +244,13 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     first_visit = {int(n): min(row) for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
     assert fused and all(d.frame_new == representative[d.segment] for d in fused)
     assert all(d.frame_old == representative[first_visit[d.node]] and d.frame_old < d.frame_new for d in fused)
-    assert evaluate_map.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
+    scored = evaluate_map.evaluate(tmp_path / "ab")
+    assert scored.loop_closures_unpaired == 0
+    # a fused map's own figures: every fusion and every edge judged against both recordings' ground truth
+    assert scored.fusion is not None and scored.fusion["recordings"] == 2
+    assert scored.fusion["fusions"] == len(fused) and scored.fusion["edges_without_traversal"] == 0
+    assert scored.fusion["fusion_precision"] >= 0.9 and scored.fusion["cross_revisits"] > 0
+    assert evaluate_map.evaluate(runs[0]).fusion is None
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
     # Matched frames are renumbered into the fused folder's frames, like its keyframes.
     own_a, own_b = (read_decisions(run) for run in runs)

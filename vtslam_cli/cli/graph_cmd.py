@@ -234,6 +234,11 @@ def evaluate_map_command(
         ("odometry", result.odometry or "—"),
         ("map size", f"{result.map_bytes / 1024:.1f} KiB"),
     ]
+    if result.fusion:  # a fused map (vtslam align): its fusions and edges
+        f = result.fusion
+        rows += [("fusion precision / recall", f"{fmt(f['fusion_precision'])} ({f['fusion_true']} of {f['fusions']}) "
+                  f"/ {fmt(f['fusion_recall'])} ({f['cross_revisits_fused']} of {f['cross_revisits']})"),
+                 ("edges with no traversal behind them", str(f["edges_without_traversal"]))]
     title = f"evaluate map {run_dir} ({result.pose_frame} poses)"
     emit(Result(result.as_dict(), (Section(title, ("measure", "value"), tuple(rows), right=("value",)),)),
          as_json=as_json, console=console)

@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 import pyarrow as pa
 
+from vtslam_cli.core.evaluation.fusion_eval import FUSION_REASON, GUARD_REASON
 from vtslam_cli.core.mapping.align import AlignResult
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph
 from vtslam_cli.io.graph_store import read_decisions
@@ -77,7 +78,7 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
                 segment=segment, node=fused_id, candidates=(fused_id,),
                 best_candidate=fused_id, mahalanobis=float("nan"), visual_similarity=float("nan"),
                 margin=float("nan"), accepted=True, kind=DecisionKind.LOOP,
-                reason=f"align: {inputs[k].graph.sequence or k} fused into a place of "
+                reason=f"{FUSION_REASON}{inputs[k].graph.sequence or k} fused into a place of "
                        f"{inputs[k_old].graph.sequence or k_old}",
                 frame_new=frame if paired else -1, frame_old=frame_old if paired else -1,
             ))
@@ -98,7 +99,7 @@ def _undone_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_
             segment=(min(own) + item.segment_offset) if own else -1, node=fused_of[undo.input][undo.node],
             candidates=(place,) if place >= 0 else (), best_candidate=place, mahalanobis=float("nan"),
             visual_similarity=float("nan"), margin=float("nan"), accepted=False, kind=DecisionKind.NEW,
-            reason=f"align guard: fusion into node {place} undone ({undo.reason}: {unit} {undo.value:.2f} > "
+            reason=f"{GUARD_REASON}fusion into node {place} undone ({undo.reason}: {unit} {undo.value:.2f} > "
                    f"{undo.limit:.2f} for {undo.sequence or undo.input}; tie residual {undo.residual:.1f} σ)",
         ))
     return out

@@ -106,6 +106,7 @@ class MapEvaluation:
     edge_paths_through_walls: float | None = None  # share of edge paths (as driven) crossing an occupied cell
     edges_with_path: int = 0  # edges that carry a driven path
     odometry: str | None = None  # the recording's simulated odometry (level and seed), when known
+    fusion: dict[str, object] | None = None  # a fused map's figures (fusion_eval.FusionEvaluation.as_dict())
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)

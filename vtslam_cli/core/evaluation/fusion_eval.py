@@ -1,0 +1,174 @@
+"""How good is a fused map (``vtslam align``)? Its fusions and its edges, against the recordings' ground truth.
+
+The per-frame tables of a fused folder hold every recording's frames (ground truth in one frame, room
+instances, the fused node of each frame), so the map-level figures of :mod:`.graph_eval` (rooms covered,
+doorways, nodes per room instance) are already against the union of what the inputs visited; this module
+adds what only a fusion has:
+
+- **Fusion precision**: a fusion (an accepted ``loop`` decision alignment wrote, ``align: …``) ties a frame
+  pair as taken at one spot; it is correct when both frames lie in one room instance within ``radius_m``
+  (1.5 m) of each other (ground truth).
+- **Fusion recall**: the cross-recording revisits — segment pairs of two recordings with a frame pair in one
+  room instance within ``radius_m``, for a forward camera also facing the same way (within 45°: only then
+  do they share a view) — whose segments ended up in one fused node.
+- **Edges without a traversal behind them**: an edge (a, b) is driven when some recording went from a to b
+  directly (consecutive nodes along its frames; frames without a node skipped), or went from a to another
+  place passing within ``radius_m`` of b's ground-truth position (b lies on the way: a re-routed edge), or
+  the same from b. Any other edge links places that no recording drove between.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from vtslam_cli.core.evaluation.graph_eval import segment_revisits
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
+from vtslam_cli.errors import ShapeError
+
+__all__ = ["FUSION_REASON", "GUARD_REASON", "FusionEvaluation", "evaluate_fusion", "fused_map_evaluation",
+           "undriven_edges"]
+
+#: Reason prefixes of the decisions alignment writes for its fusions and for those its guard undid.
+FUSION_REASON = "align: "
+GUARD_REASON = "align guard: "
+
+
+@dataclasses.dataclass(frozen=True)
+class FusionEvaluation:
+    """The fused-map figures of ``vtslam evaluate map`` (None where the ground truth needed is missing)."""
+
+    recordings: int
+    fusions: int  # accepted fusion decisions with a frame pair
+    fusion_true: int
+    fusion_precision: float | None
+    cross_revisits: int  # cross-recording revisiting segment pairs (same-facing for a forward camera)
+    cross_revisits_fused: int
+    fusion_recall: float | None
+    edges_without_traversal: int
+    undone_fusions: int  # decisions of the guard (rejected)
+
+    def as_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self)
+
+
+def _runs(node: np.ndarray) -> list[tuple[int, int, int]]:
+    """Runs (node, first frame, last frame) of equal labels along ``node`` (N,), frames labelled −1 skipped."""
+    runs: list[tuple[int, int, int]] = []
+    for f, n in enumerate(node.tolist()):
+        if n < 0:
+            continue
+        if runs and runs[-1][0] == n:
+            runs[-1] = (n, runs[-1][1], f)
+        else:
+            runs.append((n, f, f))
+    return runs
+
+
+def undriven_edges(graph: Graph, frame_node: np.ndarray, gt_xy: np.ndarray, recording: np.ndarray,
+                   radius_m: float = 1.5) -> list[int]:
+    """Rows of the edges no recording drove between (see the module docstring).
+
+    ``frame_node`` (N,) is each frame's fused node id (−1: none), ``gt_xy`` (N, 2) its ground-truth position,
+    ``recording`` (N,) which recording it belongs to (frames of one recording in time order).
+    """
+    frame_node, recording = np.asarray(frame_node, np.int64), np.asarray(recording, np.int64)
+    gt_xy = np.asarray(gt_xy, float)
+    if frame_node.shape != recording.shape or gt_xy.shape != (len(frame_node), 2):
+        raise ShapeError(f"frame_node, recording (N,) and gt_xy (N, 2) disagree: {frame_node.shape}, "
+                         f"{recording.shape}, {gt_xy.shape}")
+    direct: set[tuple[int, int]] = set()
+    leaving: dict[int, list[np.ndarray]] = {}  # node → frame ranges of passages out of it (both runs)
+    for r in np.unique(recording):
+        frames = np.flatnonzero(recording == r)
+        runs = _runs(frame_node[frames])
+        for (a, a0, _), (c, _, c1) in itertools.pairwise(runs):
+            direct.add((min(a, c), max(a, c)))
+            span = frames[a0: c1 + 1]
+            leaving.setdefault(a, []).append(span)
+            leaving.setdefault(c, []).append(span)
+    rows = {int(n): i for i, n in enumerate(graph.node_id)}
+
+    def passes(a: int, b: int) -> bool:
+        target = graph.gt_xy[rows[b]]
+        if not np.isfinite(target).all():
+            return False
+        for span in leaving.get(a, []):
+            pts = gt_xy[span]
+            pts = pts[np.isfinite(pts).all(axis=1)]
+            if len(pts) and float(np.min(np.linalg.norm(pts - target[None], axis=1))) <= radius_m:
+                return True
+        return False
+
+    out = []
+    for e, (u, v) in enumerate(zip(graph.edge_u.tolist(), graph.edge_v.tolist(), strict=True)):
+        if (min(u, v), max(u, v)) not in direct and not passes(u, v) and not passes(v, u):
+            out.append(e)
+    return out
+
+
+def _fusion_truth(decisions: Sequence[Decision], gt_xy: np.ndarray, room: Sequence[str | None],
+                  radius_m: float) -> tuple[int, int]:
+    """(fusions with a frame pair, of which correct)."""
+    fusions = [d for d in decisions if d.accepted and d.kind is DecisionKind.LOOP
+               and d.reason.startswith(FUSION_REASON) and d.frame_new >= 0 and d.frame_old >= 0]
+    true = 0
+    for d in fusions:
+        a, b = gt_xy[d.frame_new], gt_xy[d.frame_old]
+        same_room = room[d.frame_new] is not None and room[d.frame_new] == room[d.frame_old]
+        if same_room and np.isfinite(a).all() and np.isfinite(b).all() and np.linalg.norm(a - b) <= radius_m:
+            true += 1
+    return len(fusions), true
+
+
+def evaluate_fusion(graph: Graph, decisions: Sequence[Decision], trajectory: Trajectory,
+                    frame_segment: np.ndarray, room: Sequence[str | None], recording: np.ndarray, *,
+                    camera: str = "forward", radius_m: float = 1.5) -> FusionEvaluation:
+    """Score a fused map's fusions and edges (see the module docstring).
+
+    ``trajectory`` and ``room`` (N,) cover every recording's frames in the fused numbering,
+    ``frame_segment`` (N,) is each frame's segment (−1: none), ``recording`` (N,) its recording.
+    """
+    n = len(trajectory.frame)
+    if len(room) != n or np.shape(frame_segment) != (n,) or np.shape(recording) != (n,):
+        raise ShapeError(f"room, frame_segment and recording need one entry per frame ({n})")
+    gt_xy = trajectory.gt[:, :2]
+    fusions, true = _fusion_truth(decisions, gt_xy, room, radius_m)
+    facing = trajectory.gt[:, 2] if camera == "forward" else None
+    pairs = segment_revisits(gt_xy, room, np.asarray(frame_segment, np.int64), radius_m=radius_m, min_path_m=0.0,
+                             gt_theta=facing, max_dtheta_rad=math.pi / 4)
+    seg_recording: dict[int, int] = {}
+    for s, r in zip(np.asarray(frame_segment).tolist(), np.asarray(recording).tolist(), strict=True):
+        if s >= 0:
+            seg_recording.setdefault(int(s), int(r))
+    node_of = {s: int(node) for node, segs in zip(graph.node_id.tolist(), graph.segments, strict=True) for s in segs}
+    cross = [(s, t) for s, t in pairs if seg_recording.get(s) != seg_recording.get(t)]
+    fused = sum(1 for s, t in cross if s in node_of and node_of.get(s) == node_of.get(t))
+    undriven = undriven_edges(graph, trajectory.node, gt_xy, recording, radius_m)
+    undone = sum(1 for d in decisions if not d.accepted and d.reason.startswith(GUARD_REASON))
+    return FusionEvaluation(
+        recordings=len(np.unique(recording)), fusions=fusions, fusion_true=true,
+        fusion_precision=true / fusions if fusions else None, cross_revisits=len(cross), cross_revisits_fused=fused,
+        fusion_recall=fused / len(cross) if cross else None, edges_without_traversal=len(undriven),
+        undone_fusions=undone,
+    )
+
+
+def fused_map_evaluation(frame_offsets: Sequence[int] | None, graph: Graph, decisions: Sequence[Decision],
+                         trajectory: Trajectory, seg_start: np.ndarray, seg_end: np.ndarray, room: Sequence[str | None],
+                         camera: str) -> FusionEvaluation | None:
+    """:func:`evaluate_fusion` for a fused folder (``frame_offsets``: each recording's first frame in the fused
+    numbering, as its graph manifest lists them); None for a single recording's map."""
+    offsets = frame_offsets
+    if graph.pose_frame is not PoseFrame.ALIGNED or not offsets or len(offsets) < 2:
+        return None
+    n = len(trajectory.frame)
+    frame_segment = np.full(n, -1, dtype=np.int64)
+    for s, (a, b) in enumerate(zip(np.asarray(seg_start).tolist(), np.asarray(seg_end).tolist(), strict=True)):
+        frame_segment[a: b + 1] = s
+    recording = np.searchsorted(np.asarray(offsets, np.int64), trajectory.frame, side="right") - 1
+    return evaluate_fusion(graph, decisions, trajectory, frame_segment, room, recording, camera=camera)
