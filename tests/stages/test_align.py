@@ -21,6 +21,7 @@ from vtslam_cli.io.schemas import SEGMENTS
 from vtslam_cli.stages import align as align_stage
 from vtslam_cli.stages import build_graph, evaluate_map
 from vtslam_cli.stages.align import Incremental
+from vtslam_cli.stages.fused_truth import visited_categories
 
 
 def _three_runs(root: Path, per_frame: bool) -> list[Path]:
@@ -251,6 +252,9 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     assert scored.fusion["fusions"] == len(fused) and scored.fusion["edges_without_traversal"] == 0
     assert scored.fusion["fusion_precision"] >= 0.9 and scored.fusion["cross_revisits"] > 0
     assert evaluate_map.evaluate(runs[0]).fusion is None
+    # evaluate query counts every room category a recording visited (a lost room is a miss)
+    assert set(visited_categories(tmp_path / "ab")) == {c for c in frames.category if c} and frames.category[0]
+    assert visited_categories(runs[0]) == ()
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
     # Matched frames are renumbered into the fused folder's frames, like its keyframes.
     own_a, own_b = (read_decisions(run) for run in runs)

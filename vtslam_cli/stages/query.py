@@ -24,6 +24,7 @@ from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_label_em
 from vtslam_cli.io.schemas import LABELS, NODES
 from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
+from vtslam_cli.stages.fused_truth import visited_categories
 
 __all__ = [
     "Answer",
@@ -234,4 +235,5 @@ class QueryEngine:
             raise InputError("no queries to evaluate")
         scores = self.score([q.text for q in queries])
         return evaluate_queries(queries, scores.scores, scores.support, self.map.graph.node_id,
-                                self.map.graph.category, self.conf.min_score, scores.sentence_similarity)
+                                self.map.graph.category, self.conf.min_score, scores.sentence_similarity,
+                                visited_categories=visited_categories(self.map.run_dir))

@@ -60,3 +60,17 @@ def test_fusion_precision_and_recall():
     assert (ev.fusions, ev.fusion_true, ev.fusion_precision) == (2, 1, 0.5)
     assert (ev.cross_revisits, ev.cross_revisits_fused, ev.fusion_recall) == (2, 1, 0.5)
     assert ev.edges_without_traversal == 0 and ev.recordings == 2
+
+
+def test_a_room_a_fused_map_lost_is_a_miss_not_absent():
+    """The printer area was visited by one recording but no fused node holds it: its query is a positive
+    that the map misses (R@1 0), not a negative as it would be from the nodes alone."""
+    from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery, evaluate_queries
+
+    queries = [LabelledQuery("printer", "en", ("PA",)), LabelledQuery("kitchen", "en", ("KT",))]
+    scores = np.array([[0.7, 0.2], [0.1, 0.9]])
+    by_nodes = evaluate_queries(queries, scores, np.zeros_like(scores), np.array([1, 2]), ["CR", "KT"], 0.5)
+    fused = evaluate_queries(queries, scores, np.zeros_like(scores), np.array([1, 2]), ["CR", "KT"], 0.5,
+                             visited_categories=("CR", "KT", "PA"))
+    assert by_nodes["all"].positives == 1 and by_nodes["all"].recall_at_1 == 1.0
+    assert fused["all"].positives == 2 and fused["all"].recall_at_1 == 0.5

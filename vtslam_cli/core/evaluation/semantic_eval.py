@@ -168,6 +168,7 @@ def evaluate_queries(
     node_category: Sequence[str | None],
     min_score: float,
     second: np.ndarray | None = None,
+    visited_categories: Sequence[str] = (),  # a fused map: categories its recordings visited count as present
 ) -> dict[str, QueryEvaluation]:
     """Measures per language and over ``all`` from query scores (Q, K) against a map's K nodes.
 
@@ -180,7 +181,7 @@ def evaluate_queries(
         raise ShapeError(f"scores and tiebreak must be ({len(queries)}, {len(node_category)}), got {scores.shape} "
                          f"and {tiebreak.shape}")
     categories = np.array([normalise_category(c) if c else "" for c in node_category], dtype=object)
-    present = set(categories.tolist()) - {""}
+    present = (set(categories.tolist()) - {""}) | {normalise_category(c) for c in visited_categories}
     best = scores.max(axis=1) if scores.shape[1] else np.full(len(queries), -np.inf)
     positive = np.zeros(len(queries), dtype=bool)
     top1_right = np.zeros(len(queries), dtype=bool)
