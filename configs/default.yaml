@@ -235,9 +235,14 @@ align:
   # node ATE below the recordings' mean 18 of 30 against 17. With 2 or 3, more nodes per room.
   match_min_views: 1
   # A shared view counts only when the two cameras lie within this (m) in the current joint estimate (the
-  # registration in the first round, the optimised maps after): a view match that the geometry contradicts is
-  # perceptual aliasing, not evidence that two places are one.
-  fusion_view_offset_m: 3.0
+  # registration in the first round, the optimised maps after); so do the view matches that become appearance
+  # factors (at the registration), and a fused place whose members stay farther apart after the optimisation
+  # is undone by the guard. A match the geometry contradicts is aliasing: as a factor it bent both Saarbrücken
+  # maps by 3-6 m. Chosen on the rendered Freiburg and Saarbrücken seq1+seq2 forward pairs, 3 realistic draws
+  # each (the figures reported in #23, so not held out): 1.0 / 1.5 / 2.0 / 3.0 gave fusion precision
+  # 0.76 / 0.72 / 0.68 / 0.53 (mean), recall 0.20 / 0.22 / 0.26 / 0.28, fused node ATE above 1.25 × the
+  # recordings' mean in 1 / 1 / 2 / 3 of 6. On the synthetic worlds of the unit tests 3.0 is needed.
+  fusion_view_offset_m: 1.5
   # Two nodes of one input share a fused place only when the input's own map (its odometry and closures) puts
   # them within this (m); farther apart, the recording itself says they are different places.
   same_input_gap_m: 3.0

@@ -381,3 +381,13 @@ def test_undone_fusions_are_logged_and_explained(runs_per_frame, tmp_path, monke
     relaxed = tmp_path / "relaxed"
     align_stage.run(AlignConfig(guard_max_rounds=0), runs_per_frame[:2], relaxed)
     assert read_graph_manifest(relaxed).extra["undone_fusions"] == []
+
+
+def test_recordings_are_named_apart():
+    """Two COLD sequences both read from a folder "data" are named by the folder above; distinct names stay."""
+    from vtslam_cli.stages.align_inputs import recording_names
+
+    roots = [Path("/cold/saarbruecken_seq1/data"), Path("/cold/saarbruecken_seq2/data")]
+    assert recording_names(["data", "data"], roots) == ["saarbruecken_seq1", "saarbruecken_seq2"]
+    assert recording_names(["a", "b"], roots) == ["a", "b"]
+    assert recording_names(["", "b"], [Path("/runs/x"), Path("/runs/y")]) == ["x", "b"]

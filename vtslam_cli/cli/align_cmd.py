@@ -16,9 +16,11 @@ from vtslam_cli.cli.app import (
     JsonFlag,
     Overrides,
     Overwrite,
+    RunDir,
     app,
     console,
     lazy_progress_bar,
+    plot_app,
     resolve_config,
 )
 from vtslam_cli.cli.output import Result, Section, emit
@@ -142,3 +144,21 @@ def _input_row(summary: InputSummary, first: bool) -> tuple[str, ...]:
         f"{summary.inliers}/{summary.matches}" if registered else "—",
         f"{summary.rms_m:.2f} m" if summary.rms_m is not None else "—",
     )
+
+
+@plot_app.command("align")
+def plot_align_command(
+    run_dir: RunDir,
+    floorplan: Annotated[Path | None, typer.Option("--floorplan", help="Floor-plan folder; default: the "
+                                                                        "first recording's.")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="PNG path (default RUN/align.png).")] = None,
+) -> None:
+    """A fused map's recordings as registered before fusion, one colour each, beside the fused map (what
+    vtslam align draws); vtslam plot map draws the fused map itself."""
+    from vtslam_cli.stages import align as align_stage
+    from vtslam_cli.viz.align import ALIGN_PNG, save_alignment_figure
+
+    view = align_stage.alignment_view(Path(run_dir), floorplan)
+    path = out or Path(run_dir) / ALIGN_PNG
+    save_alignment_figure(path, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
+    console.print(f"wrote {path}")

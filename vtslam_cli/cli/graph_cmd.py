@@ -177,17 +177,11 @@ def plot_map_command(
     """Trajectory (raw odometry and optimised), nodes coloured by room and edges by kind, over the floor plan."""
     from vtslam_cli.io.vtmap import beside, map_folder
     from vtslam_cli.stages.plot import map_view
-    from vtslam_cli.viz.align import save_alignment_figure
     from vtslam_cli.viz.graph import save_map_figure
 
     view = map_view(map_folder(run_dir), floorplan, objects=objects)
     path = out or beside(run_dir, "map.png")
-    if view.alignment is not None:  # vtslam align: the recordings before fusion, the fused map after
-        aligned = view.alignment
-        save_alignment_figure(path, aligned.fused, aligned.inputs, shared=aligned.shared, floorplan=view.floorplan,
-                              labels=view.labels)
-    else:
-        save_map_figure(path, view.graph, trajectory=view.trajectory, floorplan=view.floorplan, labels=view.labels)
+    save_map_figure(path, view.graph, trajectory=view.trajectory, floorplan=view.floorplan, labels=view.labels)
     console.print(f"wrote {path}")
 
 

@@ -89,9 +89,11 @@ from vtslam_cli.stages.align_inputs import (
     Expansion,
     Incremental,
     check_input_lineage,
+    dataset_root,
     expand_inputs,
     input_checksums,
     input_manifests_of,
+    recording_names,
 )
 
 __all__ = [
@@ -562,6 +564,10 @@ def run(
                                   files_bytes(dirs, "*.parquet")), f"vtslam align ({len(dirs)} graphs)",
                  "fuse fewer graphs at a time")
     graphs = [read_graph(d) for d in dirs]
+    # Recordings named apart (COLD's sequences all sit in a folder "data"): in the manifest, decisions, figures.
+    names = recording_names([g.sequence for g in graphs], [dataset_root(d) for d in dirs])
+    graphs = [g if g.sequence == n or "+" in g.sequence else dataclasses.replace(g, sequence=n)
+              for g, n in zip(graphs, names, strict=True)]
     encoders = {str(read_manifest(NODE_DESCRIPTORS.path(d)).extra.get("encoder")) for d in dirs} - {"None"}
     if len(encoders) > 1:
         raise InputError(f"the graphs' descriptors come from different encoders ({', '.join(sorted(encoders))}); "

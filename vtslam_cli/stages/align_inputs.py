@@ -142,3 +142,28 @@ def expand_inputs(graph_dirs: Sequence[Path], expand: bool = True) -> tuple[list
         first.extend(sources)
         expansions.append(Expansion(str(d), mode, tuple(str(p) for p in sources), tuple(reasons)))
     return first + rest, tuple(expansions)
+
+
+def recording_names(sequences: Sequence[str], origins: Sequence[Path]) -> list[str]:
+    """Names for the inputs' recordings that tell them apart: each one's sequence, except where two share
+    it (or it is empty) — COLD's sequences all live in a folder ``data`` — then the nearest folder above its
+    origin (dataset root, else run folder) whose name the recordings do not share."""
+    counts = {s: sequences.count(s) for s in sequences}
+    out = []
+    for sequence, origin in zip(sequences, origins, strict=True):
+        if sequence and counts[sequence] == 1:
+            out.append(sequence)
+            continue
+        parts = [p for p in reversed(Path(origin).parts) if p not in (sequence, "/")]
+        others = {part for o in origins if Path(o) != Path(origin) for part in Path(o).parts}
+        out.append(next((p for p in parts if p not in others), Path(origin).name or sequence))
+    return out
+
+
+def dataset_root(run_dir: Path) -> Path:
+    """Where a run folder's recording came from: its frames table's dataset root, else the run folder."""
+    try:
+        root = read_manifest(FRAMES.path(run_dir), FRAMES.name, FRAMES.schema_version).extra.get("dataset_root")
+    except ArtefactError:
+        root = None
+    return Path(root) if root else Path(run_dir)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,12 +17,9 @@ from vtslam_cli.core.mapping.graph import Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.floorplan import recorded_floorplan
 from vtslam_cli.io.frames_table import read_frames
-from vtslam_cli.io.graph_store import read_graph, read_trajectory
+from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.schemas import TRAJECTORY
 from vtslam_cli.io.segments_table import read_segment_frames, read_segments
-
-if TYPE_CHECKING:
-    from vtslam_cli.stages.align import AlignmentView
 
 __all__ = ["FloorplanView", "FramesView", "Lambda2View", "MapView", "SegmentsView", "floorplan_view", "frames_view",
            "lambda2_view", "map_view", "segments_view"]
@@ -31,14 +27,14 @@ __all__ = ["FloorplanView", "FramesView", "Lambda2View", "MapView", "SegmentsVie
 
 @dataclasses.dataclass(frozen=True)
 class MapView:
-    """A run's map: its graph, the per-frame trajectory (when written), the floor plan under it, the nodes'
-    labels (with ``objects``) and, for an aligned map, the recordings before fusion."""
+    """A run's map (a single recording's or a fused one): its graph, the per-frame trajectory (when written),
+    the floor plan under it and the nodes' labels (with ``objects``). A fused map's recordings before fusion
+    are ``vtslam plot align``'s (:func:`vtslam_cli.stages.align.alignment_view`)."""
 
     graph: Graph
     trajectory: Trajectory | None
     floorplan: Floorplan | None
     labels: list | None
-    alignment: AlignmentView | None  # set when the graph is an aligned map (pose frame "aligned")
 
 
 def map_view(run_dir: Path, floorplan_dir: Path | None = None, *, objects: bool = False) -> MapView:
@@ -50,13 +46,25 @@ def map_view(run_dir: Path, floorplan_dir: Path | None = None, *, objects: bool 
         from vtslam_cli.stages.query import load_semantic_map
 
         labels = load_semantic_map(run_dir).labels
-    if graph.pose_frame is PoseFrame.ALIGNED:  # vtslam align: the recordings before fusion, the fused map after
-        from vtslam_cli.stages.align import alignment_view  # GTSAM and the fusion, only for an aligned map
-
-        view = alignment_view(run_dir, floorplan_dir)
-        return MapView(graph, None, view.floorplan, labels, view)
     trajectory = read_trajectory(run_dir) if TRAJECTORY.path(run_dir).exists() else None
-    return MapView(graph, trajectory, recorded_floorplan(run_dir, floorplan_dir), labels, None)
+    if trajectory is not None and graph.pose_frame is PoseFrame.ALIGNED:
+        trajectory = _apart(trajectory, read_graph_manifest(run_dir).extra.get("frame_offsets") or [])
+    return MapView(graph, trajectory, recorded_floorplan(run_dir, floorplan_dir), labels)
+
+
+def _apart(trajectory: Trajectory, frame_offsets: list[int]) -> Trajectory:
+    """A fused map's trajectory with a NaN row between its recordings, so that no line joins one's end to the
+    next one's start."""
+    cut = np.searchsorted(trajectory.frame, np.asarray(frame_offsets[1:], dtype=np.int64))
+    if not len(cut):
+        return trajectory
+    nan = np.full(3, np.nan)
+
+    def split(values: np.ndarray, fill: object) -> np.ndarray:
+        return np.insert(values, cut, fill, axis=0)
+
+    return Trajectory(split(trajectory.frame, -1), split(trajectory.odom, nan), split(trajectory.opt, nan),
+                      split(trajectory.gt, nan), split(trajectory.node, -1))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -119,7 +119,7 @@ def plot_map(
                zorder=3)
     points = np.vstack([p for p in extent_points if len(p)]) if any(len(p) for p in extent_points) else None
     if points is not None:
-        lo, hi = points.min(axis=0) - 1.5, points.max(axis=0) + 1.5
+        lo, hi = np.nanmin(points, axis=0) - 1.5, np.nanmax(points, axis=0) + 1.5  # NaN rows: a trajectory broken
         if on_plan:
             lo, hi = _with_floorplan(floorplan, lo, hi)
             _draw_floorplan(ax, floorplan, lo, hi)

@@ -419,10 +419,11 @@ def test_fusion_can_require_shared_views(three):
 
 
 def test_shared_views_fuse_places_that_drift_put_apart(world):
-    """The default (a loose 5 m gate, one shared view) against position alone (2.5 m) on strongly drifting maps."""
+    """A loose 5 m gate with one shared view against position alone (2.5 m) on strongly drifting maps (0.3 m a
+    step, protocol-like: their views lie up to 3 m apart after registration, so the view gate is opened to 3 m)."""
     graphs = _graphs(_three_recordings(world, 0.3))
     by_position = align_graphs(graphs, AlignConfig(match_distance_m=2.5, match_min_views=0))
-    by_views = align_graphs(graphs, AlignConfig())
+    by_views = align_graphs(graphs, AlignConfig(fusion_view_offset_m=3.0))
     assert _duplicates_per_room(by_views.graph) < _duplicates_per_room(by_position.graph)
     assert _ate_m(by_views.graph) < _ate_m(by_position.graph)
 
@@ -533,8 +534,9 @@ class TestOdometryChains:
         stretched[:, :2] *= 1.25
         bent_a = a.graph.with_poses(stretched)
         graphs = [bent_a, offset_frames(b.graph, 10_000)]
-        from_estimate = align_graphs(graphs, AlignConfig())
-        from_odometry = align_graphs(graphs, AlignConfig(), chains=[_visit_chain(bent_a, a.graph.pose),
+        config = AlignConfig(fusion_view_offset_m=3.0)  # the stretched estimate puts views metres apart
+        from_estimate = align_graphs(graphs, config)
+        from_odometry = align_graphs(graphs, config, chains=[_visit_chain(bent_a, a.graph.pose),
                                                                     _visit_chain(b.graph, b.graph.pose)])
         assert _ate_m(from_odometry.graph) < 0.5 * _ate_m(from_estimate.graph)
         assert _ate_m(from_odometry.graph) < 0.3

@@ -140,8 +140,10 @@ def _fused_graph(graphs: Sequence[Graph], members: Sequence[Sequence[tuple[int, 
         desc_nodes.append(np.full(len(d_c), c, dtype=np.int64))
         desc_frames.append(f_c.astype(np.int64))
 
-    # Each input's edge paths follow its nodes to their optimised poses, then to their fused places.
-    moved = [g.with_poses(node_pose[k]).with_poses(pose[node_row[k]]) for k, g in enumerate(graphs)]
+    # Each input's edge paths follow its nodes to their optimised poses, then shift to their fused places (the
+    # member's own heading kept: a place passed both ways has a mean heading that would swing the path round).
+    moved = [g.with_poses(node_pose[k]).with_poses(np.column_stack([pose[node_row[k], :2], node_pose[k][:, 2]]))
+             for k, g in enumerate(graphs)]
     edges, splits = fused_edges(moved, members, node_row, pose[:, :2], shared, config)
     eu_arr = np.array([e.a for e in edges], dtype=np.int64)
     ev_arr = np.array([e.b for e in edges], dtype=np.int64)
@@ -263,12 +265,29 @@ class _Joint:
         self.head_of = [int(self.offsets[k]) + v.head for k, v in enumerate(variables)]
         self.var_of_view = [view_variables(v, match_owner[k], kf_pose[k]) for k, v in enumerate(variables)]
 
+    def view_xy(self, opt: np.ndarray) -> list[np.ndarray]:
+        """Every input's view positions (M_k, 2) at the joint estimate ``opt``."""
+        o = self.offsets
+        return [view_positions(opt[o[k]:o[k + 1]], v, self.var_of_view[k], self.kf_pose[k])
+                for k, v in enumerate(self.variables)]
+
     def shared(self, opt: np.ndarray) -> _Shared:
         """Consistent shared views at the joint estimate ``opt``."""
-        o = self.offsets
-        view_xy = [view_positions(opt[o[k]:o[k + 1]], v, self.var_of_view[k], self.kf_pose[k])
-                   for k, v in enumerate(self.variables)]
-        return _Shared(self.graphs, self.matches, self.match_owner, view_xy, self.config)
+        return _Shared(self.graphs, self.matches, self.match_owner, self.view_xy(opt), self.config)
+
+    def add_appearance(self, matches: dict[tuple[int, int], _PairMatch]) -> None:
+        """Appearance factors for the view matches the registration agrees with: both cameras within
+        ``fusion_view_offset_m`` once registered (a match that registration contradicts is aliasing, and as a
+        factor it would bend the maps towards the wrong place)."""
+        view_xy = self.view_xy(self.init)
+        kept = {}
+        for (a, b), m in matches.items():
+            near = np.linalg.norm(view_xy[a][m.pairs[:, 0]] - view_xy[b][m.pairs[:, 1]], axis=1)
+            ok = near <= self.config.fusion_view_offset_m
+            kept[(a, b)] = _PairMatch(m.node_sim, m.pairs[ok], m.cosine[ok])
+        self.appearance = _appearance_factors(kept, self.match_owner, self.kf_pose, self.variables, self.offsets,
+                                              self.config)
+        self.factors += self.appearance
 
     def ties(self, members: Sequence[Sequence[tuple[int, int]]]) -> list[PlaceTie]:
         return _place_ties(members, self.head_of, self.init, self.config)
@@ -290,8 +309,10 @@ class _Joint:
             members = _associate(self.graphs, _pair_similarity(self.matches, shared, config), node_xy, config)
             opt, _ = self.optimise(self.init if round_ == 0 else opt, self.ties(members))
             progress(round_)
+        # The guard's reference: the maps under their own factors and the appearance factors, without ties.
+        reference = self.optimise(self.init, [])[0] if config.guard_max_rounds else self.init
         members, opt, steps = guard_fusions(members, self.own, self.ties,
-                                            lambda start, ties: self.optimise(start, ties)[0], self.init, opt, config)
+                                            lambda start, ties: self.optimise(start, ties)[0], reference, opt, config)
         opt, cov = self.optimise(opt, self.ties(members), covariances=True)
         return members, opt, cov, steps, self.shared(opt)
 
@@ -363,8 +384,7 @@ def align_graphs(
     variables = [_variables(graphs[k], registrations[k], None if chains is None else chains[k], config)
                  for k in range(len(graphs))]
     joint = _Joint(variables, graphs, matches, match_owner, kf_pose, config)
-    joint.factors += _appearance_factors({**matches, **within}, match_owner, kf_pose, variables, joint.offsets,
-                                         config)
+    joint.add_appearance({**matches, **within})
     members, opt, opt_cov, steps, shared = joint.run(lambda r: progress(len(graphs) + r, total_steps,
                                                                         f"association round {r + 1}"))
     offsets = joint.offsets

@@ -2,15 +2,15 @@
 are undone.
 
 A correct fusion moves a recording's poses only as far as its odometry and closures allow: their whitened
-residuals at the fused solution stay near those at the recording's own estimate. For every input the guard
-compares χ² of its own factors (odometry steps and its own loop closures) at the joint optimum with χ² at its
-own estimate (the initial poses, the input's estimate moved rigidly by its registration, where every relative
-measurement holds as the input's own optimisation left it). When the increase exceeds the ``guard_quantile``
-of a χ² with three degrees of freedom per "same place" tie touching the input (what the ties can explain),
-the tie of that input with the largest whitened residual is undone — its member leaves the place. A tie
-whose two members stay farther apart than ``fusion_view_offset_m`` is undone too: the robust kernel let the
-recordings' odometry keep them apart (no shared view could be that far off), so the fused place, their mean,
-would lie where neither recording was. Then the map is optimised again, up to ``guard_max_rounds`` times.
+residuals at the fused solution stay near those without the fusions. For every input the guard compares χ²
+of its own factors (odometry steps and its own loop closures) at the joint optimum with χ² at a reference:
+the joint optimum without the "same place" ties (the inputs' own factors and the appearance factors alone).
+When the increase exceeds the ``guard_quantile`` of a χ² with three degrees of freedom per "same place" tie
+touching the input (what the ties can explain), the tie of that input with the largest whitened residual is
+undone — its member leaves the place. A tie whose two members stay farther apart than
+``fusion_view_offset_m`` is undone too: the robust kernel let the recordings' odometry keep them apart (no
+shared view could be that far off), so the fused place, their mean, would lie where neither recording was.
+Then the map is optimised again, up to ``guard_max_rounds`` times.
 """
 
 from __future__ import annotations
@@ -74,15 +74,15 @@ def translation_residuals(factors: Sequence[_Between], poses: np.ndarray) -> np.
     return np.linalg.norm(relative(poses[i], poses[j])[:, :2] - measured[:, :2], axis=1)
 
 
-def _disagreeing(own: Sequence[Sequence[_Between]], ties: Sequence[PlaceTie], init: np.ndarray, opt: np.ndarray,
-                 quantile: float) -> list[tuple[int, float, float]]:
+def _disagreeing(own: Sequence[Sequence[_Between]], ties: Sequence[PlaceTie], reference: np.ndarray,
+                 opt: np.ndarray, quantile: float) -> list[tuple[int, float, float]]:
     """Inputs whose own χ² rose beyond what their ties allow: (input, increase, allowed)."""
     out = []
     for k, factors in enumerate(own):
         touching = sum(1 for t in ties if t.member[0] == k or t.head[0] == k)
         if not factors or not touching:
             continue
-        increase = float(whitened_squares(factors, opt).sum() - whitened_squares(factors, init).sum())
+        increase = float(whitened_squares(factors, opt).sum() - whitened_squares(factors, reference).sum())
         allowed = float(chi2.ppf(quantile, 3 * touching))
         if increase > allowed:
             out.append((k, increase, allowed))
@@ -103,7 +103,7 @@ def guard_fusions(
     own: Sequence[Sequence[_Between]],
     ties_of: Callable[[list[list[tuple[int, int]]]], list[PlaceTie]],
     optimise: Callable[[np.ndarray, list[PlaceTie]], np.ndarray],
-    init: np.ndarray,
+    reference: np.ndarray,
     opt: np.ndarray,
     config: AlignConfig,
 ) -> tuple[list[list[tuple[int, int]]], np.ndarray, list[GuardStep]]:
@@ -111,13 +111,14 @@ def guard_fusions(
 
     ``own[k]`` are input k's own factors (global variable indices), ``ties_of(members)`` the "same place"
     ties of a membership, ``optimise(start, ties)`` the joint optimum under the inputs' factors and those
-    ties. A member that leaves a place becomes a place of its own (appended).
+    ties, ``reference`` the poses the χ² rise is measured from. A member that leaves a place becomes a place
+    of its own (appended).
     """
     members = [list(group) for group in members]
     steps: list[GuardStep] = []
     for _ in range(config.guard_max_rounds):
         ties = ties_of(members)
-        bad = _disagreeing(own, ties, init, opt, config.guard_quantile)
+        bad = _disagreeing(own, ties, reference, opt, config.guard_quantile)
         residual = whitened_squares([t.factor for t in ties], opt)
         gap = translation_residuals([t.factor for t in ties], opt)
         apart = [(e, t.member[0]) for e, t in enumerate(ties) if gap[e] > config.fusion_view_offset_m]

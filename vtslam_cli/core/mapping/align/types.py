@@ -33,7 +33,7 @@ class AlignConfig:
     match_min_similarity: float = 0.5
     match_max_score: float = 0.7
     match_min_views: int = 1
-    fusion_view_offset_m: float = 3.0
+    fusion_view_offset_m: float = 1.5
     same_input_gap_m: float = 3.0
     association_rounds: int = 2
     registration_min_similarity: float = 0.6
