@@ -240,8 +240,8 @@ align:
   # is undone by the guard. A match the geometry contradicts is aliasing: as a factor it bent both Saarbrücken
   # maps by 3-6 m. Chosen on the rendered Freiburg and Saarbrücken seq1+seq2 forward pairs, 3 realistic draws
   # each (the figures reported in #23, so not held out): 1.0 / 1.5 / 2.0 / 3.0 gave fusion precision
-  # 0.76 / 0.72 / 0.68 / 0.53 (mean), recall 0.20 / 0.22 / 0.26 / 0.28, fused node ATE above 1.25 × the
-  # recordings' mean in 1 / 1 / 2 / 3 of 6. On the synthetic worlds of the unit tests 3.0 is needed.
+  # 0.77 / 0.73 / 0.71 / 0.53 (mean), recall 0.20 / 0.22 / 0.25 / 0.29, fused node ATE above 1.25 × the
+  # recordings' mean in 2 / 2 / 3 / 4 of 6. The synthetic worlds of the unit tests drift more and need 3.0.
   fusion_view_offset_m: 1.5
   # Two nodes of one input share a fused place only when the input's own map (its odometry and closures) puts
   # them within this (m); farther apart, the recording itself says they are different places.
