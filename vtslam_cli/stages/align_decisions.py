@@ -94,13 +94,14 @@ def _undone_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_
         item = inputs[undo.input]
         own = item.graph.segments[item.graph.index_of(undo.node)]
         place = fused_of[undo.place[0][0]][undo.place[0][1]] if undo.place else -1
-        unit = "χ² rise" if undo.reason == "odometry" else "m apart"
+        why = (f"{undo.sequence or undo.input}'s own odometry and closures: χ² rose {undo.value:.1f} > "
+               f"{undo.limit:.1f}" if undo.reason == "odometry" else
+               f"its members stayed {undo.value:.2f} m apart > {undo.limit:.2f} m")
         out.append(Decision(
             segment=(min(own) + item.segment_offset) if own else -1, node=fused_of[undo.input][undo.node],
             candidates=(place,) if place >= 0 else (), best_candidate=place, mahalanobis=float("nan"),
             visual_similarity=float("nan"), margin=float("nan"), accepted=False, kind=DecisionKind.NEW,
-            reason=f"{GUARD_REASON}fusion into node {place} undone ({undo.reason}: {unit} {undo.value:.2f} > "
-                   f"{undo.limit:.2f} for {undo.sequence or undo.input}; tie residual {undo.residual:.1f} σ)",
+            reason=f"{GUARD_REASON}fusion into node {place} undone ({why}; tie residual {undo.residual:.1f} σ)",
         ))
     return out
 
