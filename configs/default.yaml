@@ -303,6 +303,13 @@ align:
   # What registration and appearance factors match between recordings: frames (every frame of a recording's
   # segments, from its descriptors.npz; keyframes where that is missing) or keyframes (the nodes' keyframes).
   match_views: frames
+  # What the joint optimisation holds each recording to: estimate (its own optimised map, a between factor per
+  # edge) or odometry (its raw odometry between visits, its loop closures as "same place" factors). Estimate:
+  # the recordings' own closures are in their maps, and from raw odometry the joint optimisation undid them — on
+  # the Saarbrücken panoramic pair (3 realistic draws) fused node ATE 0.74-1.52 m against 0.12-0.56 m for the
+  # recordings; from their estimates 0.41-0.45 m, fusion precision 1.0 against 0.80, and on the forward pairs
+  # precision 0.71-0.83 against 0.69-0.77 (measured on the #23 figures' own draws: not held out).
+  optimise_from: estimate
   # Guard after the joint optimisation: when a recording's own odometry and closures disagree with the fused
   # map by more than this quantile of a χ² with three degrees of freedom per tie to another recording, the tie
   # with the largest residual is undone and the map optimised again (logged in decisions.parquet, see explain).

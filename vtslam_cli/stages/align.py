@@ -51,6 +51,7 @@ from vtslam_cli.core.mapping.align import (
     AlignResult,
     MatchViews,
     OdometryChain,
+    OptimiseFrom,
     Views,
     align_graphs,
     offset_frames,
@@ -474,8 +475,9 @@ def _fuse(items: Sequence[_Input], trajectories: Sequence[Trajectory] | None,
     views: list[Views | None] | None = None
     if trajectories is not None:
         keyframe_pose = [_keyframe_pose(item, traj) for item, traj in zip(items, trajectories, strict=True)]
-        chains = [_chain(item, traj, table) if table is not None else None
-                  for item, traj, table in zip(items, trajectories, segments_tables, strict=True)]
+        if conf.optimise_from is OptimiseFrom.ODOMETRY:
+            chains = [_chain(item, traj, table) if table is not None else None
+                      for item, traj, table in zip(items, trajectories, segments_tables, strict=True)]
         if conf.match_views is MatchViews.FRAMES:
             views = [_views(item, traj, table) if table is not None else None
                      for item, traj, table in zip(items, trajectories, segments_tables, strict=True)]

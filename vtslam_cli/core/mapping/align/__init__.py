@@ -17,7 +17,8 @@ becomes the fused map's ``aligned`` frame, by a rigid fit of its optimised nodes
    nearest-neighbour frame matches that look alike): the maps still disagree by a metre or two
    after the joint optimisation, and by position alone 6 of 10 fusions tied frames more than
    1.5 m apart or in different rooms.
-3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors, Huber by default): with an
+3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors, Huber by default): by default
+   (``optimise_from: estimate``) each input is held to its own optimised map; with an
    input's odometry chain (:class:`OdometryChain`), one ``Pose2`` per visit, raw-odometry factors
    between consecutive visits and the input's loop closures as robust "same place" factors between
    the visits of one node; without, one pose per node and a factor per input edge measured from the
@@ -52,14 +53,25 @@ from vtslam_cli.core.mapping.align.register import (
     shared_views,
     transform_graph,
 )
-from vtslam_cli.core.mapping.align.types import AlignConfig, AlignResult, MatchViews, OdometryChain, Registration, Views
+from vtslam_cli.core.mapping.align.types import (
+    AlignConfig,
+    AlignResult,
+    MatchViews,
+    OdometryChain,
+    OptimiseFrom,
+    Registration,
+    UndoneFusion,
+    Views,
+)
 
 __all__ = [
     "AlignConfig",
     "AlignResult",
     "MatchViews",
     "OdometryChain",
+    "OptimiseFrom",
     "Registration",
+    "UndoneFusion",
     "Views",
     "align_graphs",
     "mutual_descriptor_matches",

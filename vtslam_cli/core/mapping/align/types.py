@@ -12,7 +12,8 @@ from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.pose_graph import RobustKernel
 from vtslam_cli.errors import ConfigError, ShapeError
 
-__all__ = ["AlignConfig", "AlignResult", "MatchViews", "OdometryChain", "Registration", "UndoneFusion", "Views"]
+__all__ = ["AlignConfig", "AlignResult", "MatchViews", "OdometryChain", "OptimiseFrom", "Registration", "UndoneFusion",
+           "Views"]
 
 
 class MatchViews(str, enum.Enum):
@@ -20,6 +21,13 @@ class MatchViews(str, enum.Enum):
 
     FRAMES = "frames"  # every frame of a recording's segments (the stage reads its descriptors.npz)
     KEYFRAMES = "keyframes"  # the nodes' keyframes only (node_descriptors.npz)
+
+
+class OptimiseFrom(str, enum.Enum):
+    """What the joint optimisation holds each recording's map to (see :class:`OdometryChain`)."""
+
+    ESTIMATE = "estimate"  # its own optimised map: a between factor per edge, measured from its node poses
+    ODOMETRY = "odometry"  # its raw odometry between visits, its loop closures as "same place" factors
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,6 +68,7 @@ class AlignConfig:
     anchor_sigma_m: float = 100.0
     max_iterations: int = 100
     match_views: MatchViews = MatchViews.FRAMES
+    optimise_from: OptimiseFrom = OptimiseFrom.ESTIMATE
     guard_quantile: float = 0.99
     guard_max_rounds: int = 10
 
@@ -90,6 +99,7 @@ class AlignConfig:
             raise ConfigError(f"align.reroute_cosine must lie in [-1, 1], got {self.reroute_cosine}")
         object.__setattr__(self, "robust_kernel", RobustKernel(self.robust_kernel))
         object.__setattr__(self, "match_views", MatchViews(self.match_views))
+        object.__setattr__(self, "optimise_from", OptimiseFrom(self.optimise_from))
 
 
 @dataclasses.dataclass(frozen=True)
