@@ -243,6 +243,18 @@ align:
   # doorway the best single recording covers, with fewer nodes per room than it, 16 of 30 against 6; fused
   # node ATE below the recordings' mean 18 of 30 against 17. With 2 or 3, more nodes per room.
   match_min_views: 1
+  # A shared view counts only when the two cameras lie within this (m) in the current joint estimate (the
+  # registration in the first round, the optimised maps after); so do the view matches that become appearance
+  # factors (at the registration), and a fused place whose members stay farther apart after the optimisation
+  # is undone by the guard. A match the geometry contradicts is aliasing: as a factor it bent both Saarbrücken
+  # maps by 3-6 m. Chosen on the rendered Freiburg and Saarbrücken seq1+seq2 forward pairs, 3 realistic draws
+  # each (the figures reported in #23, so not held out): 1.0 / 1.5 / 2.0 / 3.0 gave fusion precision
+  # 0.77 / 0.73 / 0.71 / 0.53 (mean), recall 0.20 / 0.22 / 0.25 / 0.29, fused node ATE above 1.25 × the
+  # recordings' mean in 2 / 2 / 3 / 4 of 6. The synthetic worlds of the unit tests drift more and need 3.0.
+  fusion_view_offset_m: 1.5
+  # Two nodes of one input share a fused place only when the input's own map (its odometry and closures) puts
+  # them within this (m); farther apart, the recording itself says they are different places.
+  same_input_gap_m: 3.0
   # Association rounds: each after the first associates again at the jointly optimised positions.
   association_rounds: 2
   # Least place similarity of a mutual-nearest-neighbour match used for registration.
@@ -261,6 +273,10 @@ align:
   reroute_distance_m: 1.0
   # Re-routing: least cosine between u→node and node→v for the edge u–v to be split (thesis: 0.9).
   reroute_cosine: 0.9
+  # Re-routing: least views the inserted node must share with an end of the edge (views of that edge's own
+  # recording, consistent with the geometry) and the edge's driven path must pass within reroute_distance_m of
+  # the node: the recording drove through the place, so the split invents no link (0: position alone).
+  reroute_min_views: 1
   # Most keyframes a fused node keeps (spread over appearance), so its images do not grow without bound.
   max_keyframes_per_node: 24
   # Standard deviation (m) of the relative position of an odometry step between consecutive visits of a
@@ -296,6 +312,19 @@ align:
   # What registration and appearance factors match between recordings: frames (every frame of a recording's
   # segments, from its descriptors.npz; keyframes where that is missing) or keyframes (the nodes' keyframes).
   match_views: frames
+  # What the joint optimisation holds each recording to: estimate (its own optimised map, a between factor per
+  # edge) or odometry (its raw odometry between visits, its loop closures as "same place" factors). Estimate:
+  # the recordings' own closures are in their maps, and from raw odometry the joint optimisation undid them — on
+  # the Saarbrücken panoramic pair (3 realistic draws) fused node ATE 0.74-1.52 m against 0.12-0.56 m for the
+  # recordings; from their estimates 0.41-0.45 m, fusion precision 1.0 against 0.80, and on the forward pairs
+  # precision 0.71-0.83 against 0.69-0.77 (measured on the #23 figures' own draws: not held out).
+  optimise_from: estimate
+  # Guard after the joint optimisation: when a recording's own odometry and closures disagree with the fused
+  # map by more than this quantile of a χ² with three degrees of freedom per tie to another recording, the tie
+  # with the largest residual is undone and the map optimised again (logged in decisions.parquet, see explain).
+  guard_quantile: 0.99
+  # Most guard rounds (each undoes the worst tie of every disagreeing recording and optimises again); 0: off.
+  guard_max_rounds: 10
 
 label:
   # Object detector run on every keyframe of every node: ssd-mobilenet-v2-coco (COCO SSD-MobileNetV2 from

@@ -21,6 +21,7 @@ from vtslam_cli.io.schemas import SEGMENTS
 from vtslam_cli.stages import align as align_stage
 from vtslam_cli.stages import build_graph, evaluate_map
 from vtslam_cli.stages.align import Incremental
+from vtslam_cli.stages.fused_truth import visited_categories
 
 
 def _three_runs(root: Path, per_frame: bool) -> list[Path]:
@@ -244,7 +245,16 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     first_visit = {int(n): min(row) for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
     assert fused and all(d.frame_new == representative[d.segment] for d in fused)
     assert all(d.frame_old == representative[first_visit[d.node]] and d.frame_old < d.frame_new for d in fused)
-    assert evaluate_map.evaluate(tmp_path / "ab").loop_closures_unpaired == 0
+    scored = evaluate_map.evaluate(tmp_path / "ab")
+    assert scored.loop_closures_unpaired == 0
+    # a fused map's own figures: every fusion and every edge judged against both recordings' ground truth
+    assert scored.fusion is not None and scored.fusion["recordings"] == 2
+    assert scored.fusion["fusions"] == len(fused) and scored.fusion["edges_without_traversal"] == 0
+    assert scored.fusion["fusion_precision"] >= 0.9 and scored.fusion["cross_revisits"] > 0
+    assert evaluate_map.evaluate(runs[0]).fusion is None
+    # evaluate query counts every room category a recording visited (a lost room is a miss)
+    assert set(visited_categories(tmp_path / "ab")) == {c for c in frames.category if c} and frames.category[0]
+    assert visited_categories(runs[0]) == ()
     assert set(d.node for d in decisions) <= set(graph.node_id.tolist())
     # Matched frames are renumbered into the fused folder's frames, like its keyframes.
     own_a, own_b = (read_decisions(run) for run in runs)
@@ -349,3 +359,35 @@ def test_frame_descriptors_are_matched_and_checked(runs_per_frame, tmp_path):
     assert align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped
     _write_frame_descriptors(copies[1], nudge=0.01)
     assert not align_stage.run(AlignConfig(), copies, tmp_path / "frames").skipped
+
+
+def test_undone_fusions_are_logged_and_explained(runs_per_frame, tmp_path, monkeypatch):
+    """Fusions the guard undoes (here: every tie's members made to look 10 m apart, one round) are each a
+    rejected decision that ``vtslam explain`` shows on the node that left and on the place it left."""
+    from vtslam_cli.core.mapping.align import guard
+    from vtslam_cli.stages.explain import explain
+
+    out = tmp_path / "guarded"
+    with monkeypatch.context() as patch:
+        patch.setattr(guard, "translation_residuals", lambda factors, poses: np.full(len(factors), 10.0))
+        align_stage.run(AlignConfig(guard_max_rounds=1), runs_per_frame[:2], out)
+    undone = read_graph_manifest(out).extra["undone_fusions"]
+    logged = [d for d in read_decisions(out) if d.reason.startswith("align guard")]
+    assert undone and len(logged) == len(undone)
+    assert not any(d.accepted for d in logged)
+    first = logged[0]
+    assert first.reason in [d.reason for d in explain(out, first.node).own]
+    assert first.reason in [d.reason for d in explain(out, first.best_candidate).considered]
+    relaxed = tmp_path / "relaxed"
+    align_stage.run(AlignConfig(guard_max_rounds=0), runs_per_frame[:2], relaxed)
+    assert read_graph_manifest(relaxed).extra["undone_fusions"] == []
+
+
+def test_recordings_are_named_apart():
+    """Two COLD sequences both read from a folder "data" are named by the folder above; distinct names stay."""
+    from vtslam_cli.stages.align_inputs import recording_names
+
+    roots = [Path("/cold/saarbruecken_seq1/data"), Path("/cold/saarbruecken_seq2/data")]
+    assert recording_names(["data", "data"], roots) == ["saarbruecken_seq1", "saarbruecken_seq2"]
+    assert recording_names(["a", "b"], roots) == ["a", "b"]
+    assert recording_names(["", "b"], [Path("/runs/x"), Path("/runs/y")]) == ["x", "b"]
