@@ -219,6 +219,27 @@ class TestTrained:
             load_encoder(f"trained:{folder}")
 
 
+class TestDevice:
+    def test_cpu_is_the_default_and_gives_the_same_descriptors(self, tmp_path: Path) -> None:
+        path = save_tiny_torchscript(tmp_path / "tiny.pt", dim=8)
+        default = load_encoder(f"torchscript:{path}", short_side_px=32)
+        on_cpu = load_encoder(f"torchscript:{path}", short_side_px=32, device="cpu")
+        batch = np.stack([default.preprocess(textured_image(i)) for i in range(2)])
+        assert on_cpu.identity == default.identity
+        assert np.array_equal(on_cpu.forward(batch), default.forward(batch))
+
+    def test_unknown_device_is_refused(self) -> None:
+        with pytest.raises(InputError, match="device must be one of cpu, cuda"):
+            load_encoder("efficientnet-lite0", device="tpu")
+
+    def test_cuda_without_a_cuda_device_says_what_to_install(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        import torch
+
+        monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+        with pytest.raises(ModelUnavailableError, match=r"no CUDA device.*CUDA build of torch"):
+            load_encoder("efficientnet-lite0", device="cuda")
+
+
 class TestRegistryErrors:
     def test_unknown_name_lists_the_known(self) -> None:
         with pytest.raises(InputError, match=r"efficientnet-lite0-spp.*torchscript:PATH"):

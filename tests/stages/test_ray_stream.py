@@ -13,7 +13,7 @@ pytest.importorskip("ray", reason="ray is not installed (pip install 'vtslam[ray
 from vtslam_cli.errors import InputError
 from vtslam_cli.models.encoders import load_encoder
 from vtslam_cli.stages import embed as embed_stage
-from vtslam_cli.stages.ray_executor import EmbedActor, _Stream
+from vtslam_cli.stages.ray_executor import ActorPlan, EmbedActor, _Stream, actor_plan
 
 DIM = 3
 
@@ -62,3 +62,12 @@ def test_the_actor_encodes_a_chunk_as_the_local_stage_does(tmp_path: Path) -> No
     local = np.concatenate(list(embed_stage.encode_images(load_encoder("colour-logchroma", short_side_px=64), paths,
                                                           batch_size=4, workers=2)))
     assert np.array_equal(got, local)
+
+
+def test_a_cluster_without_gpus_runs_one_single_threaded_cpu_encoder_per_cpu() -> None:
+    assert actor_plan({"CPU": 4.0}) == ActorPlan(actors=4, cpus=1, gpus=0, device="cpu")
+    assert actor_plan({}) == ActorPlan(actors=1, cpus=1, gpus=0, device="cpu")
+
+
+def test_a_cluster_with_gpus_runs_one_encoder_per_gpu_on_the_gpu() -> None:
+    assert actor_plan({"CPU": 32.0, "GPU": 2.0}) == ActorPlan(actors=2, cpus=1, gpus=1, device="cuda")

@@ -135,7 +135,10 @@ PANORAMA_PRESET = ("block12", (1, 2, 3), 1)
 PANORAMA_VERSION = 1
 TORCHSCRIPT_PREFIX = "torchscript:"
 TRAINED_PREFIX = "trained:"
-OPTIONS = ("short_side_px",)
+OPTIONS = ("short_side_px", "device")
+#: Where a torch encoder runs: ``cpu`` (the default, what every test and bench measures) or ``cuda`` (a Ray
+#: embed actor given a GPU). cv2.dnn and colour encoders run on the CPU whatever is asked.
+DEVICES = ("cpu", "cuda")
 
 
 def encoder_names() -> list[str]:
@@ -271,17 +274,32 @@ class ImageEncoder:
         return l2_normalise(out)
 
 
-def _torch_network(module: Any) -> Callable[[np.ndarray], np.ndarray]:
+def _torch_network(module: Any, device: str = "cpu") -> Callable[[np.ndarray], np.ndarray]:
+    """``module`` on ``device`` as a numpy batch function: batches go to the device, results come back to the host."""
     import torch
+
+    if device != "cpu":
+        module = module.to(device)
 
     def run(batch: np.ndarray) -> np.ndarray:
         with torch.inference_mode():
-            out = module(torch.from_numpy(batch))
+            out = module(torch.from_numpy(batch).to(device))
         if not isinstance(out, torch.Tensor):
             raise ShapeError(f"the network returned {type(out).__name__}, expected a tensor")
-        return out.float().numpy()
+        return out.float().cpu().numpy()
 
     return run
+
+
+def _device(options: dict[str, Any]) -> str:
+    """The ``device`` option, checked: CUDA asked where torch sees none is one line, not a crash mid-stream."""
+    device = str(options.get("device") or "cpu")
+    if device not in DEVICES:
+        raise InputError(f"encoder device must be one of {', '.join(DEVICES)}, got {device!r}")
+    if device == "cuda" and not _import_torch().cuda.is_available():
+        raise ModelUnavailableError("encoder device cuda: torch sees no CUDA device "
+                                    "(install a CUDA build of torch on this node, or use device cpu)")
+    return device
 
 
 def _import_torch() -> Any:
@@ -393,7 +411,7 @@ def encoder_identity(name: str, **options: Any) -> str:
     raise InputError(f"unknown encoder {name!r} (known: {', '.join(encoder_names())})")
 
 
-def _load_preset(name: str, preset: EncoderPreset, short_side_px: int) -> ImageEncoder:
+def _load_preset(name: str, preset: EncoderPreset, short_side_px: int, device: str) -> ImageEncoder:
     identity = encoder_identity(name, short_side_px=short_side_px)
     if preset.family is Family.EFFICIENTNET_LITE0:
         _import_torch()
@@ -403,7 +421,7 @@ def _load_preset(name: str, preset: EncoderPreset, short_side_px: int) -> ImageE
             load_efficientnet_lite0(efficientnet_weights_file(), preset.layer, preset.pooling, preset.levels)
         )
         dim = pooled_dim(module.channels, preset.pooling, preset.levels)
-        return ImageEncoder(identity, dim, _torch_network(module), short_side_px=short_side_px)
+        return ImageEncoder(identity, dim, _torch_network(module, device), short_side_px=short_side_px)
     from vtslam_cli.models.opencv_ssd import SsdBackbone
 
     backbone = SsdBackbone(preset.layer, preset.pooling, preset.levels)
@@ -411,7 +429,7 @@ def _load_preset(name: str, preset: EncoderPreset, short_side_px: int) -> ImageE
     return ImageEncoder(identity, dim, backbone, short_side_px=short_side_px, mean=RAW_MEAN, std=RAW_STD)
 
 
-def _load_panorama(identity: str, short_side_px: int) -> ImageEncoder:
+def _load_panorama(identity: str, short_side_px: int, device: str) -> ImageEncoder:
     _import_torch()
     from vtslam_cli.models.efficientnet import fuse_for_inference, load_efficientnet_lite0
     from vtslam_cli.models.panorama import BandPool, band_pool_dim, circular_width
@@ -420,7 +438,7 @@ def _load_panorama(identity: str, short_side_px: int) -> ImageEncoder:
     module = circular_width(fuse_for_inference(load_efficientnet_lite0(efficientnet_weights_file(), tap, Pooling.AVG)))
     module.pool = BandPool(levels, harmonics)
     dim = band_pool_dim(module.channels, levels, harmonics)
-    return ImageEncoder(identity, dim, _torch_network(module), short_side_px=short_side_px)
+    return ImageEncoder(identity, dim, _torch_network(module, device), short_side_px=short_side_px)
 
 
 def _load_torchscript_module(path: Path, name: str) -> Any:
@@ -441,21 +459,24 @@ def load_encoder(name: str, **options: Any) -> Encoder:
         name: registry name, ``torchscript:PATH`` or ``trained:DIR``.
         **options: ``short_side_px`` (int, default 256): the short side, in pixels, images are resized
             to; ``trained:`` models and ``colour-logchroma`` use their own input size and ignore it.
+            ``device`` (``cpu``, default, or ``cuda``): where a torch network runs; the identity does not
+            record it, since the descriptors mean the same (they differ from the CPU's in the last digits).
     """
     short_side_px = _short_side(options)
+    device = _device(options)
     identity = encoder_identity(name, short_side_px=short_side_px)
     if name in ENCODERS:
-        return _load_preset(name, ENCODERS[name], short_side_px)
+        return _load_preset(name, ENCODERS[name], short_side_px, device)
     if name == PANORAMA_ENCODER:
-        return _load_panorama(identity, short_side_px)
+        return _load_panorama(identity, short_side_px, device)
     if name == COLOUR_ENCODER:
         return colour.ColourEncoder(identity)
     if name.startswith(TORCHSCRIPT_PREFIX):
-        network = _torch_network(_load_torchscript_module(_torchscript_path(name), name))
+        network = _torch_network(_load_torchscript_module(_torchscript_path(name), name), device)
         dim = _probe_dim(network, size_for_short_side((3, 4), short_side_px), name)
         return ImageEncoder(identity, dim, network, short_side_px=short_side_px)
     trained = _trained_model(name)
-    network = _torch_network(_load_torchscript_module(trained.model, name))
+    network = _torch_network(_load_torchscript_module(trained.model, name), device)
     probed = _probe_dim(network, trained.input_size, name)
     if probed != trained.dim:
         raise InputError(f"encoder {name!r}: model.pt gives {probed}-d vectors, its manifest says {trained.dim}")

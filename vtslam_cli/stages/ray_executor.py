@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,7 +41,7 @@ from vtslam_cli.stages.executors import (
     run_job,
 )
 
-__all__ = ["EmbedActor", "RayExecutor"]
+__all__ = ["ActorPlan", "EmbedActor", "RayExecutor", "actor_plan"]
 
 #: Object store of a cluster this executor starts itself: the stream holds only paths and descriptors.
 LOCAL_OBJECT_STORE_BYTES = 256 * 1024**2
@@ -61,11 +61,12 @@ class EmbedActor:
     runs), so every descriptor comes out of the same forward pass as in ``vtslam embed``.
     """
 
-    def __init__(self, encoder: str, short_side_px: int, threads: int, decode_workers: int) -> None:
+    def __init__(self, encoder: str, short_side_px: int, threads: int, decode_workers: int,
+                 device: str = "cpu") -> None:
         from vtslam_cli.models.encoders import load_encoder
 
         prepare_worker(threads)
-        self.encoder = load_encoder(encoder, short_side_px=short_side_px)
+        self.encoder = load_encoder(encoder, short_side_px=short_side_px, device=device)
         self.decode_workers = decode_workers
 
     def __call__(self, batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -81,6 +82,28 @@ class EmbedActor:
                 errors.append(failure_reason(exc))
         return {"job": batch["job"], "first": batch["first"], "dim": np.full(len(errors), self.encoder.dim),
                 "descriptors": np.array(descriptors, dtype=object), "error": np.array(errors, dtype=object)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ActorPlan:
+    """How many embed actors the stream runs, what each holds, and where its encoder runs."""
+
+    actors: int
+    cpus: int
+    gpus: int
+    device: str
+
+
+def actor_plan(resources: Mapping[str, float]) -> ActorPlan:
+    """One encoder per GPU (running on it) when the cluster has GPUs, else one single-threaded encoder per CPU.
+
+    Without GPUs the local pool's layout is kept (one torch thread per core): embed is nearly all of a
+    recording's time (bench_batch), and the stages after it queue behind the stream.
+    """
+    gpus = int(resources.get("GPU", 0))
+    if gpus:
+        return ActorPlan(actors=gpus, cpus=1, gpus=1, device="cuda")
+    return ActorPlan(actors=max(1, int(resources.get("CPU", 1))), cpus=1, gpus=0, device="cpu")
 
 
 @dataclasses.dataclass
@@ -237,20 +260,14 @@ class RayExecutor:
         context = ray.data.DataContext.get_current()
         context.execution_options.preserve_order = True
         context.enable_progress_bars = False
-        resources = ray.cluster_resources()
-        gpus = int(resources.get("GPU", 0))
-        cpus = max(1, int(resources.get("CPU", 1)))
-        if gpus:
-            actors, per_actor = gpus, {"num_gpus": 1, "num_cpus": 1}
-        else:  # one single-threaded encoder per CPU, as the local pool runs one torch thread per core: embed is
-            # nearly all of a recording's time (bench_batch), and the stages after it queue behind the stream
-            actors, per_actor = cpus, {"num_cpus": 1}
+        plan = actor_plan(ray.cluster_resources())
         # The remaining stages run as plain tasks beside the stream: Ray Data keeps to its actors' share.
         context.execution_options.resource_limits = ray.data.ExecutionResources(
-            cpu=actors * per_actor["num_cpus"], gpu=actors * per_actor.get("num_gpus", 0))
+            cpu=plan.actors * plan.cpus, gpu=plan.actors * plan.gpus)
         logging.getLogger("ray.data").setLevel(logging.WARNING)  # its per-dataset notes are not the user's business
-        dataset = ray.data.from_items(rows, override_num_blocks=max(1, min(len(rows), 4 * actors))).map_batches(
+        per_actor: dict[str, Any] = {"num_cpus": plan.cpus, **({"num_gpus": plan.gpus} if plan.gpus else {})}
+        dataset = ray.data.from_items(rows, override_num_blocks=max(1, min(len(rows), 4 * plan.actors))).map_batches(
             EmbedActor, fn_constructor_kwargs={"encoder": encoder, "short_side_px": short_side_px, "threads": 1,
-                                   "decode_workers": decode_workers},
-            batch_size=1, batch_format="numpy", compute=ray.data.ActorPoolStrategy(size=actors), **per_actor)
+                                               "decode_workers": decode_workers, "device": plan.device},
+            batch_size=1, batch_format="numpy", compute=ray.data.ActorPoolStrategy(size=plan.actors), **per_actor)
         return iter(dataset.iter_rows())
