@@ -69,5 +69,6 @@ def test_a_cluster_without_gpus_runs_one_single_threaded_cpu_encoder_per_cpu() -
     assert actor_plan({}) == ActorPlan(actors=1, cpus=1, gpus=0, device="cpu")
 
 
-def test_a_cluster_with_gpus_runs_one_encoder_per_gpu_on_the_gpu() -> None:
-    assert actor_plan({"CPU": 32.0, "GPU": 2.0}) == ActorPlan(actors=2, cpus=1, gpus=1, device="cuda")
+def test_a_cluster_with_gpus_runs_one_encoder_per_gpu_on_the_gpu_with_cpus_to_decode_for_it() -> None:
+    assert actor_plan({"CPU": 32.0, "GPU": 2.0}) == ActorPlan(actors=2, cpus=8, gpus=1, device="cuda")
+    assert actor_plan({"CPU": 1.0, "GPU": 1.0}) == ActorPlan(actors=1, cpus=1, gpus=1, device="cuda")

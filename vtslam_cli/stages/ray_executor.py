@@ -98,12 +98,16 @@ def actor_plan(resources: Mapping[str, float]) -> ActorPlan:
     """One encoder per GPU (running on it) when the cluster has GPUs, else one single-threaded encoder per CPU.
 
     Without GPUs the local pool's layout is kept (one torch thread per core): embed is nearly all of a
-    recording's time (bench_batch), and the stages after it queue behind the stream.
+    recording's time (bench_batch), and the stages after it queue behind the stream. With GPUs, decoding
+    bounds an actor (150–250 frames/s per CPU thread against thousands on the GPU), so each GPU actor gets
+    half of its share of the cluster's CPUs for decode threads; the other half is left to the per-recording
+    tasks, which a fast encoder keeps busy.
     """
     gpus = int(resources.get("GPU", 0))
+    cpus = max(1, int(resources.get("CPU", 1)))
     if gpus:
-        return ActorPlan(actors=gpus, cpus=1, gpus=1, device="cuda")
-    return ActorPlan(actors=max(1, int(resources.get("CPU", 1))), cpus=1, gpus=0, device="cpu")
+        return ActorPlan(actors=gpus, cpus=max(1, cpus // (2 * gpus)), gpus=1, device="cuda")
+    return ActorPlan(actors=cpus, cpus=1, gpus=0, device="cpu")
 
 
 @dataclasses.dataclass
@@ -268,6 +272,7 @@ class RayExecutor:
         per_actor: dict[str, Any] = {"num_cpus": plan.cpus, **({"num_gpus": plan.gpus} if plan.gpus else {})}
         dataset = ray.data.from_items(rows, override_num_blocks=max(1, min(len(rows), 4 * plan.actors))).map_batches(
             EmbedActor, fn_constructor_kwargs={"encoder": encoder, "short_side_px": short_side_px, "threads": 1,
-                                               "decode_workers": decode_workers, "device": plan.device},
+                                               "decode_workers": max(decode_workers, plan.cpus),
+                                               "device": plan.device},
             batch_size=1, batch_format="numpy", compute=ray.data.ActorPoolStrategy(size=plan.actors), **per_actor)
         return iter(dataset.iter_rows())
