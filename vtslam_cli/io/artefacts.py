@@ -405,10 +405,15 @@ def write_table(
 
 
 def read_table(path: Path, artefact: str, schema_version: int) -> tuple[pa.Table, Manifest]:
-    """Read a checked Parquet artefact."""
+    """Read a checked Parquet artefact.
+
+    Through ``ParquetFile``, not ``pq.read_table``: the latter imports ``pyarrow.dataset`` (about 40 ms of
+    every cold command) for a single file that needs none of it.
+    """
     manifest = read_manifest(path, artefact, schema_version)
     try:
-        table = pq.read_table(path)
+        with pq.ParquetFile(path) as parquet:
+            table = parquet.read()
     except (pa.ArrowInvalid, OSError) as exc:
         raise ArtefactError(f"{path}: not a readable Parquet file ({exc})") from None
     return table, manifest
