@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import builtins
 import json
+import os
 import re
 from pathlib import Path
 
@@ -235,3 +236,26 @@ def test_local_processes_and_ray_write_the_same_artefacts(
     for name in ("office_cloudy", "office_sunny", "office"):
         assert_same_artefacts(outs["processes"] / name, outs["processes"], outs["ray"] / name, outs["ray"],
                               exact=True)
+
+
+def test_a_local_ray_clusters_workers_start_with_one_malloc_arena() -> None:
+    """Ray Data calls the encoder from a second thread, which embeds 2.2x slower without it (vtslam_cli.allocator):
+    the setting must be in each worker's environment from its start, where glibc reads it."""
+    ray = pytest.importorskip("ray", reason="ray is not installed (pip install 'vtslam[ray]')")
+    from vtslam_cli.allocator import GLIBC_TUNABLES
+    from vtslam_cli.stages.ray_executor import RayExecutor
+
+    def start_environment() -> str:
+        import os
+
+        with open(f"/proc/{os.getpid()}/environ", "rb") as handle:
+            return handle.read().decode(errors="replace")
+
+    before = os.environ.get("GLIBC_TUNABLES")
+    RayExecutor(workers=1).connect()
+    try:
+        seen = ray.get(ray.remote(start_environment).remote())
+    finally:
+        ray.shutdown()
+    assert f"GLIBC_TUNABLES={GLIBC_TUNABLES}" in seen.split("\0")
+    assert os.environ.get("GLIBC_TUNABLES") == before  # the driver's own environment is left as it was

@@ -16,8 +16,10 @@ Every node must see the datasets and the output folder at the same paths (a shar
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
+import os
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
@@ -25,6 +27,7 @@ import numpy as np
 import ray
 import ray.data
 
+from vtslam_cli.allocator import with_single_arena
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.errors import InputError, VtslamError
 from vtslam_cli.io.config import stage_config
@@ -168,6 +171,18 @@ def _combine(framed: JobResult, embedded: JobResult | None, rest: JobResult) -> 
     return JobResult(rest.name, reports if rest.ok else (), rest.error, sum(seconds.values()), seconds)
 
 
+@contextlib.contextmanager
+def _environment(environment: Mapping[str, str]) -> Iterator[None]:
+    """``os.environ`` as ``environment`` inside the block (what processes started there inherit), then as before."""
+    saved = dict(os.environ)
+    os.environ.update(environment)
+    try:
+        yield
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 @dataclasses.dataclass
 class RayExecutor:
     """The jobs on a Ray cluster at ``address`` (None: a local one with ``workers`` CPUs, default all)."""
@@ -180,10 +195,18 @@ class RayExecutor:
         if ray.is_initialized():
             return
         options: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        # Ray Data calls the encoder from a thread of its own: without one shared malloc arena that thread maps
+        # and unmaps every activation and embeds 2.2x slower (vtslam_cli.allocator). glibc reads the setting
+        # when a process starts: a local cluster's processes inherit it from here; a running cluster's
+        # workers get it through the job's runtime environment.
+        environment = with_single_arena(os.environ)
         if self.address is None:
             options.update(num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+        else:
+            options["runtime_env"] = {"env_vars": {"GLIBC_TUNABLES": environment["GLIBC_TUNABLES"]}}
         try:
-            ray.init(address=self.address, **options)
+            with _environment(environment) if self.address is None else contextlib.nullcontext():
+                ray.init(address=self.address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise InputError(f"cannot reach the Ray cluster at {self.address}: {str(exc).splitlines()[0]}") from None
 
