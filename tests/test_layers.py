@@ -48,3 +48,13 @@ def test_tests_share_builders_only_through_support() -> None:
     offenders = [f"{path.relative_to(tests_dir)} imports {name}" for path in modules for name in _imports(path)
                  if name.startswith("tests.") and not name.startswith("tests.support")]
     assert not offenders, "\n".join(offenders)
+
+
+def test_commands_build_no_payloads() -> None:
+    """A command shows the Result its stage built (``as_result``): no command constructs a Result or a Section."""
+    offenders = [f"{path.relative_to(PACKAGE)}:{node.lineno} builds a {node.func.id}"
+                 for path in sorted((PACKAGE / "cli").glob("*_cmd.py"))
+                 for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+                 if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                 and node.func.id in ("Result", "Section")]
+    assert not offenders, "\n".join(offenders)

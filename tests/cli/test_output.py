@@ -1,4 +1,4 @@
-"""cli.output: a command's Result shown as JSON and as tables that stay readable at 80 columns."""
+"""core.result and cli.output: a command's Result shown as JSON and as tables that stay readable at 80 columns."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import json
 import numpy as np
 from rich.console import Console
 
-from vtslam_cli.cli.output import Result, Section, fmt, to_json
+from vtslam_cli.cli.output import render
+from vtslam_cli.core.result import Result, Section, fmt, stage_title, to_json
 
 
 def _rendered(result: Result, width: int = 80) -> str:
     buffer = io.StringIO()
-    result.render(Console(file=buffer, width=width, color_system=None))
+    render(result, Console(file=buffer, width=width, color_system=None))
     return buffer.getvalue()
 
 
@@ -53,3 +54,8 @@ def test_a_key_value_section_hides_its_header() -> None:
 def test_missing_figures_show_as_a_dash() -> None:
     assert fmt(None) == fmt(float("nan")) == fmt(float("inf")) == "—"
     assert fmt(0.12345) == "0.123" and fmt(2.5, 1, " m") == "2.5 m"
+
+
+def test_a_stage_title_says_when_nothing_was_computed() -> None:
+    assert stage_title("embed run", skipped=True) == "embed run (up to date)"
+    assert stage_title("embed run", skipped=False) == "embed run"

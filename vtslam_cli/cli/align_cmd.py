@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
-import math
 import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -21,12 +19,11 @@ from vtslam_cli.cli.app import (
     lazy_progress_bar,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 if TYPE_CHECKING:
     from vtslam_cli.core.mapping.align import AlignConfig
     from vtslam_cli.stages import align as align_stage
-    from vtslam_cli.stages.align import InputSummary
 
 
 @app.command("align")
@@ -56,6 +53,7 @@ def align_command(
     from vtslam_cli.core.mapping.align import AlignConfig
     from vtslam_cli.io.config import stage_config
     from vtslam_cli.io.vtmap import is_vtmap, map_folder, pack_map
+    from vtslam_cli.stages.align_summary import align_result
 
     conf = stage_config(resolve_config(config, overrides), AlignConfig)
     graphs = [map_folder(g) for g in graphs]
@@ -74,7 +72,7 @@ def align_command(
             shutil.copyfile(figure, kept)
             pack_map(out, packed)
             out, figure = packed, kept
-    _print_align(result, out, figure, as_json=as_json)
+    emit(align_result(result, out, figure), as_json=as_json, console=console)
 
 
 def _align_into(conf: AlignConfig, graphs: list[Path], out: Path, *, assume_same_frame: bool, expand: bool,
@@ -91,54 +89,3 @@ def _align_into(conf: AlignConfig, graphs: list[Path], out: Path, *, assume_same
         view = align_stage.alignment_view(out)
         save_alignment_figure(figure, view.fused, view.inputs, shared=view.shared, floorplan=view.floorplan)
     return result, figure
-
-
-def _print_align(result: align_stage.AlignOutputs, out: Path, figure: Path, *, as_json: bool) -> None:
-    """The summary (or JSON) of an align run."""
-    from vtslam_cli.stages import align as align_stage
-
-    columns = ("input", "nodes", "edges", "registration", "inliers", "rms")
-    rows = tuple(_input_row(summary, summary is result.inputs[0]) for summary in result.inputs)
-    expanded = tuple(f"re-aligned {e.map_dir} from its {len(e.sources)} unchanged sources"
-                     for e in result.expansions if e.mode is align_stage.Incremental.EXPANDED)
-    emit(Result(
-        {
-            "out": str(out),
-            "nodes": result.nodes,
-            "edges": result.edges,
-            "fused_nodes": result.fused_nodes,
-            "merged_input_nodes": result.merged_input_nodes,
-            "rerouted_edges": result.rerouted_edges,
-            "inputs": [dataclasses.asdict(i) for i in result.inputs],
-            "recordings": [dataclasses.asdict(r) for r in result.recordings],
-            "figure": str(figure),
-            "skipped": result.skipped,
-            "incremental": [{**dataclasses.asdict(e), "mode": e.mode.value} for e in result.expansions],
-            "warnings": list(result.warnings),
-        },
-        (Section(f"align → {out}" + (" (up to date)" if result.skipped else ""), columns, rows,
-                 right=("nodes", "edges", "inliers", "rms")),),
-        lines=(
-            f"fused ({len(result.recordings)} recordings): {result.nodes} nodes, {result.edges} edges; "
-            f"{result.fused_nodes} places seen by two or more, {result.merged_input_nodes} input nodes merged, "
-            f"{result.rerouted_edges} edges re-routed",
-            *expanded,
-            *(f"warning: {line}" for line in result.warnings),
-            f"wrote {figure}",
-        ),
-    ), as_json=as_json, console=console)
-
-
-def _input_row(summary: InputSummary, first: bool) -> tuple[str, ...]:
-    """One input's cells in the align table: its registration onto the reference, or why it has none."""
-    theta, tx, ty = summary.transform
-    registered = summary.estimated
-    return (
-        summary.sequence or summary.run_dir,
-        str(summary.nodes),
-        str(summary.edges),
-        f"{math.degrees(theta):.1f}°, ({tx:.2f}, {ty:.2f}) m" if registered else "reference" if first
-        else "same frame",
-        f"{summary.inliers}/{summary.matches}" if registered else "—",
-        f"{summary.rms_m:.2f} m" if summary.rms_m is not None else "—",
-    )

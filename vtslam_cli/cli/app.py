@@ -39,7 +39,6 @@ __all__ = [
     "flag_overrides",
     "lazy_progress_bar",
     "plot_app",
-    "print_json",
     "progress_bar",
     "resolve_config",
 ]
@@ -146,10 +145,3 @@ def lazy_progress_bar(description: str, *, enabled: bool = True) -> Iterator[Pro
             bar[0](done, total, note)
 
         yield report
-
-
-def print_json(payload: Any) -> None:
-    """One JSON object on stdout (what scripts and CI read)."""
-    from vtslam_cli.cli.output import to_json
-
-    typer.echo(to_json(payload))

@@ -10,9 +10,9 @@ from typing import Annotated
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
-from vtslam_cli.cli.app import ConfigFiles, JsonFlag, Overrides, Overwrite, app, console, err_console, print_json
+from vtslam_cli.cli.app import ConfigFiles, JsonFlag, Overrides, Overwrite, app, console, err_console
+from vtslam_cli.cli.output import emit
 from vtslam_cli.cli.run_cmd import STEPS
 
 #: Exit code when the batch finished but some recordings (or fused maps) failed.
@@ -58,10 +58,6 @@ def _batch_progress(total: int, enabled: bool) -> Iterator[object]:
         yield _RichBatchProgress(progress, total)
 
 
-def _status(result) -> str:
-    return "failed" if not result.ok else "up to date" if result.up_to_date else "done"
-
-
 @app.command("batch")
 def batch_command(
     spec: Annotated[Path, typer.Argument(help="Batch file (YAML): the recordings, their config, what to fuse "
@@ -104,34 +100,6 @@ def batch_command(
     runner = make_executor(executor, workers=workers, address=address)
     with _batch_progress(len(plan.jobs), not as_json) as progress:
         result = batch_stage.run(plan, runner, progress=progress)
-    if as_json:
-        print_json({
-            "out": str(out), "executor": executor, "seconds": result.seconds, "failed": result.failed,
-            "recordings": [{
-                "name": r.name, "dataset": str(job.dataset), "out": str(job.out_dir), "status": _status(r),
-                "error": r.error, "seconds": r.seconds, "step_seconds": dict(r.step_seconds),
-                "steps": [{"step": s.step.value, "skipped": s.skipped, "output": str(s.output), "summary": s.summary}
-                          for s in r.reports]} for r, job in zip(result.recordings, plan.jobs, strict=True)],
-            "fused": [{"name": f.name, "out": str(f.out_dir), "recordings": list(f.recordings), "nodes": f.nodes,
-                       "fused_nodes": f.fused_nodes, "skipped": f.skipped, "error": f.error, "seconds": f.seconds}
-                      for f in result.fused],
-        })
-    else:
-        table = Table(title=f"vtslam batch {spec} → {out} ({executor})")
-        for column in ("recording", "status", "steps run", "map", "seconds", "reason"):
-            table.add_column(column, justify="right" if column == "seconds" else "left")
-        for r in result.recordings:
-            ran = sum(not s.skipped for s in r.reports)
-            graph = next((s.summary for s in r.reports if s.step is pipeline.Step.BUILD_GRAPH), "")
-            table.add_row(r.name, _status(r), f"{ran}/{len(r.reports)}" if r.ok else "", graph.split(" (")[0],
-                          f"{r.seconds:.1f}", r.error or "")
-        for f in result.fused:
-            status = "failed" if f.error else "up to date" if f.skipped else "done"
-            table.add_row(f"{f.name} (fused: {', '.join(f.recordings)})", status, "",
-                          f"{f.nodes} nodes, {f.fused_nodes} seen by two or more" if not f.error else "",
-                          f"{f.seconds:.1f}", f.error or "")
-        console.print(table)
-        console.print(f"{len(result.recordings) - sum(not r.ok for r in result.recordings)}/{len(result.recordings)} "
-                      f"recordings mapped in {result.seconds:.1f} s", highlight=False)
+    emit(result.as_result(plan.jobs, spec, executor), as_json=as_json, console=console)
     if result.failed:
         raise typer.Exit(SOME_FAILED)

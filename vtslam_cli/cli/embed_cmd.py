@@ -19,7 +19,7 @@ from vtslam_cli.cli.app import (
     progress_bar,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 if TYPE_CHECKING:
     from vtslam_cli.core.appearance.embed import EmbedConfig
@@ -62,20 +62,4 @@ def embed_command(
     conf = embed_config(config, overrides, encoder, batch_size, workers)
     with progress_bar("embed", enabled=not as_json) as bar:
         result = embed_stage.run(conf, run, out, overwrite=overwrite, progress=bar)
-    columns = ("frames", "dim", "encoder", "resumed", "time", "frames/s")
-    row = (str(result.frames), str(result.dim), result.encoder, str(result.resumed_frames),
-           f"{result.seconds:.1f} s", "—" if result.skipped else f"{result.frames_per_s:.1f}")
-    emit(Result(
-        {
-            "descriptors": str(result.descriptors_path),
-            "frames": result.frames,
-            "dim": result.dim,
-            "encoder": result.encoder,
-            "skipped": result.skipped,
-            "resumed_frames": result.resumed_frames,
-            "seconds": result.seconds,
-            "frames_per_s": result.frames_per_s,
-        },
-        (Section(f"{run} → {result.descriptors_path}" + (" (up to date)" if result.skipped else ""), columns,
-                 (row,), right=tuple(c for c in columns if c != "encoder")),),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(run), as_json=as_json, console=console)

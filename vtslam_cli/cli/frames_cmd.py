@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from vtslam_cli.cli.app import ImageTopic, JsonFlag, OdomTopic, Overwrite, app, console
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 
 @app.command("frames")
@@ -26,27 +26,4 @@ def frames_command(
     from vtslam_cli.stages import frames as frames_stage
 
     result = frames_stage.run(dataset, out, overwrite=overwrite, topics=BagTopics(image_topic, odom_topic))
-    summary = result.summary
-    length = "—" if summary.path_length_m is None else f"{summary.path_length_m:.1f} m"
-    row = (
-        str(summary.frames),
-        f"{summary.duration_s:.1f} s",
-        length,
-        f"{len(summary.rooms_visited)} ({summary.room_visits} visits): " + ", ".join(summary.rooms_visited),
-        f"{'yes' if summary.has_images else 'no'} / {'yes' if summary.has_odometry else 'no'}",
-    )
-    emit(Result(
-        {
-            "frames": summary.frames,
-            "duration_s": summary.duration_s,
-            "path_length_m": summary.path_length_m,
-            "rooms_visited": summary.rooms_visited,
-            "room_visits": summary.room_visits,
-            "has_images": summary.has_images,
-            "has_odometry": summary.has_odometry,
-            "skipped": result.skipped,
-        },
-        (Section(f"{dataset} → {result.frames_path}" + (" (up to date)" if result.skipped else ""),
-                 ("frames", "duration", "path length", "rooms visited", "images / odometry"), (row,),
-                 right=("frames", "duration", "path length")),),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(dataset), as_json=as_json, console=console)

@@ -1,36 +1,22 @@
-"""What a command reports, built once and shown two ways: a rich table for people, one JSON object for scripts.
+"""How a command shows its :class:`~vtslam_cli.core.result.Result`: one JSON object for scripts, rich tables for
+people.
 
-A command builds a :class:`Result` (its JSON payload, the tables and lines a person reads) and hands it to
-:func:`emit`; it never prints field by field. Tables wrap long cells (paths, lists) onto more lines rather
-than cutting them with "…", so that every value stays readable in an 80-column terminal. Modelled on evo's
-``Result``, which carries its numbers and knows how to show them.
+The stage builds the result (its payload and its tables, see :mod:`vtslam_cli.core.result`); a command hands it
+to :func:`emit` and never prints field by field. Tables wrap long cells (paths, lists) onto more lines rather
+than cutting them with "…", so that every value stays readable in an 80-column terminal.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
-import math
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-__all__ = ["Result", "Section", "emit", "fmt", "to_json", "wrapping_table"]
+from vtslam_cli.core.result import Result, Section
 
-
-def fmt(value: float | None, digits: int = 3, unit: str = "") -> str:
-    """A figure for a table: ``digits`` decimals and ``unit``, or "—" when it is missing (None, NaN or inf)."""
-    if value is None or not math.isfinite(value):
-        return "—"
-    return f"{value:.{digits}f}{unit}"
-
-
-def to_json(payload: Any) -> str:
-    """The one JSON text of a payload: sorted keys, numpy scalars as numbers, anything else as its string."""
-    return json.dumps(payload, sort_keys=True, default=lambda v: v.item() if hasattr(v, "item") else str(v))
+__all__ = ["emit", "render", "section_table", "wrapping_table"]
 
 
 def wrapping_table(title: str | None, columns: Sequence[str], *, right: Sequence[str] = (),
@@ -42,49 +28,24 @@ def wrapping_table(title: str | None, columns: Sequence[str], *, right: Sequence
     return table
 
 
-@dataclasses.dataclass(frozen=True)
-class Section:
-    """One table of a result: a title, its column names, its rows of already formatted cells."""
-
-    title: str | None
-    columns: tuple[str, ...]
-    rows: tuple[tuple[str, ...], ...]
-    right: tuple[str, ...] = ()  # columns aligned right (numbers)
-    notes: tuple[str, ...] = ()  # plain lines printed under the table
-    show_header: bool = True  # False: a key → value table, whose column names are not shown
-
-    def table(self) -> Table:
-        """The section as a rich table that wraps its cells."""
-        table = wrapping_table(self.title, self.columns, right=self.right, show_header=self.show_header)
-        for row in self.rows:
-            table.add_row(*row)
-        return table
+def section_table(section: Section) -> Table:
+    """A section as a rich table that wraps its cells."""
+    table = wrapping_table(section.title, section.columns, right=section.right, show_header=section.show_header)
+    for row in section.rows:
+        table.add_row(*row)
+    return table
 
 
-@dataclasses.dataclass(frozen=True)
-class Result:
-    """A command's outcome: ``payload`` is its ``--json`` object; ``lead``, ``sections`` and ``lines`` its
-    table view, printed in that order (lines as plain text: no rich markup is read from them)."""
-
-    payload: Mapping[str, Any]
-    sections: tuple[Section, ...] = ()
-    lines: tuple[str, ...] = ()
-    lead: tuple[str, ...] = ()
-
-    def to_json(self) -> str:
-        """The payload as the one-line JSON object scripts read."""
-        return to_json(self.payload)
-
-    def render(self, console: Console) -> None:
-        """Print the lead lines, each table with its notes, then the closing lines."""
-        for line in self.lead:
+def render(result: Result, console: Console) -> None:
+    """Print the lead lines, each table with its notes, then the closing lines."""
+    for line in result.lead:
+        console.print(line, highlight=False, markup=False)
+    for section in result.sections:
+        console.print(section_table(section))
+        for line in section.notes:
             console.print(line, highlight=False, markup=False)
-        for section in self.sections:
-            console.print(section.table())
-            for line in section.notes:
-                console.print(line, highlight=False, markup=False)
-        for line in self.lines:
-            console.print(line, highlight=False, markup=False)
+    for line in result.lines:
+        console.print(line, highlight=False, markup=False)
 
 
 def emit(result: Result, *, as_json: bool, console: Console) -> None:
@@ -92,4 +53,4 @@ def emit(result: Result, *, as_json: bool, console: Console) -> None:
     if as_json:
         typer.echo(result.to_json())
     else:
-        result.render(console)
+        render(result, console)

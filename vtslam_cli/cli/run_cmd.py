@@ -19,7 +19,7 @@ from vtslam_cli.cli.app import (
     lazy_progress_bar,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 STEPS = ("frames", "embed", "segment", "build-graph", "label")
 
@@ -49,10 +49,4 @@ def run_command(
     reports = pipeline.run(resolve_config(config, overrides), dataset, out, until=last, overwrite=overwrite,
                            progress=None if as_json else lazy_progress_bar,
                            topics=BagTopics(image_topic, odom_topic))
-    rows = tuple((r.step.value + (" (up to date)" if r.skipped else ""), str(r.output), r.summary) for r in reports)
-    emit(Result(
-        {"run": str(out), "steps": [
-            {"step": r.step.value, "skipped": r.skipped, "output": str(r.output), "summary": r.summary}
-            for r in reports]},
-        (Section(f"vtslam run {dataset} → {out}", ("step", "output", "what"), rows),),
-    ), as_json=as_json, console=console)
+    emit(pipeline.run_result(dataset, out, reports), as_json=as_json, console=console)

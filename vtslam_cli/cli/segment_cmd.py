@@ -24,7 +24,7 @@ from vtslam_cli.cli.app import (
     plot_app,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit, fmt
+from vtslam_cli.cli.output import emit
 
 OutOption = Annotated[Path | None, typer.Option("--out", "-o", help="PNG to write (default: in the run folder).")]
 
@@ -54,20 +54,7 @@ def segment_command(
                                    topics=BagTopics(image_topic, odom_topic))
     with lazy_progress_bar("λ2 of every window", enabled=not as_json) as progress:
         result = stage.run(conf, run_dir, overwrite=overwrite, progress=progress)
-    columns = ("frames", "valleys", "segments", "speed", "dense windows", "status")
-    speed = "—" if result.lambda2_frames_per_s is None else f"{result.lambda2_frames_per_s:,.0f} frames/s"
-    row = (str(result.frames), str(result.valleys), str(result.segments), speed, str(result.dense_windows),
-           "up to date" if result.skipped else "computed")
-    emit(Result(
-        {
-            "frames": result.frames, "segments": result.segments, "valleys": result.valleys,
-            "lambda2_frames_per_s": result.lambda2_frames_per_s, "dense_windows": result.dense_windows,
-            "skipped": result.skipped, "segments_path": str(result.segments_path),
-            "segment_frames_path": str(result.segment_frames_path),
-        },
-        (Section(f"{run_dir} → {result.segments_path.name}, {result.segment_frames_path.name}", columns, (row,),
-                 right=columns),),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(run_dir), as_json=as_json, console=console)
 
 
 @evaluate_app.command("segments")
@@ -81,22 +68,7 @@ def evaluate_segments_command(
     from vtslam_cli.stages import segment as stage
 
     scores = stage.evaluate(run_dir, tolerance=tolerance)
-    rows = [
-        ("boundary precision", fmt(scores.boundary_precision), ""),
-        ("boundary recall", fmt(scores.boundary_recall), ""),
-        ("boundary F1", fmt(scores.boundary_f1), "≥ 0.70"),
-        ("segment purity", fmt(scores.purity), "≥ 0.90"),
-        ("rooms covered", fmt(scores.rooms_covered), "≥ 0.90"),
-        ("over-segmentation (segments per room visit)", fmt(scores.over_segmentation, 2), "≤ 2"),
-        ("mean boundary offset (frames)", fmt(scores.mean_offset_frames, 1), ""),
-        ("segments / room visits / rooms", f"{scores.segments} / {scores.room_visits} / {scores.rooms_visited}", ""),
-        ("boundaries detected / true / matched",
-         f"{scores.detected_boundaries} / {scores.true_boundaries} / {scores.matched_boundaries}", ""),
-    ]
-    title = f"segments of {run_dir} against the ground-truth rooms (±{tolerance} frames)"
-    emit(Result(scores.as_dict(), (Section(title, ("measure", "value", "target"), tuple(rows),
-                                           right=("value", "target")),)),
-         as_json=as_json, console=console)
+    emit(scores.as_result(str(run_dir)), as_json=as_json, console=console)
 
 
 @plot_app.command("lambda2")

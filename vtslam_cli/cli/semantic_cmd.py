@@ -6,7 +6,6 @@ Heavy modules (cv2, the text encoder, the stages) are imported inside the comman
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -29,11 +28,11 @@ from vtslam_cli.cli.app import (
     progress_bar,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit, fmt
+from vtslam_cli.cli.output import emit
 from vtslam_cli.errors import NoMatchError
 
 if TYPE_CHECKING:
-    from vtslam_cli.stages.query import Answer, QueryEngine
+    from vtslam_cli.stages.query import QueryEngine
 
 GraphDir = Annotated[Path, typer.Argument(help="Run folder holding the graph (nodes.parquet, edges.parquet …), "
                                                 "or a .vtmap map file.")]
@@ -76,39 +75,6 @@ def _engine(graph: Path, config: list[str] | None, overrides: list[str] | None) 
     if is_vtmap(graph) and not LABELS.path(folder).exists():  # name the file, not its unpacked cache folder
         raise ArtefactError(f"{graph}: the map has no {LABELS.filename}; run `vtslam label {graph}` first")
     return QueryEngine(load_semantic_map(folder), conf)
-
-
-def _num(value: float) -> float | None:
-    return None if value is None or not math.isfinite(value) else round(float(value), 4)
-
-
-def _answer_json(answer: Answer) -> dict[str, Any]:
-    return {
-        "query": answer.query,
-        "accepted": answer.accepted,
-        "best_score": _num(answer.best_score),
-        "min_score": answer.min_score,
-        "background": _num(answer.background),
-        "understood": [{"concept": c, "probability": _num(p)} for c, p in answer.understood],
-        "matches": [
-            {"node": m.node, "score": _num(m.score), "x": _num(m.x), "y": _num(m.y), "room_type": m.room_type,
-             "objects": list(m.objects), "sentence": m.sentence, "image": m.image, "category": m.category}
-            for m in answer.matches
-        ],
-    }
-
-
-def _matches_section(answer: Answer, title: str) -> Section:
-    rows = tuple((str(m.node), f"{m.score:.3f}", f"{m.x:.2f}, {m.y:.2f}", m.room_type or "—",
-                  ", ".join(m.objects) or "—", m.image or "—") for m in answer.matches)
-    return Section(title, ("node", "score", "x, y (m)", "room type", "objects", "keyframe image"), rows,
-                   right=("node", "score", "x, y (m)"))
-
-
-def _understood(answer: Answer) -> str:
-    parts = [f"{name} ({kind}) {p:.2f}" for (kind, _, name), p in
-             ((c.partition(":"), p) for c, p in answer.understood)]
-    return f"understood as: {', '.join(parts)} (background {answer.background:.2f})" if parts else ""
 
 
 def _label_map_file(conf: Any, path: Path, *, overwrite: bool, progress: Any) -> Any:
@@ -167,24 +133,7 @@ def label_command(
     with progress_bar("label", enabled=not as_json) as progress:
         result = (_label_map_file(conf, graph, overwrite=overwrite, progress=progress) if is_vtmap(graph) else
                   label_stage.run(conf, graph, overwrite=overwrite, progress=progress))
-    row = (
-        str(result.nodes), str(result.labelled_nodes), ", ".join(result.classes) or "—",
-        ", ".join(f"{k} {v}" for k, v in result.room_types.items()), f"{result.detector} / {result.text_encoder}",
-        result.frames if result.fallback is None else f"{result.frames} ({result.fallback})",
-    )
-    emit(Result(
-        {
-            "nodes": result.nodes, "labelled_nodes": result.labelled_nodes, "classes": list(result.classes),
-            "room_types": result.room_types, "detector": result.detector, "text_encoder": result.text_encoder,
-            "frames": result.frames, "labels": str(result.labels_path), "embeddings": str(result.embeddings_path),
-            "skipped": result.skipped, "frames_fallback": result.fallback,
-        },
-        (Section(f"{result.labels_path}" + (" (up to date)" if result.skipped else ""),
-                 ("nodes", "with objects", "classes seen", "room types", "detector / text encoder", "frames"),
-                 (row,)),),
-        lines=() if result.fallback is None else (
-            f"label.frames is segments, but {result.fallback}: labelled from the keyframes",),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(), as_json=as_json, console=console)
 
 
 @app.command("query")
@@ -203,13 +152,12 @@ def query_command(
     engine = _engine(graph, config, [*(overrides or []), *flag_overrides("query", top_k=top_k)])
     answer = engine.answer(text)
     if as_json:  # printed before the refusal below, so that scripts read the scores of a rejected request too
-        emit(Result(_answer_json(answer)), as_json=True, console=console)
+        emit(answer.as_result(), as_json=True, console=console)
     if not answer.accepted:
         raise NoMatchError(f"no place in this map matches {text!r} (best score {answer.best_score:.2f} < "
-                           f"{answer.min_score:.2f}; {_understood(answer)})")
+                           f"{answer.min_score:.2f}; {answer.understood_line()})")
     if not as_json:
-        emit(Result(_answer_json(answer), (_matches_section(answer, f"{text!r} → node {answer.matches[0].node}"),),
-                    lines=(_understood(answer),)), as_json=False, console=console)
+        emit(answer.as_result(), as_json=False, console=console)
 
 
 @app.command("route")
@@ -231,30 +179,7 @@ def route_command(
         from vtslam_cli.viz.semantic import save_route_figure
 
         save_route_figure(plot, engine.map, result)
-    route = result.route
-    origin = "" if result.start_xy is None else (f"({result.start_xy[0]:.2f}, {result.start_xy[1]:.2f}), "
-                                                 f"{result.start_offset_m:.1f} m from ")
-    steps = []
-    for i, (node, row) in enumerate(zip(route.nodes, engine.map.graph.rows_of(list(route.nodes)).tolist(),
-                                        strict=True)):
-        leg = "" if i == 0 else f"{route.leg_length_m[i - 1]:.2f}"
-        x, y = result.positions[i]
-        steps.append((str(i), str(node), f"{x:.2f}, {y:.2f}", leg, engine.map.labels[row].room_type or "—"))
-    columns = ("step", "node", "x, y (m)", "leg (m)", "room type")
-    emit(Result(
-        {
-            **_answer_json(result.answer), "start": result.start, "goal": result.goal,
-            "start_xy": None if result.start_xy is None else [_num(v) for v in result.start_xy],
-            "start_offset_m": None if result.start_offset_m is None else _num(result.start_offset_m),
-            "route": list(route.nodes), "length_m": _num(route.length_m),
-            "positions": [[_num(x), _num(y)] for x, y in result.positions.tolist()],
-            "path": [[_num(x), _num(y)] for x, y in result.path.tolist()],
-            "plot": str(plot) if plot else None,
-        },
-        (Section(f"{text!r}: {origin}node {result.start} → node {result.goal}, {route.length_m:.1f} m", columns,
-                 tuple(steps), right=columns[:4]),),
-        lines=() if plot is None else (f"route figure: {plot}",),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(engine.map, plot), as_json=as_json, console=console)
 
 
 @evaluate_app.command("query")
@@ -270,29 +195,4 @@ def evaluate_query_command(
 
     labelled = read_queries(queries)
     engine = _engine(graph, config, overrides)
-    results = engine.evaluate(labelled)
-    payload = {
-            "method": engine.conf.method.value,
-            "text_encoder": engine.encoder.name,
-            "languages": {
-                lang: {
-                    "queries": r.queries, "positives": r.positives, "negatives": r.negatives,
-                    "recall_at_1": _num(r.recall_at_1), "recall_at_3": _num(r.recall_at_3), "mrr": _num(r.mrr),
-                    "rejection_auroc": _num(r.rejection_auroc), "min_score": r.min_score,
-                    "true_accept_rate": _num(r.true_accept_rate), "false_accept_rate": _num(r.false_accept_rate),
-                    "coverage": _num(r.coverage), "accepted_precision": _num(r.accepted_precision),
-                    "fitted_min_score": _num(r.fitted_min_score),
-                    "curve": [{"threshold": _num(p.threshold), "coverage": _num(p.coverage),
-                               "accepted_precision": _num(p.accepted_precision)} for p in r.curve],
-                }
-                for lang, r in results.items()
-            },
-        }
-    columns = ("language", "queries (+/−)", "R@1", "R@3", "MRR", "AUROC", "accept +", "accept −", "coverage",
-               "acc. precision", "fitted min_score")
-    rows = tuple((lang, f"{r.queries} ({r.positives}/{r.negatives})", fmt(r.recall_at_1), fmt(r.recall_at_3),
-                  fmt(r.mrr), fmt(r.rejection_auroc), fmt(r.true_accept_rate), fmt(r.false_accept_rate),
-                  fmt(r.coverage), fmt(r.accepted_precision), fmt(r.fitted_min_score)) for lang, r in results.items())
-    title = (f"{queries} on {graph} ({engine.conf.method.value}, {engine.encoder.name}, "
-             f"min_score {engine.conf.min_score:.3f})")
-    emit(Result(payload, (Section(title, columns, rows, right=columns[1:]),)), as_json=as_json, console=console)
+    emit(engine.evaluation_result(engine.evaluate(labelled), queries, graph), as_json=as_json, console=console)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -21,7 +20,7 @@ from vtslam_cli.cli.app import (
     plot_app,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 from vtslam_cli.errors import InputError
 
 if TYPE_CHECKING:
@@ -89,19 +88,7 @@ def simulate_command(
             result = _simulate_rosbag2(conf, out, trajectory, progress)
         else:
             result = simulate_stage.run(conf, out, trajectory=trajectory, overwrite=overwrite, progress=progress)
-    summary = result.summary
-    written = out if fmt == "rosbag2" else result.sequence_dir
-    title = f"{summary.source} → {written}" + (" (up to date)" if result.skipped else "")
-    rows = [
-        ("frames", f"{summary.frames} ({summary.size}, {summary.condition})"),
-        ("duration / path", f"{summary.duration_s:.1f} s / {summary.path_length_m:.1f} m"),
-        ("rooms", f"{len(summary.rooms)} ({summary.room_visits} visits): " + ", ".join(summary.rooms)),
-        ("revisit frames", str(summary.revisit_frames)),
-        ("objects seen", ", ".join(summary.objects) or "—"),
-    ]
-    emit(Result({"out": str(written), "format": fmt, "skipped": result.skipped, **dataclasses.asdict(summary)},
-                (Section(title, ("", ""), tuple(rows), show_header=False),)),
-         as_json=as_json, console=console)
+    emit(result.as_result(out if fmt == "rosbag2" else None, fmt), as_json=as_json, console=console)
 
 
 def _simulate_rosbag2(conf: SimulateConfig, out: Path, trajectory: Path | None,

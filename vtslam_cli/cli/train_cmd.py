@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from pathlib import Path
 from typing import Annotated
 
@@ -20,7 +18,7 @@ from vtslam_cli.cli.app import (
     lazy_progress_bar,
     resolve_config,
 )
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 
 @app.command("train")
@@ -60,31 +58,4 @@ def train_command(
     figures = [out / LEARNING_CURVE_PNG, out / CONFUSION_PNG]
     if not result.skipped or not all(p.is_file() for p in figures):
         figures = list(write_figures(out))
-    summary = result.summary
-    accuracy = {role: f"{value:.3f}" for role, value in
-                (("train", summary.train_accuracy), ("val", summary.val_accuracy), ("test", summary.test_accuracy))}
-    sets = [(role, ", ".join(summary.sequences[role]), str(summary.frames[role]), str(summary.excluded_frames[role]),
-             accuracy[role]) for role in ("train", "val", "test")]
-    if len(summary.test_accuracy_by_sequence) > 1:
-        sets += [("", f"  {name}", "", "", f"{value:.3f}") for name, value in summary.test_accuracy_by_sequence.items()]
-    recall = [(name, str(summary.test_support[name]),
-               "—" if math.isnan(summary.test_recall[name]) else f"{summary.test_recall[name]:.3f}")
-              for name in summary.classes]
-    emit(Result(
-        {
-            **dataclasses.asdict(summary),
-            "model": str(result.model_path),
-            "encoder": f"trained:{result.model_dir}",
-            "figures": [str(p) for p in figures],
-            "skipped": result.skipped,
-        },
-        (Section(f"{summary.head} head on {summary.backbone} → {result.model_path}"
-                 + (" (up to date)" if result.skipped else ""), ("set", "sequences", "frames", "excluded", "accuracy"),
-                 tuple(sets), right=("frames", "excluded", "accuracy")),
-         Section("test recall per category", ("category", "frames", "recall"), tuple(recall),
-                 right=("frames", "recall"),
-                 notes=(f"balanced accuracy {summary.test_balanced_accuracy:.3f}; "
-                        f"weights of epoch {summary.kept_epoch} of {summary.epochs}",))),
-        lines=(f"descriptor: {summary.dim}-d, input {summary.input_size[0]}×{summary.input_size[1]}; "
-               f"use --encoder trained:{result.model_dir}; figures: {', '.join(str(p) for p in figures)}",),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(figures), as_json=as_json, console=console)

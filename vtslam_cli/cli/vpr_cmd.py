@@ -9,7 +9,7 @@ import typer
 
 from vtslam_cli.cli.app import ConfigFiles, JsonFlag, Overrides, console, evaluate_app, progress_bar
 from vtslam_cli.cli.embed_cmd import BatchSizeOption, EncoderOption, WorkersOption, embed_config
-from vtslam_cli.cli.output import Result, Section, emit
+from vtslam_cli.cli.output import emit
 
 
 @evaluate_app.command("vpr")
@@ -33,43 +33,11 @@ def vpr_command(
     from vtslam_cli.cli.app import flag_overrides, resolve_config
     from vtslam_cli.core.evaluation.vpr import VprConfig
     from vtslam_cli.io.config import stage_config
-    from vtslam_cli.stages.vpr import VPR_BENCH_CORRIDOR, evaluate
+    from vtslam_cli.stages.vpr import evaluate
 
     embed_conf = embed_config(config, overrides, encoder, batch_size, workers)
     flags = flag_overrides("vpr", sequence_length=sequence_length, whitening_dims=whitening_dims)
     vpr_conf = stage_config(resolve_config(config, [*(overrides or []), *flags]), VprConfig)
     with progress_bar("embed", enabled=not as_json) as bar:
         result = evaluate(embed_conf, vpr_conf, dataset, progress=bar)
-    metrics = result.metrics
-    figures = {f"recall_at_{k}": v for k, v in metrics.recall_at_k.items()}
-    figures["pr_auc"] = metrics.pr_auc
-    figures["recall_at_100_precision"] = metrics.recall_at_100_precision
-    title = (f"{result.dataset.name}: {result.queries} queries × {result.references} references, "
-             f"{result.encoder} ({result.dim}-d)")
-    if result.sequence_length > 1:
-        title += f", sequences of {result.sequence_length}"
-    if result.whitening_dims:
-        title += f", PCA-whitened to {result.whitening_dims}"
-    names = list(figures)
-    columns = ("method", *(n.replace("_", " ").replace("recall at ", "R@").replace("R@100 precision", "R@P=1")
-                           for n in names))
-    rows = [("this encoder", *(f"{figures[c]:.3f}" for c in names))]
-    if "corridor" in result.dataset.name.lower():
-        rows += [(f"VPR-Bench {method}", *(f"{values[c]:.2f}" if c in values else "" for c in names))
-                 for method, values in VPR_BENCH_CORRIDOR.items()]
-    emit(Result(
-        {
-            "dataset": str(result.dataset),
-            "encoder": result.encoder,
-            "dim": result.dim,
-            "references": result.references,
-            "queries": result.queries,
-            "sequence_length": result.sequence_length,
-            "whitening_dims": result.whitening_dims,
-            **figures,
-            "encode_ms_per_image": result.encode_ms_per_image,
-            "seconds": result.seconds,
-        },
-        (Section(title, columns, tuple(rows), right=columns[1:]),),
-        lines=(f"{result.encode_ms_per_image:.1f} ms per image encoded; {result.seconds:.1f} s in all",),
-    ), as_json=as_json, console=console)
+    emit(result.as_result(), as_json=as_json, console=console)

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vtslam_cli.core.mapping.align import AlignConfig
+from vtslam_cli.core.result import Result, Section
 from vtslam_cli.errors import InputError, VtslamError
 from vtslam_cli.io.batch_spec import BatchSpec
 from vtslam_cli.io.config import load_config, stage_config
@@ -50,6 +51,42 @@ class BatchOutputs:
     @property
     def failed(self) -> int:
         return sum(not r.ok for r in self.recordings) + sum(f.error is not None for f in self.fused)
+
+    def as_result(self, jobs: Sequence[Job], spec_path: Path, executor: str) -> Result:
+        """``vtslam batch``'s report of running ``jobs`` (the plan's, in the order of :attr:`recordings`) from the
+        batch file ``spec_path`` on ``executor``: a row per recording and per fused map, and what succeeded."""
+        payload = {
+            "out": str(self.out_dir), "executor": executor, "seconds": self.seconds, "failed": self.failed,
+            "recordings": [{
+                "name": r.name, "dataset": str(job.dataset), "out": str(job.out_dir), "status": _status(r),
+                "error": r.error, "seconds": r.seconds, "step_seconds": dict(r.step_seconds),
+                "steps": [s.as_dict() for s in r.reports]} for r, job in zip(self.recordings, jobs, strict=True)],
+            "fused": [{"name": f.name, "out": str(f.out_dir), "recordings": list(f.recordings), "nodes": f.nodes,
+                       "fused_nodes": f.fused_nodes, "skipped": f.skipped, "error": f.error, "seconds": f.seconds}
+                      for f in self.fused],
+        }
+        rows = [(r.name, _status(r), f"{sum(not s.skipped for s in r.reports)}/{len(r.reports)}" if r.ok else "",
+                 _map_summary(r), f"{r.seconds:.1f}", r.error or "") for r in self.recordings]
+        rows += [(f"{f.name} (fused: {', '.join(f.recordings)})",
+                  "failed" if f.error else "up to date" if f.skipped else "done", "",
+                  f"{f.nodes} nodes, {f.fused_nodes} seen by two or more" if not f.error else "",
+                  f"{f.seconds:.1f}", f.error or "") for f in self.fused]
+        mapped = len(self.recordings) - sum(not r.ok for r in self.recordings)
+        return Result(payload, (Section(f"vtslam batch {spec_path} → {self.out_dir} ({executor})",
+                                        ("recording", "status", "steps run", "map", "seconds", "reason"),
+                                        tuple(rows), right=("seconds",)),),
+                      lines=(f"{mapped}/{len(self.recordings)} recordings mapped in {self.seconds:.1f} s",))
+
+
+def _status(result: JobResult) -> str:
+    """A recording's status in the batch report: failed, up to date or done."""
+    return "failed" if not result.ok else "up to date" if result.up_to_date else "done"
+
+
+def _map_summary(result: JobResult) -> str:
+    """The graph's counts from a recording's build-graph summary line ("" without one)."""
+    graph = next((s.summary for s in result.reports if s.step is pipeline.Step.BUILD_GRAPH), "")
+    return graph.split(" (")[0]
 
 
 @dataclasses.dataclass(frozen=True)

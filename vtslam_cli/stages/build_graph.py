@@ -29,6 +29,7 @@ from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
 from vtslam_cli.io.descriptors import read_frame_descriptors
@@ -69,6 +70,16 @@ class BuildGraphOutputs:
     edges: int
     loop_closures: int
     skipped: bool
+
+    def as_result(self, run_dir: Path) -> Result:
+        """``vtslam build-graph``'s report on ``run_dir``: poses, segments, nodes, edges, loop closures."""
+        columns = ("poses", "segments", "nodes", "edges", "loop closures")
+        row = (self.pose_frame.value, str(self.segments), str(self.nodes), str(self.edges), str(self.loop_closures))
+        payload = {"run": str(run_dir), "pose_frame": self.pose_frame.value, "segments": self.segments,
+                   "nodes": self.nodes, "edges": self.edges, "loop_closures": self.loop_closures,
+                   "skipped": self.skipped}
+        return Result(payload, (Section(stage_title(f"build-graph {run_dir}", self.skipped), columns, (row,),
+                                        right=columns),))
 
 
 def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:

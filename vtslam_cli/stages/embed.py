@@ -22,6 +22,7 @@ import numpy as np
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.memory import embed_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.descriptors import ChunkStore, write_descriptors
@@ -62,6 +63,17 @@ class EmbedOutputs:
     resumed_frames: int  # frames taken from an interrupted run's chunks
     seconds: float  # wall time of this call
     frames_per_s: float  # frames encoded by this call per second (0 when none)
+
+    def as_result(self, run_dir: Path) -> Result:
+        """``vtslam embed``'s report of embedding ``run_dir``: one row (frames, dim, encoder, resumed, speed)."""
+        columns = ("frames", "dim", "encoder", "resumed", "time", "frames/s")
+        row = (str(self.frames), str(self.dim), self.encoder, str(self.resumed_frames), f"{self.seconds:.1f} s",
+               "—" if self.skipped else f"{self.frames_per_s:.1f}")
+        payload = {"descriptors": str(self.descriptors_path), "frames": self.frames, "dim": self.dim,
+                   "encoder": self.encoder, "skipped": self.skipped, "resumed_frames": self.resumed_frames,
+                   "seconds": self.seconds, "frames_per_s": self.frames_per_s}
+        return Result(payload, (Section(stage_title(f"{run_dir} → {self.descriptors_path}", self.skipped), columns,
+                                        (row,), right=tuple(c for c in columns if c != "encoder")),))
 
 
 def _load(encoder: Encoder, path: str) -> np.ndarray:

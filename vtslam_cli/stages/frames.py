@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from vtslam_cli.core.frames import FramesSummary, summarise
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.io.artefacts import is_fresh, locks_output, write_table
 from vtslam_cli.io.bags import BagTopics, is_bag
 from vtslam_cli.io.datasets import dataset_fingerprint, find_floorplan, read_dataset
@@ -32,6 +33,24 @@ class FramesOutputs:
     frames_path: Path
     summary: FramesSummary
     skipped: bool
+
+    def as_result(self, dataset: Path) -> Result:
+        """``vtslam frames``' report of reading ``dataset``: the summary's figures, one row of them."""
+        summary = self.summary
+        length = "—" if summary.path_length_m is None else f"{summary.path_length_m:.1f} m"
+        row = (
+            str(summary.frames),
+            f"{summary.duration_s:.1f} s",
+            length,
+            f"{len(summary.rooms_visited)} ({summary.room_visits} visits): " + ", ".join(summary.rooms_visited),
+            f"{'yes' if summary.has_images else 'no'} / {'yes' if summary.has_odometry else 'no'}",
+        )
+        return Result(
+            {**dataclasses.asdict(summary), "skipped": self.skipped},
+            (Section(stage_title(f"{dataset} → {self.frames_path}", self.skipped),
+                     ("frames", "duration", "path length", "rooms visited", "images / odometry"), (row,),
+                     right=("frames", "duration", "path length")),),
+        )
 
 
 def _images_present(frames_paths: list[str | None]) -> bool:

@@ -23,6 +23,7 @@ import numpy as np
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.memory import label_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
 from vtslam_cli.core.semantics.presence import NodeAreas, NodeDetections, node_frames, presence_from_detections
 from vtslam_cli.core.semantics.room_shape import CorridorShape, corridor_shaped, place_shapes
@@ -59,6 +60,28 @@ class LabelOutputs:
     frames: str  # the FrameSource the detector saw (segments falls back to keyframes, see the module docstring)
     skipped: bool
     fallback: str | None = None  # why label.frames segments fell back to the keyframes (None: it did not)
+
+    def as_result(self) -> Result:
+        """``vtslam label``'s report: nodes labelled, classes and room types seen, detector, frames used."""
+        row = (
+            str(self.nodes), str(self.labelled_nodes), ", ".join(self.classes) or "—",
+            ", ".join(f"{k} {v}" for k, v in self.room_types.items()), f"{self.detector} / {self.text_encoder}",
+            self.frames if self.fallback is None else f"{self.frames} ({self.fallback})",
+        )
+        payload = {
+            "nodes": self.nodes, "labelled_nodes": self.labelled_nodes, "classes": list(self.classes),
+            "room_types": self.room_types, "detector": self.detector, "text_encoder": self.text_encoder,
+            "frames": self.frames, "labels": str(self.labels_path), "embeddings": str(self.embeddings_path),
+            "skipped": self.skipped, "frames_fallback": self.fallback,
+        }
+        return Result(
+            payload,
+            (Section(stage_title(f"{self.labels_path}", self.skipped),
+                     ("nodes", "with objects", "classes seen", "room types", "detector / text encoder", "frames"),
+                     (row,)),),
+            lines=() if self.fallback is None else (
+                f"label.frames is segments, but {self.fallback}: labelled from the keyframes",),
+        )
 
 
 def _frames_manifest(graph_dir: Path) -> Manifest | None:

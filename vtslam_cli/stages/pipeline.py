@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
@@ -17,6 +17,7 @@ from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.segment import SegmentConfig
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section
 from vtslam_cli.core.semantics.config import LabelConfig
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import locks_output
@@ -30,7 +31,7 @@ from vtslam_cli.stages import frames as frames_stage
 from vtslam_cli.stages import label as label_stage
 from vtslam_cli.stages import segment as segment_stage
 
-__all__ = ["ProgressFactory", "Step", "StepReport", "check_config", "prepare_run", "run"]
+__all__ = ["ProgressFactory", "Step", "StepReport", "check_config", "prepare_run", "run", "run_result"]
 
 #: Opens the progress display of one step by name; the pipeline enters it around that step.
 ProgressFactory = Callable[[str], AbstractContextManager[ProgressFn]]
@@ -54,6 +55,17 @@ class StepReport:
     skipped: bool
     output: Path
     summary: str
+
+    def as_dict(self) -> dict[str, object]:
+        """The step as JSON (what ``vtslam run`` and ``vtslam batch`` print of it)."""
+        return {"step": self.step.value, "skipped": self.skipped, "output": str(self.output), "summary": self.summary}
+
+
+def run_result(dataset: Path, out_dir: Path, reports: Sequence[StepReport]) -> Result:
+    """``vtslam run``'s report of :func:`run` on ``dataset`` into ``out_dir``: one row per step."""
+    rows = tuple((r.step.value + (" (up to date)" if r.skipped else ""), str(r.output), r.summary) for r in reports)
+    return Result({"run": str(out_dir), "steps": [r.as_dict() for r in reports]},
+                  (Section(f"vtslam run {dataset} → {out_dir}", ("step", "output", "what"), rows),))
 
 
 def _steps_until(until: Step) -> list[Step]:

@@ -8,6 +8,7 @@ costs one sentence embedding and a matrix product.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import numpy as np
 from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery, QueryEvaluation, evaluate_queries
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.route import Route, nearest_node, shortest_route
+from vtslam_cli.core.result import Result, Section, fmt
 from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig, QueryMethod, TextEncoderName
 from vtslam_cli.core.semantics.semantic import QueryScores, rank_nodes, score_queries
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
@@ -102,6 +104,37 @@ class Answer:
     understood: tuple[tuple[str, float], ...]  # the most probable concepts ("room:toilet") with p(concept | query)
     background: float  # probability mass on the background (places the map's vocabulary does not name)
 
+    def as_dict(self) -> dict[str, object]:
+        """The answer as JSON: scores rounded to 4 decimals, missing ones (NaN, inf) as null."""
+        return {
+            "query": self.query,
+            "accepted": self.accepted,
+            "best_score": _num(self.best_score),
+            "min_score": self.min_score,
+            "background": _num(self.background),
+            "understood": [{"concept": c, "probability": _num(p)} for c, p in self.understood],
+            "matches": [
+                {"node": m.node, "score": _num(m.score), "x": _num(m.x), "y": _num(m.y), "room_type": m.room_type,
+                 "objects": list(m.objects), "sentence": m.sentence, "image": m.image, "category": m.category}
+                for m in self.matches
+            ],
+        }
+
+    def understood_line(self) -> str:
+        """What the query was understood to ask for, in one line ("" without concepts)."""
+        parts = [f"{name} ({kind}) {p:.2f}" for (kind, _, name), p in
+                 ((c.partition(":"), p) for c, p in self.understood)]
+        return f"understood as: {', '.join(parts)} (background {self.background:.2f})" if parts else ""
+
+    def as_result(self) -> Result:
+        """``vtslam query``'s report: the matches' table, then what the query was understood as."""
+        rows = tuple((str(m.node), f"{m.score:.3f}", f"{m.x:.2f}, {m.y:.2f}", m.room_type or "—",
+                      ", ".join(m.objects) or "—", m.image or "—") for m in self.matches)
+        title = f"{self.query!r} → node {self.matches[0].node}" if self.matches else repr(self.query)
+        return Result(self.as_dict(), (Section(title, ("node", "score", "x, y (m)", "room type", "objects",
+                                                       "keyframe image"), rows, right=("node", "score", "x, y (m)")),),
+                      lines=(self.understood_line(),))
+
 
 @dataclasses.dataclass(frozen=True)
 class RouteAnswer:
@@ -115,6 +148,49 @@ class RouteAnswer:
     path: np.ndarray  # (P, 2) float64 the way the route goes: along the paths the robot drove (graph frame)
     start_xy: tuple[float, float] | None = None  # the position given as the start (m), if one was
     start_offset_m: float | None = None  # its distance to the start node, the nearest one
+
+    def as_result(self, smap: SemanticMap, plot: Path | None = None) -> Result:
+        """``vtslam route``'s report over the map it was found in: the answer and the route as JSON, a table of
+        its steps (position, leg length, room type); ``plot`` is the route figure written, if one was."""
+        route = self.route
+        origin = "" if self.start_xy is None else (f"({self.start_xy[0]:.2f}, {self.start_xy[1]:.2f}), "
+                                                   f"{self.start_offset_m:.1f} m from ")
+        rows = smap.graph.rows_of(list(route.nodes)).tolist()
+        steps = tuple((str(i), str(node), f"{x:.2f}, {y:.2f}", "" if i == 0 else f"{route.leg_length_m[i - 1]:.2f}",
+                       smap.labels[row].room_type or "—")
+                      for i, (node, row, (x, y)) in enumerate(zip(route.nodes, rows, self.positions, strict=True)))
+        columns = ("step", "node", "x, y (m)", "leg (m)", "room type")
+        payload = {
+            **self.answer.as_dict(), "start": self.start, "goal": self.goal,
+            "start_xy": None if self.start_xy is None else [_num(v) for v in self.start_xy],
+            "start_offset_m": None if self.start_offset_m is None else _num(self.start_offset_m),
+            "route": list(route.nodes), "length_m": _num(route.length_m),
+            "positions": [[_num(x), _num(y)] for x, y in self.positions.tolist()],
+            "path": [[_num(x), _num(y)] for x, y in self.path.tolist()],
+            "plot": str(plot) if plot else None,
+        }
+        title = f"{self.answer.query!r}: {origin}node {self.start} → node {self.goal}, {route.length_m:.1f} m"
+        return Result(payload, (Section(title, columns, steps, right=columns[:4]),),
+                      lines=() if plot is None else (f"route figure: {plot}",))
+
+
+def _num(value: float | None) -> float | None:
+    """A score or position for JSON: rounded to 4 decimals, None when missing (NaN, inf)."""
+    return None if value is None or not math.isfinite(value) else round(float(value), 4)
+
+
+def _evaluation_dict(r: QueryEvaluation) -> dict[str, object]:
+    """One language's measures as JSON (rounded as :func:`_num` rounds)."""
+    return {
+        "queries": r.queries, "positives": r.positives, "negatives": r.negatives,
+        "recall_at_1": _num(r.recall_at_1), "recall_at_3": _num(r.recall_at_3), "mrr": _num(r.mrr),
+        "rejection_auroc": _num(r.rejection_auroc), "min_score": r.min_score,
+        "true_accept_rate": _num(r.true_accept_rate), "false_accept_rate": _num(r.false_accept_rate),
+        "coverage": _num(r.coverage), "accepted_precision": _num(r.accepted_precision),
+        "fitted_min_score": _num(r.fitted_min_score),
+        "curve": [{"threshold": _num(p.threshold), "coverage": _num(p.coverage),
+                   "accepted_precision": _num(p.accepted_precision)} for p in r.curve],
+    }
 
 
 def parse_start(text: str) -> tuple[int | None, tuple[float, float] | None]:
@@ -235,3 +311,18 @@ class QueryEngine:
         scores = self.score([q.text for q in queries])
         return evaluate_queries(queries, scores.scores, scores.support, self.map.graph.node_id,
                                 self.map.graph.category, self.conf.min_score, scores.sentence_similarity)
+
+    def evaluation_result(self, results: dict[str, QueryEvaluation], queries: Path, graph: Path) -> Result:
+        """``vtslam evaluate query``'s report of :meth:`evaluate`'s ``results`` for the query file ``queries`` on
+        the map ``graph``: one row of measures per language."""
+        payload = {"method": self.conf.method.value, "text_encoder": self.encoder.name,
+                   "languages": {lang: _evaluation_dict(r) for lang, r in results.items()}}
+        columns = ("language", "queries (+/−)", "R@1", "R@3", "MRR", "AUROC", "accept +", "accept −", "coverage",
+                   "acc. precision", "fitted min_score")
+        rows = tuple((lang, f"{r.queries} ({r.positives}/{r.negatives})", fmt(r.recall_at_1), fmt(r.recall_at_3),
+                      fmt(r.mrr), fmt(r.rejection_auroc), fmt(r.true_accept_rate), fmt(r.false_accept_rate),
+                      fmt(r.coverage), fmt(r.accepted_precision), fmt(r.fitted_min_score))
+                     for lang, r in results.items())
+        title = (f"{queries} on {graph} ({self.conf.method.value}, {self.encoder.name}, "
+                 f"min_score {self.conf.min_score:.3f})")
+        return Result(payload, (Section(title, columns, rows, right=columns[1:]),))

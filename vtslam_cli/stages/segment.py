@@ -17,6 +17,7 @@ from vtslam_cli.core.mapping.lambda2 import lambda2_max
 from vtslam_cli.core.mapping.segment import SegmentConfig, ValleyRule, segment_descriptors
 from vtslam_cli.core.memory import segment_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest, write_table
 from vtslam_cli.io.config import section
@@ -41,6 +42,21 @@ class SegmentOutputs:
     lambda2_frames_per_s: float | None  # None when skipped
     dense_windows: int  # windows the certificate did not cover (solved densely)
     skipped: bool
+
+    def as_result(self, run_dir: Path) -> Result:
+        """``vtslam segment``'s report on ``run_dir``: frames, valleys, segments, λ2 speed, dense windows."""
+        columns = ("frames", "valleys", "segments", "speed", "dense windows", "status")
+        speed = "—" if self.lambda2_frames_per_s is None else f"{self.lambda2_frames_per_s:,.0f} frames/s"
+        row = (str(self.frames), str(self.valleys), str(self.segments), speed, str(self.dense_windows),
+               "up to date" if self.skipped else "computed")
+        payload = {
+            "frames": self.frames, "segments": self.segments, "valleys": self.valleys,
+            "lambda2_frames_per_s": self.lambda2_frames_per_s, "dense_windows": self.dense_windows,
+            "skipped": self.skipped, "segments_path": str(self.segments_path),
+            "segment_frames_path": str(self.segment_frames_path),
+        }
+        return Result(payload, (Section(f"{run_dir} → {self.segments_path.name}, {self.segment_frames_path.name}",
+                                        columns, (row,), right=columns),))
 
 
 def _config_dict(conf: SegmentConfig) -> dict[str, Any]:

@@ -43,6 +43,7 @@ from vtslam_cli.core.geometry import wrap_angle
 from vtslam_cli.core.memory import simulate_peak_bytes
 from vtslam_cli.core.places import parse_place, room_visits
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.core.simulation.odometry import OdometryNoise, simulate_odometry
 from vtslam_cli.core.simulation.office import generate_office
 from vtslam_cli.core.simulation.render import Renderer
@@ -83,6 +84,22 @@ class SimulateOutputs:
     groundtruth_path: Path
     summary: SimulateSummary
     skipped: bool
+
+    def as_result(self, written: Path | None = None, format_name: str = "cold") -> Result:
+        """``vtslam simulate``'s report: what the sequence holds. ``written`` is where it went when that is not
+        ``sequence_dir`` (a bag made from it), ``format_name`` the format it was written in."""
+        summary, written = self.summary, written or self.sequence_dir
+        rows = (
+            ("frames", f"{summary.frames} ({summary.size}, {summary.condition})"),
+            ("duration / path", f"{summary.duration_s:.1f} s / {summary.path_length_m:.1f} m"),
+            ("rooms", f"{len(summary.rooms)} ({summary.room_visits} visits): " + ", ".join(summary.rooms)),
+            ("revisit frames", str(summary.revisit_frames)),
+            ("objects seen", ", ".join(summary.objects) or "—"),
+        )
+        payload = {"out": str(written), "format": format_name, "skipped": self.skipped,
+                   **dataclasses.asdict(summary)}
+        return Result(payload, (Section(stage_title(f"{summary.source} → {written}", self.skipped), ("", ""), rows,
+                                        show_header=False),))
 
 
 @dataclasses.dataclass(frozen=True)

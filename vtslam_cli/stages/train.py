@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import re
 import time
@@ -37,6 +38,7 @@ from vtslam_cli.core.appearance.training import (
 )
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import (
     atomic_path,
@@ -107,6 +109,36 @@ class TrainOutputs:
     confusion_path: Path
     summary: TrainSummary
     skipped: bool
+
+    def as_result(self, figures: Sequence[Path]) -> Result:
+        """``vtslam train``'s report, ``figures`` being the figures drawn of it: accuracy per set (and per test
+        sequence), recall per category, and the encoder name that embeds with the model."""
+        summary = self.summary
+        accuracy = {role: f"{value:.3f}" for role, value in
+                    (("train", summary.train_accuracy), ("val", summary.val_accuracy),
+                     ("test", summary.test_accuracy))}
+        sets = [(role, ", ".join(summary.sequences[role]), str(summary.frames[role]),
+                 str(summary.excluded_frames[role]), accuracy[role]) for role in ("train", "val", "test")]
+        if len(summary.test_accuracy_by_sequence) > 1:
+            sets += [("", f"  {name}", "", "", f"{value:.3f}")
+                     for name, value in summary.test_accuracy_by_sequence.items()]
+        recall = tuple((name, str(summary.test_support[name]),
+                        "—" if math.isnan(summary.test_recall[name]) else f"{summary.test_recall[name]:.3f}")
+                       for name in summary.classes)
+        payload = {**dataclasses.asdict(summary), "model": str(self.model_path),
+                   "encoder": f"trained:{self.model_dir}", "figures": [str(p) for p in figures],
+                   "skipped": self.skipped}
+        return Result(
+            payload,
+            (Section(stage_title(f"{summary.head} head on {summary.backbone} → {self.model_path}", self.skipped),
+                     ("set", "sequences", "frames", "excluded", "accuracy"), tuple(sets),
+                     right=("frames", "excluded", "accuracy")),
+             Section("test recall per category", ("category", "frames", "recall"), recall, right=("frames", "recall"),
+                     notes=(f"balanced accuracy {summary.test_balanced_accuracy:.3f}; "
+                            f"weights of epoch {summary.kept_epoch} of {summary.epochs}",))),
+            lines=(f"descriptor: {summary.dim}-d, input {summary.input_size[0]}×{summary.input_size[1]}; "
+                   f"use --encoder trained:{self.model_dir}; figures: {', '.join(str(p) for p in figures)}",),
+        )
 
 
 def feature_cache_path(cache_dir: Path, sequence: str, config: dict[str, Any]) -> Path:

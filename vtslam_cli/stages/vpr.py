@@ -18,6 +18,7 @@ from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.core.evaluation.vpr import VprConfig, VprMetrics, fit_whitening, sequence_similarity, vpr_metrics
 from vtslam_cli.core.memory import vpr_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
+from vtslam_cli.core.result import Result, Section
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.vpr_dataset import read_vpr_dataset
@@ -48,6 +49,33 @@ class VprReport:
     metrics: VprMetrics
     encode_ms_per_image: float
     seconds: float
+
+    def as_result(self) -> Result:
+        """``vtslam evaluate vpr``'s report: Recall@K, PR-AUC and R@P=1, beside VPR-Bench's published figures
+        when the dataset is its Corridor."""
+        metrics = self.metrics
+        figures = {f"recall_at_{k}": v for k, v in metrics.recall_at_k.items()}
+        figures["pr_auc"] = metrics.pr_auc
+        figures["recall_at_100_precision"] = metrics.recall_at_100_precision
+        title = (f"{self.dataset.name}: {self.queries} queries × {self.references} references, "
+                 f"{self.encoder} ({self.dim}-d)")
+        if self.sequence_length > 1:
+            title += f", sequences of {self.sequence_length}"
+        if self.whitening_dims:
+            title += f", PCA-whitened to {self.whitening_dims}"
+        names = list(figures)
+        columns = ("method", *(n.replace("_", " ").replace("recall at ", "R@").replace("R@100 precision", "R@P=1")
+                               for n in names))
+        rows = [("this encoder", *(f"{figures[c]:.3f}" for c in names))]
+        if "corridor" in self.dataset.name.lower():
+            rows += [(f"VPR-Bench {method}", *(f"{values[c]:.2f}" if c in values else "" for c in names))
+                     for method, values in VPR_BENCH_CORRIDOR.items()]
+        payload = {"dataset": str(self.dataset), "encoder": self.encoder, "dim": self.dim,
+                   "references": self.references, "queries": self.queries, "sequence_length": self.sequence_length,
+                   "whitening_dims": self.whitening_dims, **figures, "encode_ms_per_image": self.encode_ms_per_image,
+                   "seconds": self.seconds}
+        return Result(payload, (Section(title, columns, tuple(rows), right=columns[1:]),),
+                      lines=(f"{self.encode_ms_per_image:.1f} ms per image encoded; {self.seconds:.1f} s in all",))
 
 
 def evaluate(

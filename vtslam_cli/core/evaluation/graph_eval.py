@@ -48,9 +48,11 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from vtslam_cli.core.evaluation.map_summary import map_result
 from vtslam_cli.core.floorplan import OCCUPIED, Floorplan, points_in_polygon
 from vtslam_cli.core.geometry import fit_se2_svd, transform_points, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.result import Result
 from vtslam_cli.errors import ShapeError
 
 __all__ = [
@@ -109,6 +111,10 @@ class MapEvaluation:
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
+
+    def as_result(self, run: str) -> Result:
+        """``vtslam evaluate map``'s report on the map folder ``run`` (the table: :mod:`map_summary`)."""
+        return map_result(self, run)
 
 
 def ate_m(est_xy: np.ndarray, gt_xy: np.ndarray) -> float:

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from vtslam_cli.core.result import Result, Section, fmt
 from vtslam_cli.errors import ShapeError
 
 __all__ = ["SegmentScores", "evaluate_segments", "match_boundaries", "room_visits", "true_boundaries"]
@@ -40,6 +41,24 @@ class SegmentScores:
     def as_dict(self) -> dict[str, float | int]:
         """snake_case keys, plain numbers (for ``--json``)."""
         return dataclasses.asdict(self)
+
+    def as_result(self, run: str) -> Result:
+        """``vtslam evaluate segments``' report on the run folder ``run``: every measure with its target."""
+        rows = (
+            ("boundary precision", fmt(self.boundary_precision), ""),
+            ("boundary recall", fmt(self.boundary_recall), ""),
+            ("boundary F1", fmt(self.boundary_f1), "≥ 0.70"),
+            ("segment purity", fmt(self.purity), "≥ 0.90"),
+            ("rooms covered", fmt(self.rooms_covered), "≥ 0.90"),
+            ("over-segmentation (segments per room visit)", fmt(self.over_segmentation, 2), "≤ 2"),
+            ("mean boundary offset (frames)", fmt(self.mean_offset_frames, 1), ""),
+            ("segments / room visits / rooms", f"{self.segments} / {self.room_visits} / {self.rooms_visited}", ""),
+            ("boundaries detected / true / matched",
+             f"{self.detected_boundaries} / {self.true_boundaries} / {self.matched_boundaries}", ""),
+        )
+        title = f"segments of {run} against the ground-truth rooms (±{self.tolerance_frames} frames)"
+        return Result(self.as_dict(), (Section(title, ("measure", "value", "target"), rows,
+                                               right=("value", "target")),))
 
 
 def _filled(room: Sequence[str | None]) -> list[str | None]:
