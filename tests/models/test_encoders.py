@@ -1,4 +1,3 @@
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -6,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.support.embed_data import save_tiny_torchscript, textured_image
+from tests.support.embed_data import make_trained_dir, save_tiny_torchscript, textured_image
 from vtslam_cli.core.appearance.embed import Pooling, l2_normalise, pool_feature_map
 from vtslam_cli.errors import InputError, ModelUnavailableError, ShapeError
 from vtslam_cli.models import encoders
@@ -164,59 +163,14 @@ class TestTorchScript:
             load_encoder(f"torchscript:{path}")
 
 
-def make_trained_dir(folder: Path, *, dim: int = 8, input_size: tuple[int, int] = (30, 40)) -> Path:
-    """A model folder as vtslam train writes it: model.pt and model.manifest.json."""
-    folder.mkdir(parents=True)
-    model = save_tiny_torchscript(folder / "model.pt", dim=dim)
-    from vtslam_cli.io.artefacts import file_sha256
-
-    manifest = {
-        "artefact": "trained_model", "schema_version": 1, "stage": "train", "config": {}, "inputs": {},
-        "sha256": file_sha256(model), "extra": {
-            "encoder": "trained", "backbone": "efficientnet-lite0", "input_size": list(input_size),
-            "mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225], "dim": dim, "classes": ["CR", "PO"],
-        },
-    }
-    (folder / "model.manifest.json").write_text(json.dumps(manifest))
-    return folder
-
-
-class TestTrained:
-    def test_loads_with_its_input_size(self, tmp_path: Path) -> None:
+class TestTrainedNames:
+    def test_an_unread_trained_model_is_refused(self, tmp_path: Path) -> None:
+        """The registry reads no artefacts: a trained: name comes with its model, read by io.encoder_files."""
         folder = make_trained_dir(tmp_path / "model")
-        encoder = load_encoder(f"trained:{folder}")
-        assert encoder.dim == 8 and encoder.identity.startswith("trained:model@")
-        wide = encoder.preprocess(textured_image(0, (60, 120)))  # 2:1 image, 4:3 model: cropped, not stretched
-        assert wide.shape == (3, 30, 40)
-        out = encoder.forward(np.stack([wide, encoder.preprocess(textured_image(1))]))
-        assert out.shape == (2, 8) and np.allclose(np.linalg.norm(out, axis=1), 1.0, atol=1e-5)
-
-    def test_modified_model_is_refused(self, tmp_path: Path) -> None:
-        folder = make_trained_dir(tmp_path / "model")
-        with open(folder / "model.pt", "ab") as handle:
-            handle.write(b"x")
-        with pytest.raises(InputError, match="checksum"):
+        with pytest.raises(InputError, match=r"io\.encoder_files"):
             load_encoder(f"trained:{folder}")
-
-    def test_dim_must_match(self, tmp_path: Path) -> None:
-        folder = make_trained_dir(tmp_path / "model")
-        manifest = json.loads((folder / "model.manifest.json").read_text())
-        manifest["extra"]["dim"] = 16
-        (folder / "model.manifest.json").write_text(json.dumps(manifest))
-        with pytest.raises(InputError, match="16"):
-            load_encoder(f"trained:{folder}")
-
-    @pytest.mark.parametrize("case", ["empty", "bad-json", "no-extra"])
-    def test_bad_folder(self, tmp_path: Path, case: str) -> None:
-        folder = tmp_path / "model"
-        if case == "empty":
-            folder.mkdir()
-        else:
-            make_trained_dir(folder)
-            text = "{" if case == "bad-json" else json.dumps({"sha256": "0"})
-            (folder / "model.manifest.json").write_text(text)
-        with pytest.raises(InputError, match="trained:"):
-            load_encoder(f"trained:{folder}")
+        with pytest.raises(InputError, match=r"io\.encoder_files"):
+            encoder_identity(f"trained:{folder}")
 
 
 class TestRegistryErrors:

@@ -163,10 +163,11 @@ class TestRefused:
 
 
 def test_trained_dir_is_an_encoder(tmp_path: Path, rooms: dict[str, Path]) -> None:
-    encoders = pytest.importorskip("vtslam_cli.models.encoders", reason="the encoder registry has not landed")
+    from vtslam_cli.io.encoder_files import load_encoder
+
     conf = conf_for(rooms, epochs=2, descriptor_dim=1024)
     result = train_stage.run(conf, [rooms["seq1"]], tmp_path / "m", val=[rooms["seq2"]], test=[rooms["seq3"]])
-    encoder = encoders.load_encoder(f"trained:{result.model_dir}")
+    encoder = load_encoder(f"trained:{result.model_dir}")
     assert encoder.dim == 1024
     import cv2
 

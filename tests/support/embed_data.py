@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from tests.support.datasets import cold_name
+from vtslam_cli.io.artefacts import file_sha256
 
 
 def textured_image(seed: int, size_hw: tuple[int, int] = (48, 64)) -> np.ndarray:
@@ -64,3 +65,18 @@ def save_tiny_torchscript(path: Path, dim: int = 8) -> Path:
     torch.manual_seed(0)
     torch.jit.save(torch.jit.script(Tiny().eval()), str(path))
     return path
+
+
+def make_trained_dir(folder: Path, *, dim: int = 8, input_size: tuple[int, int] = (30, 40)) -> Path:
+    """A model folder as vtslam train writes it: model.pt and model.manifest.json."""
+    folder.mkdir(parents=True)
+    model = save_tiny_torchscript(folder / "model.pt", dim=dim)
+    manifest = {
+        "artefact": "trained_model", "schema_version": 1, "stage": "train", "config": {}, "inputs": {},
+        "sha256": file_sha256(model), "extra": {
+            "encoder": "trained", "backbone": "efficientnet-lite0", "input_size": list(input_size),
+            "mean": [0.485, 0.456, 0.406], "std": [0.229, 0.224, 0.225], "dim": dim, "classes": ["CR", "PO"],
+        },
+    }
+    (folder / "model.manifest.json").write_text(json.dumps(manifest))
+    return folder

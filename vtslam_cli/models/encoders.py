@@ -21,7 +21,9 @@ Names (nothing is downloaded; a missing package or file raises ``ModelUnavailabl
   separates rooms lit by day and by night alike; it knows nothing of layout or texture.
 * ``torchscript:PATH`` — any TorchScript module mapping ImageNet-normalised RGB (B, 3, h, w) to (B, D).
 * ``trained:DIR`` — a model folder written by ``vtslam train`` (``model.pt`` and its manifest, whose
-  ``extra`` gives ``input_size``, ``mean``, ``std`` and ``dim``).
+  ``extra`` gives ``input_size``, ``mean``, ``std`` and ``dim``). The manifest is an artefact: it is read by
+  :mod:`vtslam_cli.io.encoder_files` (the artefact reader's checks, then this registry), which is what the
+  stages call.
 
 Every encoder keeps the image's aspect ratio: the short side is resized to ``short_side_px``
 (``trained:`` models crop to the aspect ratio they were trained at and take their own input size;
@@ -34,7 +36,6 @@ import dataclasses
 import enum
 import functools
 import hashlib
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
@@ -59,6 +60,7 @@ __all__ = [
     "EncoderPreset",
     "Family",
     "ImageEncoder",
+    "TrainedModel",
     "crop_to_aspect",
     "efficientnet_weights_file",
     "encoder_identity",
@@ -331,44 +333,28 @@ def _torchscript_path(name: str) -> Path:
 
 
 @dataclasses.dataclass(frozen=True)
-class _TrainedModel:
+class TrainedModel:
+    """A ``vtslam train`` model folder as its manifest describes it (read by :mod:`vtslam_cli.io.encoder_files`,
+    whose artefact reader checks the manifest and the model's checksum: this layer reads no artefacts)."""
+
     folder: Path
-    model: Path
-    checksum: str
-    input_size: tuple[int, int]
-    mean: list[float]
+    model: Path  # model.pt, TorchScript (B, 3, h, w) → (B, dim)
+    checksum: str  # SHA-256 of model.pt (its manifest's)
+    input_size: tuple[int, int]  # (h, w) the model was trained at
+    mean: list[float]  # RGB normalisation
     std: list[float]
     dim: int
 
 
-def _trained_model(name: str) -> _TrainedModel:
-    folder = Path(name[len(TRAINED_PREFIX) :]).expanduser()
-    model, manifest = folder / "model.pt", folder / "model.manifest.json"
-    if not model.is_file() or not manifest.is_file():
-        raise InputError(f"encoder {name!r}: {folder} holds no model.pt with its manifest "
-                         "(write one with vtslam train)")
-    try:
-        raw = json.loads(manifest.read_text(encoding="utf-8"))
-        extra = raw["extra"]
-        trained = _TrainedModel(
-            folder=folder,
-            model=model,
-            checksum=str(raw["sha256"]),
-            input_size=(int(extra["input_size"][0]), int(extra["input_size"][1])),
-            mean=[float(v) for v in extra["mean"]],
-            std=[float(v) for v in extra["std"]],
-            dim=int(extra["dim"]),
-        )
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as exc:
-        raise InputError(f"encoder {name!r}: unreadable {manifest.name} ({type(exc).__name__}: {exc})") from None
-    if len(trained.mean) != 3 or len(trained.std) != 3 or min(trained.input_size) < 1 or trained.dim < 1:
-        raise InputError(f"encoder {name!r}: {manifest.name} has a malformed input_size, mean, std or dim")
-    if file_checksum(model) != trained.checksum:
-        raise InputError(f"encoder {name!r}: model.pt does not match its manifest's checksum (modified or truncated)")
+def _trained(name: str, trained: TrainedModel | None) -> TrainedModel:
+    """The model a ``trained:DIR`` name was resolved to; refused when the caller did not resolve it."""
+    if trained is None:
+        raise InputError(f"encoder {name!r}: a trained model is loaded through vtslam_cli.io.encoder_files, "
+                         "which reads its manifest")
     return trained
 
 
-def encoder_identity(name: str, **options: Any) -> str:
+def encoder_identity(name: str, *, trained: TrainedModel | None = None, **options: Any) -> str:
     """What :attr:`Encoder.identity` of ``load_encoder(name, **options)`` will be, without building the network.
 
     Name, checksum of the weights file, and the input size: descriptors of two runs compare only
@@ -388,8 +374,8 @@ def encoder_identity(name: str, **options: Any) -> str:
         path = _torchscript_path(name)
         return f"{TORCHSCRIPT_PREFIX}{path.name}@{file_checksum(path)[:12]}:{short_side_px}px"
     if name.startswith(TRAINED_PREFIX):
-        trained = _trained_model(name)
-        return f"{TRAINED_PREFIX}{trained.folder.name}@{trained.checksum[:12]}"
+        model = _trained(name, trained)
+        return f"{TRAINED_PREFIX}{model.folder.name}@{model.checksum[:12]}"
     raise InputError(f"unknown encoder {name!r} (known: {', '.join(encoder_names())})")
 
 
@@ -434,16 +420,18 @@ def _load_torchscript_module(path: Path, name: str) -> Any:
     return module
 
 
-def load_encoder(name: str, **options: Any) -> Encoder:
+def load_encoder(name: str, *, trained: TrainedModel | None = None, **options: Any) -> Encoder:
     """The encoder called ``name`` (see the module docstring for the names).
 
     Args:
         name: registry name, ``torchscript:PATH`` or ``trained:DIR``.
+        trained: the model a ``trained:DIR`` name stands for, as :func:`vtslam_cli.io.encoder_files.read_trained_model`
+            read it (required for those names, unused for the others).
         **options: ``short_side_px`` (int, default 256): the short side, in pixels, images are resized
             to; ``trained:`` models and ``colour-logchroma`` use their own input size and ignore it.
     """
     short_side_px = _short_side(options)
-    identity = encoder_identity(name, short_side_px=short_side_px)
+    identity = encoder_identity(name, trained=trained, short_side_px=short_side_px)
     if name in ENCODERS:
         return _load_preset(name, ENCODERS[name], short_side_px)
     if name == PANORAMA_ENCODER:
@@ -454,13 +442,12 @@ def load_encoder(name: str, **options: Any) -> Encoder:
         network = _torch_network(_load_torchscript_module(_torchscript_path(name), name))
         dim = _probe_dim(network, size_for_short_side((3, 4), short_side_px), name)
         return ImageEncoder(identity, dim, network, short_side_px=short_side_px)
-    trained = _trained_model(name)
-    network = _torch_network(_load_torchscript_module(trained.model, name))
-    probed = _probe_dim(network, trained.input_size, name)
-    if probed != trained.dim:
-        raise InputError(f"encoder {name!r}: model.pt gives {probed}-d vectors, its manifest says {trained.dim}")
-    return ImageEncoder(identity, trained.dim, network, input_size=trained.input_size, mean=trained.mean,
-                        std=trained.std)
+    model = _trained(name, trained)
+    network = _torch_network(_load_torchscript_module(model.model, name))
+    probed = _probe_dim(network, model.input_size, name)
+    if probed != model.dim:
+        raise InputError(f"encoder {name!r}: model.pt gives {probed}-d vectors, its manifest says {model.dim}")
+    return ImageEncoder(identity, model.dim, network, input_size=model.input_size, mean=model.mean, std=model.std)
 
 
 def torch_backbone(name: str) -> Any:

@@ -26,11 +26,12 @@ from vtslam_cli.core.result import Result, Section, stage_title
 from vtslam_cli.errors import InputError, ShapeError
 from vtslam_cli.io.artefacts import check_lineage, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.descriptors import ChunkStore, write_descriptors
+from vtslam_cli.io.encoder_files import encoder_identity, load_encoder
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import DESCRIPTORS, FRAMES
-from vtslam_cli.models.encoders import Encoder, encoder_identity, load_encoder, size_for_short_side
+from vtslam_cli.models.encoders import Encoder, size_for_short_side
 
 __all__ = [
     "PARTIAL_DIR",

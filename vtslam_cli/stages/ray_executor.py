@@ -62,7 +62,7 @@ class EmbedActor:
     """
 
     def __init__(self, encoder: str, short_side_px: int, threads: int, decode_workers: int) -> None:
-        from vtslam_cli.models.encoders import load_encoder
+        from vtslam_cli.io.encoder_files import load_encoder
 
         prepare_worker(threads)
         self.encoder = load_encoder(encoder, short_side_px=short_side_px)

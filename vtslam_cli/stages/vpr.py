@@ -19,10 +19,11 @@ from vtslam_cli.core.evaluation.vpr import VprConfig, VprMetrics, fit_whitening,
 from vtslam_cli.core.memory import vpr_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.result import Result, Section
+from vtslam_cli.io.encoder_files import load_encoder
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.vpr_dataset import read_vpr_dataset
-from vtslam_cli.models.encoders import Encoder, load_encoder, size_for_short_side
+from vtslam_cli.models.encoders import Encoder, size_for_short_side
 from vtslam_cli.stages.embed import encode_images
 
 __all__ = ["VPR_BENCH_CORRIDOR", "VprReport", "evaluate"]
