@@ -51,27 +51,28 @@ class GuardStep:
     reason: str  # "odometry": the input's own factors disagreed (χ²); "apart": the tie's members stayed apart (m)
 
 
+def _factor_errors(factors: Sequence[_Between], poses: np.ndarray) -> np.ndarray:
+    """Error (F, 3) of each between factor at ``poses`` (V, 3): relative pose less measurement, angle wrapped."""
+    i = np.array([f.i for f in factors], dtype=np.int64)
+    j = np.array([f.j for f in factors], dtype=np.int64)
+    error = relative(poses[i], poses[j]) - np.array([f.measured for f in factors], dtype=float).reshape(-1, 3)
+    error[:, 2] = wrap_angle(error[:, 2])
+    return error
+
+
 def whitened_squares(factors: Sequence[_Between], poses: np.ndarray) -> np.ndarray:
     """Squared whitened residual (F,) of each between factor at ``poses`` (V, 3)."""
     if not factors:
         return np.zeros(0)
-    i = np.array([f.i for f in factors], dtype=np.int64)
-    j = np.array([f.j for f in factors], dtype=np.int64)
-    measured = np.array([f.measured for f in factors], dtype=float).reshape(-1, 3)
     sigma = np.array([[f.sigma_xy_m, f.sigma_xy_m, f.sigma_theta_rad] for f in factors], dtype=float)
-    error = relative(poses[i], poses[j]) - measured
-    error[:, 2] = wrap_angle(error[:, 2])
-    return np.sum((error / sigma) ** 2, axis=1)
+    return np.sum((_factor_errors(factors, poses) / sigma) ** 2, axis=1)
 
 
 def translation_residuals(factors: Sequence[_Between], poses: np.ndarray) -> np.ndarray:
     """Translation residual (F,) in metres of each between factor at ``poses`` (V, 3)."""
     if not factors:
         return np.zeros(0)
-    i = np.array([f.i for f in factors], dtype=np.int64)
-    j = np.array([f.j for f in factors], dtype=np.int64)
-    measured = np.array([f.measured for f in factors], dtype=float).reshape(-1, 3)
-    return np.linalg.norm(relative(poses[i], poses[j])[:, :2] - measured[:, :2], axis=1)
+    return np.linalg.norm(_factor_errors(factors, poses)[:, :2], axis=1)
 
 
 def _disagreeing(own: Sequence[Sequence[_Between]], ties: Sequence[PlaceTie], reference: np.ndarray,
