@@ -172,15 +172,17 @@ def _combine(framed: JobResult, embedded: JobResult | None, rest: JobResult) -> 
 
 
 @contextlib.contextmanager
-def _environment(environment: Mapping[str, str]) -> Iterator[None]:
-    """``os.environ`` as ``environment`` inside the block (what processes started there inherit), then as before."""
-    saved = dict(os.environ)
-    os.environ.update(environment)
+def _environment_variable(name: str, value: str) -> Iterator[None]:
+    """``os.environ[name]`` is ``value`` inside the block (what processes started there inherit), then as before."""
+    before = os.environ.get(name)
+    os.environ[name] = value
     try:
         yield
     finally:
-        os.environ.clear()
-        os.environ.update(saved)
+        if before is None:
+            del os.environ[name]
+        else:
+            os.environ[name] = before
 
 
 @dataclasses.dataclass
@@ -199,13 +201,15 @@ class RayExecutor:
         # and unmaps every activation and embeds 2.2x slower (vtslam_cli.allocator). glibc reads the setting
         # when a process starts: a local cluster's processes inherit it from here; a running cluster's
         # workers get it through the job's runtime environment.
-        environment = with_single_arena(os.environ)
+        tunables = with_single_arena(os.environ)["GLIBC_TUNABLES"]
+        inherited: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
         if self.address is None:
             options.update(num_cpus=self.workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES)
+            inherited = _environment_variable("GLIBC_TUNABLES", tunables)
         else:
-            options["runtime_env"] = {"env_vars": {"GLIBC_TUNABLES": environment["GLIBC_TUNABLES"]}}
+            options["runtime_env"] = {"env_vars": {"GLIBC_TUNABLES": tunables}}
         try:
-            with _environment(environment) if self.address is None else contextlib.nullcontext():
+            with inherited:
                 ray.init(address=self.address, **options)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise InputError(f"cannot reach the Ray cluster at {self.address}: {str(exc).splitlines()[0]}") from None
