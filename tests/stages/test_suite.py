@@ -8,12 +8,16 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from tests.support.helpers import run_cli
 from tests.support.html_page import Page, assert_self_contained
 from vtslam_cli.errors import InputError
+from vtslam_cli.io.descriptors import read_descriptors
+from vtslam_cli.io.frames_table import read_frames
+from vtslam_cli.stages import embed as embed_stage
 from vtslam_cli.stages import suite
 
 REPO = Path(__file__).resolve().parents[2]
@@ -159,12 +163,39 @@ def test_a_suite_interrupted_in_its_second_run_resumes_where_it_stopped(
         suite.run(spec, report, step_progress=stop_in_segment)
     second = report / "runs" / "office-cloudy-forward-protocol-18"
     assert (second / "descriptors.npz").is_file() and not (second / ".suite-done.json").exists()
-    assert "simulate" in steps  # the second draw was rendered (its odometry differs)
+    assert "simulate" in steps  # the second draw's odometry was redrawn (its images are the first draw's)
     resumed = suite.run(spec, report)
     assert resumed.ran == 1  # only the interrupted run; the first draw was reused
     payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
     assert [r["seed"] for r in payload["runs"]] == [17, 18]
     assert payload["recordings"]["office cloudy forward"]["map.nodes"]["n"] == 2
+
+
+def test_levels_and_draws_share_one_render_and_its_descriptors(
+    suite_report: tuple[Path, Path], sim_office: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec_path, done = suite_report
+    cache, report = tmp_path / "cache", tmp_path / "report"
+    shutil.copytree(suite.load_spec(spec_path).cache_dir(done), cache)
+    shutil.copytree(done, report)  # protocol, draw 17 is complete, as in the fixture
+    spec = suite.load_spec(_write_spec(tmp_path / "spec", sim_office, draws=[17, 18],
+                                       odometry_noise=["protocol", "realistic"], cache=str(cache)))
+
+    def no_encoder(*_: object, **__: object) -> None:
+        raise AssertionError("the rendered images were encoded again")
+
+    monkeypatch.setattr(embed_stage, "load_encoder", no_encoder)
+    assert suite.run(spec, report).ran == 3
+    assert len(list((cache / "renders").iterdir())) == 1
+    runs = [report / "runs" / f"office-cloudy-forward-{level}-{seed}"
+            for seed in (17, 18) for level in ("protocol", "realistic")]
+    first, first_frames = read_descriptors(runs[0]), read_frames(runs[0])[0]
+    for run in runs[1:]:
+        found, frames = read_descriptors(run), read_frames(run)[0]
+        assert np.array_equal(found.descriptors, first.descriptors) and np.array_equal(found.frame, first.frame)
+        assert [Path(p).name for p in frames.image_path] == [Path(p).name for p in first_frames.image_path]
+        assert Path(frames.image_path[0]).parent.parent.parent == cache / "renders"
+        assert not np.allclose(frames.pose_odom, first_frames.pose_odom)  # each run has its own odometry
 
 
 def test_the_cache_folder_comes_from_the_spec_then_the_environment(

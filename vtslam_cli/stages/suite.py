@@ -4,8 +4,9 @@ A suite spec (YAML, see ``configs/suites/``) lists COLD trajectories to render (
 as they are), the conditions, cameras (``forward``, or ``panoramic`` = the ``panoramic`` preset), odometry
 noise levels and draws (the odometry seed) to combine, and the configuration to apply. For each
 combination the suite renders the sequence unless the cache holds it (keyed by the trajectory files'
-hashes and the resolved ``simulate`` section, so a render is reused by every later run and report),
-runs the pipeline (``stages.pipeline``), evaluates segments, map and queries, and writes
+hashes and the resolved ``simulate`` section less its odometry keys, so a render is reused by every later
+run and report, and every level and draw redraws only its odometry), embeds it unless the cache keeps the
+render's descriptors (:class:`~vtslam_cli.stages.descriptor_cache.DescriptorCache`), runs the pipeline (``stages.pipeline``), evaluates segments, map and queries, and writes
 ``RUN/evaluation.json`` plus a completion marker; a rerun skips completed runs, so an interrupted suite
 resumes where it stopped. ``REPORT/suite.json`` holds every figure per run, and mean and worst per
 recording (over draws) and per group (over recordings, conditions and draws).
@@ -49,6 +50,7 @@ from vtslam_cli.stages import evaluate_map, pipeline
 from vtslam_cli.stages import segment as segment_stage
 from vtslam_cli.stages import simulate as simulate_stage
 from vtslam_cli.stages import vpr as vpr_stage
+from vtslam_cli.stages.descriptor_cache import DescriptorCache
 from vtslam_cli.stages.query import QueryEngine, load_semantic_map
 
 __all__ = [
@@ -349,8 +351,12 @@ def _tree_hashes(folder: Path) -> dict[str, str]:
 
 
 def render_key(plan: RunPlan, trajectory_hashes: Mapping[str, str]) -> str:
-    """The cache key of a run's render: the trajectory's files and the simulate section (workers aside)."""
-    simulate = {k: v for k, v in plan.config["simulate"].items() if k != "workers"}
+    """The cache key of a run's render: the trajectory's files and the simulate section, workers and the
+    odometry keys aside. A render's images do not depend on its odometry, so every level and draw of one
+    recording, condition and camera shares one render (``simulate`` redraws its ``odom.tdf`` for each run,
+    in place) and one set of descriptors (:class:`~vtslam_cli.stages.descriptor_cache.DescriptorCache`)."""
+    ignored = {"workers", *simulate_stage.ODOMETRY_KEYS}
+    simulate = {k: v for k, v in plan.config["simulate"].items() if k not in ignored}
     return _digest({"trajectory": dict(trajectory_hashes), "simulate": simulate, "format": _FORMAT})
 
 
@@ -467,11 +473,15 @@ def run(
         seconds = None
         if evaluation is None:
             t0 = time.perf_counter()
-            dataset = plan.recording.path
+            dataset, kept = plan.recording.path, None
             if plan.recording.rendered:
                 with nullcontext(no_progress) if step_progress is None else step_progress("simulate") as bar:
                     dataset = _render(plan, cache, hashes[plan.recording.name], bar)
-            pipeline.run(plan.config, dataset, run_dir, progress=step_progress)
+                kept = DescriptorCache.of_render(cache, source, section(plan.config, "embed", EmbedConfig))
+            pipeline.run(plan.config, dataset, run_dir, progress=step_progress,
+                         embed_source=None if kept is None else kept.source())
+            if kept is not None:
+                kept.keep(run_dir)
             evaluation = _evaluate_run(plan, spec, run_dir)
             seconds = time.perf_counter() - t0
             write_json(run_dir / EVALUATION_FILE, evaluation)
