@@ -233,7 +233,7 @@ def test_index_links_one_report_per_run_holding_every_figure_and_table(
         assert_self_contained(page)
 
 
-@pytest.mark.parametrize("name", ["part-a", "part-a-cloudy", "ci"])
+@pytest.mark.parametrize("name", ["part-a", "part-a-cloudy", "part-a-levels", "ci"])
 def test_the_shipped_specs_load(name: str, cold_dir: Path) -> None:
     spec = suite.load_spec(REPO / "configs" / "suites" / f"{name}.yaml")
     assert spec.name == name and suite.plan_runs(spec)
