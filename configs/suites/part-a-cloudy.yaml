@@ -1,5 +1,6 @@
 # A third of part-a.yaml for a loaded 2-core machine: the 4 part-A routes, cloudy, forward camera,
-# the same 3 odometry draws (12 runs; 10-20 min each on the loaded VM). The runs are the same as part-a.yaml's
+# the same 3 odometry draws (12 runs: 4 renders with their embedding, about 70 s each on a 2-core VM, and
+# 8 runs on those renders' images and descriptors, a few seconds each). The runs are the same as part-a.yaml's
 # cloudy forward runs, so the figures match that cell of the full suite.
 #   make eval SUITE=part-a-cloudy
 name: part-a-cloudy

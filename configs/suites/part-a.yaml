@@ -1,6 +1,7 @@
 # The part-A suite: the numbers the issues quote. 4 COLD part-A routes (Freiburg and Saarbrücken, seq1-2)
 # rendered under 3 lighting conditions = the 12 part-A recordings, each with the forward and the
-# panoramic camera and 3 independent odometry draws (72 runs). `make eval` runs it:
+# panoramic camera and 3 independent odometry draws (72 runs: 24 renders with their embedding, about 70 s each on
+# a 2-core VM, and 48 runs on their images and descriptors, 2 s each; 32 min in all). `make eval` runs it:
 #   vtslam evaluate suite configs/suites/part-a.yaml -o eval/part-a
 # Paths are relative to this file; data_root is ../shared/data/cold of the repository.
 name: part-a
