@@ -43,18 +43,18 @@ graph:
   # Largest heading difference (rad) between two compared frames: π = any, a panorama sees all round.
   evidence_max_dtheta_rad: 3.14159
   # Frames (odd) in the sequence similarity of two evidence frames, every sequence_stride_frames (2):
-  # 3 frames, not the default 11. A panorama sees a place from wherever the robot crosses it, but a long
+  # 5 frames, not the default 11. A panorama sees a place from wherever the robot crosses it, but a long
   # sequence also asks that both visits drove the same way at the same speed: most true revisits 0.03-0.4 m
   # apart matched frame to frame at cosine 0.95-0.98 while their 11-frame similarity stayed below 0.92.
-  # On the 12 part-A recordings x 3 realistic draws (tuned on 3 cloudy ones; the other 9 figures in
-  # brackets), 11 frames at 0.92 -> 3 at 0.95: closure recall 0.29 -> 0.42 (0.29 -> 0.43), precision
-  # 1.00 both, optimised/raw node ATE mean 0.58 -> 0.47 (0.66 -> 0.50) and worst 2.68 -> 1.30, nodes
-  # per room instance 2.63 -> 2.36, edge paths through walls 0.125 -> 0.103, query R@1 0.95 -> 0.94.
-  sequence_frames: 3
+  # On the 12 part-A recordings x 3 realistic draws (tuned on 3 cloudy ones; the other 9 in brackets),
+  # 11 frames at 0.92 -> 5 at 0.94: closure recall 0.29 -> 0.41 (0.29 -> 0.41), precision 1.00 both,
+  # optimised/raw node ATE mean 0.58 -> 0.46 (0.66 -> 0.47) and worst 2.68 -> 1.39, nodes per room
+  # instance 2.63 -> 2.38, edge paths through walls 0.125 -> 0.096, query R@1 0.95 -> 0.94. 3 frames at
+  # 0.95 did as well there but missed the one closure of the small 256x80 office (similarity 0.944).
+  sequence_frames: 5
   # Least sequence similarity for a closure: the rotation-invariant descriptors of different places
-  # are more alike than the perspective ones; 0.95 over 3 frames kept every closure true (0.955 kept
-  # fewer true ones; 5 frames at 0.94 did about as well).
-  frame_min_similarity: 0.95
+  # are more alike than the perspective ones; 0.94 over 5 frames kept every closure true.
+  frame_min_similarity: 0.94
   # The loop factor's heading from the two panoramas (visual compass), whatever the encoder.
   loop_heading: panorama
   # Refuse a closure whose two panoramas line up worse than this at the compass's turn (not one spot).
