@@ -6,8 +6,9 @@ noise levels and draws (the odometry seed) to combine, and the configuration to 
 combination the suite renders the sequence unless the cache holds it (keyed by the trajectory files'
 hashes and the resolved ``simulate`` section less its odometry keys, so a render is reused by every later
 run and report, and every level and draw redraws only its odometry), embeds it unless the cache keeps the
-render's descriptors (:class:`~vtslam_cli.stages.descriptor_cache.DescriptorCache`), runs the pipeline (``stages.pipeline``), evaluates segments, map and queries, and writes
-``RUN/evaluation.json`` plus a completion marker; a rerun skips completed runs, so an interrupted suite
+render's descriptors (:class:`~vtslam_cli.stages.descriptor_cache.DescriptorCache`), runs the pipeline
+(``stages.pipeline``), evaluates segments, map and queries, and writes ``RUN/evaluation.json`` plus a
+completion marker; a rerun skips completed runs, so an interrupted suite
 resumes where it stopped. ``REPORT/suite.json`` holds every figure per run, and mean and worst per
 recording (over draws) and per group (over recordings, conditions and draws).
 """
