@@ -95,6 +95,12 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def json_sha256(payload: object) -> str:
+    """Hex SHA-256 of ``payload`` as canonical JSON (sorted keys; what JSON cannot hold, as ``str``): the one
+    content key of configurations and cache entries."""
+    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def _make_folder(folder: Path) -> None:
     """Create ``folder`` (and its parents), or raise the one-line error of why it cannot be."""
     try:

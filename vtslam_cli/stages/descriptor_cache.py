@@ -12,8 +12,6 @@ written: the same rows, the same manifests.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,7 +20,7 @@ import numpy as np
 
 from vtslam_cli.core.appearance.embed import EmbedConfig
 from vtslam_cli.errors import ArtefactError
-from vtslam_cli.io.artefacts import is_fresh, read_arrays, write_arrays
+from vtslam_cli.io.artefacts import is_fresh, json_sha256, read_arrays, write_arrays
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.encoder_files import encoder_identity
 from vtslam_cli.io.frames_table import read_frames
@@ -46,8 +44,7 @@ class DescriptorCache:
     def of_render(cls, cache_dir: Path, render_key: str, embed: EmbedConfig) -> DescriptorCache:
         """The cache entry of the render keyed ``render_key`` under the ``embed`` section's encoder."""
         config = {"render": render_key, "encoder": encoder_identity(embed.encoder, short_side_px=embed.short_side_px)}
-        digest = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
-        return cls(Path(cache_dir) / "descriptors" / f"{digest}.npz", config)
+        return cls(Path(cache_dir) / "descriptors" / f"{json_sha256(config)[:16]}.npz", config)
 
     def _fresh(self) -> bool:
         return is_fresh(self.path, self.config, {}, _SCHEMA_VERSION)

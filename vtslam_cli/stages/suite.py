@@ -16,7 +16,6 @@ recording (over draws) and per group (over recordings, conditions and draws).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -44,7 +43,7 @@ from vtslam_cli.core.semantics.config import QueryConfig
 from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.simulation import SimulateConfig
 from vtslam_cli.errors import InputError
-from vtslam_cli.io.artefacts import atomic_path, file_sha256, write_json
+from vtslam_cli.io.artefacts import atomic_path, file_sha256, json_sha256, write_json
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
 from vtslam_cli.stages import evaluate_map, pipeline
@@ -303,7 +302,7 @@ def load_spec(path: Path) -> SuiteSpec:
         "set": list(overrides), "queries": None if queries is None else Path(queries).name,
         "vpr": [p.name for p in vpr], "segments_tolerance": tolerance,
     }
-    spec_id = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
+    spec_id = json_sha256(identity)[:16]
     cache = data.get("cache")
     spec = SuiteSpec(path=path, name=name, recordings=recordings, conditions=conditions, cameras=cameras,
                      odometry_noise=levels, draws=draws, config=config, overrides=overrides, queries=queries,
@@ -342,10 +341,6 @@ def plan_runs(spec: SuiteSpec) -> list[RunPlan]:
     return plans
 
 
-def _digest(payload: object) -> str:
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
-
-
 def _tree_hashes(folder: Path) -> dict[str, str]:
     """SHA-256 of every file under ``folder`` (a COLD trajectory folder is small: lists and a floor plan)."""
     return {p.relative_to(folder).as_posix(): file_sha256(p) for p in sorted(folder.rglob("*")) if p.is_file()}
@@ -358,7 +353,7 @@ def render_key(plan: RunPlan, trajectory_hashes: Mapping[str, str]) -> str:
     in place) and one set of descriptors (:class:`~vtslam_cli.stages.descriptor_cache.DescriptorCache`)."""
     ignored = {"workers", *simulate_stage.ODOMETRY_KEYS}
     simulate = {k: v for k, v in plan.config["simulate"].items() if k not in ignored}
-    return _digest({"trajectory": dict(trajectory_hashes), "simulate": simulate, "format": _FORMAT})
+    return json_sha256({"trajectory": dict(trajectory_hashes), "simulate": simulate, "format": _FORMAT})
 
 
 def _render(plan: RunPlan, cache: Path, hashes: Mapping[str, str], progress: ProgressFn) -> Path:
@@ -393,7 +388,7 @@ def _figures(evaluation: Mapping[str, Any]) -> dict[str, float | None]:
 
 def _run_key(plan: RunPlan, spec: SuiteSpec, source: str) -> str:
     """What a run's results depend on: its source, its whole configuration and the query file."""
-    return _digest({"source": source, "config": plan.config, "format": _FORMAT, "k": spec.segments_tolerance,
+    return json_sha256({"source": source, "config": plan.config, "format": _FORMAT, "k": spec.segments_tolerance,
                     "queries": None if spec.queries is None else file_sha256(spec.queries)})
 
 
@@ -423,7 +418,7 @@ def _vpr(spec: SuiteSpec, report_dir: Path, progress: ProgressFn) -> dict[str, d
         for camera in spec.cameras:
             config = _run_config(spec, camera, None, spec.odometry_noise[0], spec.draws[0])
             embed_conf, vpr_conf = section(config, "embed", EmbedConfig), section(config, "vpr", VprConfig)
-            key = _digest({"embed": config["embed"], "vpr": config["vpr"], "set": _tree_hashes(dataset)})
+            key = json_sha256({"embed": config["embed"], "vpr": config["vpr"], "set": _tree_hashes(dataset)})
             path = report_dir / "vpr" / f"{dataset.name}-{camera}.json"
             cached: dict[str, Any] | None = None
             if path.is_file():

@@ -12,8 +12,6 @@ last, so an interrupted run leaves no model that looks finished.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import os
 import re
@@ -43,6 +41,7 @@ from vtslam_cli.errors import InputError
 from vtslam_cli.io.artefacts import (
     atomic_path,
     is_fresh,
+    json_sha256,
     locks_output,
     read_arrays,
     read_manifest,
@@ -146,7 +145,7 @@ def feature_cache_path(cache_dir: Path, sequence: str, config: dict[str, Any]) -
 
     Characters of the sequence name other than letters, digits, ``-`` and ``_`` become ``_``.
     """
-    key = hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:12]
+    key = json_sha256(config)[:12]
     return Path(cache_dir) / f"{re.sub(r'[^A-Za-z0-9_-]', '_', sequence)}-{key}.npz"
 
 
