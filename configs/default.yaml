@@ -153,13 +153,25 @@ graph:
   pair_tolerance: 0.0
   pair_search_m: 3.0
   # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
-  # forward camera sees a place again), panorama (measured from the two 360° images, visual compass) or
-  # auto (panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano).
+  # forward camera sees a place again), panorama (measured from the two 360° images, visual compass), views
+  # (heading and offset measured from two perspective images: essential matrix, scaled by the camera's height
+  # above the floor) or auto (panorama when the simulator recorded projection panoramic or the encoder is
+  # efficientnet-lite0-pano).
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
   # 0.37-0.92, matched look-alike pairs 2-3.4 m apart 0.26-0.35.
   min_compass_agreement: 0.36
+  # Views only: a closure is refused unless at least this many ORB matches of its two images agree with
+  # their essential matrix (they see one scene).
+  min_view_inliers: 50
+  # Views only: the best-scored candidates that look alike, at most this many, are checked in turn; the
+  # first whose views agree closes the loop (the views, not a margin over rivals, tell look-alikes apart).
+  view_candidates: 3
+  # Views only: the perspective camera's horizontal field of view (deg) and height above the floor (m),
+  # where the recording does not say (a simulated recording records its own camera).
+  camera_hfov_deg: 68.9
+  camera_height_m: 1.1
   # Odometry self-calibration: with at least calibration_min_loops accepted closures, the wheel-base
   # (relative turn) and curvature (rad/m) errors that best put the closures' matched frames at one spot are
   # fitted (prior sd calibration_prior around 0), and the map is rebuilt from the corrected odometry

@@ -120,12 +120,16 @@ def decisions_to_table(decisions: list[Decision]) -> pa.Table:
         "candidate_score": pa.array([list(d.candidate_score) for d in decisions], floats),
         "frame_new": pa.array([d.frame_new if d.frame_new >= 0 else None for d in decisions], pa.int64()),
         "frame_old": pa.array([d.frame_old if d.frame_old >= 0 else None for d in decisions], pa.int64()),
+        **{f"loop_{axis}": pa.array([d.loop_offset[i] for d in decisions], pa.float64())
+           for i, axis in enumerate(("x_m", "y_m", "theta_rad"))},
     })
 
 
 def decisions_from_table(table: pa.Table) -> list[Decision]:
-    """Inverse of :func:`decisions_to_table`."""
+    """Inverse of :func:`decisions_to_table`; a table written before loops were measured from views (no
+    ``loop_*`` columns) took every loop's frames from one spot."""
     rows = table.to_pylist()
+    offset_keys = ("loop_x_m", "loop_y_m", "loop_theta_rad")
     return [
         Decision(
             segment=int(r["segment"]), node=int(r["node"]), candidates=tuple(int(c) for c in r["candidates"] or ()),
@@ -138,6 +142,7 @@ def decisions_from_table(table: pa.Table) -> list[Decision]:
             candidate_score=tuple(float(v) for v in r["candidate_score"] or ()),
             frame_new=-1 if r["frame_new"] is None else int(r["frame_new"]),
             frame_old=-1 if r["frame_old"] is None else int(r["frame_old"]),
+            loop_offset=tuple(float(r.get(k) or 0.0) for k in offset_keys),  # type: ignore[arg-type]
         )
         for r in rows
     ]

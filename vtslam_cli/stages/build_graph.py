@@ -9,7 +9,10 @@ explain``) :mod:`vtslam_cli.stages.explain`.
 With 360° panoramas (``graph.loop_heading``: ``auto`` finds them in the simulator's manifest or the
 encoder's name) the builder asks the heading difference of each pair of frames a loop factor ties; the
 stage answers from the two images by the visual compass (:mod:`vtslam_cli.core.mapping.panorama`), reading
-only the frames asked (a few dozen per run) and each once.
+only the frames asked (a few dozen per run) and each once. With ``graph.loop_heading: views`` (perspective
+images) it answers where the newer frame's camera stood seen from the older one's, from the two views'
+geometry scaled by the camera's height (:mod:`vtslam_cli.core.mapping.view_pose`): the camera is the one the
+simulator recorded, else ``graph.camera_hfov_deg`` and ``graph.camera_height_m`` at the images' size.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from vtslam_cli.core.frames import Frames
@@ -27,6 +31,13 @@ from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
+from vtslam_cli.core.mapping.view_pose import (
+    PinholeCamera,
+    ViewFeatures,
+    ViewPose,
+    relative_view_pose,
+    view_features,
+)
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.result import Result, Section, stage_title
@@ -102,6 +113,8 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
+#: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
+_VIEW_KEYS = ("min_view_inliers", "view_candidates", "camera_hfov_deg", "camera_height_m")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
@@ -110,24 +123,82 @@ def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -
     The simulator records its projection (``groundtruth/frames.parquet``'s manifest); a recording it
     did not write is taken as panoramic when it was embedded with the panorama encoder.
     """
-    root = frames_manifest.extra.get("dataset_root")
-    if root and (Path(root) / GROUNDTRUTH).is_file():
-        try:
-            simulated = read_manifest(Path(root) / GROUNDTRUTH)
-        except ArtefactError:
-            simulated = None
-        if simulated is not None and simulated.stage == "simulate":
-            return simulated.config.get("projection") == "panoramic"
+    simulated = simulated_config(frames_manifest)
+    if simulated is not None:
+        return simulated.get("projection") == "panoramic"
     return desc_manifest.extra.get("encoder_name") == PANORAMA_ENCODER
+
+
+def simulated_config(frames_manifest: Manifest) -> dict[str, Any] | None:
+    """The ``simulate`` configuration a recording was rendered with, None for a recording it did not write."""
+    root = frames_manifest.extra.get("dataset_root")
+    if not root or not (Path(root) / GROUNDTRUTH).is_file():
+        return None
+    try:
+        simulated = read_manifest(Path(root) / GROUNDTRUTH)
+    except ArtefactError:
+        return None
+    return dict(simulated.config) if simulated.stage == "simulate" else None
 
 
 def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) -> LoopHeading:
     """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings."""
     if heading is LoopHeading.AUTO:
         return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
-    if heading is LoopHeading.PANORAMA and not frames.has_images:
-        raise InputError("graph.loop_heading panorama needs the recording's images (the frames table has none)")
+    if heading in (LoopHeading.PANORAMA, LoopHeading.VIEWS) and not frames.has_images:
+        raise InputError(f"graph.loop_heading {heading.value} needs the recording's images (the frames table has "
+                         "none)")
+    if heading is LoopHeading.VIEWS and panoramic:
+        raise InputError("graph.loop_heading views needs perspective images; this recording's are 360° panoramas "
+                         "(use panorama)")
     return heading
+
+
+def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfig) -> PinholeCamera:
+    """The perspective camera of a recording: the simulator's, else ``conf``'s at the first image's size."""
+    sim = simulated_config(frames_manifest)
+    if sim is not None:
+        return PinholeCamera(int(sim["width"]), int(sim["height"]), float(sim["hfov_deg"]),
+                             float(sim["camera_height_m"]))
+    first = next(p for p in frames.image_path if p)
+    height, width = read_image_bgr(first).shape[:2]
+    return PinholeCamera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
+
+
+def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
+    """The configuration a map's manifest records: the keys its build read, with the sources resolved.
+
+    Manifests of forward-camera maps stay as they were before panoramas and views were measured.
+    """
+    config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
+    if heading is LoopHeading.ODOMETRY:
+        for key in _PANORAMA_KEYS:
+            config.pop(key)
+    elif heading is LoopHeading.VIEWS:
+        config.pop("min_compass_agreement")
+    if heading is not LoopHeading.VIEWS:
+        for key in _VIEW_KEYS:
+            config.pop(key)
+    return config
+
+
+def image_view_pose(image_path: list[str | None], camera: PinholeCamera
+                    ) -> Callable[[int, int], ViewPose | None]:
+    """``view_pose(a, b)``: where frame ``a``'s camera stood seen from frame ``b``'s, from the two images
+    (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`).
+
+    Each image is read once, when first asked, and kept as its ORB features (at most 1,500 × 48 bytes).
+    """
+
+    @functools.cache
+    def features(frame: int) -> ViewFeatures:
+        gray = cv2.cvtColor(read_image_bgr(image_path[frame]), cv2.COLOR_BGR2GRAY)  # type: ignore[arg-type]
+        return view_features(gray)
+
+    def view_pose(a: int, b: int) -> ViewPose | None:
+        return relative_view_pose(features(b), features(a), camera)
+
+    return view_pose
 
 
 def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[float, float]]:
@@ -171,10 +242,10 @@ def run(
         conf = dataclasses.replace(conf, odometry_alpha=fit_motion_alpha(frames.pose_odom, frames.odom_variance)
                                    or conf.odometry_alpha)
     heading = resolve_loop_heading(conf.loop_heading, frames, recording_is_panoramic(frames_manifest, desc_manifest))
-    config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
-    if heading is LoopHeading.ODOMETRY:  # manifests of forward-camera maps stay as they were
-        for key in _PANORAMA_KEYS:
-            config.pop(key)
+    camera = recording_camera(frames_manifest, frames, conf) if heading is LoopHeading.VIEWS else None
+    if camera is not None:  # the camera the offsets were measured with, wherever it came from
+        conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m)
+    config = manifest_config(conf, pose_frame, heading)
     inputs = {FRAMES.name: frames_manifest.sha256, DESCRIPTORS.name: desc_manifest.sha256,
               SEGMENTS.name: segments_manifest.sha256}
     if not overwrite and graph_is_fresh(out_dir, config, inputs):
@@ -195,6 +266,7 @@ def run(
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence,
             compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
+            view_pose=None if camera is None else image_view_pose(frames.image_path, camera),
         )
     except ValueError as exc:
         raise ArtefactError(f"{SEGMENTS.path(run_dir)} does not fit the frames table: {exc}") from None

@@ -32,7 +32,7 @@ def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
         if d[b - len(gt) // 2] < 0.05 and abs(np.angle(np.exp(1j * (gt[b, 2] - gt[a, 2])))) < 0.1:
             pairs.append((b, int(a)))
     assert len(pairs) >= 5
-    fit = fit_calibration(biased, np.array(pairs), np.zeros(len(pairs)), (0.05, 0.02), 0.3, 0.15)
+    fit = fit_calibration(biased, np.array(pairs), np.zeros((len(pairs), 3)), (0.05, 0.02), 0.3, 0.15)
     fixed = apply_calibration(biased, fit)
     err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
     assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()

@@ -8,11 +8,12 @@ the recording has it). A
 segment revisits an earlier segment when any of their frames do.
 
 Loop-closure truth judges what the loop factor asserts: it ties the closure's matched keyframes
-(``frame_new`` of segment s, ``frame_old`` of node n) as if taken from one spot, so a closure is
-correct when that pair lies where one place is: both frames in the same room instance within
-``revisit_radius_m`` of each other — however little the robot drove between them (a re-observation
-of the place just left is a correct closure). Without room labels, ``frame_old`` must be among
-``frame_new``'s revisits (``revisits.parquet``). An aligned map's fusions record the
+(``frame_new`` of segment s, ``frame_old`` of node n) as if taken from one spot, or (perspective views,
+``Decision.loop_offset``) with ``frame_new`` where the two views placed it, so a closure is correct
+when that pair lies where one place is: both frames in the same room instance, ``frame_new`` within
+``revisit_radius_m`` of where the closure puts it (of ``frame_old``, for one spot) — however little the
+robot drove between them (a re-observation of the place just left is a correct closure). Without room
+labels, ``frame_old`` must be among ``frame_new``'s revisits (``revisits.parquet``). An aligned map's fusions record the
 representatives of both nodes' first visits, the poses their factor ties; a closure that records no
 matched pair (an aligned map of an older vtslam) is judged at segment level. Recall is over the
 segments that revisit some older segment (after travel: it went away and came back); one counts as
@@ -50,7 +51,7 @@ from scipy.spatial import cKDTree
 
 from vtslam_cli.core.evaluation.map_summary import map_result
 from vtslam_cli.core.floorplan import OCCUPIED, Floorplan, points_in_polygon
-from vtslam_cli.core.geometry import fit_se2_svd, transform_points, wrap_angle
+from vtslam_cli.core.geometry import fit_se2_svd, relative, transform_points, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.result import Result
 from vtslam_cli.errors import ShapeError
@@ -305,12 +306,26 @@ class _JudgedClosures:
     pair_dist_m: list[float]  # ground-truth distance between the frames of each pair
 
 
-def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitTruth, gt_xy_frames: np.ndarray,
+def _placement_error_m(gt_old: np.ndarray, gt_new: np.ndarray, loop_offset: tuple[float, float, float]) -> float:
+    """How far (m) from its true spot a closure puts its newer frame, seen from the older one.
+
+    A closure that took the two frames from one spot is off by their distance; one whose offset was
+    measured from two views is off by that measurement's error.
+    """
+    if loop_offset[0] == 0.0 and loop_offset[1] == 0.0:
+        return float(np.linalg.norm(gt_new[:2] - gt_old[:2]))
+    true = relative(gt_old, gt_new)
+    return float(np.hypot(true[0] - loop_offset[0], true[1] - loop_offset[1]))
+
+
+def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitTruth, gt_frames: np.ndarray,
                     room_arr: np.ndarray | None, seg_room: Sequence[str | None],
                     frame_revisits: Sequence[np.ndarray] | None, revisit_radius_m: float) -> _JudgedClosures:
-    """Judge each accepted closure: its frame pair within ``revisit_radius_m`` in one room instance (without
-    rooms: listed in ``revisits.parquet``), and at segment level."""
-    n = len(gt_xy_frames)
+    """Judge each accepted closure: its frame pair in one room instance, the newer frame placed within
+    ``revisit_radius_m`` of its true spot (:func:`_placement_error_m`; without rooms: the pair listed in
+    ``revisits.parquet``), and at segment level."""
+    n = len(gt_frames)
+    gt_xy_frames = gt_frames[:, :2]
     rows = {int(node): row for row, node in enumerate(graph.node_id)}
     tp = tp_seg = unpaired = false_merges = 0
     recalled: set[int] = set()
@@ -325,7 +340,8 @@ def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitT
             if math.isfinite(dist):
                 pair_dist.append(dist)
             if room_arr is not None:
-                pair_ok = (dist <= revisit_radius_m and room_arr[d.frame_new] != ""
+                error = _placement_error_m(gt_frames[d.frame_old], gt_frames[d.frame_new], d.loop_offset)
+                pair_ok = (error <= revisit_radius_m and room_arr[d.frame_new] != ""
                            and room_arr[d.frame_new] == room_arr[d.frame_old])
             elif frame_revisits is not None:
                 pair_ok = d.frame_old in set(np.asarray(frame_revisits[d.frame_new], np.int64).tolist())
@@ -415,7 +431,7 @@ def evaluate_map(
                            revisit_min_path_m, same_facing_dtheta_rad)
     accepted = [d for d in decisions if d.accepted]
     seg_room = _segment_rooms(room, seg_start, seg_end) if labelled else [None] * n_seg
-    judged = _judge_closures(accepted, graph, truth, gt_xy_frames, room_arr, seg_room, frame_revisits,
+    judged = _judge_closures(accepted, graph, truth, trajectory.gt, room_arr, seg_room, frame_revisits,
                              revisit_radius_m)
     revisiting = truth.revisiting
     gt_ready = (truth.have_gt and labelled) or frame_revisits is not None

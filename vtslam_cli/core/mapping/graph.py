@@ -295,7 +295,8 @@ class Decision:
     candidate (NaN when there was none); ``candidates`` are the node ids that passed the geometric
     gate, best combined score first, and the ``candidate_*`` tuples hold each one's numbers.
     ``frame_new`` and ``frame_old`` (frame indices) are the best candidate's best-matching keyframes —
-    for an accepted loop, the pair its loop factor ties together as taken from one spot.
+    for an accepted loop, the pair its loop factor ties together, ``frame_new`` standing where
+    ``loop_offset`` puts it seen from ``frame_old``.
     """
 
     segment: int
@@ -314,6 +315,9 @@ class Decision:
     candidate_score: tuple[float, ...] = ()  # combined score (lower is better)
     frame_new: int = -1  # frame of this segment in the best candidate's matched pair (-1: none)
     frame_old: int = -1  # frame of the candidate node in that pair; an accepted loop's factor ties the two
+    #: an accepted loop's frame_new seen from frame_old (x forward, y left in m, heading in rad): (0, 0, turn)
+    #: where the closure took the two from one spot, else where two perspective views placed them
+    loop_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)

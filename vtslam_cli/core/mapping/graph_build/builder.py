@@ -49,6 +49,10 @@ def combined_score(dist: np.ndarray | float, similarity: np.ndarray | float, dth
     return float(score) if np.ndim(score) == 0 else score
 
 
+#: one scored candidate: combined score, node, its variable, Mahalanobis distance, distance (m),
+#: similarity, and the frames (new, old) of its best-matching pair
+Scored = tuple[float, int, int, float, float, float, int, int]
+
 #: a candidate place is compared on this many of its most recent keyframes (all are kept in the
 #: map); bounds the cost of a comparison for places visited very often.
 _MATCH_KEYFRAMES = 30
@@ -138,7 +142,7 @@ class _Builder(MapState):
         return np.where(tighter[:, None, None], chain, summed) + spread
 
     def score(self, seg: int, query: np.ndarray, found: list[tuple[int, int, float, float]]
-              ) -> list[tuple[float, int, int, float, float, float, int, int]]:
+              ) -> list[Scored]:
         """Visual similarity and combined score of each gated candidate, best score first.
 
         Rows: (score, node, member variable, Mahalanobis, distance_m, similarity, best-matching
@@ -166,7 +170,7 @@ class _Builder(MapState):
         out.sort(key=lambda row: (row[0], row[1]))
         return out
 
-    def frame_candidates(self, seg: int) -> list[tuple[float, int, int, float, float, float, int, int]]:
+    def frame_candidates(self, seg: int) -> list[Scored]:
         """Candidates from frame-level evidence, one row per node, in the rows of :meth:`score`.
 
         Every evidence frame of the new segment is compared with the evidence frames of older
@@ -259,8 +263,6 @@ class _Builder(MapState):
     def step(self, seg: int) -> None:
         conf = self.conf
         self.add_variable(seg)
-        kf = self.keyframes[seg]
-        query = self.desc[kf]  # (k, D)
         if seg == 0:
             self.new_node(seg)
             self.decisions.append(Decision(seg, 0, (), -1, float("nan"), float("nan"), float("nan"), False,
@@ -268,32 +270,19 @@ class _Builder(MapState):
             self.passing_close(seg)
             return
         prev_node = int(self.var_node[seg - 1])
-        if self.frame_evidence:
-            scored = self.frame_candidates(seg)
-            min_similarity = conf.frame_min_similarity
-        else:
-            scored = self.score(seg, query, self.candidates(seg, exclude={prev_node}))
-            min_similarity = conf.min_similarity
+        scored, min_similarity = self.scored_candidates(seg, prev_node)
         if not scored:
-            node = self.new_node(seg)
-            self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
-            self.rewire(node, conf.rewire_distance_m)
-            gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
-            gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
-            what = "no same-facing frame" if self.frame_evidence else "no place"
-            self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
-                                           DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
-            self.passing_close(seg)
+            self.no_candidate(seg, prev_node)
             return
         passing = [row for row in scored if row[5] >= min_similarity]
+        if self.inp.view_pose is not None and passing:
+            self.close_by_views(seg, scored, passing, prev_node)
+            return
         chosen = passing[0] if passing else max(scored, key=lambda row: row[5])
         _, best, var, maha, dist, sim, frame_new, frame_old = chosen
         if passing and self.frame_evidence and self.inp.compass is None:
             frame_old = self.nearest_alike(seg, best, frame_new, frame_old, sim)
-        near = {best} | {v for v, _ in self.neighbours(best)}
-        best_xy = self.node_pose(best)[:2]
-        rivals = [row for row in scored if row[1] not in near
-                  and float(np.linalg.norm(self.node_pose(row[1])[:2] - best_xy)) > conf.rival_distance_m]
+        rivals = self.rivals(best, scored)
         rival_sim = max((row[5] for row in rivals), default=float("nan"))
         margin = sim - rival_sim if rivals else float("nan")  # NaN: no rival to be confused with
         cand = tuple(row[1] for row in scored)
@@ -311,11 +300,9 @@ class _Builder(MapState):
             rival = max(rivals, key=lambda row: row[5])[1]
             reason = (f"ambiguous: similarity {sim:.3f} to node {best} is only {margin:.3f} above node {rival} "
                       f"(< margin {conf.min_margin:.3f})")
-        elif (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
-            reason = (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {best}) were not taken at "
-                      f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
-                      f"{conf.min_compass_agreement:.2f})")
-        elif (rejected := self.close_loop(seg, best, var, frame_new, frame_old, prev_node)) is not None:
+        elif refusal := self.image_check(best, frame_new, frame_old, sim):
+            reason = refusal
+        elif (rejected := self.close_loop(seg, best, var, frame_new, self.loop_frame_old, prev_node)) is not None:
             reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
                       f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
                       f"{rejected.residual:.1f} σ){self.heading_note()}")
@@ -327,8 +314,9 @@ class _Builder(MapState):
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
             why += self.heading_note()
-            self.closures.append((int(frame_new), int(frame_old),
-                                  0.0 if math.isnan(self.loop_yaw_rad) else self.loop_yaw_rad))
+            self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
+            numbers["frame_old"] = self.loop_frame_old
+            numbers["loop_offset"] = tuple(float(v) for v in self.closures[-1][2])
             self.decisions.append(Decision(seg, best, cand, best, maha, sim, margin, True, DecisionKind.LOOP, why,
                                            **numbers))
             self.passing_close(seg)
@@ -338,6 +326,78 @@ class _Builder(MapState):
         self.rewire(node, conf.rewire_distance_m)
         self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, DecisionKind.NEW,
                                        reason + "; new place", **numbers))
+        self.passing_close(seg)
+
+    def scored_candidates(self, seg: int, prev_node: int) -> tuple[list[Scored], float]:
+        """The candidates of ``evidence``, best combined score first, and the similarity they must reach."""
+        if self.frame_evidence:
+            return self.frame_candidates(seg), self.conf.frame_min_similarity
+        query = self.desc[self.keyframes[seg]]  # (k, D)
+        return self.score(seg, query, self.candidates(seg, exclude={prev_node})), self.conf.min_similarity
+
+    def rivals(self, best: int, scored: list[Scored]
+               ) -> list[Scored]:
+        """The candidates ``best`` could be confused with: not it, not linked to it, farther than
+        ``rival_distance_m`` from it."""
+        near = {best} | {v for v, _ in self.neighbours(best)}
+        best_xy = self.node_pose(best)[:2]
+        return [row for row in scored if row[1] not in near
+                and float(np.linalg.norm(self.node_pose(row[1])[:2] - best_xy)) > self.conf.rival_distance_m]
+
+    def no_candidate(self, seg: int, prev_node: int) -> None:
+        """A new place: no older place lies within the gate."""
+        conf = self.conf
+        node = self.new_node(seg)
+        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
+        self.rewire(node, conf.rewire_distance_m)
+        gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
+        gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
+        what = "no same-facing frame" if self.frame_evidence else "no place"
+        self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
+                                       DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
+        self.passing_close(seg)
+
+    def close_by_views(self, seg: int, scored: list[Scored],
+                       passing: list[Scored], prev_node: int) -> None:
+        """Close the loop with the first of the ``view_candidates`` best-scored candidates that look alike
+        whose views agree (:meth:`image_check`) and that the pose graph keeps; else a new place.
+
+        The two views' geometry, not a margin over rivals, tells look-alike places apart: between views
+        of one place far more matches agree with one essential matrix than between views of two.
+        """
+        conf = self.conf
+        cand = tuple(row[1] for row in scored)
+        refusals = []
+        for _, node, var, maha, dist, sim, frame_new, frame_old in passing[: conf.view_candidates]:
+            if refusal := self.image_check(node, frame_new, frame_old, sim):
+                refusals.append(refusal)
+                continue
+            if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node)) is not None:
+                refusals.append(f"loop with node {node} (similarity {sim:.3f}) rejected by the pose graph: its factor "
+                                f"keeps robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
+                                f"{rejected.residual:.1f} σ){self.heading_note()}")
+                continue
+            self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
+            why = (f"loop closed with node {node}: similarity {sim:.3f}, distance {dist:.2f} m"
+                   + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note())
+            self.decisions.append(Decision(
+                seg, node, cand, node, maha, sim, float("nan"), True, DecisionKind.LOOP, why, distance_m=dist,
+                candidate_mahalanobis=tuple(row[3] for row in scored),
+                candidate_similarity=tuple(row[5] for row in scored),
+                candidate_score=tuple(row[0] for row in scored), frame_new=int(frame_new),
+                frame_old=self.loop_frame_old, loop_offset=tuple(float(v) for v in self.closures[-1][2])))
+            self.passing_close(seg)
+            return
+        _, best, _, maha, dist, sim, frame_new, frame_old = passing[0]
+        node = self.new_node(seg)
+        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
+        self.rewire(node, conf.rewire_distance_m)
+        self.decisions.append(Decision(
+            seg, node, cand, best, maha, sim, float("nan"), False, DecisionKind.NEW,
+            "; ".join(refusals) + "; new place", distance_m=dist,
+            candidate_mahalanobis=tuple(row[3] for row in scored),
+            candidate_similarity=tuple(row[5] for row in scored),
+            candidate_score=tuple(row[0] for row in scored), frame_new=int(frame_new), frame_old=int(frame_old)))
         self.passing_close(seg)
 
     def new_node(self, seg: int) -> int:
@@ -365,8 +425,70 @@ class _Builder(MapState):
         self.loop_yaw_rad, self.loop_agreement = yaw_rad, agreement
         return agreement
 
+    def image_check(self, node: int, frame_new: int, frame_old: int, sim: float) -> str:
+        """Measure the pair from the images where the inputs can; the reason to refuse it, or "".
+
+        With a compass: the panoramas' turn, refused when they line up worse than
+        ``min_compass_agreement``. With views: where ``frame_new``'s camera stood seen from
+        ``frame_old``'s, refused when fewer than ``min_view_inliers`` matches agree with the two views'
+        geometry (they do not see one scene); the pair is then re-measured against the frame of the
+        earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
+        it is seen as well. The frame the closure ties is left in ``loop_frame_old``.
+        """
+        conf = self.conf
+        self.loop_frame_old, self.loop_view = int(frame_old), None
+        if (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
+            return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) were not taken at "
+                    f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
+                    f"{conf.min_compass_agreement:.2f})")
+        if self.inp.view_pose is None:
+            return ""
+        view = self.inp.view_pose(int(frame_new), int(frame_old))
+        if view is None or view.inliers < conf.min_view_inliers:
+            seen = "too few matches for" if view is None else f"only {view.inliers} matches agree with"
+            return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) do not see one "
+                    f"scene: {seen} their two-view geometry (< {conf.min_view_inliers})")
+        nearer = self.nearest_view_frame(frame_new, frame_old, view.pose)
+        if nearer != frame_old:
+            again = self.inp.view_pose(int(frame_new), nearer)
+            if again is not None and again.inliers >= conf.min_view_inliers:
+                view, self.loop_frame_old = again, nearer
+        self.loop_view = view
+        return ""
+
+    def nearest_view_frame(self, frame_new: int, frame_old: int, seen: np.ndarray) -> int:
+        """The frame of the earlier visit the robot passed nearest to where ``frame_new`` was taken.
+
+        ``seen`` is ``frame_new``'s pose measured from ``frame_old``; the candidates are the frames
+        within ``pair_search_m`` of travel of ``frame_old`` (those of a neighbouring place too: a
+        forward view matches a place from a few metres before it), placed by the raw odometry around
+        it (a few metres of it drift little), facing within ``evidence_max_dtheta_rad`` of that pose.
+        """
+        conf = self.conf
+        frames = np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
+                                & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
+        if not len(frames):
+            return int(frame_old)
+        spot = compose(self.raw[frame_old], seen)
+        offset = relative(self.raw[frames], np.broadcast_to(spot, (len(frames), 3)))  # the spot seen from each
+        dist = np.where(np.abs(wrap_angle(offset[:, 2])) <= conf.evidence_max_dtheta_rad,
+                        np.hypot(offset[:, 0], offset[:, 1]), np.inf)
+        best = int(np.argmin(dist))
+        return int(frames[best]) if np.isfinite(dist[best]) else int(frame_old)
+
+    def loop_seen(self) -> np.ndarray:
+        """(3,) the latest attempt's newer frame seen from the older: measured from the views, turned by
+        the compass, or (forward camera, nothing measured) taken from one spot facing the same way."""
+        if self.loop_view is not None:
+            return self.loop_view.pose.astype(np.float64)
+        return np.array([0.0, 0.0, 0.0 if math.isnan(self.loop_yaw_rad) else self.loop_yaw_rad])
+
     def heading_note(self) -> str:
-        """The latest loop attempt's heading from the images, for its decision's reason ("" without one)."""
+        """The latest loop attempt's measurement from the images, for its decision's reason ("" without one)."""
+        if self.loop_view is not None:
+            x, y, turn = self.loop_view.pose
+            return (f", from the views: offset ({x:+.2f}, {y:+.2f}) m, heading {math.degrees(turn):+.0f}° "
+                    f"({self.loop_view.inliers} matches agree)")
         if math.isnan(self.loop_yaw_rad):
             return ""
         return (f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}° (compass agreement "
@@ -376,14 +498,13 @@ class _Builder(MapState):
         """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
         ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
 
-        The two frames faced the same way, unless the inputs carry a ``compass``: then ``frame_new``'s
-        view is turned from ``frame_old``'s by what :meth:`compass_check` measured.
+        ``frame_new`` stood where :meth:`loop_seen` puts it from ``frame_old``: at one spot facing the
+        same way, turned by the compass, or where the two views place it.
         """
         offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
         offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
-        turned = (offset_old if self.inp.compass is None  # frame_new's pose seen from member's
-                  else compose(offset_old, np.array([0.0, 0.0, self.loop_yaw_rad])))
-        return compose(turned, relative(offset_new, np.zeros(3)))
+        seen = compose(offset_old, self.loop_seen())  # frame_new's pose seen from member's
+        return compose(seen, relative(offset_new, np.zeros(3)))
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
                    prev_node: int) -> LoopResidual | None:
@@ -395,8 +516,7 @@ class _Builder(MapState):
         fused — the rejected factor's residual is returned. ``None`` means the closure stands.
         """
         conf = self.conf
-        member = next(m for m in self.node_members[node]
-                      if self.inp.seg_start[m] <= frame_old <= self.inp.seg_end[m])
+        member = self.visit_of(node, frame_old)
         if self.gt_mode and self.frame_evidence:  # the frame gate placed the pair; ground truth says where
             rel = relative(self.raw[self.rep[member]], self.raw[self.rep[seg]])
         else:
@@ -433,6 +553,15 @@ class _Builder(MapState):
             self.checked_xy[other] = self.node_poses[other, :2]
             self.rewire(other, conf.rewire_distance_loop_m)
         return None
+
+    def visit_of(self, node: int, frame: int) -> int:
+        """The segment of ``node`` whose visit holds ``frame``, else (a view measured from a frame just
+        outside the place) the one whose representative the robot passed nearest in travel."""
+        members = self.node_members[node]
+        for m in members:
+            if self.inp.seg_start[m] <= frame <= self.inp.seg_end[m]:
+                return m
+        return min(members, key=lambda m: abs(float(self.path_m[self.rep[m]] - self.path_m[frame])))
 
     def passing_close(self, seg: int) -> None:
         """Link the segment's place to existing places its frames pass within ``passing_close_m`` of."""
@@ -579,8 +708,8 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
 
 
 def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
-                ) -> tuple[BuildResult, list[tuple[int, int, float]]]:
-    """One online pass over the segments; also the accepted closures' (frame new, frame old, turn)."""
+                ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]]]:
+    """One online pass over the segments; also the accepted closures' (frame new, frame old, new seen from old)."""
     builder = _Builder(inputs, config)
     total = len(inputs.seg_start)
     every = max(1, total // 200)
@@ -591,15 +720,15 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
     return builder.finish(), builder.closures
 
 
-def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, float]]
+def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]]
                  ) -> Calibration | None:
     """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
     if (inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry
             or len(closures) < config.calibration_min_loops):
         return None
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
-    turns = np.array([turn for *_, turn in closures])
-    fit = fit_calibration(inputs.poses, pairs, turns, config.calibration_prior, *config.calibration_sigma)
+    seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)
+    fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma)
     if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
         return None
     return fit

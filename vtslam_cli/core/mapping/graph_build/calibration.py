@@ -7,11 +7,12 @@ noise cannot undo them: a closure corrects the loop it closes, but the trajector
 its drift, and on rendered COLD correct closures left the map worse than raw odometry in some draws
 (Saarbrücken seq2 panoramic at 2x: node ATE 7.8 → 9.1 m; with the loop measurement replaced by the
 ground truth still 7.8 → 8.8 m). Each accepted closure says that its two matched frames were taken
-at one spot (turned by the compass's angle with panoramas). :func:`fit_calibration` finds the
-wheel-base and curvature errors that best make the re-integrated odometry agree with that, under a
-prior on each; :func:`apply_calibration` re-integrates the odometry with them. The wheel scale is
-left alone: shrinking the whole trajectory towards a point puts every pair at one spot, so a closure
-cannot tell a scale error (on the bench's 10k-frame synthetic tour a fitted scale error went to −0.9995).
+at one spot (turned by the compass's angle with panoramas), or where two perspective views placed
+them. :func:`fit_calibration` finds the wheel-base and curvature errors that best make the
+re-integrated odometry agree with that, under a prior on each; :func:`apply_calibration`
+re-integrates the odometry with them. The wheel scale is left alone: shrinking the whole trajectory
+towards a point puts every pair at one spot, so a closure cannot tell a scale error (on the bench's
+10k-frame synthetic tour a fitted scale error went to −0.9995).
 """
 
 from __future__ import annotations
@@ -54,26 +55,29 @@ def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray
     return integrate(poses[0], corrected)
 
 
-def fit_calibration(poses: np.ndarray, pairs: np.ndarray, turns_rad: np.ndarray,
+def fit_calibration(poses: np.ndarray, pairs: np.ndarray, seen: np.ndarray,
                     prior: tuple[float, float], sigma_m: float, sigma_rad: float) -> Calibration:
-    """The systematic errors that best put each closure's matched frames at one spot.
+    """The systematic errors that best put each closure's newer frame where its closure measured it.
 
     Args:
         poses: (N, 3) raw odometry.
         pairs: (L, 2) int frames (new, old) of each accepted closure.
-        turns_rad: (L,) heading of the new frame minus the old one's (0 with a forward camera).
+        seen: (L, 3) the new frame's pose seen from the old one's: (0, 0, turn) where the closure took
+            them from one spot (0 with a forward camera, the compass's turn with panoramas), or the
+            offset two views measured.
         prior: standard deviations of base and curvature (rad/m) around 0.
         sigma_m, sigma_rad: how far (m, rad) the matched frames may lie from one spot.
     """
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    turns = np.asarray(turns_rad, dtype=np.float64)
+    seen = np.asarray(seen, dtype=np.float64).reshape(-1, 3)
     prior_sd = np.asarray(prior, dtype=np.float64)
 
     def residuals(p: np.ndarray) -> np.ndarray:
         fixed = apply_calibration(poses, Calibration(*p))
         rel = relative(fixed[pairs[:, 1]], fixed[pairs[:, 0]])  # (L, 3) new frame seen from old
-        head = np.asarray(wrap_angle(rel[:, 2] - turns))
-        return np.concatenate([rel[:, 0] / sigma_m, rel[:, 1] / sigma_m, head / sigma_rad, p / prior_sd])
+        head = np.asarray(wrap_angle(rel[:, 2] - seen[:, 2]))
+        return np.concatenate([(rel[:, 0] - seen[:, 0]) / sigma_m, (rel[:, 1] - seen[:, 1]) / sigma_m,
+                               head / sigma_rad, p / prior_sd])
 
     fit = least_squares(residuals, np.zeros(2))
     return Calibration(*(float(v) for v in fit.x))

@@ -17,6 +17,7 @@ from vtslam_cli.core.mapping.dead_reckoning import DeadReckoning, MotionNoise
 from vtslam_cli.core.mapping.graph import Decision, EdgeKind, PoseFrame
 from vtslam_cli.core.mapping.graph_build.types import Evidence, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.pose_graph import PoseGraph
+from vtslam_cli.core.mapping.view_pose import ViewPose
 
 #: loop-closure candidates and the "passing close" rule look at the poses of each place's most
 #: recent visits, at most this many (the search then costs the same after the hundredth visit)
@@ -59,9 +60,11 @@ class MapState:
         self.adjacency: dict[int, set[int]] = {}
         self.decisions: list[Decision] = []
         self.loop_count = 0
-        self.closures: list[tuple[int, int, float]] = []  # accepted: frame new, frame old, turn (rad)
+        self.closures: list[tuple[int, int, np.ndarray]] = []  # accepted: frame new, frame old, new seen from old
         self.loop_yaw_rad = float("nan")  # heading from the images of the latest loop attempt (rad)
         self.loop_agreement = float("nan")  # and how well its two images lined up at that turn
+        self.loop_view: ViewPose | None = None  # the latest loop attempt's pose measured from two views
+        self.loop_frame_old = -1  # the older frame that attempt ties (the view check may pick a nearer one)
         self.max_var_xy = 0.0  # largest xy variance among the variables (bounds the search radius)
         self._tree: tuple[cKDTree, np.ndarray] | None = None
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)

@@ -11,6 +11,7 @@ import numpy as np
 
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.pose_graph import RobustKernel, Solver
+from vtslam_cli.core.mapping.view_pose import ViewPose
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -27,6 +28,7 @@ class LoopHeading(str, enum.Enum):
     AUTO = "auto"  # panorama when the recording's images are 360° panoramas, else odometry
     ODOMETRY = "odometry"  # the matched frames faced the same way (a forward camera sees a place again so)
     PANORAMA = "panorama"  # measured from the two panoramas (visual compass)
+    VIEWS = "views"  # heading and offset measured from two perspective views (essential matrix, floor scale)
 
 
 class PoseSource(str, enum.Enum):
@@ -76,6 +78,10 @@ class GraphConfig:
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
+    min_view_inliers: int = 50
+    view_candidates: int = 3
+    camera_hfov_deg: float = 68.9
+    camera_height_m: float = 1.1
     calibrate_odometry: bool = True
     calibration_min_loops: int = 2
     calibration_prior: tuple[float, float] = (0.05, 0.02)
@@ -105,6 +111,12 @@ class GraphConfig:
                              f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+        if self.view_candidates < 1:
+            raise ConfigError(f"graph.view_candidates must be >= 1, got {self.view_candidates}")
+        if self.min_view_inliers < 8 or not 10.0 <= self.camera_hfov_deg <= 170.0 or not self.camera_height_m > 0:
+            raise ConfigError(f"graph.min_view_inliers must be >= 8, camera_hfov_deg within [10, 170] and "
+                             f"camera_height_m > 0, got {self.min_view_inliers}, {self.camera_hfov_deg}, "
+                             f"{self.camera_height_m}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
@@ -141,6 +153,10 @@ class GraphInputs:
     #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
     #: same way. Asked once per loop-closure attempt.
     compass: Callable[[int, int], tuple[float, float]] | None = None
+    #: view_pose(a, b) of frames a, b: where a's camera stood in b's frame, measured from the two
+    #: perspective images (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`), None without the
+    #: evidence; None: no such measurement. Asked once or twice per loop-closure attempt.
+    view_pose: Callable[[int, int], ViewPose | None] | None = None
 
     # complexity: one independent shape check per input array, each with its own message
     def __post_init__(self) -> None:  # noqa: C901
@@ -170,6 +186,8 @@ class GraphInputs:
                 raise ShapeError(f"{name} has {len(getattr(self, name))} entries, expected 0 or {n}")
         if self.gt is not None and np.shape(self.gt) != (n, 3):
             raise ShapeError(f"gt must be ({n}, 3), got {np.shape(self.gt)}")
+        if self.compass is not None and self.view_pose is not None:
+            raise ShapeError("a build measures its loops with the panoramas' compass or with views, not both")
 
 
 @dataclasses.dataclass(frozen=True)
