@@ -12,6 +12,8 @@ from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Grap
 from vtslam_cli.errors import ArtefactError, ShapeError
 from vtslam_cli.io.artefacts import file_sha256, manifest_path
 from vtslam_cli.io.graph_store import (
+    decisions_from_table,
+    decisions_to_table,
     graph_is_fresh,
     read_decisions,
     read_graph,
@@ -26,7 +28,7 @@ def decisions() -> list[Decision]:
     return [
         Decision(0, 0, (), -1, float("nan"), float("nan"), float("nan"), False, DecisionKind.FIRST, "first place"),
         Decision(4, 7, (7, 1), 7, 1.5, 0.93, 0.2, True, DecisionKind.LOOP, "visual confirmation", 0.8,
-                 (1.5, 2.5), (0.93, 0.73), (0.4, 1.2), frame_new=9, frame_old=1),
+                 (1.5, 2.5), (0.93, 0.73), (0.4, 1.2), frame_new=9, frame_old=1, loop_offset=(1.8, -0.2, 0.05)),
     ]
 
 
@@ -63,6 +65,13 @@ def test_round_trip(tmp_path: Path) -> None:
     np.testing.assert_array_equal(traj.opt, trajectory().opt)
     np.testing.assert_array_equal(traj.node, [0, 0, 1, -1])
     assert read_graph_manifest(tmp_path).extra["pose_frame"] == "odometry"
+
+
+def test_a_decision_table_without_loop_offsets_took_its_loops_from_one_spot() -> None:
+    table = decisions_to_table(decisions())
+    assert decisions_from_table(table)[1].loop_offset == (1.8, -0.2, 0.05)
+    older = table.drop_columns(["loop_x_m", "loop_y_m", "loop_theta_rad"])
+    assert [d.loop_offset for d in decisions_from_table(older)] == [(0.0, 0.0, 0.0)] * 2
 
 
 def test_edge_paths_round_trip_and_an_older_edge_table_reads_straight(tmp_path: Path) -> None:

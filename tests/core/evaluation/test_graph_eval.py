@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -190,6 +192,14 @@ class TestMatchedFrameTruth:
             ev = evaluate_map(graph, decisions, traj, *segs, rooms, frame_revisits=revisits)
             assert ev.revisit_truth == "revisits.parquet"
             assert ev.lc_true_positives == correct and ev.lc_true_positives_segments == 1
+
+    def test_a_measured_offset_is_judged_by_where_it_puts_the_newer_frame(self) -> None:
+        graph, decisions, traj, segs, rooms = corridor_case(frame_old=4)  # frame 10 lies 4 m behind frame 4
+        for offset, correct in (((-4.0, 0.1, 0.0), 1), ((-3.0, 0.0, 0.0), 1), ((-2.0, 0.0, 0.0), 0)):
+            measured = [*decisions[:2], dataclasses.replace(decisions[2], loop_offset=offset)]
+            ev = evaluate_map(graph, measured, traj, *segs, rooms)
+            assert ev.lc_true_positives == correct, offset
+            assert ev.lc_pair_gt_distance_max_m == pytest.approx(np.hypot(4.0, 0.1))  # still where the frames are
 
     def test_without_rooms_the_revisit_lists_judge_the_pair(self) -> None:
         revisits = [np.zeros(0, np.int64)] * 10 + [np.array([i]) for i in range(5)]

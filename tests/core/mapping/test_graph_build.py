@@ -17,6 +17,7 @@ from vtslam_cli.core.mapping.graph_build import (
     visual_similarity,
 )
 from vtslam_cli.core.mapping.pose_graph import Solver
+from vtslam_cli.core.mapping.view_pose import ViewPose
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -415,3 +416,52 @@ class TestForwardPair:
         inputs = dataclasses.replace(forward_revisit(), compass=lambda a, b: (0.0, 0.9))
         last = build_graph(inputs, self.conf).decisions[2]
         assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) >= 1.5, last.reason
+
+
+class TestViewLoops:
+    """Two perspective views measure where the newer camera stood: the loop factor ties that, not one spot."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1)
+
+    @staticmethod
+    def exact_views(inputs: GraphInputs, inliers: int = 120, asked: list | None = None):
+        def view_pose(a: int, b: int) -> ViewPose | None:
+            if asked is not None:
+                asked.append((a, b))
+            return ViewPose(relative(inputs.poses[b], inputs.poses[a]), inliers, 30)
+        return view_pose
+
+    def test_the_factor_ties_the_measured_offset_from_the_frame_passed_nearest(self) -> None:
+        inputs = forward_revisit()
+        asked: list[tuple[int, int]] = []
+        result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, asked=asked)), self.conf)
+        last = result.decisions[2]
+        assert last.kind is DecisionKind.LOOP and "matches agree" in last.reason, last.reason
+        first_old = asked[0][1]
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[first_old, 0]) >= 1.5  # the best-looking pair
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 0.1  # the pair tied
+        np.testing.assert_allclose(last.loop_offset, relative(inputs.poses[last.frame_old],
+                                                              inputs.poses[last.frame_new]), atol=1e-9)
+        # exact odometry and an exact measurement: the closed graph keeps the true relative pose of the visits
+        opt, raw = result.segment_pose_opt, inputs.poses[inputs.seg_representative]
+        np.testing.assert_allclose(relative(opt[0], opt[2]), relative(raw[0], raw[2]), atol=1e-4)
+
+    def test_views_that_do_not_see_one_scene_are_refused(self) -> None:
+        inputs = forward_revisit()
+        few = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)), self.conf)
+        assert few.loop_closures == 0
+        assert "only 20 matches agree with their two-view geometry (< 50)" in few.decisions[2].reason
+        none = build_graph(dataclasses.replace(inputs, view_pose=lambda a, b: None), self.conf)
+        assert none.loop_closures == 0 and "too few matches" in none.decisions[2].reason
+        kept = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)),
+                           dataclasses.replace(self.conf, min_view_inliers=15))
+        assert kept.loop_closures == 1
+
+    def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
+        inputs = forward_revisit()
+        with pytest.raises(ShapeError, match="not both"):
+            dataclasses.replace(inputs, view_pose=self.exact_views(inputs), compass=lambda a, b: (0.0, 1.0))
+        with pytest.raises(ConfigError, match="min_view_inliers"):
+            GraphConfig(min_view_inliers=3)
+        with pytest.raises(ConfigError, match="view_candidates"):
+            GraphConfig(view_candidates=0)

@@ -7,6 +7,7 @@ import pytest
 
 from tests.support.graph_world import make_world
 from vtslam_cli.core.evaluation.graph_eval import evaluate_map
+from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, build_graph
 from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
@@ -36,6 +37,29 @@ def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
     fixed = apply_calibration(biased, fit)
     err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
     assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
+
+
+def test_fit_uses_the_offsets_that_views_measured_between_frames_apart() -> None:
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    biased = apply_calibration(gt, Calibration(0.06, 0.01))
+    half = len(gt) // 2
+    pairs = []
+    for a in np.random.default_rng(1).choice(half, 400, replace=False):
+        d = np.hypot(*(gt[half:, :2] - gt[a, :2]).T)
+        b = int(np.argmin(np.where((d > 1.0) & (d < 2.0), d, np.inf))) + half
+        if 1.0 < d[b - half] < 2.0:
+            pairs.append((b, int(a)))
+    assert len(pairs) >= 5
+    pairs_arr = np.array(pairs)
+    seen = relative(gt[pairs_arr[:, 1]], gt[pairs_arr[:, 0]])  # what the views measured: the true offsets
+    fit = fit_calibration(biased, pairs_arr, seen, (0.05, 0.02), 0.3, 0.15)
+    fixed = apply_calibration(biased, fit)
+    err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
+    assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
+    at_one_spot = apply_calibration(biased, fit_calibration(biased, pairs_arr, np.zeros((len(pairs), 3)),
+                                                            (0.05, 0.02), 0.3, 0.15))
+    assert np.hypot(*(at_one_spot[:, :2] - gt[:, :2]).T).max() > 2 * err
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -5,14 +5,19 @@ frame of a true revisit lay 1–2.5 m along a corridor from the revisited spot, 
 the two frames as taken from one spot bends the map by that much. Two-view geometry measures the offset:
 
 1. ORB features of both images, matched with Lowe's ratio test;
-2. the essential matrix of the matches (the five-point solver in RANSAC) and the turn and direction of
-   travel it holds (``cv2.recoverPose``): the matches it keeps are the evidence that the two views see
-   one scene, and far more of them survive between views of one place than between look-alike places;
-3. the length of the offset, which two views cannot fix, from the floor: a wheeled robot's camera rides
-   level at a known height above a flat floor, so the matched points that lie on the floor, triangulated
-   with a unit baseline, lie ``1 / scale`` below the camera where they truly lie ``camera_height_m``.
-   Points below the horizon that are not on the floor (furniture, the foot of a wall) lie higher, so the
-   scale is taken from a high quantile of their depths below the camera.
+2. the planar motion that most matches agree with: a wheeled robot's level camera turns about the
+   vertical and moves in the horizontal plane, so the essential matrix has two degrees of freedom, the
+   turn θ and the direction of travel φ (Ortín and Montiel, "Indoor robot motion based on monocular
+   images", Robotica 2001). Every (θ, φ) on a grid is scored by how many matches lie within
+   ``_EPIPOLAR_PX`` (Sampson distance) of its epipolar lines, then the best is refined on a finer grid.
+   The matches it keeps are the evidence that the two views see one scene: far more of them agree
+   between views of one place than between look-alike places, and a deterministic search gives a pair
+   the same answer every time. The general five-point solver, which also fits tilts and vertical
+   motion that a robot cannot make, locked onto repeated floor patterns in rendered rooms;
+3. the length of the offset, which two views cannot fix, from the floor: the camera rides at a known
+   height, so a matched point below the horizon of one view, taken to lie on the floor, sits at a
+   known place in metres, and where the other view sees it gives the length. Points that are not on
+   the floor give lengths that disagree; the length most points agree with is kept.
 
 Poses follow the map's convention: x forward, y to the left (m), heading counter-clockwise (rad).
 """
@@ -24,6 +29,7 @@ import math
 
 import cv2
 import numpy as np
+from scipy.optimize import least_squares
 
 from vtslam_cli.errors import ConfigError, ShapeError
 
@@ -37,8 +43,12 @@ _RATIO = 0.8
 _EPIPOLAR_PX = 1.0
 #: a floor point lies at least this far (px) below the horizon row in the older image
 _BELOW_HORIZON_PX = 8.0
-#: the quantile of the floor candidates' depths below the camera taken as the floor's
-_FLOOR_QUANTILE = 0.8
+#: floor points agree on a baseline length when their lengths lie within this fraction of each other
+_FLOOR_AGREEMENT = 0.1
+#: and when at least this share of the floor candidates (and _MIN_FLOOR_POINTS) agree
+_FLOOR_SHARE = 0.15
+#: a floor point counts towards the length only when a metre of length moves it at least this far (px)
+_MIN_GAIN_PX_M = 2.0
 #: least matched points below the horizon that fix the scale
 _MIN_FLOOR_POINTS = 5
 
@@ -108,35 +118,133 @@ def _matches(old: ViewFeatures, new: ViewFeatures) -> tuple[np.ndarray, np.ndarr
     return (old.uv[[m.trainIdx for m in good]].reshape(-1, 2), new.uv[[m.queryIdx for m in good]].reshape(-1, 2))
 
 
+def _floor_rays(uv: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-depth rays (M, 3) of pixels, and where each would meet the floor (M, 3; NaN above the horizon)."""
+    k_inv = np.linalg.inv(camera.matrix)
+    rays = np.column_stack([uv, np.ones(len(uv))]) @ k_inv.T  # x right, y down, z forward; z = 1
+    below = uv[:, 1] > camera.height / 2.0 + _BELOW_HORIZON_PX
+    depth = np.where(below, camera.height_m / np.where(below, rays[:, 1], 1.0), np.nan)
+    return rays, rays * depth[:, None]
+
+
+def _scales(points: np.ndarray, rays_other: np.ndarray, rot: np.ndarray, t: np.ndarray, focal_px: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the baseline length s that best puts ``rot @ point + s t`` on its ray in the other view,
+    and how many pixels there one metre of s moves it (a point near the epipole says little about s)."""
+    moved = points @ rot.T
+    a = np.cross(rays_other, t)  # ray × t · s + ray × (R X) = 0, solved for s in least squares
+    b = np.cross(rays_other, moved)
+    scale = -np.einsum("ij,ij->i", a, b) / np.maximum(np.einsum("ij,ij->i", a, a), 1e-12)
+    seen = moved + scale[:, None] * t
+    depth = np.where(seen[:, 2] > 1e-6, seen[:, 2], np.nan)
+    shift = (t[None, :2] * depth[:, None] - seen[:, :2] * t[2]) / depth[:, None] ** 2
+    return scale, focal_px * np.linalg.norm(shift, axis=1)
+
+
+def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.ndarray, camera: PinholeCamera
+                 ) -> tuple[float, int]:
+    """The baseline length (m, signed along ``t``) the matched floor points give, and how many give it.
+
+    A matched point below the horizon of one view, taken to lie on the floor, sits at a known place in
+    metres; the length then follows from where the other view sees it. A point that is not on the floor
+    (the foot of a wall, furniture) lies above it, nearer than the floor seen through the same pixel, so
+    taking it for the floor only lengthens the baseline: the length is the shortest on which enough
+    points agree (within ``_FLOOR_AGREEMENT`` of each other, at least ``_MIN_FLOOR_POINTS`` and
+    ``_FLOOR_SHARE`` of them), the median of those points. Points near the epipole, which fit any
+    length, are left out.
+    """
+    _, floor_old = _floor_rays(uv_old, camera)
+    _, floor_new = _floor_rays(uv_new, camera)
+    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ np.linalg.inv(camera.matrix).T
+    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ np.linalg.inv(camera.matrix).T
+    # new = R old + s t, so old = Rᵀ new − s Rᵀ t: the same equation seen from the other side
+    s_old, g_old = _scales(floor_old, rays_new, rot, t, camera.focal_px)
+    s_new, g_new = _scales(floor_new, rays_old, rot.T, -rot.T @ t, camera.focal_px)
+    scales, gain = np.concatenate([s_old, s_new]), np.concatenate([g_old, g_new])
+    scales = scales[np.isfinite(scales) & np.isfinite(gain) & (gain >= _MIN_GAIN_PX_M)]
+    if len(scales) < _MIN_FLOOR_POINTS:
+        return float("nan"), 0
+    sign = 1.0 if (scales > 0).sum() >= (scales < 0).sum() else -1.0
+    length = np.sort(scales[scales * sign > 0] * sign)
+    need = max(_MIN_FLOOR_POINTS, math.ceil(_FLOOR_SHARE * len(length)))
+    within = np.searchsorted(length, length * (1.0 + _FLOOR_AGREEMENT), side="right") - np.arange(len(length))
+    first = np.flatnonzero(within >= need)
+    if not len(first):
+        return float("nan"), 0
+    agreeing = length[first[0]: first[0] + within[first[0]]]
+    return sign * float(np.median(agreeing)), len(agreeing)
+
+
+def _sampson_px(rays_old: np.ndarray, rays_new: np.ndarray, turn: np.ndarray, travel: np.ndarray,
+                focal_px: float) -> np.ndarray:
+    """(H, M) Sampson distance (px) of every match to the epipolar geometry of every planar motion.
+
+    Motion h turns the camera by ``turn[h]`` about its vertical axis and moves it along
+    ``travel[h]`` (the direction (sin φ, 0, cos φ) in the newer camera's frame): with ψ = φ − θ the
+    essential matrix is [[0, −cos φ, 0], [cos ψ, 0, −sin ψ], [0, sin φ, 0]].
+    """
+    x1, y1, x2, y2 = rays_old[:, 0], rays_old[:, 1], rays_new[:, 0], rays_new[:, 1]
+    cf, sf = np.cos(travel), np.sin(travel)
+    cp, sp = np.cos(travel - turn), np.sin(travel - turn)
+    hyp = np.column_stack([-cf, cp, -sp, sf]).astype(np.float32)
+    err = hyp @ np.vstack([x2 * y1, y2 * x1, y2, y1]).astype(np.float32)
+    den_h = np.column_stack([cf**2, cp**2, -2 * cp * sp, sp**2 + sf**2, -2 * sf * cf]).astype(np.float32)
+    den_m = np.vstack([y1**2 + x2**2, x1**2 + y2**2, x1, np.ones_like(x1), x2]).astype(np.float32)
+    return focal_px * np.abs(err) / np.sqrt(np.maximum(den_h @ den_m, 1e-12))
+
+
+def _planar_motion(rays_old: np.ndarray, rays_new: np.ndarray, focal_px: float) -> tuple[float, float, np.ndarray]:
+    """The turn θ and travel direction φ (rad, φ up to a half-turn) most matches agree with, and those matches.
+
+    Two grids, coarse then around the best, are scored by the sum over matches of their distance capped
+    at a band (MSAC), which rewards agreeing matches and, among motions as many agree with, the one they
+    agree with best; coarser grids use a wider band, a grid's best cell lying up to half a step from the
+    truth. Down a corridor a small turn and a larger change of travel direction move the epipolar lines
+    almost alike, so the grid's best is then refined by robust least squares on the matches within the
+    band, twice, before the matches within ``_EPIPOLAR_PX`` are counted.
+    """
+    turn, travel = np.meshgrid(np.radians(np.arange(-60.0, 60.01, 1.5)), np.radians(np.arange(0.0, 180.0, 2.0)))
+    best = np.zeros(2)
+    for span_turn, span_travel, band_px in ((None, None, 4 * _EPIPOLAR_PX), (3.0, 4.0, 2 * _EPIPOLAR_PX)):
+        if span_turn is not None:  # 21 × 21 around the best so far, a tenth of the span apart
+            turn, travel = np.meshgrid(best[0] + np.radians(np.linspace(-span_turn, span_turn, 21)),
+                                       best[1] + np.radians(np.linspace(-span_travel, span_travel, 21)))
+        err = _sampson_px(rays_old, rays_new, turn.ravel(), travel.ravel(), focal_px)
+        h = int(np.argmin(np.minimum(err, band_px).sum(1)))
+        best = np.array([turn.ravel()[h], travel.ravel()[h]])
+
+    def residuals(motion: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return _sampson_px(rays_old[rows], rays_new[rows], motion[:1], motion[1:], focal_px)[0]
+
+    for band_px in (2 * _EPIPOLAR_PX, _EPIPOLAR_PX):
+        rows = np.flatnonzero(residuals(best, np.arange(len(rays_old))) <= band_px)
+        if len(rows) < 3:
+            break
+        best = least_squares(residuals, best, args=(rows,), loss="soft_l1", f_scale=_EPIPOLAR_PX).x
+    keep = residuals(best, np.arange(len(rays_old))) <= _EPIPOLAR_PX
+    return float(best[0]), float(best[1]), keep
+
+
 def relative_view_pose(old: ViewFeatures, new: ViewFeatures, camera: PinholeCamera) -> ViewPose | None:
     """The newer view's pose seen from the older one's (see the module), or None without the evidence.
 
-    None when fewer than 8 matches pass the ratio test, the essential matrix cannot be found, or fewer than
-    5 of its inliers lie below the horizon to fix the scale. RANSAC is seeded, so a pair always gives the
-    same answer.
+    None when fewer than 8 matches pass the ratio test or agree with the best planar motion, or fewer
+    than 5 of those lie on the floor to fix the length.
     """
     uv_old, uv_new = _matches(old, new)
     if len(uv_old) < 8:
         return None
-    k = camera.matrix
-    cv2.setRNGSeed(0)
-    essential, mask = cv2.findEssentialMat(uv_old, uv_new, k, method=cv2.RANSAC, prob=0.999,
-                                           threshold=_EPIPOLAR_PX)
-    if essential is None or essential.shape != (3, 3):
+    k_inv = np.linalg.inv(camera.matrix)
+    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ k_inv.T
+    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ k_inv.T
+    turn, travel, keep = _planar_motion(rays_old, rays_new, camera.focal_px)
+    if keep.sum() < 8:
         return None
-    inliers, rot, t, mask = cv2.recoverPose(essential, uv_old, uv_new, k, mask=mask)  # x_new = R x_old + t
-    keep = mask.ravel() > 0
-    if int(inliers) < 8:
+    c, s = math.cos(turn), math.sin(turn)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # x_new = R x_old + t
+    direction = np.array([math.sin(travel), 0.0, math.cos(travel)])
+    length, floor_points = _floor_scale(uv_old[keep], uv_new[keep], rot, direction, camera)
+    if floor_points < _MIN_FLOOR_POINTS:
         return None
-    projection_old = k @ np.hstack([np.eye(3), np.zeros((3, 1))])
-    projection_new = k @ np.hstack([rot, t])
-    points = cv2.triangulatePoints(projection_old, projection_new, uv_old[keep].T, uv_new[keep].T)
-    xyz = (points[:3] / points[3]).T  # old camera frame: x right, y down, z forward; unit baseline
-    floor = (xyz[:, 2] > 0) & (xyz[:, 1] > 0) & (uv_old[keep, 1] > camera.height / 2.0 + _BELOW_HORIZON_PX)
-    if floor.sum() < _MIN_FLOOR_POINTS:
-        return None
-    scale = camera.height_m / float(np.quantile(xyz[floor, 1], _FLOOR_QUANTILE))
-    centre = -rot.T @ t.ravel() * scale  # the newer camera's centre in the old camera's frame (m)
-    heading = math.atan2(float(rot[0, 2]), float(rot[2, 2]))  # turn to the left is positive
-    pose = np.array([centre[2], -centre[0], heading])
-    return ViewPose(pose, int(inliers), int(floor.sum()))
+    centre = -rot.T @ direction * length  # the newer camera's centre in the old camera's frame (m)
+    return ViewPose(np.array([centre[2], -centre[0], turn]), int(keep.sum()), floor_points)

@@ -1,0 +1,120 @@
+import functools
+import math
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vtslam_cli.core.mapping.view_pose import (
+    PinholeCamera,
+    ViewFeatures,
+    relative_view_pose,
+    view_features,
+)
+from vtslam_cli.core.simulation.office import generate_office
+from vtslam_cli.core.simulation.render import Renderer
+from vtslam_cli.core.simulation.scene import scene_from_office
+from vtslam_cli.core.simulation.world import Camera, Condition
+from vtslam_cli.errors import ConfigError, ShapeError
+
+CAMERA = Camera()  # 320 × 240, 68.9°, 1.1 m above the floor: the simulator's forward camera
+PINHOLE = PinholeCamera(CAMERA.width, CAMERA.height, CAMERA.hfov_deg, CAMERA.height_m)
+
+
+def _projected(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    uv = points[keep] @ PINHOLE.matrix.T
+    return uv[:, :2] / uv[:, 2:]
+
+
+def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) -> tuple[ViewFeatures, ViewFeatures]:
+    """Features of floor points and of a wall 5 m ahead seen from two poses, matched by their descriptors."""
+    rng = np.random.default_rng(seed)
+    floor = np.column_stack([rng.uniform(-2, 2, 80), np.full(80, PINHOLE.height_m), rng.uniform(1.0, 6.0, 80)])
+    wall = np.column_stack([rng.uniform(-2, 2, 60), rng.uniform(-1.4, 1.0, 60), np.full(60, 5.0)])
+    old = np.vstack([floor, wall])  # the older camera's frame: x right, y down, z forward
+    c, s = math.cos(turn_rad), math.sin(turn_rad)
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    new = (old - np.array([-left_m, 0.0, forward_m])) @ rot.T
+    keep = (old[:, 2] > 0.3) & (new[:, 2] > 0.3)
+    codes = rng.integers(0, 256, (len(old), 32), dtype=np.uint8)[keep]  # distinct binary descriptors
+    return ViewFeatures(_projected(old, keep), codes), ViewFeatures(_projected(new, keep), codes)
+
+
+class TestExactGeometry:
+    @settings(max_examples=25, deadline=None)
+    @given(st.floats(-1.5, 1.5), st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.integers(0, 5))
+    def test_recovers_a_planar_motion_from_exact_matches(self, forward: float, left: float, turn: float,
+                                                         seed: int) -> None:
+        old, new = _exact_views(forward, left, turn, seed)
+        seen = relative_view_pose(old, new, PINHOLE)
+        if math.hypot(forward, left) < 0.05:  # no baseline: the length cannot be measured
+            return
+        assert seen is not None and seen.inliers >= 0.9 * len(old.uv)
+        assert float(np.hypot(seen.pose[0] - forward, seen.pose[1] - left)) <= 0.03 * math.hypot(forward, left) + 0.02
+        assert abs(seen.pose[2] - turn) <= math.radians(0.2)
+
+    def test_points_above_the_floor_do_not_lengthen_the_baseline(self) -> None:
+        old, new = _exact_views(0.8, 0.2, 0.1, seed=7)  # 60 of 140 points lie on a wall, half below the horizon
+        seen = relative_view_pose(old, new, PINHOLE)
+        assert seen is not None
+        np.testing.assert_allclose(seen.pose, [0.8, 0.2, 0.1], atol=0.02)
+
+
+@functools.cache
+def _corridor() -> tuple[Renderer, np.ndarray]:
+    """A renderer of a generated office and a pose 1 m into its first corridor, facing along it."""
+    office = generate_office(1)
+    (x0, y0), (x1, y1) = office.corridors[0].centreline_m
+    heading = math.atan2(y1 - y0, x1 - x0)
+    start = np.array([x0 + math.cos(heading), y0 + math.sin(heading), heading])
+    return Renderer(scene_from_office(office, style_seed=0), CAMERA, Condition.CLOUDY, seed=1), start
+
+
+def _features(pose: np.ndarray, frame: int) -> ViewFeatures:
+    return view_features(cv2.cvtColor(_corridor()[0].render(pose, frame).image, cv2.COLOR_RGB2GRAY))
+
+
+def _moved(pose: np.ndarray, forward: float, left: float, turn: float) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return pose + np.array([forward * c - left * s, forward * s + left * c, turn])
+
+
+class TestRenderedViews:
+    @pytest.mark.parametrize("offset", [(0.6, 0.0, 0.0), (0.8, 0.25, 0.15), (-0.5, -0.3, -0.2), (1.5, 0.1, 0.05)])
+    def test_recovers_a_rendered_offset_in_metres(self, offset: tuple[float, float, float]) -> None:
+        old_pose = _corridor()[1]
+        new_pose = _moved(old_pose, *offset)
+        seen = relative_view_pose(_features(old_pose, 0), _features(new_pose, 1), PINHOLE)
+        assert seen is not None and seen.inliers >= 50 and seen.floor_points >= 5
+        assert float(np.hypot(seen.pose[0] - offset[0], seen.pose[1] - offset[1])) <= 0.3, seen.pose
+        assert abs(seen.pose[2] - offset[2]) <= math.radians(3), seen.pose
+
+    def test_is_deterministic(self) -> None:
+        old_pose = _corridor()[1]
+        old, new = _features(old_pose, 0), _features(_moved(old_pose, 0.7, 0.1, 0.05), 1)
+        first, again = relative_view_pose(old, new, PINHOLE), relative_view_pose(old, new, PINHOLE)
+        assert first is not None and again is not None
+        np.testing.assert_array_equal(first.pose, again.pose)
+        assert first.inliers == again.inliers
+
+    def test_views_of_two_scenes_agree_on_little(self) -> None:
+        old_pose = _corridor()[1]
+        behind = _features(_moved(old_pose, 0.0, 0.0, math.pi), 1)  # the corridor the other way
+        seen = relative_view_pose(_features(old_pose, 0), behind, PINHOLE)
+        assert seen is None or seen.inliers < 50
+
+    def test_a_blank_image_has_no_features(self) -> None:
+        blank = view_features(np.full((240, 320), 128, np.uint8))
+        assert len(blank.uv) == 0 and blank.descriptors.shape == (0, 32)
+        assert relative_view_pose(blank, _features(_corridor()[1], 0), PINHOLE) is None
+
+
+def test_rejects() -> None:
+    with pytest.raises(ShapeError, match="uint8"):
+        view_features(np.zeros((24, 32, 3), np.uint8))
+    with pytest.raises(ConfigError, match="height above the floor"):
+        PinholeCamera(320, 240, 68.9, 0.0)
+    with pytest.raises(ConfigError, match="field of view"):
+        PinholeCamera(320, 240, 5.0, 1.1)
