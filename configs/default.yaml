@@ -129,9 +129,11 @@ graph:
   # Segments (most recent first) a window update may move; a map this small is optimised whole.
   window_segments: 60
   # What a new place is compared on for a loop closure: segments (keyframes of the places whose visits
-  # lie within the gate) or frames (evidence frames of the older segments nearby, same-facing pairs
-  # only, sequence similarity; the previous place too once the robot left it).
-  evidence: segments
+  # lie within the gate), frames (evidence frames of the older segments nearby, same-facing pairs
+  # only, sequence similarity; the previous place too once the robot left it) or auto: frames where the
+  # images measure each closure (loop_heading views or panorama), whose check keeps the look-alike places
+  # frames let through out of the map, else segments.
+  evidence: auto
   # Frame evidence with ground-truth poses: two frames are compared when at most this far apart (m).
   evidence_gate_m: 1.5
   # Frame evidence: each segment offers one frame per this much travel (m), plus its keyframes.
@@ -141,8 +143,10 @@ graph:
   # Sequence similarity: frames compared along the diagonal around a pair (odd count), and their step (frames).
   sequence_frames: 11
   sequence_stride_frames: 2
-  # Frame evidence: visual confirmation needs at least this sequence similarity (mean cosine).
-  frame_min_similarity: 0.75
+  # Frame evidence: visual confirmation needs at least this sequence similarity (mean cosine). 0.7 with the
+  # views' check behind it (forward camera, 12 part-A recordings x 3 realistic draws: 0.75 -> 0.7 found
+  # Saarbruecken seq1's second closure; every closure stayed true).
+  frame_min_similarity: 0.7
   # Frame evidence, forward camera (no compass): the matched old frame is, among the closing node's
   # frames within pair_search_m (m of travel) of the best-looking one and facing the same way, the one
   # nearest the new frame in the map whose sequence similarity is within pair_tolerance of the best (a
@@ -154,33 +158,46 @@ graph:
   pair_search_m: 3.0
   # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass), views
-  # (heading and offset measured from two perspective images: essential matrix, scaled by the camera's height
-  # above the floor) or auto (panorama when the simulator recorded projection panoramic or the encoder is
-  # efficientnet-lite0-pano).
+  # (heading and offset measured from two perspective images: planar motion, scaled by the camera's height
+  # above the floor) or auto: panorama when the simulator recorded projection panoramic or the encoder is
+  # efficientnet-lite0-pano, views for other recordings with images whose camera is known (the simulator's
+  # or camera_hfov_deg and camera_height_m below), else odometry.
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
   # 0.37-0.92, matched look-alike pairs 2-3.4 m apart 0.26-0.35.
   min_compass_agreement: 0.36
   # Views only: a closure is refused unless at least this many ORB matches of its two images agree with
-  # their essential matrix (they see one scene).
-  min_view_inliers: 50
+  # their planar motion (they see one scene). Rendered COLD forward pairs: true revisits 30-400, pairs of
+  # look-alike places 4 m or more apart up to 55 (the view_revisit_m check and the odometry gate stop
+  # those); 12 part-A recordings x 3 realistic draws, 50 -> 30: closure precision 1.00 both, recall 0.60 ->
+  # 0.62, optimised/raw node ATE 0.44 (worst 1.42) -> 0.45 (worst 1.00).
+  min_view_inliers: 30
   # Views only: the best-scored candidates that look alike, at most this many, are checked in turn; the
   # first whose views agree closes the loop (the views, not a margin over rivals, tell look-alikes apart).
-  view_candidates: 3
+  view_candidates: 5
+  # Views only: a closure fuses the new place into the old one only where the earlier visit passed within
+  # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
+  # without revisiting it.
+  view_revisit_m: 1.5
   # Views only: the perspective camera's horizontal field of view (deg) and height above the floor (m),
-  # where the recording does not say (a simulated recording records its own camera).
-  camera_hfov_deg: 68.9
-  camera_height_m: 1.1
+  # where the recording does not say (a simulated recording records its own camera). null: unknown, and
+  # loop_heading auto then takes the odometry's heading for a recording that does not say.
+  camera_hfov_deg: null
+  camera_height_m: null
   # Odometry self-calibration: with at least calibration_min_loops accepted closures, the wheel-base
-  # (relative turn) and curvature (rad/m) errors that best put the closures' matched frames at one spot are
-  # fitted (prior sd calibration_prior around 0), and the map is rebuilt from the corrected odometry
+  # (relative turn) and curvature (rad/m) errors that best put the closures' matched frames where they were
+  # seen (at one spot, or at the offset two views measured) are fitted (prior sd calibration_prior around 0),
+  # and the map is rebuilt from the corrected odometry
   # unless a fitted error exceeds calibration_max (white-noise odometry then overfits); calibration_sigma
   # (m, rad) is how far from one spot a closure's matched frames may lie (rendered COLD: 0.04-0.47 m, the
   # compass within 12°). A pose graph with white odometry noise cannot undo a systematic drift outside the
   # loops it closes.
   calibrate_odometry: true
-  calibration_min_loops: 2
+  # 1: one closure whose offset the views measured is enough (forward camera, 12 part-A recordings x 3
+  # realistic draws: 2 -> 1 took Saarbruecken seq1 night's one-closure maps from optimised/raw 1.35 to 0.48
+  # and the mean from 0.56 to 0.44; every panoramic map there has 2 or more closures).
+  calibration_min_loops: 1
   calibration_prior: [0.05, 0.02]
   calibration_max: [0.2, 0.05]
   calibration_sigma: [0.3, 0.15]

@@ -160,7 +160,9 @@ class TestLoopHeading:
 
     def test_forward_camera_manifest_has_no_heading_key(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
-        assert not {"loop_heading", "min_compass_agreement"} & set(read_graph_manifest(run_dir).config)
+        views = {"min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg",
+                 "camera_height_m"}
+        assert not {"loop_heading", "min_compass_agreement", *views} & set(read_graph_manifest(run_dir).config)
 
     def test_panoramic_from_the_simulator_manifest_or_the_encoder(self, tmp_path: Path) -> None:
         import pyarrow as pa
@@ -194,9 +196,32 @@ class TestLoopHeading:
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, True) is LoopHeading.PANORAMA
         assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False) is LoopHeading.ODOMETRY
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False, True) is LoopHeading.VIEWS
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, False, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.ODOMETRY, has_images, True) is LoopHeading.ODOMETRY
         with pytest.raises(InputError, match="needs the recording's images"):
             stage.resolve_loop_heading(LoopHeading.PANORAMA, no_images, False)
+        assert stage.resolve_loop_heading(LoopHeading.VIEWS, has_images, False, True) is LoopHeading.VIEWS
+        with pytest.raises(InputError, match="views needs the recording's images"):
+            stage.resolve_loop_heading(LoopHeading.VIEWS, no_images, False, True)
+        with pytest.raises(InputError, match="perspective images"):
+            stage.resolve_loop_heading(LoopHeading.VIEWS, has_images, True, True)
+        with pytest.raises(InputError, match="needs the camera: set graph"):
+            stage.resolve_loop_heading(LoopHeading.VIEWS, has_images, False, False)
+
+    def test_a_recording_the_simulator_did_not_write_gets_the_configured_camera(self, world: World,
+                                                                                 tmp_path: Path) -> None:
+        import cv2
+
+        from vtslam_cli.io.artefacts import Manifest
+
+        cv2.imwrite(str(tmp_path / "a.png"), np.zeros((120, 200, 3), np.uint8))
+        frames = dataclasses.replace(world.frames, image_path=[str(tmp_path / "a.png")] * len(world.frames))
+        manifest = Manifest("frames", 1, "frames", {}, {}, "", extra={"dataset_root": None})
+        camera = stage.recording_camera(manifest, frames, GraphConfig(camera_hfov_deg=90.0, camera_height_m=0.4))
+        assert camera is not None
+        assert (camera.width, camera.height, camera.hfov_deg, camera.height_m) == (200, 120, 90.0, 0.4)
+        assert stage.recording_camera(manifest, frames, GraphConfig()) is None  # unknown: auto takes the odometry's
 
     def test_image_compass_reads_the_turn_between_two_panoramas(self, tmp_path: Path) -> None:
         import cv2
@@ -230,13 +255,36 @@ class TestLoopHeading:
         shutil.copytree(sim_office_run, run)
         segment.run(section(load_config(), "segment", SegmentConfig), run)
         auto = stage.run(GraphConfig(), run)
-        assert "loop_heading" not in read_graph_manifest(run).config  # a perspective simulation
+        assert read_graph_manifest(run).config["loop_heading"] == "views"  # a perspective simulation: its camera
         out = stage.run(GraphConfig(loop_heading=LoopHeading.PANORAMA), run)
         assert not out.skipped and read_graph_manifest(run).config["loop_heading"] == "panorama"
         tried = [d for d in read_decisions(run) if d.accepted or "rejected by the pose graph" in d.reason]
         assert all("heading from the images" in d.reason for d in tried)
         assert tried or any("line up at no turn" in d.reason for d in read_decisions(run))
         assert auto.loop_closures >= 1
+
+
+def test_views_measure_the_loops_of_a_rendered_forward_run(sim_office_run: Path, tmp_path: Path) -> None:
+    """``loop_heading: views`` on the rendered office: the simulator's camera, offsets measured from the images."""
+    import shutil
+
+    from vtslam_cli.core.mapping.graph_build import Evidence, LoopHeading
+    from vtslam_cli.core.mapping.segment import SegmentConfig
+    from vtslam_cli.io.config import load_config, section
+    from vtslam_cli.stages import segment
+
+    run = tmp_path / "run"
+    shutil.copytree(sim_office_run, run)
+    segment.run(section(load_config(), "segment", SegmentConfig), run)
+    stage.run(GraphConfig(evidence=Evidence.FRAMES, loop_heading=LoopHeading.VIEWS, camera_height_m=9.0), run)
+    config = read_graph_manifest(run).config
+    assert config["loop_heading"] == "views" and "min_compass_agreement" not in config
+    assert (config["camera_hfov_deg"], config["camera_height_m"]) == (68.9, 1.1)  # the simulator's, not 9 m
+    decisions = read_decisions(run)
+    loops = [d for d in decisions if d.accepted]
+    assert loops and all("matches agree" in d.reason and d.loop_offset != (0.0, 0.0, 0.0) for d in loops)
+    ev = evaluate(run)
+    assert ev.lc_precision == 1.0, ev
 
 
 def test_rendered_panoramic_office_holds_the_level(tmp_path: Path) -> None:

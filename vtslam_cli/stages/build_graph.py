@@ -114,7 +114,7 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
-_VIEW_KEYS = ("min_view_inliers", "view_candidates", "camera_hfov_deg", "camera_height_m")
+_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg", "camera_height_m")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
@@ -141,26 +141,38 @@ def simulated_config(frames_manifest: Manifest) -> dict[str, Any] | None:
     return dict(simulated.config) if simulated.stage == "simulate" else None
 
 
-def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool) -> LoopHeading:
-    """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings."""
+def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, camera_known: bool = False
+                         ) -> LoopHeading:
+    """The heading rule a build uses: ``auto`` measures it from the images, by the compass of panoramas or
+    from two perspective views where the camera is known, else takes the odometry's."""
     if heading is LoopHeading.AUTO:
-        return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
+        if not frames.has_images:
+            return LoopHeading.ODOMETRY
+        if panoramic:
+            return LoopHeading.PANORAMA
+        return LoopHeading.VIEWS if camera_known else LoopHeading.ODOMETRY
     if heading in (LoopHeading.PANORAMA, LoopHeading.VIEWS) and not frames.has_images:
         raise InputError(f"graph.loop_heading {heading.value} needs the recording's images (the frames table has "
                          "none)")
     if heading is LoopHeading.VIEWS and panoramic:
         raise InputError("graph.loop_heading views needs perspective images; this recording's are 360° panoramas "
                          "(use panorama)")
+    if heading is LoopHeading.VIEWS and not camera_known:
+        raise InputError("graph.loop_heading views needs the camera: set graph.camera_hfov_deg and "
+                         "graph.camera_height_m (the recording does not say)")
     return heading
 
 
-def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfig) -> PinholeCamera:
-    """The perspective camera of a recording: the simulator's, else ``conf``'s at the first image's size."""
+def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfig) -> PinholeCamera | None:
+    """The perspective camera of a recording: the simulator's, else ``conf``'s at the first image's size;
+    None where neither says (or the recording has no images)."""
     sim = simulated_config(frames_manifest)
     if sim is not None:
         return PinholeCamera(int(sim["width"]), int(sim["height"]), float(sim["hfov_deg"]),
                              float(sim["camera_height_m"]))
-    first = next(p for p in frames.image_path if p)
+    first = next((p for p in frames.image_path if p), None)
+    if conf.camera_hfov_deg is None or conf.camera_height_m is None or first is None:
+        return None
     height, width = read_image_bgr(first).shape[:2]
     return PinholeCamera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
 
@@ -241,10 +253,15 @@ def run(
     if pose_frame is PoseFrame.ODOMETRY and frames.odom_variance is not None:  # the odometry's own covariance
         conf = dataclasses.replace(conf, odometry_alpha=fit_motion_alpha(frames.pose_odom, frames.odom_variance)
                                    or conf.odometry_alpha)
-    heading = resolve_loop_heading(conf.loop_heading, frames, recording_is_panoramic(frames_manifest, desc_manifest))
-    camera = recording_camera(frames_manifest, frames, conf) if heading is LoopHeading.VIEWS else None
+    panoramic = recording_is_panoramic(frames_manifest, desc_manifest)
+    camera = None if panoramic else recording_camera(frames_manifest, frames, conf)
+    heading = resolve_loop_heading(conf.loop_heading, frames, panoramic, camera is not None)
+    if heading is not LoopHeading.VIEWS:
+        camera = None
     if camera is not None:  # the camera the offsets were measured with, wherever it came from
         conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m)
+    conf = dataclasses.replace(conf, evidence=conf.evidence.resolved(heading in (LoopHeading.PANORAMA,
+                                                                                 LoopHeading.VIEWS)))
     config = manifest_config(conf, pose_frame, heading)
     inputs = {FRAMES.name: frames_manifest.sha256, DESCRIPTORS.name: desc_manifest.sha256,
               SEGMENTS.name: segments_manifest.sha256}

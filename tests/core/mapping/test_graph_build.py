@@ -339,7 +339,7 @@ class TestPanoramaHeading:
         result = build_graph(dataclasses.replace(inputs, compass=compass), self.conf)
         last = result.decisions[1]
         assert last.kind is DecisionKind.LOOP, last.reason
-        assert asked == [(last.frame_new, last.frame_old)]
+        assert set(asked) == {(last.frame_new, last.frame_old)}  # once per pass (the calibrated one too)
         assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
         assert "heading from the images +180° (compass agreement 0.90)" in last.reason
         # the odometry was exact: the closed graph keeps the true relative pose of the two visits
@@ -450,7 +450,7 @@ class TestViewLoops:
         inputs = forward_revisit()
         few = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)), self.conf)
         assert few.loop_closures == 0
-        assert "only 20 matches agree with their two-view geometry (< 50)" in few.decisions[2].reason
+        assert "only 20 matches agree with their two-view geometry (< 30)" in few.decisions[2].reason
         none = build_graph(dataclasses.replace(inputs, view_pose=lambda a, b: None), self.conf)
         assert none.loop_closures == 0 and "too few matches" in none.decisions[2].reason
         kept = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)),

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vtslam_cli.core.mapping.graph_build import GraphConfig
 from vtslam_cli.core.mapping.view_pose import (
     PinholeCamera,
     ViewFeatures,
@@ -87,7 +88,7 @@ class TestRenderedViews:
         old_pose = _corridor()[1]
         new_pose = _moved(old_pose, *offset)
         seen = relative_view_pose(_features(old_pose, 0), _features(new_pose, 1), PINHOLE)
-        assert seen is not None and seen.inliers >= 50 and seen.floor_points >= 5
+        assert seen is not None and seen.inliers >= GraphConfig().min_view_inliers and seen.floor_points >= 5
         assert float(np.hypot(seen.pose[0] - offset[0], seen.pose[1] - offset[1])) <= 0.3, seen.pose
         assert abs(seen.pose[2] - offset[2]) <= math.radians(3), seen.pose
 
@@ -101,9 +102,10 @@ class TestRenderedViews:
 
     def test_views_of_two_scenes_agree_on_little(self) -> None:
         old_pose = _corridor()[1]
-        behind = _features(_moved(old_pose, 0.0, 0.0, math.pi), 1)  # the corridor the other way
-        seen = relative_view_pose(_features(old_pose, 0), behind, PINHOLE)
-        assert seen is None or seen.inliers < 50
+        for turn in (math.pi, math.pi / 2, -math.pi / 2):  # the corridor the other way, its walls
+            other = _features(_moved(old_pose, 0.0, 0.0, turn), 1)
+            seen = relative_view_pose(_features(old_pose, 0), other, PINHOLE)
+            assert seen is None or seen.inliers < GraphConfig().min_view_inliers, turn
 
     def test_a_blank_image_has_no_features(self) -> None:
         blank = view_features(np.full((240, 320), 128, np.uint8))

@@ -19,7 +19,8 @@ only pairs facing the same way (a camera sees a place again only so), scored by 
 sequence similarity. On rendered COLD frames close same-facing revisits with ground-truth poses
 that segments miss, but with odometry a gate wide enough for the drift lets frames of look-alike
 places through (lower precision), and on the synthetic worlds, whose descriptors ignore heading,
-they find fewer closures than segments: ``segments`` is the default. With frame evidence and a forward
+they find fewer closures than segments: ``auto`` takes segments unless the images measure each
+closure (below), which keeps the look-alikes out. With frame evidence and a forward
 camera the pair a closure ties is, among the closing place's frames that look as alike as the best one
 (``pair_tolerance``, opt-in), the one nearest the new frame in the map: a forward view fixes the line of sight,
 not where along it the camera stood.
@@ -31,6 +32,15 @@ rendered COLD 80–90 % of true panoramic revisit pairs face the opposite way), 
 :mod:`vtslam_cli.core.mapping.panorama`), which the factor is composed with, and how well the two images line up
 at that turn — a closure whose pair lines up worse than ``min_compass_agreement`` is refused (the views
 were not taken at one spot).
+
+A forward camera's best-looking pair of a revisit lies metres apart along the track (the view fixes the
+line of sight, not where along it the camera stood), so with perspective images and a known camera the
+inputs carry ``view_pose`` instead: where the newer frame's camera stood seen from the older one's,
+measured from the two views (:mod:`vtslam_cli.core.mapping.view_pose`). The best-scored candidates
+that look alike are checked in turn (``view_candidates``); a pair whose views agree on fewer than
+``min_view_inliers`` matches does not see one scene and is refused, one the earlier visit passed no
+nearer than ``view_revisit_m`` to is a view of the place and not a revisit, and the factor then ties
+the measured offset, re-measured from the frame of the earlier visit the robot passed nearest.
 
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.

@@ -433,7 +433,9 @@ class _Builder(MapState):
         ``frame_old``'s, refused when fewer than ``min_view_inliers`` matches agree with the two views'
         geometry (they do not see one scene); the pair is then re-measured against the frame of the
         earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
-        it is seen as well. The frame the closure ties is left in ``loop_frame_old``.
+        it is seen as well; refused when the earlier visit passed no nearer than ``view_revisit_m`` to
+        the spot (from a doorway the robot sees a corridor it does not enter). The frame the closure ties
+        is left in ``loop_frame_old``.
         """
         conf = self.conf
         self.loop_frame_old, self.loop_view = int(frame_old), None
@@ -453,24 +455,37 @@ class _Builder(MapState):
             again = self.inp.view_pose(int(frame_new), nearer)
             if again is not None and again.inliers >= conf.min_view_inliers:
                 view, self.loop_frame_old = again, nearer
+        _, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
+        passed_m = float(np.hypot(offset[:, 0], offset[:, 1]).min(initial=np.hypot(*view.pose[:2])))
+        if passed_m > conf.view_revisit_m:
+            return (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from "
+                    f"{passed_m:.2f} m off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, "
+                    f"not a revisit")
         self.loop_view = view
         return ""
+
+    def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before
+        ``frame_new`` (``min_revisit_path_m`` at least), and where ``frame_new``'s spot lies seen from each
+        (K, 3), placed by ``seen`` (``frame_new`` seen from ``frame_old``) and the raw odometry around
+        ``frame_old`` (a few metres of it drift little)."""
+        conf = self.conf
+        frames = np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
+                                & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
+        spot = compose(self.raw[frame_old], seen)
+        return frames, relative(self.raw[frames], np.broadcast_to(spot, (len(frames), 3)))
 
     def nearest_view_frame(self, frame_new: int, frame_old: int, seen: np.ndarray) -> int:
         """The frame of the earlier visit the robot passed nearest to where ``frame_new`` was taken.
 
-        ``seen`` is ``frame_new``'s pose measured from ``frame_old``; the candidates are the frames
-        within ``pair_search_m`` of travel of ``frame_old`` (those of a neighbouring place too: a
-        forward view matches a place from a few metres before it), placed by the raw odometry around
-        it (a few metres of it drift little), facing within ``evidence_max_dtheta_rad`` of that pose.
+        ``seen`` is ``frame_new``'s pose measured from ``frame_old``; the candidates are the frames of
+        :meth:`spot_offsets` (those of a neighbouring place too: a forward view matches a place from a few
+        metres before it), facing within ``evidence_max_dtheta_rad`` of that pose.
         """
         conf = self.conf
-        frames = np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
-                                & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
+        frames, offset = self.spot_offsets(frame_new, frame_old, seen)
         if not len(frames):
             return int(frame_old)
-        spot = compose(self.raw[frame_old], seen)
-        offset = relative(self.raw[frames], np.broadcast_to(spot, (len(frames), 3)))  # the spot seen from each
         dist = np.where(np.abs(wrap_angle(offset[:, 2])) <= conf.evidence_max_dtheta_rad,
                         np.hypot(offset[:, 0], offset[:, 1]), np.inf)
         best = int(np.argmin(dist))

@@ -33,7 +33,8 @@ class MapState:
         self.raw = np.asarray(inputs.poses, dtype=np.float64)
         self.desc = np.asarray(inputs.descriptors, dtype=np.float32)
         self.gt_mode = inputs.pose_frame is PoseFrame.GT
-        self.frame_evidence = config.evidence is Evidence.FRAMES
+        measured = inputs.compass is not None or inputs.view_pose is not None
+        self.frame_evidence = config.evidence.resolved(measured) is Evidence.FRAMES
         self.rep = np.asarray(inputs.seg_representative, dtype=np.int64)
         self.keyframes = [np.asarray(k, dtype=np.int64) for k in inputs.seg_keyframes]
         self.dr = None if self.gt_mode else DeadReckoning.from_odometry(self.raw, MotionNoise(config.odometry_alpha))

@@ -18,8 +18,15 @@ from vtslam_cli.errors import ConfigError, ShapeError
 class Evidence(str, enum.Enum):
     """What a new place is compared on for a loop closure."""
 
+    AUTO = "auto"  # frames where the images measure each closure (views, or a panorama's compass), else segments
     FRAMES = "frames"  # evidence frames of every older segment nearby, same-facing, sequence similarity
     SEGMENTS = "segments"  # keyframes of the places whose visits lie within the gate
+
+    def resolved(self, measured_from_images: bool) -> Evidence:
+        """The evidence a build uses, ``auto`` decided by whether the images measure its closures."""
+        if self is Evidence.AUTO:
+            return Evidence.FRAMES if measured_from_images else Evidence.SEGMENTS
+        return self
 
 
 class LoopHeading(str, enum.Enum):
@@ -67,23 +74,24 @@ class GraphConfig:
     gt_sigma_rad: float = 0.02
     solver: Solver = Solver.WINDOW
     window_segments: int = 60
-    evidence: Evidence = Evidence.SEGMENTS
+    evidence: Evidence = Evidence.AUTO
     evidence_gate_m: float = 1.5
     evidence_spacing_m: float = 0.3
     evidence_max_dtheta_rad: float = 0.8
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
-    frame_min_similarity: float = 0.75
+    frame_min_similarity: float = 0.7
     pair_tolerance: float = 0.0
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
-    min_view_inliers: int = 50
-    view_candidates: int = 3
-    camera_hfov_deg: float = 68.9
-    camera_height_m: float = 1.1
+    min_view_inliers: int = 30
+    view_candidates: int = 5
+    view_revisit_m: float = 1.5
+    camera_hfov_deg: float | None = None
+    camera_height_m: float | None = None
     calibrate_odometry: bool = True
-    calibration_min_loops: int = 2
+    calibration_min_loops: int = 1
     calibration_prior: tuple[float, float] = (0.05, 0.02)
     calibration_max: tuple[float, float] = (0.2, 0.05)
     calibration_sigma: tuple[float, float] = (0.3, 0.15)
@@ -111,11 +119,13 @@ class GraphConfig:
                              f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
-        if self.view_candidates < 1:
-            raise ConfigError(f"graph.view_candidates must be >= 1, got {self.view_candidates}")
-        if self.min_view_inliers < 8 or not 10.0 <= self.camera_hfov_deg <= 170.0 or not self.camera_height_m > 0:
+        if self.view_candidates < 1 or not self.view_revisit_m > 0:
+            raise ConfigError(f"graph.view_candidates must be >= 1 and view_revisit_m > 0, got "
+                             f"{self.view_candidates}, {self.view_revisit_m}")
+        if (self.min_view_inliers < 8 or not 10.0 <= (self.camera_hfov_deg or 68.9) <= 170.0
+                or not (self.camera_height_m or 1.0) > 0):
             raise ConfigError(f"graph.min_view_inliers must be >= 8, camera_hfov_deg within [10, 170] and "
-                             f"camera_height_m > 0, got {self.min_view_inliers}, {self.camera_hfov_deg}, "
+                             f"camera_height_m > 0 (or null), got {self.min_view_inliers}, {self.camera_hfov_deg}, "
                              f"{self.camera_height_m}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
