@@ -194,10 +194,10 @@ graph:
   # compass within 12°). A pose graph with white odometry noise cannot undo a systematic drift outside the
   # loops it closes.
   calibrate_odometry: true
-  # 1: one closure whose offset the views measured is enough (forward camera, 12 part-A recordings x 3
-  # realistic draws: 2 -> 1 took Saarbruecken seq1 night's one-closure maps from optimised/raw 1.35 to 0.48
-  # and the mean from 0.56 to 0.44; every panoramic map there has 2 or more closures).
-  calibration_min_loops: 1
+  # 2: forward camera, 12 part-A recordings x 3 realistic draws, 1 would take Saarbruecken seq1 night's
+  # one-closure maps from optimised/raw 1.35 to 0.48, but the rendered panoramic office's one closure at
+  # protocol noise from 0.42 to 0.76 (tests/stages/test_build_graph.py).
+  calibration_min_loops: 2
   calibration_prior: [0.05, 0.02]
   calibration_max: [0.2, 0.05]
   calibration_sigma: [0.3, 0.15]

@@ -31,13 +31,7 @@ from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
-from vtslam_cli.core.mapping.view_pose import (
-    PinholeCamera,
-    ViewFeatures,
-    ViewPose,
-    relative_view_pose,
-    view_features,
-)
+from vtslam_cli.core.mapping.view_pose import PinholeCamera, ViewPose, relative_view_pose
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.result import Result, Section, stage_title
@@ -56,6 +50,7 @@ from vtslam_cli.io.resources import check_memory
 from vtslam_cli.io.schemas import DECISIONS, DESCRIPTORS, EDGES, FRAMES, NODE_DESCRIPTORS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.io.simulated import GROUNDTRUTH
+from vtslam_cli.models.orb import ViewFeatures, match_features, view_features
 
 __all__ = [
     "STAGE",
@@ -208,7 +203,7 @@ def image_view_pose(image_path: list[str | None], camera: PinholeCamera
         return view_features(gray)
 
     def view_pose(a: int, b: int) -> ViewPose | None:
-        return relative_view_pose(features(b), features(a), camera)
+        return relative_view_pose(*match_features(features(b), features(a)), camera)
 
     return view_pose
 

@@ -339,7 +339,7 @@ class TestPanoramaHeading:
         result = build_graph(dataclasses.replace(inputs, compass=compass), self.conf)
         last = result.decisions[1]
         assert last.kind is DecisionKind.LOOP, last.reason
-        assert set(asked) == {(last.frame_new, last.frame_old)}  # once per pass (the calibrated one too)
+        assert set(asked) == {(last.frame_new, last.frame_old)}  # once per pass (a calibrated one too)
         assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
         assert "heading from the images +180° (compass agreement 0.90)" in last.reason
         # the odometry was exact: the closed graph keeps the true relative pose of the two visits
@@ -465,3 +465,15 @@ class TestViewLoops:
             GraphConfig(min_view_inliers=3)
         with pytest.raises(ConfigError, match="view_candidates"):
             GraphConfig(view_candidates=0)
+
+    def test_places_that_share_a_view_at_their_edges_only_stay_apart(self) -> None:
+        inputs = forward_revisit()
+        keyframes = {int(f) for kf in inputs.seg_keyframes for f in kf}
+        exact = self.exact_views(inputs)
+
+        def edges_only(a: int, b: int) -> ViewPose | None:
+            return None if a in keyframes and b in keyframes else exact(a, b)
+
+        result = build_graph(dataclasses.replace(inputs, view_pose=edges_only), self.conf)
+        assert result.loop_closures == 0
+        assert "share a view at their edges only" in result.decisions[2].reason, result.decisions[2].reason

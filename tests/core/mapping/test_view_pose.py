@@ -8,17 +8,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vtslam_cli.core.mapping.graph_build import GraphConfig
-from vtslam_cli.core.mapping.view_pose import (
-    PinholeCamera,
-    ViewFeatures,
-    relative_view_pose,
-    view_features,
-)
+from vtslam_cli.core.mapping.view_pose import PinholeCamera, relative_view_pose
 from vtslam_cli.core.simulation.office import generate_office
 from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.scene import scene_from_office
 from vtslam_cli.core.simulation.world import Camera, Condition
 from vtslam_cli.errors import ConfigError, ShapeError
+from vtslam_cli.models.orb import ViewFeatures, match_features, view_features
 
 CAMERA = Camera()  # 320 × 240, 68.9°, 1.1 m above the floor: the simulator's forward camera
 PINHOLE = PinholeCamera(CAMERA.width, CAMERA.height, CAMERA.hfov_deg, CAMERA.height_m)
@@ -29,8 +25,8 @@ def _projected(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return uv[:, :2] / uv[:, 2:]
 
 
-def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) -> tuple[ViewFeatures, ViewFeatures]:
-    """Features of floor points and of a wall 5 m ahead seen from two poses, matched by their descriptors."""
+def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (M, 2) of floor points and of a wall 5 m ahead seen from two poses, matched."""
     rng = np.random.default_rng(seed)
     floor = np.column_stack([rng.uniform(-2, 2, 80), np.full(80, PINHOLE.height_m), rng.uniform(1.0, 6.0, 80)])
     wall = np.column_stack([rng.uniform(-2, 2, 60), rng.uniform(-1.4, 1.0, 60), np.full(60, 5.0)])
@@ -39,8 +35,7 @@ def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) ->
     rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     new = (old - np.array([-left_m, 0.0, forward_m])) @ rot.T
     keep = (old[:, 2] > 0.3) & (new[:, 2] > 0.3)
-    codes = rng.integers(0, 256, (len(old), 32), dtype=np.uint8)[keep]  # distinct binary descriptors
-    return ViewFeatures(_projected(old, keep), codes), ViewFeatures(_projected(new, keep), codes)
+    return _projected(old, keep), _projected(new, keep)
 
 
 class TestExactGeometry:
@@ -52,7 +47,7 @@ class TestExactGeometry:
         seen = relative_view_pose(old, new, PINHOLE)
         if math.hypot(forward, left) < 0.05:  # no baseline: the length cannot be measured
             return
-        assert seen is not None and seen.inliers >= 0.9 * len(old.uv)
+        assert seen is not None and seen.inliers >= 0.9 * len(old)
         assert float(np.hypot(seen.pose[0] - forward, seen.pose[1] - left)) <= 0.03 * math.hypot(forward, left) + 0.02
         assert abs(seen.pose[2] - turn) <= math.radians(0.2)
 
@@ -77,6 +72,10 @@ def _features(pose: np.ndarray, frame: int) -> ViewFeatures:
     return view_features(cv2.cvtColor(_corridor()[0].render(pose, frame).image, cv2.COLOR_RGB2GRAY))
 
 
+def _seen(old: ViewFeatures, new: ViewFeatures):
+    return relative_view_pose(*match_features(old, new), PINHOLE)
+
+
 def _moved(pose: np.ndarray, forward: float, left: float, turn: float) -> np.ndarray:
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return pose + np.array([forward * c - left * s, forward * s + left * c, turn])
@@ -87,7 +86,7 @@ class TestRenderedViews:
     def test_recovers_a_rendered_offset_in_metres(self, offset: tuple[float, float, float]) -> None:
         old_pose = _corridor()[1]
         new_pose = _moved(old_pose, *offset)
-        seen = relative_view_pose(_features(old_pose, 0), _features(new_pose, 1), PINHOLE)
+        seen = _seen(_features(old_pose, 0), _features(new_pose, 1))
         assert seen is not None and seen.inliers >= GraphConfig().min_view_inliers and seen.floor_points >= 5
         assert float(np.hypot(seen.pose[0] - offset[0], seen.pose[1] - offset[1])) <= 0.3, seen.pose
         assert abs(seen.pose[2] - offset[2]) <= math.radians(3), seen.pose
@@ -95,7 +94,7 @@ class TestRenderedViews:
     def test_is_deterministic(self) -> None:
         old_pose = _corridor()[1]
         old, new = _features(old_pose, 0), _features(_moved(old_pose, 0.7, 0.1, 0.05), 1)
-        first, again = relative_view_pose(old, new, PINHOLE), relative_view_pose(old, new, PINHOLE)
+        first, again = _seen(old, new), _seen(old, new)
         assert first is not None and again is not None
         np.testing.assert_array_equal(first.pose, again.pose)
         assert first.inliers == again.inliers
@@ -104,18 +103,21 @@ class TestRenderedViews:
         old_pose = _corridor()[1]
         for turn in (math.pi, math.pi / 2, -math.pi / 2):  # the corridor the other way, its walls
             other = _features(_moved(old_pose, 0.0, 0.0, turn), 1)
-            seen = relative_view_pose(_features(old_pose, 0), other, PINHOLE)
+            seen = _seen(_features(old_pose, 0), other)
             assert seen is None or seen.inliers < GraphConfig().min_view_inliers, turn
 
     def test_a_blank_image_has_no_features(self) -> None:
         blank = view_features(np.full((240, 320), 128, np.uint8))
         assert len(blank.uv) == 0 and blank.descriptors.shape == (0, 32)
-        assert relative_view_pose(blank, _features(_corridor()[1], 0), PINHOLE) is None
+        assert match_features(blank, _features(_corridor()[1], 0))[0].shape == (0, 2)
+        assert _seen(blank, _features(_corridor()[1], 0)) is None
 
 
 def test_rejects() -> None:
     with pytest.raises(ShapeError, match="uint8"):
         view_features(np.zeros((24, 32, 3), np.uint8))
+    with pytest.raises(ShapeError, match="matched points"):
+        relative_view_pose(np.zeros((9, 2)), np.zeros((8, 2)), PINHOLE)
     with pytest.raises(ConfigError, match="height above the floor"):
         PinholeCamera(320, 240, 68.9, 0.0)
     with pytest.raises(ConfigError, match="field of view"):

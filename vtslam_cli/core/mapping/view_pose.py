@@ -4,7 +4,7 @@ A forward camera that sees a place again rarely stands where it stood: on render
 frame of a true revisit lay 1–2.5 m along a corridor from the revisited spot, and a loop factor that ties
 the two frames as taken from one spot bends the map by that much. Two-view geometry measures the offset:
 
-1. ORB features of both images, matched with Lowe's ratio test;
+1. matched points of both images (ORB features and Lowe's ratio test, :mod:`vtslam_cli.models.orb`);
 2. the planar motion that most matches agree with: a wheeled robot's level camera turns about the
    vertical and moves in the horizontal plane, so the essential matrix has two degrees of freedom, the
    turn θ and the direction of travel φ (Ortín and Montiel, "Indoor robot motion based on monocular
@@ -27,18 +27,13 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
 from vtslam_cli.errors import ConfigError, ShapeError
 
-__all__ = ["PinholeCamera", "ViewFeatures", "ViewPose", "relative_view_pose", "view_features"]
+__all__ = ["PinholeCamera", "ViewPose", "relative_view_pose"]
 
-#: ORB features kept per image (320 × 240 renders hold 200–600 corners)
-_MAX_FEATURES = 1500
-#: Lowe's ratio test on the Hamming distances of the two nearest ORB matches
-_RATIO = 0.8
 #: RANSAC's epipolar threshold (px) for the essential matrix
 _EPIPOLAR_PX = 1.0
 #: a floor point lies at least this far (px) below the horizon row in the older image
@@ -82,40 +77,12 @@ class PinholeCamera:
 
 
 @dataclasses.dataclass(frozen=True)
-class ViewFeatures:
-    """ORB features of one image: (n, 2) float64 pixel positions and (n, 32) uint8 binary descriptors."""
-
-    uv: np.ndarray
-    descriptors: np.ndarray
-
-
-@dataclasses.dataclass(frozen=True)
 class ViewPose:
     """Where the newer view's camera stood in the older one's frame, and the evidence for it."""
 
     pose: np.ndarray  # (3,) x forward, y left (m), heading (rad) of the newer camera seen from the older
     inliers: int  # matches that agree with the essential matrix
     floor_points: int  # of them, the points below the horizon that fixed the scale
-
-
-def view_features(gray: np.ndarray) -> ViewFeatures:
-    """ORB features of an (H, W) uint8 grayscale image."""
-    if gray.ndim != 2 or gray.dtype != np.uint8:
-        raise ShapeError(f"view_features needs an (H, W) uint8 image, got {gray.shape} {gray.dtype}")
-    orb = cv2.ORB_create(_MAX_FEATURES, fastThreshold=7, edgeThreshold=15)
-    keypoints, descriptors = orb.detectAndCompute(gray, None)
-    if descriptors is None:
-        return ViewFeatures(np.zeros((0, 2)), np.zeros((0, 32), np.uint8))
-    return ViewFeatures(np.array([k.pt for k in keypoints], dtype=np.float64), descriptors)
-
-
-def _matches(old: ViewFeatures, new: ViewFeatures) -> tuple[np.ndarray, np.ndarray]:
-    """Pixel positions (M, 2) in the old and the new image of the matches that pass the ratio test."""
-    if len(old.uv) < 2 or len(new.uv) < 2:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    pairs = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(new.descriptors, old.descriptors, k=2)
-    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < _RATIO * p[1].distance]
-    return (old.uv[[m.trainIdx for m in good]].reshape(-1, 2), new.uv[[m.queryIdx for m in good]].reshape(-1, 2))
 
 
 def _floor_rays(uv: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
@@ -225,13 +192,21 @@ def _planar_motion(rays_old: np.ndarray, rays_new: np.ndarray, focal_px: float) 
     return float(best[0]), float(best[1]), keep
 
 
-def relative_view_pose(old: ViewFeatures, new: ViewFeatures, camera: PinholeCamera) -> ViewPose | None:
+def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: PinholeCamera) -> ViewPose | None:
     """The newer view's pose seen from the older one's (see the module), or None without the evidence.
 
-    None when fewer than 8 matches pass the ratio test or agree with the best planar motion, or fewer
-    than 5 of those lie on the floor to fix the length.
+    Args:
+        uv_old, uv_new: (M, 2) pixel positions of the matched points in the older and the newer image
+            (:func:`vtslam_cli.models.orb.match_features`).
+        camera: the level camera both were taken with.
+    Returns:
+        None when there are fewer than 8 matches or fewer agree with the best planar motion, or fewer
+        than 5 of those lie on the floor to fix the length.
     """
-    uv_old, uv_new = _matches(old, new)
+    uv_old = np.asarray(uv_old, dtype=np.float64).reshape(-1, 2)
+    uv_new = np.asarray(uv_new, dtype=np.float64).reshape(-1, 2)
+    if len(uv_old) != len(uv_new):
+        raise ShapeError(f"relative_view_pose needs matched points, got {len(uv_old)} and {len(uv_new)}")
     if len(uv_old) < 8:
         return None
     k_inv = np.linalg.inv(camera.matrix)

@@ -91,7 +91,7 @@ class GraphConfig:
     camera_hfov_deg: float | None = None
     camera_height_m: float | None = None
     calibrate_odometry: bool = True
-    calibration_min_loops: int = 1
+    calibration_min_loops: int = 2
     calibration_prior: tuple[float, float] = (0.05, 0.02)
     calibration_max: tuple[float, float] = (0.2, 0.05)
     calibration_sigma: tuple[float, float] = (0.3, 0.15)
