@@ -466,14 +466,24 @@ class TestViewLoops:
         with pytest.raises(ConfigError, match="view_candidates"):
             GraphConfig(view_candidates=0)
 
-    def test_places_that_share_a_view_at_their_edges_only_stay_apart(self) -> None:
-        inputs = forward_revisit()
-        keyframes = {int(f) for kf in inputs.seg_keyframes for f in kf}
-        exact = self.exact_views(inputs)
-
-        def edges_only(a: int, b: int) -> ViewPose | None:
-            return None if a in keyframes and b in keyframes else exact(a, b)
-
-        result = build_graph(dataclasses.replace(inputs, view_pose=edges_only), self.conf)
+    def test_the_place_just_left_is_not_fused_again(self) -> None:
+        """A lap of a 6 m × 2 m block in one segment, then the first side again in the next: the only place
+        that looks alike is the one just left, which a forward segment ending past a doorway resembles."""
+        rng = np.random.default_rng(1)
+        side = np.linspace(0.0, 6.0, 61)
+        lap = np.vstack([np.column_stack([side, np.zeros(61), np.zeros(61)]),
+                         np.column_stack([np.full(21, 6.0), np.linspace(0, 2, 21), np.full(21, np.pi / 2)]),
+                         np.column_stack([side[::-1], np.full(61, 2.0), np.full(61, np.pi)]),
+                         np.column_stack([np.zeros(21), np.linspace(2, 0, 21), np.full(21, -np.pi / 2)])])
+        again = np.column_stack([side, np.zeros(61), np.zeros(61)])
+        poses = np.vstack([lap, again])
+        codes = rng.normal(size=(61, 32))
+        desc = np.vstack([codes, rng.normal(size=(103, 32)), codes + 0.01 * rng.normal(size=(61, 32))])
+        desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+        inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                             seg_start=np.array([0, 164]), seg_end=np.array([163, 224]),
+                             seg_representative=np.array([30, 194]),
+                             seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
+        result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
         assert result.loop_closures == 0
-        assert "share a view at their edges only" in result.decisions[2].reason, result.decisions[2].reason
+        assert "the only place that looks alike is the one just left (node 0)" in result.decisions[1].reason

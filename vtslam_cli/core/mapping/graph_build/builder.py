@@ -57,9 +57,6 @@ Scored = tuple[float, int, int, float, float, float, int, int]
 #: map); bounds the cost of a comparison for places visited very often.
 _MATCH_KEYFRAMES = 30
 
-#: keyframe pairs of a new place and a node that :meth:`_Builder.place_check` checks by their views
-_PLACE_PAIRS = 4
-
 #: after a closure a node of the loop is examined for rewiring again once the optimisation has
 #: moved it this far (m) since it was last examined; unmoved nodes would give the same answer.
 _REWIRE_MOVE_M = 0.2
@@ -366,14 +363,17 @@ class _Builder(MapState):
         whose views agree (:meth:`image_check`) and that the pose graph keeps; else a new place.
 
         The two views' geometry, not a margin over rivals, tells look-alike places apart: between views
-        of one place far more matches agree with one planar motion than between views of two. And the
-        places themselves must be seen alike (:meth:`place_check`), not only the frames the match found.
+        of one place far more matches agree with one planar motion than between views of two.
         """
         conf = self.conf
         cand = tuple(row[1] for row in scored)
-        refusals = []
-        for _, node, var, maha, dist, sim, frame_new, frame_old in passing[: conf.view_candidates]:
-            refusal = self.image_check(node, frame_new, frame_old, sim) or self.place_check(seg, node)
+        # not the place just left: a forward segment often ends a few metres past a doorway and the next
+        # begins in the room beyond, so two such segments share a view where they meet; fused, the two rooms
+        # would become one node (the built-in office lost its kitchen and an office so)
+        tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates]
+        refusals = [] if tried else [f"the only place that looks alike is the one just left (node {prev_node})"]
+        for _, node, var, maha, dist, sim, frame_new, frame_old in tried:
+            refusal = self.image_check(node, frame_new, frame_old, sim)
             if refusal:
                 refusals.append(refusal)
                 continue
@@ -468,24 +468,6 @@ class _Builder(MapState):
                     f"not a revisit")
         self.loop_view = view
         return ""
-
-    def place_check(self, seg: int, node: int) -> str:
-        """"" when some keyframe of segment ``seg`` and some of ``node``'s see one scene, else why not.
-
-        A segment often runs on a few metres past a doorway, so two places can share a view where both
-        reach into one corridor while being two rooms; fused, one room would vanish from the map (the
-        built-in office lost its kitchen and an office so). The ``_PLACE_PAIRS`` keyframe pairs that look
-        most alike are checked by their views.
-        """
-        new_kf, old_kf = self.keyframes[seg], self.node_desc_frame[node]
-        sims = self.desc[new_kf] @ self.desc[old_kf].T
-        for flat in np.argsort(-sims, axis=None)[:_PLACE_PAIRS].tolist():
-            i, j = np.unravel_index(flat, sims.shape)
-            view = self.inp.view_pose(int(new_kf[i]), int(old_kf[j]))  # type: ignore[misc]
-            if view is not None and view.inliers >= self.conf.min_view_inliers:
-                return ""
-        return (f"segment {seg}'s keyframes and node {node}'s do not see one scene: the two places share a view "
-                f"at their edges only")
 
     def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before
