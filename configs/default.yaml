@@ -194,10 +194,14 @@ graph:
   # compass within 12°). A pose graph with white odometry noise cannot undo a systematic drift outside the
   # loops it closes.
   calibrate_odometry: true
-  # 2: forward camera, 12 part-A recordings x 3 realistic draws, 1 would take Saarbruecken seq1 night's
-  # one-closure maps from optimised/raw 1.35 to 0.48, but the rendered panoramic office's one closure at
-  # protocol noise from 0.42 to 0.76 (tests/stages/test_build_graph.py).
+  # 2 closures taken at one spot (a panorama's, turned by the compass): the offset they leave unmeasured
+  # (0.1-0.4 m) misfits a single loop's curvature (the rendered panoramic office's one closure at protocol
+  # noise: optimised/raw 0.42 -> 0.76 with 1; tests/stages/test_build_graph.py).
   calibration_min_loops: 2
+  # 1 closure measured from two views, whose offset is known to about 0.1 m: forward camera, 12 part-A
+  # recordings x 3 realistic draws, optimised/raw node ATE 0.55 (worst 1.47) with 2 -> 0.45 (worst 1.00)
+  # with 1 (Saarbruecken seq1 night's one-closure maps 1.35 -> 0.48).
+  calibration_min_view_loops: 1
   calibration_prior: [0.05, 0.02]
   calibration_max: [0.2, 0.05]
   calibration_sigma: [0.3, 0.15]

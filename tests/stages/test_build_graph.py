@@ -161,7 +161,7 @@ class TestLoopHeading:
     def test_forward_camera_manifest_has_no_heading_key(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
         views = {"min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg",
-                 "camera_height_m"}
+                 "camera_height_m", "calibration_min_view_loops"}
         assert not {"loop_heading", "min_compass_agreement", *views} & set(read_graph_manifest(run_dir).config)
 
     def test_panoramic_from_the_simulator_manifest_or_the_encoder(self, tmp_path: Path) -> None:

@@ -45,8 +45,9 @@ the measured offset, re-measured from the frame of the earlier visit the robot p
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
 
-With odometry poses, a map whose pass found at least ``calibration_min_loops`` closures is built a
-second time from odometry corrected by the wheel-base and curvature errors those closures reveal
+With odometry poses, a map whose pass found at least ``calibration_min_loops`` closures (those the
+views measured: ``calibration_min_view_loops``, their offsets being known) is built a second time
+from odometry corrected by the wheel-base and curvature errors those closures reveal
 (:mod:`vtslam_cli.core.mapping.graph_build.calibration`): white odometry noise in the pose graph
 cannot undo a systematic drift outside the loops it closes.
 """

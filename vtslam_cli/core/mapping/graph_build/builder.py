@@ -700,7 +700,8 @@ def _hang_frames(raw: np.ndarray, rep: np.ndarray, var_pose: np.ndarray) -> np.n
 def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn | None = None) -> BuildResult:
     """Build the topological map of one recording online over its segments.
 
-    With odometry poses and ``calibrate_odometry``, a map with at least ``calibration_min_loops``
+    With odometry poses and ``calibrate_odometry``, a map with at least ``calibration_min_loops`` (with
+    views measuring the loops, ``calibration_min_view_loops``)
     closures is built a second time from odometry corrected by the systematic error those closures
     reveal (:mod:`vtslam_cli.core.mapping.graph_build.calibration`); the result keeps the raw
     odometry as its raw poses.
@@ -743,8 +744,8 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
 def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]]
                  ) -> Calibration | None:
     """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
-    if (inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry
-            or len(closures) < config.calibration_min_loops):
+    needed = config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
+    if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry or len(closures) < needed:
         return None
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
     seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)

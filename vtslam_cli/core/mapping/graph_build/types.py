@@ -92,6 +92,7 @@ class GraphConfig:
     camera_height_m: float | None = None
     calibrate_odometry: bool = True
     calibration_min_loops: int = 2
+    calibration_min_view_loops: int = 1
     calibration_prior: tuple[float, float] = (0.05, 0.02)
     calibration_max: tuple[float, float] = (0.2, 0.05)
     calibration_sigma: tuple[float, float] = (0.3, 0.15)
@@ -136,8 +137,9 @@ class GraphConfig:
         self._check_calibration()
 
     def _check_calibration(self) -> None:
-        if self.calibration_min_loops < 1:
-            raise ConfigError(f"graph.calibration_min_loops must be >= 1, got {self.calibration_min_loops}")
+        if self.calibration_min_loops < 1 or self.calibration_min_view_loops < 1:
+            raise ConfigError(f"graph.calibration_min_loops and calibration_min_view_loops must be >= 1, got "
+                             f"{self.calibration_min_loops}, {self.calibration_min_view_loops}")
         for name, count in (("calibration_prior", 2), ("calibration_max", 2), ("calibration_sigma", 2)):
             if len(getattr(self, name)) != count or not all(v > 0 for v in getattr(self, name)):
                 raise ConfigError(f"graph.{name} must be {count} numbers > 0, got {getattr(self, name)}")
