@@ -31,10 +31,11 @@ from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
 from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
-from vtslam_cli.core.mapping.view_pose import PinholeCamera, ViewPose, relative_view_pose
+from vtslam_cli.core.mapping.view_pose import ViewPose, relative_view_pose
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.result import Result, Section, stage_title
+from vtslam_cli.core.simulation.world import Camera
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
 from vtslam_cli.io.descriptors import read_frame_descriptors
@@ -159,18 +160,17 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, 
     return heading
 
 
-def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfig) -> PinholeCamera | None:
+def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfig) -> Camera | None:
     """The perspective camera of a recording: the simulator's, else ``conf``'s at the first image's size;
     None where neither says (or the recording has no images)."""
     sim = simulated_config(frames_manifest)
     if sim is not None:
-        return PinholeCamera(int(sim["width"]), int(sim["height"]), float(sim["hfov_deg"]),
-                             float(sim["camera_height_m"]))
+        return Camera(int(sim["width"]), int(sim["height"]), float(sim["hfov_deg"]), float(sim["camera_height_m"]))
     first = next((p for p in frames.image_path if p), None)
     if conf.camera_hfov_deg is None or conf.camera_height_m is None or first is None:
         return None
     height, width = read_image_bgr(first).shape[:2]
-    return PinholeCamera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
+    return Camera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
 
 
 def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
@@ -190,7 +190,7 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
     return config
 
 
-def image_view_pose(image_path: list[str | None], camera: PinholeCamera
+def image_view_pose(image_path: list[str | None], camera: Camera
                     ) -> Callable[[int, int], ViewPose | None]:
     """``view_pose(a, b)``: where frame ``a``'s camera stood seen from frame ``b``'s, from the two images
     (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`).

@@ -8,27 +8,27 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vtslam_cli.core.mapping.graph_build import GraphConfig
-from vtslam_cli.core.mapping.view_pose import PinholeCamera, relative_view_pose
+from vtslam_cli.core.mapping.view_pose import relative_view_pose
 from vtslam_cli.core.simulation.office import generate_office
 from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.scene import scene_from_office
-from vtslam_cli.core.simulation.world import Camera, Condition
-from vtslam_cli.errors import ConfigError, ShapeError
+from vtslam_cli.core.simulation.world import Camera, Condition, Projection
+from vtslam_cli.errors import ShapeError
 from vtslam_cli.models.orb import ViewFeatures, match_features, view_features
 
 CAMERA = Camera()  # 320 × 240, 68.9°, 1.1 m above the floor: the simulator's forward camera
-PINHOLE = PinholeCamera(CAMERA.width, CAMERA.height, CAMERA.hfov_deg, CAMERA.height_m)
 
 
 def _projected(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    uv = points[keep] @ PINHOLE.matrix.T
+    f = CAMERA.focal_px
+    uv = points[keep] @ np.array([[f, 0.0, CAMERA.width / 2.0], [0.0, f, CAMERA.height / 2.0], [0.0, 0.0, 1.0]]).T
     return uv[:, :2] / uv[:, 2:]
 
 
 def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (M, 2) of floor points and of a wall 5 m ahead seen from two poses, matched."""
     rng = np.random.default_rng(seed)
-    floor = np.column_stack([rng.uniform(-2, 2, 80), np.full(80, PINHOLE.height_m), rng.uniform(1.0, 6.0, 80)])
+    floor = np.column_stack([rng.uniform(-2, 2, 80), np.full(80, CAMERA.height_m), rng.uniform(1.0, 6.0, 80)])
     wall = np.column_stack([rng.uniform(-2, 2, 60), rng.uniform(-1.4, 1.0, 60), np.full(60, 5.0)])
     old = np.vstack([floor, wall])  # the older camera's frame: x right, y down, z forward
     c, s = math.cos(turn_rad), math.sin(turn_rad)
@@ -44,7 +44,7 @@ class TestExactGeometry:
     def test_recovers_a_planar_motion_from_exact_matches(self, forward: float, left: float, turn: float,
                                                          seed: int) -> None:
         old, new = _exact_views(forward, left, turn, seed)
-        seen = relative_view_pose(old, new, PINHOLE)
+        seen = relative_view_pose(old, new, CAMERA)
         if math.hypot(forward, left) < 0.05:  # no baseline: the length cannot be measured
             return
         assert seen is not None and seen.inliers >= 0.9 * len(old)
@@ -53,7 +53,7 @@ class TestExactGeometry:
 
     def test_points_above_the_floor_do_not_lengthen_the_baseline(self) -> None:
         old, new = _exact_views(0.8, 0.2, 0.1, seed=7)  # 60 of 140 points lie on a wall, half below the horizon
-        seen = relative_view_pose(old, new, PINHOLE)
+        seen = relative_view_pose(old, new, CAMERA)
         assert seen is not None
         np.testing.assert_allclose(seen.pose, [0.8, 0.2, 0.1], atol=0.02)
 
@@ -73,7 +73,7 @@ def _features(pose: np.ndarray, frame: int) -> ViewFeatures:
 
 
 def _seen(old: ViewFeatures, new: ViewFeatures):
-    return relative_view_pose(*match_features(old, new), PINHOLE)
+    return relative_view_pose(*match_features(old, new), CAMERA)
 
 
 def _moved(pose: np.ndarray, forward: float, left: float, turn: float) -> np.ndarray:
@@ -117,8 +117,6 @@ def test_rejects() -> None:
     with pytest.raises(ShapeError, match="uint8"):
         view_features(np.zeros((24, 32, 3), np.uint8))
     with pytest.raises(ShapeError, match="matched points"):
-        relative_view_pose(np.zeros((9, 2)), np.zeros((8, 2)), PINHOLE)
-    with pytest.raises(ConfigError, match="height above the floor"):
-        PinholeCamera(320, 240, 68.9, 0.0)
-    with pytest.raises(ConfigError, match="field of view"):
-        PinholeCamera(320, 240, 5.0, 1.1)
+        relative_view_pose(np.zeros((9, 2)), np.zeros((8, 2)), CAMERA)
+    with pytest.raises(ShapeError, match="perspective camera"):
+        relative_view_pose(np.zeros((9, 2)), np.zeros((9, 2)), Camera(projection=Projection.PANORAMIC))

@@ -30,9 +30,10 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from vtslam_cli.errors import ConfigError, ShapeError
+from vtslam_cli.core.simulation.world import Camera, Projection
+from vtslam_cli.errors import ShapeError
 
-__all__ = ["PinholeCamera", "ViewPose", "relative_view_pose"]
+__all__ = ["ViewPose", "relative_view_pose"]
 
 #: RANSAC's epipolar threshold (px) for the essential matrix
 _EPIPOLAR_PX = 1.0
@@ -48,32 +49,12 @@ _MIN_GAIN_PX_M = 2.0
 _MIN_FLOOR_POINTS = 5
 
 
-@dataclasses.dataclass(frozen=True)
-class PinholeCamera:
-    """A level perspective camera: image size (px), horizontal field of view (deg), height above the floor (m)."""
-
-    width: int
-    height: int
-    hfov_deg: float
-    height_m: float
-
-    def __post_init__(self) -> None:
-        if self.width < 8 or self.height < 8:
-            raise ConfigError(f"camera image size must be at least 8×8 px, got {self.width}×{self.height}")
-        if not 10.0 <= self.hfov_deg <= 170.0:
-            raise ConfigError(f"camera horizontal field of view must be within [10, 170] degrees, got {self.hfov_deg}")
-        if not self.height_m > 0:
-            raise ConfigError(f"camera height above the floor must be > 0 m, got {self.height_m}")
-
-    @property
-    def focal_px(self) -> float:
-        return (self.width / 2.0) / math.tan(math.radians(self.hfov_deg) / 2.0)
-
-    @property
-    def matrix(self) -> np.ndarray:
-        """(3, 3) intrinsic matrix, square pixels, principal point at the image centre."""
-        f = self.focal_px
-        return np.array([[f, 0.0, self.width / 2.0], [0.0, f, self.height / 2.0], [0.0, 0.0, 1.0]])
+def _intrinsics(camera: Camera) -> np.ndarray:
+    """(3, 3) intrinsic matrix of a perspective camera: square pixels, principal point at the image centre."""
+    if camera.projection is not Projection.PERSPECTIVE:
+        raise ShapeError(f"two-view geometry needs a perspective camera, got {camera.projection.value}")
+    f = camera.focal_px
+    return np.array([[f, 0.0, camera.width / 2.0], [0.0, f, camera.height / 2.0], [0.0, 0.0, 1.0]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,9 +66,9 @@ class ViewPose:
     floor_points: int  # of them, the points below the horizon that fixed the scale
 
 
-def _floor_rays(uv: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+def _floor_rays(uv: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """Unit-depth rays (M, 3) of pixels, and where each would meet the floor (M, 3; NaN above the horizon)."""
-    k_inv = np.linalg.inv(camera.matrix)
+    k_inv = np.linalg.inv(_intrinsics(camera))
     rays = np.column_stack([uv, np.ones(len(uv))]) @ k_inv.T  # x right, y down, z forward; z = 1
     below = uv[:, 1] > camera.height / 2.0 + _BELOW_HORIZON_PX
     depth = np.where(below, camera.height_m / np.where(below, rays[:, 1], 1.0), np.nan)
@@ -108,7 +89,7 @@ def _scales(points: np.ndarray, rays_other: np.ndarray, rot: np.ndarray, t: np.n
     return scale, focal_px * np.linalg.norm(shift, axis=1)
 
 
-def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.ndarray, camera: PinholeCamera
+def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.ndarray, camera: Camera
                  ) -> tuple[float, int]:
     """The baseline length (m, signed along ``t``) the matched floor points give, and how many give it.
 
@@ -122,8 +103,8 @@ def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.
     """
     _, floor_old = _floor_rays(uv_old, camera)
     _, floor_new = _floor_rays(uv_new, camera)
-    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ np.linalg.inv(camera.matrix).T
-    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ np.linalg.inv(camera.matrix).T
+    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ np.linalg.inv(_intrinsics(camera)).T
+    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ np.linalg.inv(_intrinsics(camera)).T
     # new = R old + s t, so old = Rᵀ new − s Rᵀ t: the same equation seen from the other side
     s_old, g_old = _scales(floor_old, rays_new, rot, t, camera.focal_px)
     s_new, g_new = _scales(floor_new, rays_old, rot.T, -rot.T @ t, camera.focal_px)
@@ -192,7 +173,7 @@ def _planar_motion(rays_old: np.ndarray, rays_new: np.ndarray, focal_px: float) 
     return float(best[0]), float(best[1]), keep
 
 
-def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: PinholeCamera) -> ViewPose | None:
+def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: Camera) -> ViewPose | None:
     """The newer view's pose seen from the older one's (see the module), or None without the evidence.
 
     Args:
@@ -209,7 +190,7 @@ def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: PinholeCa
         raise ShapeError(f"relative_view_pose needs matched points, got {len(uv_old)} and {len(uv_new)}")
     if len(uv_old) < 8:
         return None
-    k_inv = np.linalg.inv(camera.matrix)
+    k_inv = np.linalg.inv(_intrinsics(camera))
     rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ k_inv.T
     rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ k_inv.T
     turn, travel, keep = _planar_motion(rays_old, rays_new, camera.focal_px)
