@@ -170,8 +170,9 @@ graph:
   # Views only: a closure is refused unless at least this many ORB matches of its two images agree with
   # their planar motion (they see one scene). Rendered COLD forward pairs: true revisits 30-400, pairs of
   # look-alike places 4 m or more apart up to 55 (the view_revisit_m check and the odometry gate stop
-  # those); 12 part-A recordings x 3 realistic draws, 50 -> 30: closure precision 1.00 both, recall 0.60 ->
-  # 0.62, optimised/raw node ATE 0.44 (worst 1.42) -> 0.45 (worst 1.00).
+  # those); 12 part-A recordings x 3 realistic draws, 50 -> 30 (one-closure calibration, the place just
+  # left still fused): closure precision 1.00 both, recall 0.60 -> 0.62, optimised/raw node ATE 0.44
+  # (worst 1.42) -> 0.45 (worst 1.00).
   min_view_inliers: 30
   # Views only: the best-scored candidates that look alike, at most this many, are checked in turn; the
   # first whose views agree closes the loop (the views, not a margin over rivals, tell look-alikes apart).

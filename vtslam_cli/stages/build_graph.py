@@ -190,8 +190,7 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
     return config
 
 
-def image_view_pose(image_path: list[str | None], camera: Camera
-                    ) -> Callable[[int, int], ViewPose | None]:
+def image_view_pose(image_path: list[str | None], camera: Camera) -> Callable[[int, int], ViewPose | None]:
     """``view_pose(a, b)``: where frame ``a``'s camera stood seen from frame ``b``'s, from the two images
     (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`).
 

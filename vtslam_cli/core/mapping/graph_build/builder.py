@@ -141,8 +141,7 @@ class _Builder(MapState):
         tighter = np.trace(chain, axis1=1, axis2=2) < np.trace(summed, axis1=1, axis2=2)
         return np.where(tighter[:, None, None], chain, summed) + spread
 
-    def score(self, seg: int, query: np.ndarray, found: list[tuple[int, int, float, float]]
-              ) -> list[Scored]:
+    def score(self, seg: int, query: np.ndarray, found: list[tuple[int, int, float, float]]) -> list[Scored]:
         """Visual similarity and combined score of each gated candidate, best score first.
 
         Rows: (score, node, member variable, Mahalanobis, distance_m, similarity, best-matching
@@ -335,8 +334,7 @@ class _Builder(MapState):
         query = self.desc[self.keyframes[seg]]  # (k, D)
         return self.score(seg, query, self.candidates(seg, exclude={prev_node})), self.conf.min_similarity
 
-    def rivals(self, best: int, scored: list[Scored]
-               ) -> list[Scored]:
+    def rivals(self, best: int, scored: list[Scored]) -> list[Scored]:
         """The candidates ``best`` could be confused with: not it, not linked to it, farther than
         ``rival_distance_m`` from it."""
         near = {best} | {v for v, _ in self.neighbours(best)}
@@ -357,8 +355,7 @@ class _Builder(MapState):
                                        DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
         self.passing_close(seg)
 
-    def close_by_views(self, seg: int, scored: list[Scored],
-                       passing: list[Scored], prev_node: int) -> None:
+    def close_by_views(self, seg: int, scored: list[Scored], passing: list[Scored], prev_node: int) -> None:
         """Close the loop with the first of the ``view_candidates`` best-scored candidates that look alike
         whose views agree (:meth:`image_check`) and that the pose graph keeps; else a new place.
 

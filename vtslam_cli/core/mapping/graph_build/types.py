@@ -35,7 +35,7 @@ class LoopHeading(str, enum.Enum):
     AUTO = "auto"  # panorama when the recording's images are 360° panoramas, else odometry
     ODOMETRY = "odometry"  # the matched frames faced the same way (a forward camera sees a place again so)
     PANORAMA = "panorama"  # measured from the two panoramas (visual compass)
-    VIEWS = "views"  # heading and offset measured from two perspective views (essential matrix, floor scale)
+    VIEWS = "views"  # heading and offset measured from two perspective views (planar motion, floor scale)
 
 
 class PoseSource(str, enum.Enum):
@@ -123,8 +123,9 @@ class GraphConfig:
         if self.view_candidates < 1 or not self.view_revisit_m > 0:
             raise ConfigError(f"graph.view_candidates must be >= 1 and view_revisit_m > 0, got "
                              f"{self.view_candidates}, {self.view_revisit_m}")
-        if (self.min_view_inliers < 8 or not 10.0 <= (self.camera_hfov_deg or 68.9) <= 170.0
-                or not (self.camera_height_m or 1.0) > 0):
+        hfov_ok = self.camera_hfov_deg is None or 10.0 <= self.camera_hfov_deg <= 170.0
+        height_ok = self.camera_height_m is None or self.camera_height_m > 0
+        if self.min_view_inliers < 8 or not hfov_ok or not height_ok:
             raise ConfigError(f"graph.min_view_inliers must be >= 8, camera_hfov_deg within [10, 170] and "
                              f"camera_height_m > 0 (or null), got {self.min_view_inliers}, {self.camera_hfov_deg}, "
                              f"{self.camera_height_m}")
