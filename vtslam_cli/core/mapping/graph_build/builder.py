@@ -286,11 +286,7 @@ class _Builder(MapState):
         margin = sim - rival_sim if rivals else float("nan")  # NaN: no rival to be confused with
         cand = tuple(row[1] for row in scored)
         numbers = dict(
-            distance_m=dist,
-            candidate_mahalanobis=tuple(row[3] for row in scored),
-            candidate_similarity=tuple(row[5] for row in scored),
-            candidate_score=tuple(row[0] for row in scored),
-            frame_new=int(frame_new), frame_old=int(frame_old),
+            distance_m=dist, **_candidate_numbers(scored), frame_new=int(frame_new), frame_old=int(frame_old),
         )
         if not passing:
             reason = (f"no candidate looks alike: best similarity {sim:.3f} (node {best}) < "
@@ -384,10 +380,8 @@ class _Builder(MapState):
                    + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note())
             self.decisions.append(Decision(
                 seg, node, cand, node, maha, sim, float("nan"), True, DecisionKind.LOOP, why, distance_m=dist,
-                candidate_mahalanobis=tuple(row[3] for row in scored),
-                candidate_similarity=tuple(row[5] for row in scored),
-                candidate_score=tuple(row[0] for row in scored), frame_new=int(frame_new),
-                frame_old=self.loop_frame_old, loop_offset=tuple(float(v) for v in self.closures[-1][2])))
+                **_candidate_numbers(scored), frame_new=int(frame_new), frame_old=self.loop_frame_old,
+                loop_offset=tuple(float(v) for v in self.closures[-1][2])))
             self.passing_close(seg)
             return
         _, best, _, maha, dist, sim, frame_new, frame_old = passing[0]
@@ -396,10 +390,8 @@ class _Builder(MapState):
         self.rewire(node, conf.rewire_distance_m)
         self.decisions.append(Decision(
             seg, node, cand, best, maha, sim, float("nan"), False, DecisionKind.NEW,
-            "; ".join(refusals) + "; new place", distance_m=dist,
-            candidate_mahalanobis=tuple(row[3] for row in scored),
-            candidate_similarity=tuple(row[5] for row in scored),
-            candidate_score=tuple(row[0] for row in scored), frame_new=int(frame_new), frame_old=int(frame_old)))
+            "; ".join(refusals) + "; new place", distance_m=dist, **_candidate_numbers(scored),
+            frame_new=int(frame_new), frame_old=int(frame_old)))
         self.passing_close(seg)
 
     def new_node(self, seg: int) -> int:
@@ -644,6 +636,12 @@ class _Builder(MapState):
         return BuildResult(graph, self.decisions, trajectory, self.var_node.copy(), raw_seg,
                            self.var_pose.copy(), weights, self.loop_count)
 
+
+
+def _candidate_numbers(scored: list[Scored]) -> dict[str, tuple[float, ...]]:
+    """The per-candidate numbers a decision records: Mahalanobis distance, similarity, combined score."""
+    return dict(candidate_mahalanobis=tuple(row[3] for row in scored),
+                candidate_similarity=tuple(row[5] for row in scored), candidate_score=tuple(row[0] for row in scored))
 
 
 def _frame_segments(start: np.ndarray, end: np.ndarray, n: int) -> np.ndarray:
