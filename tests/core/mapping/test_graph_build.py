@@ -17,6 +17,7 @@ from vtslam_cli.core.mapping.graph_build import (
     visual_similarity,
 )
 from vtslam_cli.core.mapping.pose_graph import Solver
+from vtslam_cli.core.mapping.view_pose import ViewPose
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -338,7 +339,7 @@ class TestPanoramaHeading:
         result = build_graph(dataclasses.replace(inputs, compass=compass), self.conf)
         last = result.decisions[1]
         assert last.kind is DecisionKind.LOOP, last.reason
-        assert asked == [(last.frame_new, last.frame_old)]
+        assert set(asked) == {(last.frame_new, last.frame_old)}  # once per pass (a calibrated one too)
         assert inputs.poses[last.frame_new, 0] == pytest.approx(inputs.poses[last.frame_old, 0])  # one spot
         assert "heading from the images +180° (compass agreement 0.90)" in last.reason
         # the odometry was exact: the closed graph keeps the true relative pose of the two visits
@@ -415,3 +416,74 @@ class TestForwardPair:
         inputs = dataclasses.replace(forward_revisit(), compass=lambda a, b: (0.0, 0.9))
         last = build_graph(inputs, self.conf).decisions[2]
         assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) >= 1.5, last.reason
+
+
+class TestViewLoops:
+    """Two perspective views measure where the newer camera stood: the loop factor ties that, not one spot."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1)
+
+    @staticmethod
+    def exact_views(inputs: GraphInputs, inliers: int = 120, asked: list | None = None):
+        def view_pose(a: int, b: int) -> ViewPose | None:
+            if asked is not None:
+                asked.append((a, b))
+            return ViewPose(relative(inputs.poses[b], inputs.poses[a]), inliers, 30)
+        return view_pose
+
+    def test_the_factor_ties_the_measured_offset_from_the_frame_passed_nearest(self) -> None:
+        inputs = forward_revisit()
+        asked: list[tuple[int, int]] = []
+        result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, asked=asked)), self.conf)
+        last = result.decisions[2]
+        assert last.kind is DecisionKind.LOOP and "matches agree" in last.reason, last.reason
+        first_old = asked[0][1]
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[first_old, 0]) >= 1.5  # the best-looking pair
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 0.1  # the pair tied
+        np.testing.assert_allclose(last.loop_offset, relative(inputs.poses[last.frame_old],
+                                                              inputs.poses[last.frame_new]), atol=1e-9)
+        # exact odometry and an exact measurement: the closed graph keeps the true relative pose of the visits
+        opt, raw = result.segment_pose_opt, inputs.poses[inputs.seg_representative]
+        np.testing.assert_allclose(relative(opt[0], opt[2]), relative(raw[0], raw[2]), atol=1e-4)
+
+    def test_views_that_do_not_see_one_scene_are_refused(self) -> None:
+        inputs = forward_revisit()
+        few = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)), self.conf)
+        assert few.loop_closures == 0
+        assert "only 20 matches agree with their two-view geometry (< 30)" in few.decisions[2].reason
+        none = build_graph(dataclasses.replace(inputs, view_pose=lambda a, b: None), self.conf)
+        assert none.loop_closures == 0 and "too few matches" in none.decisions[2].reason
+        kept = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)),
+                           dataclasses.replace(self.conf, min_view_inliers=15))
+        assert kept.loop_closures == 1
+
+    def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
+        inputs = forward_revisit()
+        with pytest.raises(ShapeError, match="not both"):
+            dataclasses.replace(inputs, view_pose=self.exact_views(inputs), compass=lambda a, b: (0.0, 1.0))
+        with pytest.raises(ConfigError, match="min_view_inliers"):
+            GraphConfig(min_view_inliers=3)
+        with pytest.raises(ConfigError, match="view_candidates"):
+            GraphConfig(view_candidates=0)
+
+    def test_the_place_just_left_is_not_fused_again(self) -> None:
+        """A lap of a 6 m × 2 m block in one segment, then the first side again in the next: the only place
+        that looks alike is the one just left, which a forward segment ending past a doorway resembles."""
+        rng = np.random.default_rng(1)
+        side = np.linspace(0.0, 6.0, 61)
+        lap = np.vstack([np.column_stack([side, np.zeros(61), np.zeros(61)]),
+                         np.column_stack([np.full(21, 6.0), np.linspace(0, 2, 21), np.full(21, np.pi / 2)]),
+                         np.column_stack([side[::-1], np.full(61, 2.0), np.full(61, np.pi)]),
+                         np.column_stack([np.zeros(21), np.linspace(2, 0, 21), np.full(21, -np.pi / 2)])])
+        again = np.column_stack([side, np.zeros(61), np.zeros(61)])
+        poses = np.vstack([lap, again])
+        codes = rng.normal(size=(61, 32))
+        desc = np.vstack([codes, rng.normal(size=(103, 32)), codes + 0.01 * rng.normal(size=(61, 32))])
+        desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+        inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                             seg_start=np.array([0, 164]), seg_end=np.array([163, 224]),
+                             seg_representative=np.array([30, 194]),
+                             seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
+        result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
+        assert result.loop_closures == 0
+        assert "the only place that looks alike is the one just left (node 0)" in result.decisions[1].reason

@@ -11,14 +11,22 @@ import numpy as np
 
 from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.pose_graph import RobustKernel, Solver
+from vtslam_cli.core.mapping.view_pose import ViewPose
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
 class Evidence(str, enum.Enum):
     """What a new place is compared on for a loop closure."""
 
+    AUTO = "auto"  # frames where the images measure each closure (views, or a panorama's compass), else segments
     FRAMES = "frames"  # evidence frames of every older segment nearby, same-facing, sequence similarity
     SEGMENTS = "segments"  # keyframes of the places whose visits lie within the gate
+
+    def resolved(self, measured_from_images: bool) -> Evidence:
+        """The evidence a build uses, ``auto`` decided by whether the images measure its closures."""
+        if self is Evidence.AUTO:
+            return Evidence.FRAMES if measured_from_images else Evidence.SEGMENTS
+        return self
 
 
 class LoopHeading(str, enum.Enum):
@@ -27,6 +35,7 @@ class LoopHeading(str, enum.Enum):
     AUTO = "auto"  # panorama when the recording's images are 360° panoramas, else odometry
     ODOMETRY = "odometry"  # the matched frames faced the same way (a forward camera sees a place again so)
     PANORAMA = "panorama"  # measured from the two panoramas (visual compass)
+    VIEWS = "views"  # heading and offset measured from two perspective views (planar motion, floor scale)
 
 
 class PoseSource(str, enum.Enum):
@@ -65,19 +74,25 @@ class GraphConfig:
     gt_sigma_rad: float = 0.02
     solver: Solver = Solver.WINDOW
     window_segments: int = 60
-    evidence: Evidence = Evidence.SEGMENTS
+    evidence: Evidence = Evidence.AUTO
     evidence_gate_m: float = 1.5
     evidence_spacing_m: float = 0.3
     evidence_max_dtheta_rad: float = 0.8
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
-    frame_min_similarity: float = 0.75
+    frame_min_similarity: float = 0.7
     pair_tolerance: float = 0.0
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
+    min_view_inliers: int = 30
+    view_candidates: int = 5
+    view_revisit_m: float = 1.5
+    camera_hfov_deg: float | None = None
+    camera_height_m: float | None = None
     calibrate_odometry: bool = True
     calibration_min_loops: int = 2
+    calibration_min_view_loops: int = 1
     calibration_prior: tuple[float, float] = (0.05, 0.02)
     calibration_max: tuple[float, float] = (0.2, 0.05)
     calibration_sigma: tuple[float, float] = (0.3, 0.15)
@@ -105,6 +120,15 @@ class GraphConfig:
                              f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+        if self.view_candidates < 1 or not self.view_revisit_m > 0:
+            raise ConfigError(f"graph.view_candidates must be >= 1 and view_revisit_m > 0, got "
+                             f"{self.view_candidates}, {self.view_revisit_m}")
+        hfov_ok = self.camera_hfov_deg is None or 10.0 <= self.camera_hfov_deg <= 170.0
+        height_ok = self.camera_height_m is None or self.camera_height_m > 0
+        if self.min_view_inliers < 8 or not hfov_ok or not height_ok:
+            raise ConfigError(f"graph.min_view_inliers must be >= 8, camera_hfov_deg within [10, 170] and "
+                             f"camera_height_m > 0 (or null), got {self.min_view_inliers}, {self.camera_hfov_deg}, "
+                             f"{self.camera_height_m}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.rewire_max_detour < 1.0:
@@ -114,8 +138,9 @@ class GraphConfig:
         self._check_calibration()
 
     def _check_calibration(self) -> None:
-        if self.calibration_min_loops < 1:
-            raise ConfigError(f"graph.calibration_min_loops must be >= 1, got {self.calibration_min_loops}")
+        if self.calibration_min_loops < 1 or self.calibration_min_view_loops < 1:
+            raise ConfigError(f"graph.calibration_min_loops and calibration_min_view_loops must be >= 1, got "
+                             f"{self.calibration_min_loops}, {self.calibration_min_view_loops}")
         for name, count in (("calibration_prior", 2), ("calibration_max", 2), ("calibration_sigma", 2)):
             if len(getattr(self, name)) != count or not all(v > 0 for v in getattr(self, name)):
                 raise ConfigError(f"graph.{name} must be {count} numbers > 0, got {getattr(self, name)}")
@@ -141,6 +166,10 @@ class GraphInputs:
     #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
     #: same way. Asked once per loop-closure attempt.
     compass: Callable[[int, int], tuple[float, float]] | None = None
+    #: view_pose(a, b) of frames a, b: where a's camera stood in b's frame, measured from the two
+    #: perspective images (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`), None without the
+    #: evidence; None: no such measurement. Asked once or twice per loop-closure attempt.
+    view_pose: Callable[[int, int], ViewPose | None] | None = None
 
     # complexity: one independent shape check per input array, each with its own message
     def __post_init__(self) -> None:  # noqa: C901
@@ -170,6 +199,8 @@ class GraphInputs:
                 raise ShapeError(f"{name} has {len(getattr(self, name))} entries, expected 0 or {n}")
         if self.gt is not None and np.shape(self.gt) != (n, 3):
             raise ShapeError(f"gt must be ({n}, 3), got {np.shape(self.gt)}")
+        if self.compass is not None and self.view_pose is not None:
+            raise ShapeError("a build measures its loops with the panoramas' compass or with views, not both")
 
 
 @dataclasses.dataclass(frozen=True)
