@@ -11,11 +11,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vtslam_cli.core.geometry import compose, pose_rotation, relative, wrap_angle
+from vtslam_cli.core.geometry import pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
 from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
-from vtslam_cli.core.mapping.graph_build.state import MapState
+from vtslam_cli.core.mapping.graph_build.pair_measurement import PairMeasurement
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -62,7 +62,7 @@ _MATCH_KEYFRAMES = 30
 _REWIRE_MOVE_M = 0.2
 
 
-class _Builder(MapState):
+class _Builder(PairMeasurement):
     """The decisions of one build over the :class:`MapState`; :func:`build_graph` is its only user."""
 
     def sequence_similarity(self, query: np.ndarray, other: np.ndarray) -> np.ndarray:
@@ -403,117 +403,6 @@ class _Builder(MapState):
         self.checked_xy[node] = self.var_pose[seg, :2]
         self.invalidate()
         return node
-
-    def compass_check(self, frame_new: int, frame_old: int) -> float:
-        """Ask the inputs' compass about the pair: keeps the turn for the loop factor, returns the agreement.
-
-        NaN without a compass (a NaN agreement passes every threshold check).
-        """
-        self.loop_yaw_rad = self.loop_agreement = float("nan")
-        if self.inp.compass is None:
-            return float("nan")
-        yaw_rad, agreement = (float(v) for v in self.inp.compass(int(frame_new), int(frame_old)))
-        if not (math.isfinite(yaw_rad) and math.isfinite(agreement)):
-            raise ShapeError(f"compass({frame_new}, {frame_old}) must give a finite turn (rad) and agreement, got "
-                             f"{yaw_rad}, {agreement}")
-        self.loop_yaw_rad, self.loop_agreement = yaw_rad, agreement
-        return agreement
-
-    def image_check(self, node: int, frame_new: int, frame_old: int, sim: float) -> str:
-        """Measure the pair from the images where the inputs can; the reason to refuse it, or "".
-
-        With a compass: the panoramas' turn, refused when they line up worse than
-        ``min_compass_agreement``. With views: where ``frame_new``'s camera stood seen from
-        ``frame_old``'s, refused when fewer than ``min_view_inliers`` matches agree with the two views'
-        geometry (they do not see one scene); the pair is then re-measured against the frame of the
-        earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
-        it is seen as well; refused when the earlier visit passed no nearer than ``view_revisit_m`` to
-        the spot (from a doorway the robot sees a corridor it does not enter). The frame the closure ties
-        is left in ``loop_frame_old``.
-        """
-        conf = self.conf
-        self.loop_frame_old, self.loop_view = int(frame_old), None
-        if (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
-            return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) were not taken at "
-                    f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
-                    f"{conf.min_compass_agreement:.2f})")
-        if self.inp.view_pose is None:
-            return ""
-        view = self.inp.view_pose(int(frame_new), int(frame_old))
-        if view is None or view.inliers < conf.min_view_inliers:
-            seen = "too few matches for" if view is None else f"only {view.inliers} matches agree with"
-            return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) do not see one "
-                    f"scene: {seen} their two-view geometry (< {conf.min_view_inliers})")
-        nearer = self.nearest_view_frame(frame_new, frame_old, view.pose)
-        if nearer != frame_old:
-            again = self.inp.view_pose(int(frame_new), nearer)
-            if again is not None and again.inliers >= conf.min_view_inliers:
-                view, self.loop_frame_old = again, nearer
-        _, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
-        passed_m = float(np.hypot(offset[:, 0], offset[:, 1]).min(initial=np.hypot(*view.pose[:2])))
-        if passed_m > conf.view_revisit_m:
-            return (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from "
-                    f"{passed_m:.2f} m off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, "
-                    f"not a revisit")
-        self.loop_view = view
-        return ""
-
-    def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before
-        ``frame_new`` (``min_revisit_path_m`` at least), and where ``frame_new``'s spot lies seen from each
-        (K, 3), placed by ``seen`` (``frame_new`` seen from ``frame_old``) and the raw odometry around
-        ``frame_old`` (a few metres of it drift little)."""
-        conf = self.conf
-        frames = np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
-                                & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
-        spot = compose(self.raw[frame_old], seen)
-        return frames, relative(self.raw[frames], np.broadcast_to(spot, (len(frames), 3)))
-
-    def nearest_view_frame(self, frame_new: int, frame_old: int, seen: np.ndarray) -> int:
-        """The frame of the earlier visit the robot passed nearest to where ``frame_new`` was taken.
-
-        ``seen`` is ``frame_new``'s pose measured from ``frame_old``; the candidates are the frames of
-        :meth:`spot_offsets` (those of a neighbouring place too: a forward view matches a place from a few
-        metres before it), facing within ``evidence_max_dtheta_rad`` of that pose.
-        """
-        conf = self.conf
-        frames, offset = self.spot_offsets(frame_new, frame_old, seen)
-        if not len(frames):
-            return int(frame_old)
-        dist = np.where(np.abs(wrap_angle(offset[:, 2])) <= conf.evidence_max_dtheta_rad,
-                        np.hypot(offset[:, 0], offset[:, 1]), np.inf)
-        best = int(np.argmin(dist))
-        return int(frames[best]) if np.isfinite(dist[best]) else int(frame_old)
-
-    def loop_seen(self) -> np.ndarray:
-        """(3,) the latest attempt's newer frame seen from the older: measured from the views, turned by
-        the compass, or (forward camera, nothing measured) taken from one spot facing the same way."""
-        if self.loop_view is not None:
-            return self.loop_view.pose.astype(np.float64)
-        return np.array([0.0, 0.0, 0.0 if math.isnan(self.loop_yaw_rad) else self.loop_yaw_rad])
-
-    def heading_note(self) -> str:
-        """The latest loop attempt's measurement from the images, for its decision's reason ("" without one)."""
-        if self.loop_view is not None:
-            x, y, turn = self.loop_view.pose
-            return (f", from the views: offset ({x:+.2f}, {y:+.2f}) m, heading {math.degrees(turn):+.0f}° "
-                    f"({self.loop_view.inliers} matches agree)")
-        if math.isnan(self.loop_yaw_rad):
-            return ""
-        return (f", heading from the images {math.degrees(self.loop_yaw_rad):+.0f}° (compass agreement "
-                f"{self.loop_agreement:.2f})")
-
-    def loop_measurement(self, seg: int, member: int, frame_new: int, frame_old: int) -> np.ndarray:
-        """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
-        ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
-
-        ``frame_new`` stood where :meth:`loop_seen` puts it from ``frame_old``: at one spot facing the
-        same way, turned by the compass, or where the two views place it.
-        """
-        offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
-        offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
-        seen = compose(offset_old, self.loop_seen())  # frame_new's pose seen from member's
-        return compose(seen, relative(offset_new, np.zeros(3)))
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
                    prev_node: int) -> LoopResidual | None:
