@@ -159,9 +159,12 @@ graph:
   # Heading difference of the two frames a loop factor ties: odometry (they faced the same way, as a
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass), views
   # (heading and offset measured from two perspective images: planar motion, scaled by the camera's height
-  # above the floor) or auto: panorama when the simulator recorded projection panoramic or the encoder is
-  # efficientnet-lite0-pano, views for other recordings with images whose camera is known (the simulator's
-  # or camera_hfov_deg and camera_height_m below), else odometry.
+  # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
+  # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
+  # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
+  # camera from no closure to 2.3 per map, all true, and optimised/raw node ATE from 1.00 to 0.45; on the
+  # built-in office, whose corridor walls repeat one pattern, 4 of 12 closures tie frames 3 m apart as one
+  # spot (node ATE 0.44 -> 1.34 m).
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
@@ -183,7 +186,7 @@ graph:
   view_revisit_m: 1.5
   # Views only: the perspective camera's horizontal field of view (deg) and height above the floor (m),
   # where the recording does not say (a simulated recording records its own camera). null: unknown, and
-  # loop_heading auto then takes the odometry's heading for a recording that does not say.
+  # loop_heading views then asks for them.
   camera_hfov_deg: null
   camera_height_m: null
   # Odometry self-calibration: with at least calibration_min_loops accepted closures, the wheel-base

@@ -196,8 +196,7 @@ class TestLoopHeading:
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, True) is LoopHeading.PANORAMA
         assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False) is LoopHeading.ODOMETRY
-        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False, True) is LoopHeading.VIEWS
-        assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, False, True) is LoopHeading.ODOMETRY
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.ODOMETRY, has_images, True) is LoopHeading.ODOMETRY
         with pytest.raises(InputError, match="needs the recording's images"):
             stage.resolve_loop_heading(LoopHeading.PANORAMA, no_images, False)
@@ -221,7 +220,7 @@ class TestLoopHeading:
         camera = stage.recording_camera(manifest, frames, GraphConfig(camera_hfov_deg=90.0, camera_height_m=0.4))
         assert camera is not None
         assert (camera.width, camera.height, camera.hfov_deg, camera.height_m) == (200, 120, 90.0, 0.4)
-        assert stage.recording_camera(manifest, frames, GraphConfig()) is None  # unknown: auto takes the odometry's
+        assert stage.recording_camera(manifest, frames, GraphConfig()) is None  # unknown: views ask for it
 
     def test_image_compass_reads_the_turn_between_two_panoramas(self, tmp_path: Path) -> None:
         import cv2
@@ -255,7 +254,7 @@ class TestLoopHeading:
         shutil.copytree(sim_office_run, run)
         segment.run(section(load_config(), "segment", SegmentConfig), run)
         auto = stage.run(GraphConfig(), run)
-        assert read_graph_manifest(run).config["loop_heading"] == "views"  # a perspective simulation: its camera
+        assert "loop_heading" not in read_graph_manifest(run).config  # a perspective simulation
         out = stage.run(GraphConfig(loop_heading=LoopHeading.PANORAMA), run)
         assert not out.skipped and read_graph_manifest(run).config["loop_heading"] == "panorama"
         tried = [d for d in read_decisions(run) if d.accepted or "rejected by the pose graph" in d.reason]

@@ -140,14 +140,14 @@ def simulated_config(frames_manifest: Manifest) -> dict[str, Any] | None:
 
 def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, camera_known: bool = False
                          ) -> LoopHeading:
-    """The heading rule a build uses: ``auto`` measures it from the images, by the compass of panoramas or
-    from two perspective views where the camera is known, else takes the odometry's."""
+    """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings.
+
+    Views stay opt-in (``views``): on the built-in office, whose corridor walls repeat one pattern every
+    few metres, they tied frames 3 m apart as one spot (4 of 12 closures false, node ATE 0.44 -> 1.34 m),
+    where on rendered COLD every one of 84 closures was true.
+    """
     if heading is LoopHeading.AUTO:
-        if not frames.has_images:
-            return LoopHeading.ODOMETRY
-        if panoramic:
-            return LoopHeading.PANORAMA
-        return LoopHeading.VIEWS if camera_known else LoopHeading.ODOMETRY
+        return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
     if heading in (LoopHeading.PANORAMA, LoopHeading.VIEWS) and not frames.has_images:
         raise InputError(f"graph.loop_heading {heading.value} needs the recording's images (the frames table has "
                          "none)")
@@ -249,10 +249,9 @@ def run(
         conf = dataclasses.replace(conf, odometry_alpha=fit_motion_alpha(frames.pose_odom, frames.odom_variance)
                                    or conf.odometry_alpha)
     panoramic = recording_is_panoramic(frames_manifest, desc_manifest)
-    camera = None if panoramic else recording_camera(frames_manifest, frames, conf)
+    views = conf.loop_heading is LoopHeading.VIEWS and not panoramic
+    camera = recording_camera(frames_manifest, frames, conf) if views else None
     heading = resolve_loop_heading(conf.loop_heading, frames, panoramic, camera is not None)
-    if heading is not LoopHeading.VIEWS:
-        camera = None
     if camera is not None:  # the camera the offsets were measured with, wherever it came from
         conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m)
     conf = dataclasses.replace(conf, evidence=conf.evidence.resolved(heading in (LoopHeading.PANORAMA,
