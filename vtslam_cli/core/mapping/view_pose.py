@@ -35,7 +35,7 @@ from vtslam_cli.errors import ShapeError
 
 __all__ = ["ViewPose", "relative_view_pose"]
 
-#: RANSAC's epipolar threshold (px) for the essential matrix
+#: a match agrees with a planar motion within this Sampson distance (px)
 _EPIPOLAR_PX = 1.0
 #: a floor point lies at least this far (px) below the horizon row in the older image
 _BELOW_HORIZON_PX = 8.0
@@ -62,7 +62,7 @@ class ViewPose:
     """Where the newer view's camera stood in the older one's frame, and the evidence for it."""
 
     pose: np.ndarray  # (3,) x forward, y left (m), heading (rad) of the newer camera seen from the older
-    inliers: int  # matches that agree with the essential matrix
+    inliers: int  # matches that agree with the planar motion
     floor_points: int  # of them, the points below the horizon that fixed the scale
 
 
@@ -89,8 +89,8 @@ def _scales(points: np.ndarray, rays_other: np.ndarray, rot: np.ndarray, t: np.n
     return scale, focal_px * np.linalg.norm(shift, axis=1)
 
 
-def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.ndarray, camera: Camera
-                 ) -> tuple[float, int]:
+def _floor_scale(old: tuple[np.ndarray, np.ndarray], new: tuple[np.ndarray, np.ndarray], rot: np.ndarray,
+                 t: np.ndarray, focal_px: float) -> tuple[float, int]:
     """The baseline length (m, signed along ``t``) the matched floor points give, and how many give it.
 
     A matched point below the horizon of one view, taken to lie on the floor, sits at a known place in
@@ -99,15 +99,12 @@ def _floor_scale(uv_old: np.ndarray, uv_new: np.ndarray, rot: np.ndarray, t: np.
     taking it for the floor only lengthens the baseline: the length is the shortest on which enough
     points agree (within ``_FLOOR_AGREEMENT`` of each other, at least ``_MIN_FLOOR_POINTS`` and
     ``_FLOOR_SHARE`` of them), the median of those points. Points near the epipole, which fit any
-    length, are left out.
+    length, are left out. ``old`` and ``new`` are each view's (rays, floor points) of :func:`_floor_rays`.
     """
-    _, floor_old = _floor_rays(uv_old, camera)
-    _, floor_new = _floor_rays(uv_new, camera)
-    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ np.linalg.inv(_intrinsics(camera)).T
-    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ np.linalg.inv(_intrinsics(camera)).T
+    (rays_old, floor_old), (rays_new, floor_new) = old, new
     # new = R old + s t, so old = Rᵀ new − s Rᵀ t: the same equation seen from the other side
-    s_old, g_old = _scales(floor_old, rays_new, rot, t, camera.focal_px)
-    s_new, g_new = _scales(floor_new, rays_old, rot.T, -rot.T @ t, camera.focal_px)
+    s_old, g_old = _scales(floor_old, rays_new, rot, t, focal_px)
+    s_new, g_new = _scales(floor_new, rays_old, rot.T, -rot.T @ t, focal_px)
     scales, gain = np.concatenate([s_old, s_new]), np.concatenate([g_old, g_new])
     scales = scales[np.isfinite(scales) & np.isfinite(gain) & (gain >= _MIN_GAIN_PX_M)]
     if len(scales) < _MIN_FLOOR_POINTS:
@@ -190,16 +187,16 @@ def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: Camera) -
         raise ShapeError(f"relative_view_pose needs matched points, got {len(uv_old)} and {len(uv_new)}")
     if len(uv_old) < 8:
         return None
-    k_inv = np.linalg.inv(_intrinsics(camera))
-    rays_old = np.column_stack([uv_old, np.ones(len(uv_old))]) @ k_inv.T
-    rays_new = np.column_stack([uv_new, np.ones(len(uv_new))]) @ k_inv.T
+    rays_old, floor_old = _floor_rays(uv_old, camera)
+    rays_new, floor_new = _floor_rays(uv_new, camera)
     turn, travel, keep = _planar_motion(rays_old, rays_new, camera.focal_px)
     if keep.sum() < 8:
         return None
     c, s = math.cos(turn), math.sin(turn)
     rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # x_new = R x_old + t
     direction = np.array([math.sin(travel), 0.0, math.cos(travel)])
-    length, floor_points = _floor_scale(uv_old[keep], uv_new[keep], rot, direction, camera)
+    length, floor_points = _floor_scale((rays_old[keep], floor_old[keep]), (rays_new[keep], floor_new[keep]), rot,
+                                        direction, camera.focal_px)
     if floor_points < _MIN_FLOOR_POINTS:
         return None
     centre = -rot.T @ direction * length  # the newer camera's centre in the old camera's frame (m)

@@ -316,9 +316,7 @@ class _Builder(PairMeasurement):
                                            **numbers))
             self.passing_close(seg)
             return
-        node = self.new_node(seg)
-        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
-        self.rewire(node, conf.rewire_distance_m)
+        node = self.new_place(seg, prev_node)
         self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, DecisionKind.NEW,
                                        reason + "; new place", **numbers))
         self.passing_close(seg)
@@ -341,9 +339,7 @@ class _Builder(PairMeasurement):
     def no_candidate(self, seg: int, prev_node: int) -> None:
         """A new place: no older place lies within the gate."""
         conf = self.conf
-        node = self.new_node(seg)
-        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
-        self.rewire(node, conf.rewire_distance_m)
+        node = self.new_place(seg, prev_node)
         gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
         gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
         what = "no same-facing frame" if self.frame_evidence else "no place"
@@ -385,14 +381,19 @@ class _Builder(PairMeasurement):
             self.passing_close(seg)
             return
         _, best, _, maha, dist, sim, frame_new, frame_old = passing[0]
-        node = self.new_node(seg)
-        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
-        self.rewire(node, conf.rewire_distance_m)
+        node = self.new_place(seg, prev_node)
         self.decisions.append(Decision(
             seg, node, cand, best, maha, sim, float("nan"), False, DecisionKind.NEW,
             "; ".join(refusals) + "; new place", distance_m=dist, **_candidate_numbers(scored),
             frame_new=int(frame_new), frame_old=int(frame_old)))
         self.passing_close(seg)
+
+    def new_place(self, seg: int, prev_node: int) -> int:
+        """A new node for ``seg``, linked to the place before it and rewired onto the edges it lies near."""
+        node = self.new_node(seg)
+        self.add_edge(prev_node, node, EdgeKind.SEQUENTIAL)
+        self.rewire(node, self.conf.rewire_distance_m)
+        return node
 
     def new_node(self, seg: int) -> int:
         node = len(self.node_members)

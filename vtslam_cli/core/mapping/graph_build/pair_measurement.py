@@ -122,11 +122,9 @@ class PairMeasurement(MapState):
                 f"{self.loop_agreement:.2f})")
 
     def loop_measurement(self, seg: int, member: int, frame_new: int, frame_old: int) -> np.ndarray:
-        """Pose (3,) of ``seg``'s variable seen from ``member``'s, if the best-matching keyframes
-        ``frame_new`` and ``frame_old`` were taken from one spot (raw poses within each segment).
-
-        ``frame_new`` stood where :meth:`loop_seen` puts it from ``frame_old``: at one spot facing the
-        same way, turned by the compass, or where the two views place it.
+        """Pose (3,) of ``seg``'s variable seen from ``member``'s that the loop factor ties (raw poses within
+        each segment), ``frame_new`` standing where :meth:`loop_seen` puts it from ``frame_old``: at one
+        spot facing the same way, turned by the compass, or where the two views place it.
         """
         offset_old = relative(self.raw[self.rep[member]], self.raw[frame_old])
         offset_new = relative(self.raw[self.rep[seg]], self.raw[frame_new])
