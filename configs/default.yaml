@@ -184,6 +184,17 @@ graph:
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
   # without revisiting it.
   view_revisit_m: 1.5
+  # Views only: a closure is refused when the views put the newer frame farther from where the raw odometry
+  # has it, seen from the older frame, than the odometry's drift between the two allows: chi-square (2 dof)
+  # above this (13.8 = 99.9 %; 0: no check). A corridor whose walls repeat one pattern agrees with the views
+  # one period along as well as at the right spot; only the odometry tells them apart.
+  view_odometry_chi2: 13.8
+  # The odometry's noise that drift assumes: realistic (a real differential-drive robot: wheel scale, wheel
+  # base and curvature errors drawn once per recording plus white noise per metre and per radian), 2x,
+  # protocol (odometry_alpha's motion model) or none; null: a simulated recording's own level, else realistic.
+  view_odometry_noise: null
+  # Views only: how far (m, 1 sigma) the two views' measured offset may be off.
+  view_sigma_m: 0.2
   # Views only: the perspective camera's horizontal field of view (deg) and height above the floor (m),
   # where the recording does not say (a simulated recording records its own camera). null: unknown, and
   # loop_heading views then asks for them.

@@ -222,6 +222,22 @@ class TestLoopHeading:
         assert (camera.width, camera.height, camera.hfov_deg, camera.height_m) == (200, 120, 90.0, 0.4)
         assert stage.recording_camera(manifest, frames, GraphConfig()) is None  # unknown: views ask for it
 
+    def test_the_view_check_takes_the_recording_s_own_odometry_noise(self, tmp_path: Path) -> None:
+        from vtslam_cli.core.simulation.odometry import OdometryNoise
+        from vtslam_cli.io.artefacts import Manifest, write_manifest
+        from vtslam_cli.io.simulated import GROUNDTRUTH
+
+        (tmp_path / GROUNDTRUTH).parent.mkdir(parents=True)
+        (tmp_path / GROUNDTRUTH).write_bytes(b"")
+        write_manifest(tmp_path / GROUNDTRUTH, artefact="sequence", schema_version=1, stage="simulate",
+                       config={"odometry_noise": "protocol"}, inputs={})
+        simulated = Manifest("frames", 1, "frames", {}, {}, "", extra={"dataset_root": str(tmp_path)})
+        real = Manifest("frames", 1, "frames", {}, {}, "", extra={"dataset_root": None})
+        assert stage.recording_odometry_noise(simulated, GraphConfig()) is OdometryNoise.PROTOCOL
+        assert stage.recording_odometry_noise(real, GraphConfig()) is OdometryNoise.REALISTIC  # a real robot's
+        said = GraphConfig(view_odometry_noise=OdometryNoise.DOUBLE)
+        assert stage.recording_odometry_noise(simulated, said) is OdometryNoise.DOUBLE
+
     def test_image_compass_reads_the_turn_between_two_panoramas(self, tmp_path: Path) -> None:
         import cv2
 
@@ -279,6 +295,7 @@ def test_views_measure_the_loops_of_a_rendered_forward_run(sim_office_run: Path,
     config = read_graph_manifest(run).config
     assert config["loop_heading"] == "views" and "min_compass_agreement" not in config
     assert (config["camera_hfov_deg"], config["camera_height_m"]) == (68.9, 1.1)  # the simulator's, not 9 m
+    assert config["view_odometry_noise"] == "realistic" and config["view_odometry_chi2"] > 0
     decisions = read_decisions(run)
     loops = [d for d in decisions if d.accepted]
     assert loops and all("matches agree" in d.reason and d.loop_offset != (0.0, 0.0, 0.0) for d in loops)

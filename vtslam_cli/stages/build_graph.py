@@ -35,6 +35,7 @@ from vtslam_cli.core.mapping.view_pose import ViewPose, relative_view_pose
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.result import Result, Section, stage_title
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.world import Camera
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
@@ -110,8 +111,8 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
-_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg", "camera_height_m",
-              "calibration_min_view_loops")
+_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "view_odometry_chi2", "view_odometry_noise",
+              "view_sigma_m", "camera_hfov_deg", "camera_height_m", "calibration_min_view_loops")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
@@ -171,6 +172,15 @@ def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfi
         return None
     height, width = read_image_bgr(first).shape[:2]
     return Camera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
+
+
+def recording_odometry_noise(frames_manifest: Manifest, conf: GraphConfig) -> OdometryNoise:
+    """The noise level of a recording's odometry: ``conf``'s, else the simulator's, else a real robot's."""
+    if conf.view_odometry_noise is not None:
+        return conf.view_odometry_noise
+    sim = simulated_config(frames_manifest)
+    level = None if sim is None else sim.get("odometry_noise")
+    return OdometryNoise(level) if level in {n.value for n in OdometryNoise} else OdometryNoise.REALISTIC
 
 
 def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
@@ -252,8 +262,9 @@ def run(
     views = conf.loop_heading is LoopHeading.VIEWS and not panoramic
     camera = recording_camera(frames_manifest, frames, conf) if views else None
     heading = resolve_loop_heading(conf.loop_heading, frames, panoramic, camera is not None)
-    if camera is not None:  # the camera the offsets were measured with, wherever it came from
-        conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m)
+    if camera is not None:  # the camera the offsets were measured with, wherever it came from, and the odometry
+        conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m,
+                                   view_odometry_noise=recording_odometry_noise(frames_manifest, conf))
     conf = dataclasses.replace(conf, evidence=conf.evidence.resolved(heading in (LoopHeading.PANORAMA,
                                                                                  LoopHeading.VIEWS)))
     config = manifest_config(conf, pose_frame, heading)

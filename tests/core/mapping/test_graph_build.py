@@ -18,6 +18,7 @@ from vtslam_cli.core.mapping.graph_build import (
 )
 from vtslam_cli.core.mapping.pose_graph import Solver
 from vtslam_cli.core.mapping.view_pose import ViewPose
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -456,6 +457,22 @@ class TestViewLoops:
         kept = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)),
                            dataclasses.replace(self.conf, min_view_inliers=15))
         assert kept.loop_closures == 1
+
+    def test_a_look_alike_spot_the_odometry_puts_metres_away_is_refused(self) -> None:
+        """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart; the odometry,
+        which drifts some centimetres over the 12 m between them, says otherwise."""
+        inputs = forward_revisit()
+        one_spot = dataclasses.replace(inputs, view_pose=lambda a, b: ViewPose(np.zeros(3), 120, 30))
+        refused = build_graph(one_spot, self.conf)
+        assert refused.loop_closures == 0
+        assert "from where the odometry has it, more than its drift allows" in refused.decisions[2].reason
+        unchecked = build_graph(one_spot, dataclasses.replace(self.conf, view_odometry_chi2=0.0))
+        assert unchecked.loop_closures == 1
+        # the protocol's motion model drifts far more: 2 m is within what it allows
+        loose = build_graph(one_spot, dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
+        assert loose.loop_closures == 1
+        with pytest.raises(ConfigError, match="view_odometry_chi2"):
+            GraphConfig(view_odometry_chi2=-1.0)
 
     def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
         inputs = forward_revisit()

@@ -1,4 +1,4 @@
-"""The motion model's α fitted to an odometry's reported covariance."""
+"""The motion model's α fitted to an odometry's reported covariance; a wheel robot's drift between two frames."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.dead_reckoning import MotionNoise, increment_covariance, increments, propagate
-from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
+from vtslam_cli.core.mapping.odometry_noise import WheelDrift, fit_motion_alpha
+from vtslam_cli.core.simulation.odometry import REALISTIC, WheelNoise, wheel_odometry
 from vtslam_cli.errors import ShapeError
 
 
@@ -51,3 +53,37 @@ def test_constant_or_missing_covariance_keeps_the_configured_alpha() -> None:
 def test_shapes_are_checked() -> None:
     with pytest.raises(ShapeError):
         fit_motion_alpha(np.zeros((5, 3)), np.zeros((4, 3)))
+
+
+class TestWheelDrift:
+    """The first-order covariance of the wheel model's relative pose agrees with the model's own draws."""
+
+    @pytest.mark.parametrize(("start", "stop"), [(50, 150), (20, 380), (0, 399)])
+    def test_matches_the_spread_of_simulated_odometry(self, start: int, stop: int) -> None:
+        truth = _tour()
+        noise = WheelNoise(smooth_sigma_s=0.0)  # the path is taken as it is, so the draws spread about it
+        draws = np.array([relative(*wheel_odometry(truth, noise=noise, seed=seed)[[start, stop]])
+                          for seed in range(600)])
+        predicted = WheelDrift(truth, noise).relative_covariance(start, stop)
+        np.testing.assert_allclose(np.sqrt(np.diag(predicted)), draws.std(axis=0), rtol=0.15)
+        np.testing.assert_allclose(draws.mean(axis=0), relative(truth[start], truth[stop]),
+                                   atol=3 * float(np.sqrt(np.diag(predicted)).max()) / np.sqrt(600))
+
+    def test_long_stretches_drift_more_than_white_noise_says(self) -> None:
+        truth = _tour()
+        white = WheelNoise(scale_sd=0.0, base_sd=0.0, curvature_sd_rad_m=0.0)
+        full, white_only = WheelDrift(truth, REALISTIC), WheelDrift(truth, white)
+        assert np.trace(full.relative_covariance(0, 399)[:2, :2]) > 3 * np.trace(
+            white_only.relative_covariance(0, 399)[:2, :2])
+        np.testing.assert_allclose(full.relative_covariance(7, 7), np.zeros((3, 3)), atol=1e-12)
+
+    def test_exact_odometry_does_not_drift(self) -> None:
+        np.testing.assert_array_equal(WheelDrift(_tour(), REALISTIC.scaled(0.0)).relative_covariance(0, 399),
+                                      np.zeros((3, 3)))
+
+    def test_pairs_out_of_order_are_refused(self) -> None:
+        drift = WheelDrift(_tour(), REALISTIC)
+        with pytest.raises(ShapeError, match="start <= stop"):
+            drift.relative_covariance(10, 5)
+        with pytest.raises(ShapeError, match="finite"):
+            WheelDrift(np.full((3, 3), np.nan), REALISTIC)

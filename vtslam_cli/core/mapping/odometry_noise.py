@@ -1,4 +1,9 @@
-"""The odometry's own covariance → the motion model's four α that build-graph's dead reckoning uses.
+"""How uncertain raw odometry is: the α that reproduce its own covariance, and a wheel robot's drift.
+
+:func:`fit_motion_alpha` turns the odometry's reported covariance into the motion model's four α that
+build-graph's dead reckoning uses; :class:`WheelDrift` is the covariance of the odometry's relative pose
+between two frames under the wheel model of :mod:`vtslam_cli.core.simulation.odometry` (white noise per
+metre and per radian, plus the wheel scale, wheel base and curvature errors a recording draws once).
 
 A ``nav_msgs/Odometry`` message carries the covariance of its pose, which a wheel-odometry driver grows as
 the robot moves. Build-graph propagates increment covariances from the rotation–translation–rotation model
@@ -16,10 +21,18 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import nnls
 
-from vtslam_cli.core.mapping.dead_reckoning import MotionNoise, increment_covariance, increments, propagate
+from vtslam_cli.core.geometry import relative
+from vtslam_cli.core.mapping.dead_reckoning import (
+    DeadReckoning,
+    MotionNoise,
+    increment_covariance,
+    increments,
+    propagate,
+)
+from vtslam_cli.core.simulation.odometry import WheelNoise
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["MIN_GROWTH", "fit_motion_alpha"]
+__all__ = ["MIN_GROWTH", "WheelDrift", "fit_motion_alpha"]
 
 #: Below this growth (m², m², rad²) over the recording, the reported covariance is taken as constant.
 MIN_GROWTH = (1e-6, 1e-6, 1e-8)
@@ -58,3 +71,52 @@ def fit_motion_alpha(poses: np.ndarray, variances: np.ndarray) -> tuple[float, f
     target = (growth[:, grows] / scale).ravel()
     alpha, _ = nnls(design, target)
     return (float(alpha[0]), float(alpha[1]), float(alpha[2]), float(alpha[3]))
+
+
+class WheelDrift:
+    """Covariance of raw wheel odometry's relative pose between any two of its frames, O(1) per query.
+
+    The white part (forward distance noise per metre driven, heading noise per metre driven and per
+    radian turned) propagates along the frames between the two; the systematic part (wheel scale, wheel
+    base and curvature, one draw per recording) moves the relative pose to first order: a relative scale
+    error stretches its translation, and a heading error added at a step turns everything after that step
+    about the pose it reaches. Long stretches of travel are dominated by the systematic part, which a
+    white-noise model (the α of :class:`~vtslam_cli.core.mapping.dead_reckoning.MotionNoise`) understates.
+
+    Args:
+        poses: (N, 3) raw odometry poses (x_m, y_m, theta_rad).
+        noise: the wheel model's spreads (``smooth_sigma_s`` unused).
+    """
+
+    def __init__(self, poses: np.ndarray, noise: WheelNoise) -> None:
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3 or not np.isfinite(poses).all():
+            raise ShapeError(f"poses must be finite (N, 3), got {poses.shape}")
+        self.poses, self.noise = poses, noise
+        inc = increments(poses) if len(poses) > 1 else np.zeros((0, 3))
+        forward, turn = np.abs(inc[:, 0]), inc[:, 2]
+        white = np.zeros((len(inc), 3, 3))
+        white[:, 0, 0] = noise.trans_sd_sqrt_m**2 * forward
+        white[:, 2, 2] = noise.heading_sd_sqrt_m**2 * forward + noise.turn_sd_sqrt_rad**2 * np.abs(turn)
+        self._white = DeadReckoning(poses, white)
+        # heading errors of step i (wheel base ∝ its turn, curvature ∝ its distance) pivot about pose i + 1
+        weight = np.zeros((len(poses), 2))
+        weight[1:, 0], weight[1:, 1] = turn, forward
+        self._weight = np.cumsum(weight, axis=0)  # (N, 2): Σ weight over poses 1..j
+        self._moment = np.cumsum(weight[:, :, None] * poses[:, None, :2], axis=0)  # (N, 2, 2): Σ weight·(x, y)
+
+    def relative_covariance(self, start: int, stop: int) -> np.ndarray:
+        """Covariance (3, 3) of ``poses[start]⁻¹ ⊕ poses[stop]`` in the frame of ``poses[start]`` (start ≤ stop)."""
+        if not 0 <= start <= stop < len(self.poses):
+            raise ShapeError(f"need 0 <= start <= stop < {len(self.poses)}, got {start}, {stop}")
+        cov = self._white.relative_covariance(np.array([start]), np.array([stop]))[0]
+        weight = self._weight[stop] - self._weight[start]  # (2,) base, curvature
+        arm = weight[:, None] * self.poses[stop, :2] - (self._moment[stop] - self._moment[start])  # Σ w·(p_stop − p_i)
+        c, s = np.cos(self.poses[start, 2]), np.sin(self.poses[start, 2])
+        to_start = np.array([[c, s], [-s, c]])
+        jac = np.zeros((3, 3))  # ∂(relative pose)/∂(scale, base, curvature)
+        jac[:2, 0] = relative(self.poses[start], self.poses[stop])[:2]
+        jac[:2, 1:] = to_start @ np.stack([-arm[:, 1], arm[:, 0]])  # perpendicular of each moment arm, as columns
+        jac[2, 1:] = weight
+        spread = np.array([self.noise.scale_sd, self.noise.base_sd, self.noise.curvature_sd_rad_m])
+        return cov + (jac * spread**2) @ jac.T

@@ -73,8 +73,27 @@ class PairMeasurement(MapState):
             return (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from "
                     f"{passed_m:.2f} m off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, "
                     f"not a revisit")
+        off_m, d2 = self.odometry_disagreement(frame_new, self.loop_frame_old, view.pose)
+        if conf.view_odometry_chi2 and d2 > conf.view_odometry_chi2:
+            return (f"frames {frame_new} and {self.loop_frame_old} (similarity {sim:.3f} to node {node}): the views "
+                    f"put frame {frame_new} {off_m:.2f} m from where the odometry has it, more than its drift "
+                    f"allows (chi-square {d2:.1f} > {conf.view_odometry_chi2:.1f}; a look-alike spot)")
         self.loop_view = view
         return ""
+
+    def odometry_disagreement(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[float, float]:
+        """How far (m) and how improbably (chi-square, 2 dof) the views' position of ``frame_new`` seen from
+        ``frame_old`` lies from the raw odometry's, under the odometry's drift between the two frames
+        (:meth:`drift_cov`) and the views' own error (``view_sigma_m``). Ground-truth poses: (0, 0).
+
+        A look-alike spot some metres along a corridor whose walls repeat a pattern agrees with the views
+        as well as the right one; only the odometry tells them apart.
+        """
+        if self.gt_mode:
+            return 0.0, 0.0
+        error = np.asarray(seen[:2], np.float64) - relative(self.raw[frame_old], self.raw[frame_new])[:2]
+        cov = self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
+        return float(np.hypot(*error)), float(error @ np.linalg.solve(cov, error))
 
     def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before

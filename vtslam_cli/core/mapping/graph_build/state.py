@@ -7,6 +7,7 @@ members and keyframe descriptors, the edges with their rewiring, and the GTSAM p
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -16,8 +17,10 @@ from vtslam_cli.core.geometry import compose, pose_rotation, relative
 from vtslam_cli.core.mapping.dead_reckoning import DeadReckoning, MotionNoise
 from vtslam_cli.core.mapping.graph import Decision, EdgeKind, PoseFrame
 from vtslam_cli.core.mapping.graph_build.types import Evidence, GraphConfig, GraphInputs
+from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.mapping.pose_graph import PoseGraph
 from vtslam_cli.core.mapping.view_pose import ViewPose
+from vtslam_cli.core.simulation.odometry import REALISTIC, OdometryNoise
 
 #: loop-closure candidates and the "passing close" rule look at the poses of each place's most
 #: recent visits, at most this many (the search then costs the same after the hundredth visit)
@@ -86,6 +89,23 @@ class MapState:
             c = self.conf
             return np.diag([c.gt_sigma_m**2, c.gt_sigma_m**2, c.gt_sigma_rad**2])
         return self.dr.relative_covariance(np.array([a]), np.array([b]))[0]
+
+    def drift_cov(self, a: int, b: int) -> np.ndarray:
+        """Covariance of the raw odometry's relative motion from frame a to frame b (a ≤ b, frame of a) under
+        the odometry's own noise (``view_odometry_noise``): a wheel robot's drift, systematic part included,
+        or the motion model's α where the odometry is the protocol's."""
+        if self.wheel_drift is None:
+            return self.rel_cov(a, b)
+        return self.wheel_drift.relative_covariance(a, b)
+
+    @functools.cached_property
+    def wheel_drift(self) -> WheelDrift | None:
+        """The wheel model of the odometry's noise level; None where the motion model's α is that model."""
+        level = self.conf.view_odometry_noise or OdometryNoise.REALISTIC
+        if self.dr is None or level is OdometryNoise.PROTOCOL:
+            return None
+        factor = {OdometryNoise.REALISTIC: 1.0, OdometryNoise.DOUBLE: 2.0, OdometryNoise.NONE: 0.0}[level]
+        return WheelDrift(self.raw, REALISTIC.scaled(factor))
 
     def frame_in_map(self, seg: int, frames: np.ndarray) -> np.ndarray:
         """Poses (F, 3) of ``frames`` of segment ``seg`` in the map, hung off its variable's estimate."""
