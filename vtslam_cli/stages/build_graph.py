@@ -143,9 +143,9 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, 
                          ) -> LoopHeading:
     """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings.
 
-    Views stay opt-in (``views``): on the built-in office, whose corridor walls repeat one pattern every
-    few metres, they tied frames 3 m apart as one spot (4 of 12 closures false, node ATE 0.44 -> 1.34 m),
-    where on rendered COLD every one of 84 closures was true.
+    Views stay opt-in (``views``): on the built-in office, whose segments straddle doorways, the closures
+    they add fuse corridor and room frames into one node, and its labels answer fewer requests (R@1 0.67 ->
+    0.46 on tests/data/queries.yaml), though every closure but one doorway pair is true.
     """
     if heading is LoopHeading.AUTO:
         return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
