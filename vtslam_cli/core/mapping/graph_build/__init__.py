@@ -39,8 +39,11 @@ inputs carry ``view_pose`` instead: where the newer frame's camera stood seen fr
 measured from the two views (:mod:`vtslam_cli.core.mapping.view_pose`). The best-scored candidates
 that look alike are checked in turn (``view_candidates``); a pair whose views agree on fewer than
 ``min_view_inliers`` matches does not see one scene and is refused, one the earlier visit passed no
-nearer than ``view_revisit_m`` to is a view of the place and not a revisit, and the factor then ties
-the measured offset, re-measured from the frame of the earlier visit the robot passed nearest.
+nearer than ``view_revisit_m`` to is a view of the place and not a revisit, one the views place
+farther from where the raw odometry has it than the odometry's own drift between the two frames allows
+(``view_odometry_chi2``; :class:`~vtslam_cli.core.mapping.odometry_noise.WheelDrift`) is a look-alike spot,
+and the factor then ties the measured offset, re-measured from the frame of the earlier visit the robot
+passed nearest.
 
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.

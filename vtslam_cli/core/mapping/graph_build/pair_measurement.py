@@ -3,9 +3,10 @@
 :class:`PairMeasurement` extends the map under construction with the checks and measurements of one
 loop-closure attempt: the panoramas' compass (the turn between two 360° views), or two perspective views
 (where the newer camera stood seen from the older, :mod:`vtslam_cli.core.mapping.view_pose`) with the
-re-measurement from the frame the robot passed nearest and the test that the earlier visit passed the
-spot at all; and the loop factor's measurement from what was measured. The online step that decides on
-the attempt is :mod:`vtslam_cli.core.mapping.graph_build.builder`.
+re-measurement from the frame the robot passed nearest, the test that the earlier visit passed the spot
+at all and the test that the odometry's drift allows the measured offset; and the loop factor's
+measurement from what was measured. The online step that decides on the attempt is
+:mod:`vtslam_cli.core.mapping.graph_build.builder`.
 """
 
 from __future__ import annotations
@@ -46,8 +47,9 @@ class PairMeasurement(MapState):
         geometry (they do not see one scene); the pair is then re-measured against the frame of the
         earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
         it is seen as well; refused when the earlier visit passed no nearer than ``view_revisit_m`` to
-        the spot (from a doorway the robot sees a corridor it does not enter). The frame the closure ties
-        is left in ``loop_frame_old``.
+        the spot (from a doorway the robot sees a corridor it does not enter), and when the views put the
+        newer frame where the odometry's drift cannot (:meth:`odometry_disagreement` above
+        ``view_odometry_chi2``). The frame the closure ties is left in ``loop_frame_old``.
         """
         conf = self.conf
         self.loop_frame_old, self.loop_view = int(frame_old), None
