@@ -184,6 +184,9 @@ graph:
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
   # without revisiting it.
   view_revisit_m: 1.5
+  # Views only: when the best-looking pair's views do not match, the frames around the older one (within
+  # pair_search_m of travel) are tried, one per this much travel (m), nearest first; 0: no retry.
+  view_retry_spacing_m: 0.5
   # Views only: a closure is refused when the views put the newer frame farther from where the raw odometry
   # has it, seen from the older frame, than the odometry's drift between the two allows: chi-square (2 dof)
   # above this (13.8 = 99.9 %; 0: no check). A corridor whose walls repeat one pattern agrees with the views

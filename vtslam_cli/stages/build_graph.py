@@ -111,8 +111,8 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
-_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "view_odometry_chi2", "view_odometry_noise",
-              "view_sigma_m", "camera_hfov_deg", "camera_height_m", "calibration_min_view_loops")
+_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "view_retry_spacing_m", "view_odometry_chi2",
+              "view_odometry_noise", "view_sigma_m", "camera_hfov_deg", "camera_height_m", "calibration_min_view_loops")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
@@ -200,9 +200,10 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
     return config
 
 
-def image_view_pose(image_path: list[str | None], camera: Camera) -> Callable[[int, int], ViewPose | None]:
+def image_view_pose(image_path: list[str | None], camera: Camera, min_matches: int = 8
+                    ) -> Callable[[int, int], ViewPose | None]:
     """``view_pose(a, b)``: where frame ``a``'s camera stood seen from frame ``b``'s, from the two images
-    (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`).
+    (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`); None below ``min_matches`` matches.
 
     Each image is read once, when first asked, and kept as its ORB features (at most 1,500 × 48 bytes).
     """
@@ -213,7 +214,7 @@ def image_view_pose(image_path: list[str | None], camera: Camera) -> Callable[[i
         return view_features(gray)
 
     def view_pose(a: int, b: int) -> ViewPose | None:
-        return relative_view_pose(*match_features(features(b), features(a)), camera)
+        return relative_view_pose(*match_features(features(b), features(a)), camera, min_matches)
 
     return view_pose
 
@@ -288,7 +289,7 @@ def run(
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence,
             compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
-            view_pose=None if camera is None else image_view_pose(frames.image_path, camera),
+            view_pose=None if camera is None else image_view_pose(frames.image_path, camera, conf.min_view_inliers),
         )
     except ValueError as exc:
         raise ArtefactError(f"{SEGMENTS.path(run_dir)} does not fit the frames table: {exc}") from None

@@ -458,6 +458,30 @@ class TestViewLoops:
                            dataclasses.replace(self.conf, min_view_inliers=15))
         assert kept.loop_closures == 1
 
+    def test_frames_around_a_pair_whose_views_do_not_match_are_tried(self) -> None:
+        """The best-looking pair lies 2 m apart along the corridor, too far for its views to match; a frame
+        of the earlier visit nearer the spot matches, and the closure ties the spot."""
+        inputs = forward_revisit()
+        exact = self.exact_views(inputs)
+        asked: list[tuple[int, int]] = []
+
+        def near_only(a: int, b: int) -> ViewPose | None:
+            asked.append((a, b))
+            return exact(a, b) if abs(inputs.poses[a, 0] - inputs.poses[b, 0]) <= 1.0 else None
+
+        retried = build_graph(dataclasses.replace(inputs, view_pose=near_only), self.conf)
+        last = retried.decisions[2]
+        assert retried.loop_closures == 1, last.reason
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 0.1
+        assert len({b for _, b in asked}) > 2  # the best-looking frame, the ones around it, the nearest
+        once = build_graph(dataclasses.replace(inputs, view_pose=near_only),
+                           dataclasses.replace(self.conf, view_retry_spacing_m=0.0))
+        assert once.loop_closures == 0 and "too few matches" in once.decisions[2].reason
+        # where the odometry drifts too far to tell a spot from one 3 m off, only the best-looking pair counts
+        loose = build_graph(dataclasses.replace(inputs, view_pose=near_only),
+                            dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
+        assert loose.loop_closures == 0
+
     def test_a_look_alike_spot_the_odometry_puts_metres_away_is_refused(self) -> None:
         """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart; the odometry,
         which drifts some centimetres over the 12 m between them, says otherwise."""

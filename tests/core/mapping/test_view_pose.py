@@ -51,6 +51,11 @@ class TestExactGeometry:
         assert float(np.hypot(seen.pose[0] - forward, seen.pose[1] - left)) <= 0.03 * math.hypot(forward, left) + 0.02
         assert abs(seen.pose[2] - turn) <= math.radians(0.2)
 
+    def test_fewer_matches_than_the_caller_needs_are_not_looked_at(self) -> None:
+        old, new = _exact_views(0.8, 0.2, 0.1, seed=7)
+        assert relative_view_pose(old, new, CAMERA, min_matches=len(old)) is not None
+        assert relative_view_pose(old, new, CAMERA, min_matches=len(old) + 1) is None
+
     def test_points_above_the_floor_do_not_lengthen_the_baseline(self) -> None:
         old, new = _exact_views(0.8, 0.2, 0.1, seed=7)  # 60 of 140 points lie on a wall, half below the horizon
         seen = relative_view_pose(old, new, CAMERA)

@@ -170,22 +170,25 @@ def _planar_motion(rays_old: np.ndarray, rays_new: np.ndarray, focal_px: float) 
     return float(best[0]), float(best[1]), keep
 
 
-def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: Camera) -> ViewPose | None:
+def relative_view_pose(uv_old: np.ndarray, uv_new: np.ndarray, camera: Camera, min_matches: int = 8
+                       ) -> ViewPose | None:
     """The newer view's pose seen from the older one's (see the module), or None without the evidence.
 
     Args:
         uv_old, uv_new: (M, 2) pixel positions of the matched points in the older and the newer image
             (:func:`vtslam_cli.models.orb.match_features`).
         camera: the level camera both were taken with.
+        min_matches: fewer matches than this (at least 8) are not looked at: no motion can then gather
+            as many agreeing matches as the caller needs, and the search costs some 50 ms a pair.
     Returns:
-        None when there are fewer than 8 matches or fewer agree with the best planar motion, or fewer
-        than 5 of those lie on the floor to fix the length.
+        None when there are fewer than ``min_matches`` matches or fewer than 8 agree with the best planar
+        motion, or fewer than 5 of those lie on the floor to fix the length.
     """
     uv_old = np.asarray(uv_old, dtype=np.float64).reshape(-1, 2)
     uv_new = np.asarray(uv_new, dtype=np.float64).reshape(-1, 2)
     if len(uv_old) != len(uv_new):
         raise ShapeError(f"relative_view_pose needs matched points, got {len(uv_old)} and {len(uv_new)}")
-    if len(uv_old) < 8:
+    if len(uv_old) < max(8, min_matches):
         return None
     rays_old, floor_old = _floor_rays(uv_old, camera)
     rays_new, floor_new = _floor_rays(uv_new, camera)

@@ -361,8 +361,10 @@ class _Builder(PairMeasurement):
         # would become one node (the built-in office lost its kitchen and an office so)
         tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates]
         refusals = [] if tried else [f"the only place that looks alike is the one just left (node {prev_node})"]
-        for _, node, var, maha, dist, sim, frame_new, frame_old in tried:
-            refusal = self.image_check(node, frame_new, frame_old, sim)
+        for rank, (_, node, var, maha, dist, sim, frame_new, frame_old) in enumerate(tried):
+            # the frames around the pair are tried for the best-scored candidate only: each costs some 20 ms,
+            # and the others are mostly look-alike places whose every frame fails
+            refusal = self.image_check(node, frame_new, frame_old, sim, retry=rank == 0)
             if refusal:
                 refusals.append(refusal)
                 continue

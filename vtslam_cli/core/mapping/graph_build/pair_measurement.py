@@ -17,6 +17,7 @@ import numpy as np
 
 from vtslam_cli.core.geometry import compose, relative, wrap_angle
 from vtslam_cli.core.mapping.graph_build.state import MapState
+from vtslam_cli.core.mapping.view_pose import ViewPose
 from vtslam_cli.errors import ShapeError
 
 
@@ -38,13 +39,14 @@ class PairMeasurement(MapState):
         self.loop_yaw_rad, self.loop_agreement = yaw_rad, agreement
         return agreement
 
-    def image_check(self, node: int, frame_new: int, frame_old: int, sim: float) -> str:
+    def image_check(self, node: int, frame_new: int, frame_old: int, sim: float, retry: bool = True) -> str:
         """Measure the pair from the images where the inputs can; the reason to refuse it, or "".
 
         With a compass: the panoramas' turn, refused when they line up worse than
         ``min_compass_agreement``. With views: where ``frame_new``'s camera stood seen from
         ``frame_old``'s, refused when fewer than ``min_view_inliers`` matches agree with the two views'
-        geometry (they do not see one scene); the pair is then re-measured against the frame of the
+        geometry (they do not see one scene) and, with ``retry``, so do the frames around ``frame_old``
+        (:meth:`view_from_nearby`); the pair is then re-measured against the frame of the
         earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
         it is seen as well; refused when the earlier visit passed no nearer than ``view_revisit_m`` to
         the spot (from a doorway the robot sees a corridor it does not enter), and when the views put the
@@ -61,10 +63,13 @@ class PairMeasurement(MapState):
             return ""
         view = self.inp.view_pose(int(frame_new), int(frame_old))
         if view is None or view.inliers < conf.min_view_inliers:
-            seen = "too few matches for" if view is None else f"only {view.inliers} matches agree with"
-            return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) do not see one "
-                    f"scene: {seen} their two-view geometry (< {conf.min_view_inliers})")
-        nearer = self.nearest_view_frame(frame_new, frame_old, view.pose)
+            if (retried := self.view_from_nearby(frame_new, frame_old) if retry else None) is None:
+                seen = "too few matches for" if view is None else f"only {view.inliers} matches agree with"
+                return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) do not see one "
+                        f"scene: {seen} their two-view geometry (< {conf.min_view_inliers})"
+                        + (f", nor with the frames around {frame_old}" if retry else ""))
+            self.loop_frame_old, view = retried
+        nearer = self.nearest_view_frame(frame_new, self.loop_frame_old, view.pose)
         if nearer != frame_old:
             again = self.inp.view_pose(int(frame_new), nearer)
             if again is not None and again.inliers >= conf.min_view_inliers:
@@ -97,14 +102,49 @@ class PairMeasurement(MapState):
         cov = self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
         return float(np.hypot(*error)), float(error @ np.linalg.solve(cov, error))
 
-    def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def frames_around(self, frame_new: int, frame_old: int) -> np.ndarray:
         """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before
-        ``frame_new`` (``min_revisit_path_m`` at least), and where ``frame_new``'s spot lies seen from each
-        (K, 3), placed by ``seen`` (``frame_new`` seen from ``frame_old``) and the raw odometry around
-        ``frame_old`` (a few metres of it drift little)."""
+        ``frame_new`` (``min_revisit_path_m`` at least)."""
         conf = self.conf
-        frames = np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
-                                & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
+        return np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
+                              & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
+
+    def view_from_nearby(self, frame_new: int, frame_old: int) -> tuple[int, ViewPose] | None:
+        """The first frame around ``frame_old`` (:meth:`frames_around`, one per ``view_retry_spacing_m`` of
+        travel, nearest first) whose view agrees with ``frame_new``'s on ``min_view_inliers`` matches, and
+        that view; None where none does.
+
+        The frame that looks most like a forward revisit often lies a metre or two along the earlier track
+        from where the camera stood, too far round a corner or too close to a wall for the views to match.
+        """
+        conf = self.conf
+        if conf.view_retry_spacing_m <= 0 or self.inp.view_pose is None or not self.drift_tells_apart(frame_new,
+                                                                                                       frame_old):
+            return None
+        frames = self.frames_around(frame_new, frame_old)
+        travel = self.path_m[frames] - self.path_m[frame_old]
+        _, first = np.unique(np.round(travel / conf.view_retry_spacing_m), return_index=True)
+        picks = frames[first][np.argsort(np.abs(travel[first]), kind="stable")]
+        for frame in picks[picks != frame_old].tolist():
+            view = self.inp.view_pose(int(frame_new), frame)
+            if view is not None and view.inliers >= conf.min_view_inliers:
+                return frame, view
+        return None
+
+    def drift_tells_apart(self, frame_new: int, frame_old: int) -> bool:
+        """Whether the odometry would refuse a look-alike spot ``pair_search_m`` off the right one between
+        the two frames (:meth:`odometry_disagreement`): where it drifts more, a view matched from the frames
+        around ``frame_old`` may be of any of them, and only the best-looking pair is measured."""
+        if self.gt_mode or not self.conf.view_odometry_chi2:  # exact poses; no drift check to lean on
+            return self.gt_mode
+        cov = self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
+        return self.conf.pair_search_m**2 / float(np.linalg.eigvalsh(cov)[-1]) > self.conf.view_odometry_chi2
+
+    def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frames around ``frame_old`` (:meth:`frames_around`) and where ``frame_new``'s spot lies seen
+        from each (K, 3), placed by ``seen`` (``frame_new`` seen from ``frame_old``) and the raw odometry
+        around ``frame_old`` (a few metres of it drift little)."""
+        frames = self.frames_around(frame_new, frame_old)
         spot = compose(self.raw[frame_old], seen)
         return frames, relative(self.raw[frames], np.broadcast_to(spot, (len(frames), 3)))
 

@@ -89,6 +89,7 @@ class GraphConfig:
     min_view_inliers: int = 30
     view_candidates: int = 5
     view_revisit_m: float = 1.5
+    view_retry_spacing_m: float = 0.5
     view_odometry_chi2: float = 13.8
     view_odometry_noise: OdometryNoise | None = None
     view_sigma_m: float = 0.2
@@ -127,9 +128,9 @@ class GraphConfig:
         if self.view_candidates < 1 or not self.view_revisit_m > 0:
             raise ConfigError(f"graph.view_candidates must be >= 1 and view_revisit_m > 0, got "
                              f"{self.view_candidates}, {self.view_revisit_m}")
-        if self.view_odometry_chi2 < 0 or not self.view_sigma_m > 0:
-            raise ConfigError(f"graph.view_odometry_chi2 must be >= 0 and view_sigma_m > 0, got "
-                             f"{self.view_odometry_chi2}, {self.view_sigma_m}")
+        if self.view_odometry_chi2 < 0 or not self.view_sigma_m > 0 or self.view_retry_spacing_m < 0:
+            raise ConfigError(f"graph.view_odometry_chi2 and view_retry_spacing_m must be >= 0 and view_sigma_m > 0, "
+                             f"got {self.view_odometry_chi2}, {self.view_retry_spacing_m}, {self.view_sigma_m}")
         hfov_ok = self.camera_hfov_deg is None or 10.0 <= self.camera_hfov_deg <= 170.0
         height_ok = self.camera_height_m is None or self.camera_height_m > 0
         if self.min_view_inliers < 8 or not hfov_ok or not height_ok:
