@@ -162,9 +162,9 @@ graph:
   # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
   # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
   # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
-  # camera from no closure to 2.3 per map, all true, and optimised/raw node ATE from 1.00 to 0.44; on the
-  # built-in office (view_odometry_chi2 on) 10 closures, 9 true, node ATE 0.40 -> 0.11 m, but its segments
-  # straddle doorways and the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.46.
+  # camera from no closure to 2.7 per map, all true, and optimised/raw node ATE from 1.00 to 0.41; on the
+  # built-in office 12 closures, 11 true (the twelfth ties a doorway), node ATE 0.41 -> 0.11 m, but its
+  # segments straddle doorways and the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m

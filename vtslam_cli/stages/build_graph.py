@@ -145,7 +145,7 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, 
 
     Views stay opt-in (``views``): on the built-in office, whose segments straddle doorways, the closures
     they add fuse corridor and room frames into one node, and its labels answer fewer requests (R@1 0.67 ->
-    0.46 on tests/data/queries.yaml), though every closure but one doorway pair is true.
+    0.42 on tests/data/queries.yaml), though every closure but one doorway pair is true.
     """
     if heading is LoopHeading.AUTO:
         return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
