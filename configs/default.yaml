@@ -184,8 +184,9 @@ graph:
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
   # without revisiting it.
   view_revisit_m: 1.5
-  # Views only: when the best-looking pair's views do not match, the frames around the older one (within
-  # pair_search_m of travel) are tried, one per this much travel (m), nearest first; 0: no retry.
+  # Views only: when the best-scored candidate's best-looking pair does not match, that place's frames around
+  # the older one (within pair_search_m of travel) are tried, one per this much travel (m), nearest first,
+  # where the drift check could still refuse a spot pair_search_m off; 0: no retry.
   view_retry_spacing_m: 0.5
   # Views only: a closure is refused when the views put the newer frame farther from where the raw odometry
   # has it, seen from the older frame, than the odometry's drift between the two allows: chi-square (2 dof)

@@ -482,6 +482,29 @@ class TestViewLoops:
                             dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
         assert loose.loop_closures == 0
 
+    def test_retries_ask_only_the_frames_of_the_candidate_place(self) -> None:
+        """Around the end of the first corridor (node 0) the robot drove on into the next place; a match
+        with one of its frames would say the robot saw that place, not node 0."""
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        asked: list[int] = []
+
+        def record(a: int, b: int) -> ViewPose | None:
+            asked.append(b)
+            return None
+
+        corridor = forward_revisit()
+        inputs = dataclasses.replace(  # the first corridor in two places: frames 0-40 and 41-60
+            corridor, view_pose=record, seg_start=np.array([0, 41, 61, 122]), seg_end=np.array([40, 60, 121, 182]),
+            seg_representative=np.array([20, 50, 91, 152]),
+            seg_keyframes=(np.array([10, 20, 30]), np.array([45, 50, 55]), *corridor.seg_keyframes[1:]))
+        builder = _Builder(inputs, self.conf)
+        for seg in range(3):
+            builder.step(seg)
+        assert builder.view_from_nearby(0, 175, 38) is None
+        assert max(builder.frames_around(175, 38)) > 40  # the next place lies within 3 m of travel
+        assert asked and max(asked) <= 40
+
     def test_a_look_alike_spot_the_odometry_puts_metres_away_is_refused(self) -> None:
         """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart; the odometry,
         which drifts some centimetres over the 12 m between them, says otherwise."""

@@ -63,7 +63,7 @@ class PairMeasurement(MapState):
             return ""
         view = self.inp.view_pose(int(frame_new), int(frame_old))
         if view is None or view.inliers < conf.min_view_inliers:
-            if (retried := self.view_from_nearby(frame_new, frame_old) if retry else None) is None:
+            if (retried := self.view_from_nearby(node, frame_new, frame_old) if retry else None) is None:
                 seen = "too few matches for" if view is None else f"only {view.inliers} matches agree with"
                 return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) do not see one "
                         f"scene: {seen} their two-view geometry (< {conf.min_view_inliers})"
@@ -109,10 +109,12 @@ class PairMeasurement(MapState):
         return np.flatnonzero((np.abs(self.path_m - self.path_m[frame_old]) <= conf.pair_search_m)
                               & (self.path_m[frame_new] - self.path_m >= conf.min_revisit_path_m))
 
-    def view_from_nearby(self, frame_new: int, frame_old: int) -> tuple[int, ViewPose] | None:
-        """The first frame around ``frame_old`` (:meth:`frames_around`, one per ``view_retry_spacing_m`` of
-        travel, nearest first) whose view agrees with ``frame_new``'s on ``min_view_inliers`` matches, and
-        that view; None where none does.
+    def view_from_nearby(self, node: int, frame_new: int, frame_old: int) -> tuple[int, ViewPose] | None:
+        """The first frame of ``node``'s visits around ``frame_old`` (:meth:`frames_around`, one per
+        ``view_retry_spacing_m`` of travel, nearest first) whose view agrees with ``frame_new``'s on
+        ``min_view_inliers`` matches, and that view; None where none does. Frames of the places before and
+        after are not asked: a match there says the robot saw them, not ``node`` (through a doorway, the
+        room beyond).
 
         The frame that looks most like a forward revisit often lies a metre or two along the earlier track
         from where the camera stood, too far round a corner or too close to a wall for the views to match.
@@ -122,6 +124,8 @@ class PairMeasurement(MapState):
                                                                                                        frame_old):
             return None
         frames = self.frames_around(frame_new, frame_old)
+        visits = [(int(self.inp.seg_start[m]), int(self.inp.seg_end[m])) for m in self.node_members[node]]
+        frames = frames[np.any([(frames >= lo) & (frames <= hi) for lo, hi in visits], axis=0)]
         travel = self.path_m[frames] - self.path_m[frame_old]
         _, first = np.unique(np.round(travel / conf.view_retry_spacing_m), return_index=True)
         picks = frames[first][np.argsort(np.abs(travel[first]), kind="stable")]
