@@ -362,8 +362,9 @@ class _Builder(PairMeasurement):
         tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates]
         refusals = [] if tried else [f"the only place that looks alike is the one just left (node {prev_node})"]
         for rank, (_, node, var, maha, dist, sim, frame_new, frame_old) in enumerate(tried):
-            # the frames around the pair are tried for the best-scored candidate only: each costs some 20 ms,
-            # and the others are mostly look-alike places whose every frame fails
+            # the frames around the pair are tried for the best-scored candidate only: each try matches two
+            # images (up to some 60 ms with the motion search), and the others are mostly look-alike places
+            # whose every frame fails
             refusal = self.image_check(node, frame_new, frame_old, sim, retry=rank == 0)
             if refusal:
                 refusals.append(refusal)

@@ -70,7 +70,7 @@ class PairMeasurement(MapState):
                         + (f", nor with the frames around {frame_old}" if retry else ""))
             self.loop_frame_old, view = retried
         nearer = self.nearest_view_frame(frame_new, self.loop_frame_old, view.pose)
-        if nearer != frame_old:
+        if nearer != self.loop_frame_old:
             again = self.inp.view_pose(int(frame_new), nearer)
             if again is not None and again.inliers >= conf.min_view_inliers:
                 view, self.loop_frame_old = again, nearer
@@ -120,8 +120,9 @@ class PairMeasurement(MapState):
         from where the camera stood, too far round a corner or too close to a wall for the views to match.
         """
         conf = self.conf
-        if conf.view_retry_spacing_m <= 0 or self.inp.view_pose is None or not self.drift_tells_apart(frame_new,
-                                                                                                       frame_old):
+        if conf.view_retry_spacing_m <= 0 or self.inp.view_pose is None:
+            return None
+        if not self.drift_tells_apart(frame_new, frame_old):
             return None
         frames = self.frames_around(frame_new, frame_old)
         visits = [(int(self.inp.seg_start[m]), int(self.inp.seg_end[m])) for m in self.node_members[node]]
