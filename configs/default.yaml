@@ -162,9 +162,9 @@ graph:
   # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
   # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
   # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
-  # camera from no closure to 2.3 per map, all true, and optimised/raw node ATE from 1.00 to 0.45; on the
-  # built-in office, whose corridor walls repeat one pattern, 4 of 12 closures tie frames 3 m apart as one
-  # spot (node ATE 0.44 -> 1.34 m).
+  # camera from no closure to 2.5 per map, all true, and optimised/raw node ATE from 1.00 to 0.40; on the
+  # built-in office 12 closures, 11 true (the twelfth ties a doorway), node ATE 0.41 -> 0.11 m, but its
+  # segments straddle doorways and the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
@@ -184,6 +184,21 @@ graph:
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
   # without revisiting it.
   view_revisit_m: 1.5
+  # Views only: when the best-scored candidate's best-looking pair does not match, that place's frames around
+  # the older one (within pair_search_m of travel) are tried, one per this much travel (m), nearest first,
+  # where the drift check could still refuse a spot pair_search_m off; 0: no retry.
+  view_retry_spacing_m: 0.5
+  # Views only: a closure is refused when the views put the newer frame farther from where the raw odometry
+  # has it, seen from the older frame, than the odometry's drift between the two allows: chi-square (2 dof)
+  # above this (13.8 = 99.9 %; 0: no check). A corridor whose walls repeat one pattern agrees with the views
+  # one period along as well as at the right spot; only the odometry tells them apart.
+  view_odometry_chi2: 13.8
+  # The odometry's noise that drift assumes: realistic (a real differential-drive robot: wheel scale, wheel
+  # base and curvature errors drawn once per recording plus white noise per metre and per radian), 2x,
+  # protocol (odometry_alpha's motion model) or none; null: a simulated recording's own level, else realistic.
+  view_odometry_noise: null
+  # Views only: how far (m, 1 sigma) the two views' measured offset may be off.
+  view_sigma_m: 0.2
   # Views only: the perspective camera's horizontal field of view (deg) and height above the floor (m),
   # where the recording does not say (a simulated recording records its own camera). null: unknown, and
   # loop_heading views then asks for them.

@@ -35,6 +35,7 @@ from vtslam_cli.core.mapping.view_pose import ViewPose, relative_view_pose
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.result import Result, Section, stage_title
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.core.simulation.world import Camera
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, locks_output, read_manifest
@@ -110,8 +111,8 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
-_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg", "camera_height_m",
-              "calibration_min_view_loops")
+_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_revisit_m", "view_retry_spacing_m", "view_odometry_chi2",
+              "view_odometry_noise", "view_sigma_m", "camera_hfov_deg", "camera_height_m", "calibration_min_view_loops")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:
@@ -142,9 +143,9 @@ def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, 
                          ) -> LoopHeading:
     """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings.
 
-    Views stay opt-in (``views``): on the built-in office, whose corridor walls repeat one pattern every
-    few metres, they tied frames 3 m apart as one spot (4 of 12 closures false, node ATE 0.44 -> 1.34 m),
-    where on rendered COLD every one of 84 closures was true.
+    Views stay opt-in (``views``): on the built-in office, whose segments straddle doorways, the closures
+    they add fuse corridor and room frames into one node, and its labels answer fewer requests (R@1 0.67 ->
+    0.42 on tests/data/queries.yaml), though every closure but one doorway pair is true.
     """
     if heading is LoopHeading.AUTO:
         return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
@@ -173,6 +174,15 @@ def recording_camera(frames_manifest: Manifest, frames: Frames, conf: GraphConfi
     return Camera(width, height, conf.camera_hfov_deg, conf.camera_height_m)
 
 
+def recording_odometry_noise(frames_manifest: Manifest, conf: GraphConfig) -> OdometryNoise:
+    """The noise level of a recording's odometry: ``conf``'s, else the simulator's, else a real robot's."""
+    if conf.view_odometry_noise is not None:
+        return conf.view_odometry_noise
+    sim = simulated_config(frames_manifest)
+    level = None if sim is None else sim.get("odometry_noise")
+    return OdometryNoise(level) if level in {n.value for n in OdometryNoise} else OdometryNoise.REALISTIC
+
+
 def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
     """The configuration a map's manifest records: the keys its build read, with the sources resolved.
 
@@ -190,9 +200,10 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
     return config
 
 
-def image_view_pose(image_path: list[str | None], camera: Camera) -> Callable[[int, int], ViewPose | None]:
+def image_view_pose(image_path: list[str | None], camera: Camera, min_matches: int = 8
+                    ) -> Callable[[int, int], ViewPose | None]:
     """``view_pose(a, b)``: where frame ``a``'s camera stood seen from frame ``b``'s, from the two images
-    (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`).
+    (:func:`vtslam_cli.core.mapping.view_pose.relative_view_pose`); None below ``min_matches`` matches.
 
     Each image is read once, when first asked, and kept as its ORB features (at most 1,500 × 48 bytes).
     """
@@ -203,7 +214,7 @@ def image_view_pose(image_path: list[str | None], camera: Camera) -> Callable[[i
         return view_features(gray)
 
     def view_pose(a: int, b: int) -> ViewPose | None:
-        return relative_view_pose(*match_features(features(b), features(a)), camera)
+        return relative_view_pose(*match_features(features(b), features(a)), camera, min_matches)
 
     return view_pose
 
@@ -252,8 +263,9 @@ def run(
     views = conf.loop_heading is LoopHeading.VIEWS and not panoramic
     camera = recording_camera(frames_manifest, frames, conf) if views else None
     heading = resolve_loop_heading(conf.loop_heading, frames, panoramic, camera is not None)
-    if camera is not None:  # the camera the offsets were measured with, wherever it came from
-        conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m)
+    if camera is not None:  # the camera the offsets were measured with, wherever it came from, and the odometry
+        conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m,
+                                   view_odometry_noise=recording_odometry_noise(frames_manifest, conf))
     conf = dataclasses.replace(conf, evidence=conf.evidence.resolved(heading in (LoopHeading.PANORAMA,
                                                                                  LoopHeading.VIEWS)))
     config = manifest_config(conf, pose_frame, heading)
@@ -277,7 +289,7 @@ def run(
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence,
             compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
-            view_pose=None if camera is None else image_view_pose(frames.image_path, camera),
+            view_pose=None if camera is None else image_view_pose(frames.image_path, camera, conf.min_view_inliers),
         )
     except ValueError as exc:
         raise ArtefactError(f"{SEGMENTS.path(run_dir)} does not fit the frames table: {exc}") from None

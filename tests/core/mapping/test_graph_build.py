@@ -18,6 +18,7 @@ from vtslam_cli.core.mapping.graph_build import (
 )
 from vtslam_cli.core.mapping.pose_graph import Solver
 from vtslam_cli.core.mapping.view_pose import ViewPose
+from vtslam_cli.core.simulation.odometry import OdometryNoise
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -456,6 +457,69 @@ class TestViewLoops:
         kept = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=20)),
                            dataclasses.replace(self.conf, min_view_inliers=15))
         assert kept.loop_closures == 1
+
+    def test_frames_around_a_pair_whose_views_do_not_match_are_tried(self) -> None:
+        """The best-looking pair lies 2 m apart along the corridor, too far for its views to match; a frame
+        of the earlier visit nearer the spot matches, and the closure ties the spot."""
+        inputs = forward_revisit()
+        exact = self.exact_views(inputs)
+        asked: list[tuple[int, int]] = []
+
+        def near_only(a: int, b: int) -> ViewPose | None:
+            asked.append((a, b))
+            return exact(a, b) if abs(inputs.poses[a, 0] - inputs.poses[b, 0]) <= 1.0 else None
+
+        retried = build_graph(dataclasses.replace(inputs, view_pose=near_only), self.conf)
+        last = retried.decisions[2]
+        assert retried.loop_closures == 1, last.reason
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 0.1
+        assert len({b for _, b in asked}) > 2  # the best-looking frame, the ones around it, the nearest
+        once = build_graph(dataclasses.replace(inputs, view_pose=near_only),
+                           dataclasses.replace(self.conf, view_retry_spacing_m=0.0))
+        assert once.loop_closures == 0 and "too few matches" in once.decisions[2].reason
+        # where the odometry drifts too far to tell a spot from one 3 m off, only the best-looking pair counts
+        loose = build_graph(dataclasses.replace(inputs, view_pose=near_only),
+                            dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
+        assert loose.loop_closures == 0
+
+    def test_retries_ask_only_the_frames_of_the_candidate_place(self) -> None:
+        """Around the end of the first corridor (node 0) the robot drove on into the next place; a match
+        with one of its frames would say the robot saw that place, not node 0."""
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        asked: list[int] = []
+
+        def record(a: int, b: int) -> ViewPose | None:
+            asked.append(b)
+            return None
+
+        corridor = forward_revisit()
+        inputs = dataclasses.replace(  # the first corridor in two places: frames 0-40 and 41-60
+            corridor, view_pose=record, seg_start=np.array([0, 41, 61, 122]), seg_end=np.array([40, 60, 121, 182]),
+            seg_representative=np.array([20, 50, 91, 152]),
+            seg_keyframes=(np.array([10, 20, 30]), np.array([45, 50, 55]), *corridor.seg_keyframes[1:]))
+        builder = _Builder(inputs, self.conf)
+        for seg in range(3):
+            builder.step(seg)
+        assert builder.view_from_nearby(0, 175, 38) is None
+        assert max(builder.frames_around(175, 38)) > 40  # the next place lies within 3 m of travel
+        assert asked and max(asked) <= 40
+
+    def test_a_look_alike_spot_the_odometry_puts_metres_away_is_refused(self) -> None:
+        """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart; the odometry,
+        which drifts some centimetres over the 12 m between them, says otherwise."""
+        inputs = forward_revisit()
+        one_spot = dataclasses.replace(inputs, view_pose=lambda a, b: ViewPose(np.zeros(3), 120, 30))
+        refused = build_graph(one_spot, self.conf)
+        assert refused.loop_closures == 0
+        assert "from where the odometry has it, more than its drift allows" in refused.decisions[2].reason
+        unchecked = build_graph(one_spot, dataclasses.replace(self.conf, view_odometry_chi2=0.0))
+        assert unchecked.loop_closures == 1
+        # the protocol's motion model drifts far more: 2 m is within what it allows
+        loose = build_graph(one_spot, dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
+        assert loose.loop_closures == 1
+        with pytest.raises(ConfigError, match="view_odometry_chi2"):
+            GraphConfig(view_odometry_chi2=-1.0)
 
     def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
         inputs = forward_revisit()
