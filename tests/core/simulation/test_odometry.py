@@ -16,6 +16,7 @@ from vtslam_cli.core.simulation.odometry import (
     sample_odometry,
     simulate_odometry,
     smooth_path,
+    wheel_noise,
     wheel_odometry,
 )
 from vtslam_cli.errors import ShapeError
@@ -168,3 +169,11 @@ def test_realistic_odometry_on_the_cold_routes_matches_real_wheel_odometry(cold_
     doubled = _window_errors(routes, REALISTIC.scaled(2.0), range(10))
     assert doubled[10.0][0].mean() > 1.6 * errors[10.0][0].mean()
     assert doubled[1.0][1].mean() > 1.6 * errors[1.0][1].mean()
+
+
+def test_each_wheel_level_has_its_spreads() -> None:
+    assert wheel_noise(OdometryNoise.REALISTIC) == REALISTIC
+    assert wheel_noise(OdometryNoise.DOUBLE).base_sd == pytest.approx(2 * REALISTIC.base_sd)
+    assert wheel_noise(OdometryNoise.NONE).curvature_sd_rad_m == 0.0
+    with pytest.raises(ValueError, match="not a wheel model"):
+        wheel_noise(OdometryNoise.PROTOCOL)

@@ -38,6 +38,7 @@ __all__ = [
     "sample_odometry",
     "simulate_odometry",
     "smooth_path",
+    "wheel_noise",
     "wheel_odometry",
 ]
 
@@ -219,8 +220,16 @@ def simulate_odometry(pose_gt: np.ndarray, timestamp_s: np.ndarray | None, level
         return sample_odometry(pose_gt, alpha=alpha, seed=seed)
     if level is OdometryNoise.NONE:
         return sample_odometry(pose_gt, alpha=(0.0, 0.0, 0.0, 0.0), seed=seed)
-    noise = REALISTIC if level is OdometryNoise.REALISTIC else REALISTIC.scaled(2.0)
-    return wheel_odometry(pose_gt, timestamp_s, noise=noise, seed=seed)
+    return wheel_odometry(pose_gt, timestamp_s, noise=wheel_noise(level), seed=seed)
+
+
+def wheel_noise(level: OdometryNoise) -> WheelNoise:
+    """The wheel model's spreads at a noise level: ``realistic``, every spread doubled at ``2x``, none at
+    ``none``. The protocol's odometry is the motion model's α, not a wheel model."""
+    factor = {OdometryNoise.REALISTIC: 1.0, OdometryNoise.DOUBLE: 2.0, OdometryNoise.NONE: 0.0}
+    if level not in factor:
+        raise ValueError(f"odometry noise {level.value} is not a wheel model")
+    return REALISTIC if level is OdometryNoise.REALISTIC else REALISTIC.scaled(factor[level])
 
 
 def relative_errors(odom: np.ndarray, reference: np.ndarray, window_m: float, *, stride: int = 5

@@ -99,8 +99,13 @@ class PairMeasurement(MapState):
         if self.gt_mode:
             return 0.0, 0.0
         error = np.asarray(seen[:2], np.float64) - relative(self.raw[frame_old], self.raw[frame_new])[:2]
-        cov = self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
+        cov = self.offset_cov(frame_old, frame_new)
         return float(np.hypot(*error)), float(error @ np.linalg.solve(cov, error))
+
+    def offset_cov(self, frame_old: int, frame_new: int) -> np.ndarray:
+        """Covariance (2, 2) of the views' position of ``frame_new`` seen from ``frame_old`` against the raw
+        odometry's: the odometry's drift between the two (:meth:`drift_cov`) and the views' own error."""
+        return self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
 
     def frames_around(self, frame_new: int, frame_old: int) -> np.ndarray:
         """The frames within ``pair_search_m`` of travel of ``frame_old`` that the robot drove before
@@ -142,8 +147,8 @@ class PairMeasurement(MapState):
         around ``frame_old`` may be of any of them, and only the best-looking pair is measured."""
         if self.gt_mode or not self.conf.view_odometry_chi2:  # exact poses; no drift check to lean on
             return self.gt_mode
-        cov = self.drift_cov(frame_old, frame_new)[:2, :2] + self.conf.view_sigma_m**2 * np.eye(2)
-        return self.conf.pair_search_m**2 / float(np.linalg.eigvalsh(cov)[-1]) > self.conf.view_odometry_chi2
+        largest = float(np.linalg.eigvalsh(self.offset_cov(frame_old, frame_new))[-1])
+        return self.conf.pair_search_m**2 / largest > self.conf.view_odometry_chi2
 
     def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The frames around ``frame_old`` (:meth:`frames_around`) and where ``frame_new``'s spot lies seen

@@ -20,7 +20,7 @@ from vtslam_cli.core.mapping.graph_build.types import Evidence, GraphConfig, Gra
 from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.mapping.pose_graph import PoseGraph
 from vtslam_cli.core.mapping.view_pose import ViewPose
-from vtslam_cli.core.simulation.odometry import REALISTIC, OdometryNoise
+from vtslam_cli.core.simulation.odometry import OdometryNoise, wheel_noise
 
 #: loop-closure candidates and the "passing close" rule look at the poses of each place's most
 #: recent visits, at most this many (the search then costs the same after the hundredth visit)
@@ -104,8 +104,7 @@ class MapState:
         level = self.conf.view_odometry_noise or OdometryNoise.REALISTIC
         if self.dr is None or level is OdometryNoise.PROTOCOL:
             return None
-        factor = {OdometryNoise.REALISTIC: 1.0, OdometryNoise.DOUBLE: 2.0, OdometryNoise.NONE: 0.0}[level]
-        return WheelDrift(self.raw, REALISTIC.scaled(factor))
+        return WheelDrift(self.raw, wheel_noise(level))
 
     def frame_in_map(self, seg: int, frames: np.ndarray) -> np.ndarray:
         """Poses (F, 3) of ``frames`` of segment ``seg`` in the map, hung off its variable's estimate."""
