@@ -229,7 +229,7 @@ def wheel_noise(level: OdometryNoise) -> WheelNoise:
     factor = {OdometryNoise.REALISTIC: 1.0, OdometryNoise.DOUBLE: 2.0, OdometryNoise.NONE: 0.0}
     if level not in factor:
         raise ValueError(f"odometry noise {level.value} is not a wheel model")
-    return REALISTIC if level is OdometryNoise.REALISTIC else REALISTIC.scaled(factor[level])
+    return REALISTIC.scaled(factor[level])
 
 
 def relative_errors(odom: np.ndarray, reference: np.ndarray, window_m: float, *, stride: int = 5

@@ -125,9 +125,7 @@ class PairMeasurement(MapState):
         from where the camera stood, too far round a corner or too close to a wall for the views to match.
         """
         conf = self.conf
-        if conf.view_retry_spacing_m <= 0 or self.inp.view_pose is None:
-            return None
-        if not self.drift_tells_apart(frame_new, frame_old):
+        if conf.view_retry_spacing_m <= 0 or not self.drift_tells_apart(frame_new, frame_old):
             return None
         frames = self.frames_around(frame_new, frame_old)
         visits = [(int(self.inp.seg_start[m]), int(self.inp.seg_end[m])) for m in self.node_members[node]]
