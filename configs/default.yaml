@@ -211,7 +211,10 @@ graph:
   # unless a fitted error exceeds calibration_max (white-noise odometry then overfits); calibration_sigma
   # (m, rad) is how far from one spot a closure's matched frames may lie (rendered COLD: 0.04-0.47 m, the
   # compass within 12°). A pose graph with white odometry noise cannot undo a systematic drift outside the
-  # loops it closes.
+  # loops it closes. With views, where the odometry's noise level is known (view_odometry_noise), each
+  # closure's misfit is also weighed by the white noise of the odometry between its frames: forward, part A,
+  # 3 draws, optimised/raw node ATE 0.40 (worst 0.90) -> 0.38 (0.89) at realistic, 1.15 (1.88) -> 0.96
+  # (1.17) at protocol, where 5 of 7 maps with only true closures had ended above raw.
   calibrate_odometry: true
   # 2 closures taken at one spot (a panorama's, turned by the compass): the offset they leave unmeasured
   # (0.1-0.4 m) misfits a single loop's curvature (the rendered panoramic office's one closure at protocol

@@ -11,7 +11,7 @@ from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, build_graph
 from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
-from vtslam_cli.errors import ConfigError
+from vtslam_cli.errors import ConfigError, ShapeError
 
 
 def test_apply_calibration_keeps_the_path_without_error() -> None:
@@ -60,6 +60,53 @@ def test_fit_uses_the_offsets_that_views_measured_between_frames_apart() -> None
     at_one_spot = apply_calibration(biased, fit_calibration(biased, pairs_arr, np.zeros((len(pairs), 3)),
                                                             (0.05, 0.02), 0.3, 0.15))
     assert np.hypot(*(at_one_spot[:, :2] - gt[:, :2]).T).max() > 2 * err
+
+
+def _revisits(gt: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """Up to ``count`` (new, old) frame pairs of the second half revisiting the first at one spot."""
+    half = len(gt) // 2
+    pairs = []
+    for a in np.random.default_rng(seed).choice(half, 400, replace=False):
+        d = np.hypot(*(gt[half:, :2] - gt[a, :2]).T)
+        b = int(np.argmin(d)) + half
+        if d[b - half] < 0.05 and abs(np.angle(np.exp(1j * (gt[b, 2] - gt[a, 2])))) < 0.1:
+            pairs.append((b, int(a)))
+    return np.array(pairs[:count])
+
+
+def test_a_closure_the_white_noise_leaves_uncertain_counts_less() -> None:
+    """One closure's misfit comes from white odometry noise (a heading error its covariance allows): weighed by
+    that covariance, the fit follows the other closures and finds the wheels' true error; unweighed, it bends
+    the wheels to explain the noise."""
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    biased = apply_calibration(gt, Calibration(0.06, 0.01))
+    pairs = _revisits(gt, 6, seed=0)
+    assert len(pairs) == 6
+    seen = np.zeros((len(pairs), 3))
+    seen[0, 2] = 0.6  # that loop's odometry turned 0.6 rad more than the wheels' error explains
+    white = np.zeros((len(pairs), 3, 3))
+    white[0] = np.diag([1.0, 1.0, 0.6**2])
+    truth = np.array(fit_calibration(biased, pairs, np.zeros_like(seen), (0.05, 0.02), 0.3, 0.15).as_tuple())
+    plain = fit_calibration(biased, pairs, seen, (0.05, 0.02), 0.3, 0.15)
+    weighed = fit_calibration(biased, pairs, seen, (0.05, 0.02), 0.3, 0.15, white)
+    assert np.abs(np.array(weighed.as_tuple()) - truth).max() < 0.5 * np.abs(np.array(plain.as_tuple()) - truth).max()
+
+
+def test_a_systematic_error_is_fitted_whatever_the_white_noise_weighing() -> None:
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    biased = apply_calibration(gt, Calibration(0.06, 0.01))
+    pairs = _revisits(gt, 400, seed=0)
+    from vtslam_cli.core.mapping.odometry_noise import WheelDrift
+    from vtslam_cli.core.simulation.odometry import WheelNoise
+    drift = WheelDrift(biased, WheelNoise(0, 0, 0, 0.012, 0.014, 0.008))  # the realistic white spreads
+    white = np.array([drift.white_covariance(int(old), int(new)) for new, old in pairs])
+    fit = fit_calibration(biased, pairs, np.zeros((len(pairs), 3)), (0.05, 0.02), 0.3, 0.15, white)
+    fixed = apply_calibration(biased, fit)
+    assert np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max() < 0.2 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
+    with pytest.raises(ShapeError):
+        fit_calibration(biased, pairs, np.zeros((len(pairs), 3)), (0.05, 0.02), 0.3, 0.15, white[:1])
 
 
 @pytest.mark.parametrize("seed", [0, 1])

@@ -105,11 +105,15 @@ class WheelDrift:
         self._weight = np.cumsum(weight, axis=0)  # (N, 2): Σ weight over poses 1..j
         self._moment = np.cumsum(weight[:, :, None] * poses[:, None, :2], axis=0)  # (N, 2, 2): Σ weight·(x, y)
 
-    def relative_covariance(self, start: int, stop: int) -> np.ndarray:
-        """Covariance (3, 3) of ``poses[start]⁻¹ ⊕ poses[stop]`` in the frame of ``poses[start]`` (start ≤ stop)."""
+    def white_covariance(self, start: int, stop: int) -> np.ndarray:
+        """The white part alone of :meth:`relative_covariance`: what no calibration of the wheels removes."""
         if not 0 <= start <= stop < len(self.poses):
             raise ShapeError(f"need 0 <= start <= stop < {len(self.poses)}, got {start}, {stop}")
-        cov = self._white.relative_covariance(np.array([start]), np.array([stop]))[0]
+        return self._white.relative_covariance(np.array([start]), np.array([stop]))[0]
+
+    def relative_covariance(self, start: int, stop: int) -> np.ndarray:
+        """Covariance (3, 3) of ``poses[start]⁻¹ ⊕ poses[stop]`` in the frame of ``poses[start]`` (start ≤ stop)."""
+        cov = self.white_covariance(start, stop)
         weight = self._weight[stop] - self._weight[start]  # (2,) base, curvature
         arm = weight[:, None] * self.poses[stop, :2] - (self._moment[stop] - self._moment[start])  # Σ w·(p_stop − p_i)
         c, s = np.cos(self.poses[start, 2]), np.sin(self.poses[start, 2])

@@ -604,12 +604,12 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
     if inputs.pose_frame not in (PoseFrame.ODOMETRY, PoseFrame.GT):
         raise ShapeError(f"build_graph needs odometry or gt poses, got {inputs.pose_frame.value}")
     report = progress or no_progress
-    first, closures = _build_once(inputs, config, report)
-    calibration = _calibration(inputs, config, closures)
+    first, closures, white = _build_once(inputs, config, report)
+    calibration = _calibration(inputs, config, closures, white)
     if calibration is None:
         return first
     fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
-    second, _ = _build_once(fixed, config, report, " (odometry calibrated)")
+    second, _, _ = _build_once(fixed, config, report, " (odometry calibrated)")
     raw = np.asarray(inputs.poses, dtype=np.float64)
     return dataclasses.replace(second, trajectory=dataclasses.replace(second.trajectory, odom=raw.copy()),
                                segment_pose_raw=raw[np.asarray(inputs.seg_representative)].copy(),
@@ -617,8 +617,10 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
 
 
 def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
-                ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]]]:
-    """One online pass over the segments; also the accepted closures' (frame new, frame old, new seen from old)."""
+                ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]], np.ndarray | None]:
+    """One online pass over the segments; also the accepted closures' (frame new, frame old, new seen from old)
+    and, where the odometry's noise level is known (views), the covariance (L, 3, 3) its white noise gives
+    each closure's raw relative pose."""
     builder = _Builder(inputs, config)
     total = len(inputs.seg_start)
     every = max(1, total // 200)
@@ -626,18 +628,21 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
         builder.step(seg)
         if (seg + 1) % every == 0 or seg + 1 == total:
             report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops{note}")
-    return builder.finish(), builder.closures
+    white = None
+    if config.view_odometry_noise is not None and not builder.gt_mode:
+        white = np.array([builder.white_drift_cov(old, new) for new, old, _ in builder.closures]).reshape(-1, 3, 3)
+    return builder.finish(), builder.closures, white
 
 
-def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]]
-                 ) -> Calibration | None:
+def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]],
+                 white: np.ndarray | None = None) -> Calibration | None:
     """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
     needed = config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
     if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry or len(closures) < needed:
         return None
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
     seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)
-    fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma)
+    fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma, white)
     if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
         return None
     return fit

@@ -24,6 +24,7 @@ from scipy.optimize import least_squares
 
 from vtslam_cli.core.geometry import relative, wrap_angle
 from vtslam_cli.core.mapping.dead_reckoning import integrate
+from vtslam_cli.errors import ShapeError
 
 __all__ = ["Calibration", "apply_calibration", "fit_calibration"]
 
@@ -56,8 +57,15 @@ def apply_calibration(poses: np.ndarray, calibration: Calibration) -> np.ndarray
 
 
 def fit_calibration(poses: np.ndarray, pairs: np.ndarray, seen: np.ndarray,
-                    prior: tuple[float, float], sigma_m: float, sigma_rad: float) -> Calibration:
+                    prior: tuple[float, float], sigma_m: float, sigma_rad: float,
+                    white_cov: np.ndarray | None = None) -> Calibration:
     """The systematic errors that best put each closure's newer frame where its closure measured it.
+
+    A closure's misfit is weighed by how far its matched frames may lie apart (``sigma_m``, ``sigma_rad``)
+    plus, with ``white_cov``, how far the odometry's white noise alone moves them: a loop that white noise
+    explains says little about the wheels, and a fit that takes it all as a systematic error bends the map
+    outside the loop (rendered part A at the protocol's α noise: 5 of 7 maps with only true closures ended
+    above raw odometry, up to 1.64×).
 
     Args:
         poses: (N, 3) raw odometry.
@@ -67,17 +75,25 @@ def fit_calibration(poses: np.ndarray, pairs: np.ndarray, seen: np.ndarray,
             offset two views measured.
         prior: standard deviations of base and curvature (rad/m) around 0.
         sigma_m, sigma_rad: how far (m, rad) the matched frames may lie from one spot.
+        white_cov: (L, 3, 3) covariance of each closure's raw relative pose (new seen from old, in the old
+            frame's axes) under the odometry's white noise; None weighs by ``sigma_m``, ``sigma_rad`` alone.
     """
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     seen = np.asarray(seen, dtype=np.float64).reshape(-1, 3)
     prior_sd = np.asarray(prior, dtype=np.float64)
+    cov = np.broadcast_to(np.diag([sigma_m**2, sigma_m**2, sigma_rad**2]), (len(pairs), 3, 3)).copy()
+    if white_cov is not None:
+        white_cov = np.asarray(white_cov, dtype=np.float64)
+        if white_cov.shape != cov.shape:
+            raise ShapeError(f"white_cov must be ({len(pairs)}, 3, 3), got {white_cov.shape}")
+        cov += white_cov
+    whiten = np.linalg.inv(np.linalg.cholesky(cov))  # (L, 3, 3): r ↦ L⁻¹ r has unit covariance
 
     def residuals(p: np.ndarray) -> np.ndarray:
         fixed = apply_calibration(poses, Calibration(*p))
         rel = relative(fixed[pairs[:, 1]], fixed[pairs[:, 0]])  # (L, 3) new frame seen from old
-        head = np.asarray(wrap_angle(rel[:, 2] - seen[:, 2]))
-        return np.concatenate([(rel[:, 0] - seen[:, 0]) / sigma_m, (rel[:, 1] - seen[:, 1]) / sigma_m,
-                               head / sigma_rad, p / prior_sd])
+        misfit = np.column_stack([rel[:, :2] - seen[:, :2], wrap_angle(rel[:, 2] - seen[:, 2])])
+        return np.concatenate([np.einsum("lij,lj->li", whiten, misfit).ravel(), p / prior_sd])
 
     fit = least_squares(residuals, np.zeros(2))
     return Calibration(*(float(v) for v in fit.x))

@@ -98,6 +98,13 @@ class MapState:
             return self.rel_cov(a, b)
         return self.wheel_drift.relative_covariance(a, b)
 
+    def white_drift_cov(self, a: int, b: int) -> np.ndarray:
+        """The part of :meth:`drift_cov` that white noise makes, which no calibration of the wheels removes
+        (the motion model's α is all white)."""
+        if self.wheel_drift is None:
+            return self.rel_cov(a, b)
+        return self.wheel_drift.white_covariance(a, b)
+
     @functools.cached_property
     def wheel_drift(self) -> WheelDrift | None:
         """The wheel model of the odometry's noise level; None where the motion model's α is that model."""
