@@ -9,8 +9,11 @@ from tests.support.graph_world import make_world
 from vtslam_cli.core.evaluation.graph_eval import evaluate_map
 from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.graph import PoseFrame
-from vtslam_cli.core.mapping.graph_build import GraphConfig, build_graph
+from vtslam_cli.core.mapping.graph_build import BuildResult, GraphConfig, GraphInputs, build_graph, builder
 from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
+from vtslam_cli.core.mapping.odometry_noise import WheelDrift
+from vtslam_cli.core.progress import ProgressFn
+from vtslam_cli.core.simulation.odometry import WheelNoise
 from vtslam_cli.errors import ConfigError, ShapeError
 
 
@@ -98,8 +101,6 @@ def test_a_systematic_error_is_fitted_whatever_the_white_noise_weighing() -> Non
     gt = w.frames.pose_gt
     biased = apply_calibration(gt, Calibration(0.06, 0.01))
     pairs = _revisits(gt, 400, seed=0)
-    from vtslam_cli.core.mapping.odometry_noise import WheelDrift
-    from vtslam_cli.core.simulation.odometry import WheelNoise
     drift = WheelDrift(biased, WheelNoise(0, 0, 0, 0.012, 0.014, 0.008))  # the realistic white spreads
     white = np.array([drift.white_covariance(int(old), int(new)) for new, old in pairs])
     fit = fit_calibration(biased, pairs, np.zeros((len(pairs), 3)), (0.05, 0.02), 0.3, 0.15, white)
@@ -136,3 +137,23 @@ def test_bad_calibration_settings_are_refused() -> None:
         GraphConfig(calibration_min_loops=0)
     with pytest.raises(ConfigError):
         GraphConfig(calibration_sigma=(0.3, 0.0))
+
+
+def test_a_calibration_whose_closures_the_rebuilt_map_loses_is_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The calibrated odometry is kept only where its map still closes the loops the calibration came from."""
+    w = make_world(seed=0, laps=2)
+    biased = apply_calibration(w.frames.pose_gt, Calibration(0.06, 0.01))
+    inputs = dataclasses.replace(w.inputs(PoseFrame.ODOMETRY), poses=biased)
+    kept = build_graph(inputs, GraphConfig())
+    assert kept.calibration is not None and kept.loop_closures >= 2
+    real = builder._build_once
+
+    def losing(inp: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
+               ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]], np.ndarray | None]:
+        result, closures, white = real(inp, config, report, note)
+        return (dataclasses.replace(result, loop_closures=0), closures, white) if note else (result, closures, white)
+
+    monkeypatch.setattr(builder, "_build_once", losing)
+    dropped = build_graph(inputs, GraphConfig())
+    assert dropped.calibration is None
+    np.testing.assert_array_equal(dropped.trajectory.odom, biased)

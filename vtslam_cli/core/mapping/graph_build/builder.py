@@ -610,6 +610,8 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
         return first
     fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
     second, _, _ = _build_once(fixed, config, report, " (odometry calibrated)")
+    if second.loop_closures < _calibration_support(inputs, config):  # the closures it came from are gone
+        return first
     raw = np.asarray(inputs.poses, dtype=np.float64)
     return dataclasses.replace(second, trajectory=dataclasses.replace(second.trajectory, odom=raw.copy()),
                                segment_pose_raw=raw[np.asarray(inputs.seg_representative)].copy(),
@@ -634,10 +636,15 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
     return builder.finish(), builder.closures, white
 
 
+def _calibration_support(inputs: GraphInputs, config: GraphConfig) -> int:
+    """The closures a calibration needs: fewer when views measure each loop's offset."""
+    return config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
+
+
 def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]],
                  white: np.ndarray | None = None) -> Calibration | None:
     """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
-    needed = config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
+    needed = _calibration_support(inputs, config)
     if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry or len(closures) < needed:
         return None
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
