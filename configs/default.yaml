@@ -162,7 +162,7 @@ graph:
   # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
   # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
   # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
-  # camera from no closure to 2.5 per map, all true, and optimised/raw node ATE from 1.00 to 0.40; on the
+  # camera from no closure to 2.5 per map, all true, and optimised/raw node ATE from 1.00 to 0.38; on the
   # built-in office 12 closures, 11 true (the twelfth ties a doorway), node ATE 0.41 -> 0.11 m, but its
   # segments straddle doorways and the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
   loop_heading: auto
