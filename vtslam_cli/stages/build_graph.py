@@ -78,16 +78,24 @@ class BuildGraphOutputs:
     edges: int
     loop_closures: int
     skipped: bool
+    calibration_note: str = ""  # what became of the odometry self-calibration ("" where it is off)
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the map was rebuilt from self-calibrated odometry."""
+        return self.calibration_note.startswith("applied")
 
     def as_result(self, run_dir: Path) -> Result:
-        """``vtslam build-graph``'s report on ``run_dir``: poses, segments, nodes, edges, loop closures."""
+        """``vtslam build-graph``'s report on ``run_dir``: poses, segments, nodes, edges, loop closures, and
+        what became of the odometry's self-calibration."""
         columns = ("poses", "segments", "nodes", "edges", "loop closures")
         row = (self.pose_frame.value, str(self.segments), str(self.nodes), str(self.edges), str(self.loop_closures))
         payload = {"run": str(run_dir), "pose_frame": self.pose_frame.value, "segments": self.segments,
                    "nodes": self.nodes, "edges": self.edges, "loop_closures": self.loop_closures,
-                   "skipped": self.skipped}
+                   "skipped": self.skipped, "odometry_calibration": self.calibration_note}
+        notes = (f"odometry calibration {self.calibration_note}",) if self.calibration_note else ()
         return Result(payload, (Section(stage_title(f"build-graph {run_dir}", self.skipped), columns, (row,),
-                                        right=columns),))
+                                        right=columns, notes=notes),))
 
 
 def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
@@ -277,7 +285,8 @@ def run(
                            DECISIONS.path(out_dir), TRAJECTORY.path(out_dir))
         return BuildGraphOutputs(paths, pose_frame, len(segments), int(manifest.extra.get("nodes", 0)),
                                  int(manifest.extra.get("edges", 0)), int(manifest.extra.get("loop_closures", 0)),
-                                 skipped=True)
+                                 skipped=True,
+                                 calibration_note=str(manifest.extra.get("odometry_calibration_note") or ""))
     check_memory(build_graph_peak_bytes(len(frames), int(desc_manifest.extra.get("dim", 0)), len(segments)),
                  f"vtslam build-graph ({len(frames)} frames)", "build the map of a shorter recording")
     descriptors = read_frame_descriptors(run_dir, len(frames))
@@ -301,7 +310,8 @@ def run(
                "segments": len(segments), "run_dir": str(run_dir.resolve()),
                "odometry": frames_manifest.extra.get("odometry"),
                "odometry_calibration": None if result.calibration is None else dict(
-                   zip(("base", "curvature_rad_m"), result.calibration, strict=True))},
+                   zip(("base", "curvature_rad_m"), result.calibration, strict=True)),
+               "odometry_calibration_note": result.calibration_note},
     )
     return BuildGraphOutputs(paths, pose_frame, len(segments), result.graph.num_nodes, result.graph.num_edges,
-                             result.loop_closures, skipped=False)
+                             result.loop_closures, skipped=False, calibration_note=result.calibration_note)

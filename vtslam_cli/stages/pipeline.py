@@ -135,9 +135,10 @@ def run(
     if Step.BUILD_GRAPH in wanted:
         with bar(Step.BUILD_GRAPH) as report:
             graph = graph_stage.run(confs[Step.BUILD_GRAPH], out_dir, overwrite=overwrite, progress=report)
+        calibrated = "; odometry calibrated" if graph.calibrated else ""
         reports.append(StepReport(Step.BUILD_GRAPH, graph.skipped, out_dir,
                                   f"{graph.nodes} nodes, {graph.edges} edges, {graph.loop_closures} loop closures "
-                                  f"({graph.pose_frame.value} poses)"))
+                                  f"({graph.pose_frame.value} poses{calibrated})"))
     if Step.LABEL in wanted:
         with bar(Step.LABEL) as report:
             labelled = label_stage.run(confs[Step.LABEL], out_dir, overwrite=overwrite, progress=report)

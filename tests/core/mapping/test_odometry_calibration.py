@@ -146,6 +146,7 @@ def test_a_calibration_whose_closures_the_rebuilt_map_loses_is_dropped(monkeypat
     inputs = dataclasses.replace(w.inputs(PoseFrame.ODOMETRY), poses=biased)
     kept = build_graph(inputs, GraphConfig())
     assert kept.calibration is not None and kept.loop_closures >= 2
+    assert kept.calibration_note.startswith("applied: turns × 0.94")
     real = builder._build_once
 
     def losing(inp: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
@@ -156,4 +157,18 @@ def test_a_calibration_whose_closures_the_rebuilt_map_loses_is_dropped(monkeypat
     monkeypatch.setattr(builder, "_build_once", losing)
     dropped = build_graph(inputs, GraphConfig())
     assert dropped.calibration is None
+    assert dropped.calibration_note.startswith("dropped: ") and "closed 0 loop(s), 2 needed" in dropped.calibration_note
     np.testing.assert_array_equal(dropped.trajectory.odom, biased)
+
+
+def test_the_calibration_says_why_it_was_not_fitted_or_refused() -> None:
+    w = make_world(seed=0, laps=2)
+    biased = apply_calibration(w.frames.pose_gt, Calibration(0.06, 0.01))
+    inputs = dataclasses.replace(w.inputs(PoseFrame.ODOMETRY), poses=biased)
+    few = build_graph(inputs, GraphConfig(calibration_min_loops=999))
+    assert few.calibration is None and few.calibration_note.startswith("not fitted: ")
+    assert "999 needed" in few.calibration_note
+    tight = build_graph(inputs, GraphConfig(calibration_max=(1e-4, 1e-5)))
+    assert tight.calibration is None and tight.calibration_note.startswith("refused: ")
+    assert build_graph(inputs, GraphConfig(calibrate_odometry=False)).calibration_note == ""
+    assert build_graph(w.inputs(PoseFrame.GT), GraphConfig()).calibration_note == ""

@@ -605,17 +605,20 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
         raise ShapeError(f"build_graph needs odometry or gt poses, got {inputs.pose_frame.value}")
     report = progress or no_progress
     first, closures, white = _build_once(inputs, config, report)
-    calibration = _calibration(inputs, config, closures, white)
+    calibration, note = _calibration(inputs, config, closures, white)
     if calibration is None:
-        return first
+        return dataclasses.replace(first, calibration_note=note)
     fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
     second, _, _ = _build_once(fixed, config, report, " (odometry calibrated)")
-    if second.loop_closures < _calibration_support(inputs, config):  # the closures it came from are gone
-        return first
+    needed = _calibration_support(inputs, config)
+    if second.loop_closures < needed:  # the closures it came from are gone
+        return dataclasses.replace(first, calibration_note=(
+            f"dropped: {_errors(calibration)} fitted, but the map rebuilt with them closed {second.loop_closures} "
+            f"loop(s), {needed} needed"))
     raw = np.asarray(inputs.poses, dtype=np.float64)
     return dataclasses.replace(second, trajectory=dataclasses.replace(second.trajectory, odom=raw.copy()),
                                segment_pose_raw=raw[np.asarray(inputs.seg_representative)].copy(),
-                               calibration=calibration.as_tuple())
+                               calibration=calibration.as_tuple(), calibration_note=note)
 
 
 def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
@@ -641,15 +644,24 @@ def _calibration_support(inputs: GraphInputs, config: GraphConfig) -> int:
     return config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
 
 
+def _errors(calibration: Calibration) -> str:
+    """The correction in words: what re-integrating the odometry with it does to each step's turn."""
+    return (f"turns × {1.0 + calibration.base:.3f} and {calibration.curvature_rad_m:+.4f} rad of heading per metre"
+            " driven")
+
+
 def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]],
-                 white: np.ndarray | None = None) -> Calibration | None:
-    """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible)."""
+                 white: np.ndarray | None = None) -> tuple[Calibration | None, str]:
+    """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible),
+    and what was decided (:attr:`BuildResult.calibration_note`)."""
     needed = _calibration_support(inputs, config)
-    if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry or len(closures) < needed:
-        return None
+    if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry:
+        return None, ""
+    if len(closures) < needed:
+        return None, f"not fitted: {len(closures)} loop(s) closed, {needed} needed"
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
     seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)
     fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma, white)
     if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
-        return None
-    return fit
+        return None, f"refused: {_errors(fit)} from {len(closures)} loop(s), beyond graph.calibration_max"
+    return fit, f"applied: {_errors(fit)} from {len(closures)} loop(s)"

@@ -225,3 +225,6 @@ class BuildResult:
     loop_closures: int
     #: systematic odometry error (wheel base, curvature rad/m) the map was rebuilt without; None: not rebuilt
     calibration: tuple[float, float] | None = None
+    #: what became of the self-calibration and why: applied, not fitted, refused or dropped ("" where it is off
+    #: or the poses are ground truth)
+    calibration_note: str = ""
