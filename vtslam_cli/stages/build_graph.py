@@ -92,7 +92,7 @@ class BuildGraphOutputs:
         row = (self.pose_frame.value, str(self.segments), str(self.nodes), str(self.edges), str(self.loop_closures))
         payload = {"run": str(run_dir), "pose_frame": self.pose_frame.value, "segments": self.segments,
                    "nodes": self.nodes, "edges": self.edges, "loop_closures": self.loop_closures,
-                   "skipped": self.skipped, "odometry_calibration": self.calibration_note}
+                   "skipped": self.skipped, "odometry_calibration_note": self.calibration_note}
         notes = (f"odometry calibration {self.calibration_note}",) if self.calibration_note else ()
         return Result(payload, (Section(stage_title(f"build-graph {run_dir}", self.skipped), columns, (row,),
                                         right=columns, notes=notes),))

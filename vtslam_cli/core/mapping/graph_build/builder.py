@@ -613,7 +613,7 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
     needed = _calibration_support(inputs, config)
     if second.loop_closures < needed:  # the closures it came from are gone
         return dataclasses.replace(first, calibration_note=(
-            f"dropped: {_errors(calibration)} fitted, but the map rebuilt with them closed {second.loop_closures} "
+            f"dropped: {_correction(calibration)} fitted, but the map rebuilt with them closed {second.loop_closures} "
             f"loop(s), {needed} needed"))
     raw = np.asarray(inputs.poses, dtype=np.float64)
     return dataclasses.replace(second, trajectory=dataclasses.replace(second.trajectory, odom=raw.copy()),
@@ -644,7 +644,7 @@ def _calibration_support(inputs: GraphInputs, config: GraphConfig) -> int:
     return config.calibration_min_loops if inputs.view_pose is None else config.calibration_min_view_loops
 
 
-def _errors(calibration: Calibration) -> str:
+def _correction(calibration: Calibration) -> str:
     """The correction in words: what re-integrating the odometry with it does to each step's turn."""
     return (f"turns × {1.0 + calibration.base:.3f} and {calibration.curvature_rad_m:+.4f} rad of heading per metre"
             " driven")
@@ -663,5 +663,5 @@ def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[
     seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)
     fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma, white)
     if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
-        return None, f"refused: {_errors(fit)} from {len(closures)} loop(s), beyond graph.calibration_max"
-    return fit, f"applied: {_errors(fit)} from {len(closures)} loop(s)"
+        return None, f"refused: {_correction(fit)} from {len(closures)} loop(s), beyond graph.calibration_max"
+    return fit, f"applied: {_correction(fit)} from {len(closures)} loop(s)"
