@@ -150,9 +150,9 @@ def test_a_calibration_whose_closures_the_rebuilt_map_loses_is_dropped(monkeypat
     real = builder._build_once
 
     def losing(inp: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
-               ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]], np.ndarray | None]:
-        result, closures, white = real(inp, config, report, note)
-        return (dataclasses.replace(result, loop_closures=0), closures, white) if note else (result, closures, white)
+               ) -> tuple[BuildResult, builder._Builder]:
+        result, state = real(inp, config, report, note)
+        return (dataclasses.replace(result, loop_closures=0), state) if note else (result, state)
 
     monkeypatch.setattr(builder, "_build_once", losing)
     dropped = build_graph(inputs, GraphConfig())

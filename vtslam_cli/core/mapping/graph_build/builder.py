@@ -604,12 +604,12 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
     if inputs.pose_frame not in (PoseFrame.ODOMETRY, PoseFrame.GT):
         raise ShapeError(f"build_graph needs odometry or gt poses, got {inputs.pose_frame.value}")
     report = progress or no_progress
-    first, closures, white = _build_once(inputs, config, report)
-    calibration, note = _calibration(inputs, config, closures, white)
+    first, builder = _build_once(inputs, config, report)
+    calibration, note = _calibration(inputs, config, builder)
     if calibration is None:
         return dataclasses.replace(first, calibration_note=note)
     fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
-    second, _, _ = _build_once(fixed, config, report, " (odometry calibrated)")
+    second, _ = _build_once(fixed, config, report, " (odometry calibrated)")
     needed = _calibration_support(inputs, config)
     if second.loop_closures < needed:  # the closures it came from are gone
         return dataclasses.replace(first, calibration_note=(
@@ -622,10 +622,8 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
 
 
 def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, note: str = ""
-                ) -> tuple[BuildResult, list[tuple[int, int, np.ndarray]], np.ndarray | None]:
-    """One online pass over the segments; also the accepted closures' (frame new, frame old, new seen from old)
-    and, where the odometry's noise level is known (views), the covariance (L, 3, 3) its white noise gives
-    each closure's raw relative pose."""
+                ) -> tuple[BuildResult, _Builder]:
+    """One online pass over the segments: its result, and the builder that holds its accepted closures."""
     builder = _Builder(inputs, config)
     total = len(inputs.seg_start)
     every = max(1, total // 200)
@@ -633,10 +631,7 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
         builder.step(seg)
         if (seg + 1) % every == 0 or seg + 1 == total:
             report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops{note}")
-    white = None
-    if config.view_odometry_noise is not None and not builder.gt_mode:
-        white = np.array([builder.white_drift_cov(old, new) for new, old, _ in builder.closures]).reshape(-1, 3, 3)
-    return builder.finish(), builder.closures, white
+    return builder.finish(), builder
 
 
 def _calibration_support(inputs: GraphInputs, config: GraphConfig) -> int:
@@ -650,10 +645,13 @@ def _correction(calibration: Calibration) -> str:
             " driven")
 
 
-def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[int, int, np.ndarray]],
-                 white: np.ndarray | None = None) -> tuple[Calibration | None, str]:
-    """The systematic odometry error the closures reveal, or None (ground truth, too few, or implausible),
-    and what was decided (:attr:`BuildResult.calibration_note`)."""
+def _calibration(inputs: GraphInputs, config: GraphConfig, builder: _Builder) -> tuple[Calibration | None, str]:
+    """The systematic odometry error the builder's closures reveal, or None (ground truth, too few, or
+    implausible), and what was decided (:attr:`BuildResult.calibration_note`).
+
+    Where the odometry's noise level is known (views), each closure's misfit is also weighed by the white
+    noise of the odometry between its frames (:meth:`MapState.white_drift_cov`)."""
+    closures = builder.closures
     needed = _calibration_support(inputs, config)
     if inputs.pose_frame is not PoseFrame.ODOMETRY or not config.calibrate_odometry:
         return None, ""
@@ -661,6 +659,8 @@ def _calibration(inputs: GraphInputs, config: GraphConfig, closures: list[tuple[
         return None, f"not fitted: {len(closures)} loop(s) closed, {needed} needed"
     pairs = np.array([(new, old) for new, old, _ in closures], dtype=np.int64)
     seen = np.array([offset for *_, offset in closures]).reshape(-1, 3)
+    white = None if config.view_odometry_noise is None else np.array(
+        [builder.white_drift_cov(old, new) for new, old in pairs.tolist()]).reshape(-1, 3, 3)
     fit = fit_calibration(inputs.poses, pairs, seen, config.calibration_prior, *config.calibration_sigma, white)
     if np.any(np.abs(fit.as_tuple()) > np.asarray(config.calibration_max)):
         return None, f"refused: {_correction(fit)} from {len(closures)} loop(s), beyond graph.calibration_max"
