@@ -133,8 +133,9 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
     note = read_graph_manifest(run).extra["odometry_calibration_note"]
     assert note == out.calibration_note and note.split(":")[0] in {"applied", "not fitted", "refused", "dropped"}
     assert f"odometry calibration {note}" in out.as_result(run).sections[0].notes
+    assert out.calibrated == note.startswith("applied")
     again = stage.run(conf, run)
-    assert again.skipped and again.calibration_note == note
+    assert again.skipped and again.calibration_note == note and again.calibrated == out.calibrated
     ev = evaluate(run)
     assert ev.revisit_truth == "revisits.parquet" and ev.odometry == "realistic seed 17" and ev.camera == "forward"
     assert ev.rooms_covered is not None and ev.rooms_covered >= 0.9

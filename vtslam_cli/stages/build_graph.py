@@ -79,11 +79,7 @@ class BuildGraphOutputs:
     loop_closures: int
     skipped: bool
     calibration_note: str = ""  # what became of the odometry self-calibration ("" where it is off)
-
-    @property
-    def calibrated(self) -> bool:
-        """Whether the map was rebuilt from self-calibrated odometry."""
-        return self.calibration_note.startswith("applied")
+    calibrated: bool = False  # the map was rebuilt from self-calibrated odometry
 
     def as_result(self, run_dir: Path) -> Result:
         """``vtslam build-graph``'s report on ``run_dir``: poses, segments, nodes, edges, loop closures, and
@@ -286,7 +282,8 @@ def run(
         return BuildGraphOutputs(paths, pose_frame, len(segments), int(manifest.extra.get("nodes", 0)),
                                  int(manifest.extra.get("edges", 0)), int(manifest.extra.get("loop_closures", 0)),
                                  skipped=True,
-                                 calibration_note=str(manifest.extra.get("odometry_calibration_note") or ""))
+                                 calibration_note=str(manifest.extra.get("odometry_calibration_note") or ""),
+                                 calibrated=manifest.extra.get("odometry_calibration") is not None)
     check_memory(build_graph_peak_bytes(len(frames), int(desc_manifest.extra.get("dim", 0)), len(segments)),
                  f"vtslam build-graph ({len(frames)} frames)", "build the map of a shorter recording")
     descriptors = read_frame_descriptors(run_dir, len(frames))
@@ -314,4 +311,5 @@ def run(
                "odometry_calibration_note": result.calibration_note},
     )
     return BuildGraphOutputs(paths, pose_frame, len(segments), result.graph.num_nodes, result.graph.num_edges,
-                             result.loop_closures, skipped=False, calibration_note=result.calibration_note)
+                             result.loop_closures, skipped=False, calibration_note=result.calibration_note,
+                             calibrated=result.calibration is not None)
