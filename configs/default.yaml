@@ -463,13 +463,17 @@ label:
   # fully), so frames that show a room's objects only small and far count less. Chosen with the two above on
   # the calibration queries.
   room_evidence_exponent: 0.5
+  # A building whose room types are known: the name of a bundled file (configs/buildings/<name>.yaml: freiburg_a,
+  # saarbruecken_a) or a path to a YAML file of the same layout, whose rooms replace the list below; "": the list.
+  building: ""
   # Vocabulary (data, not code, applied to every language through the embedding): room types with their
   # English name, other names (also), the COCO classes they hold (objects) and, optionally, the classes of
   # which a node must show one to be that room at all (requires). A node's room-type affinity is the
   # weighted Jaccard index between its objects and each list. The lists follow the built-in simulator's
   # rooms (core/simulation/office.py ROOM_OBJECTS). This is the general list, for buildings nobody described:
-  # room types most office floors have. A lab configuration (configs/labs/) or your own layer names the room
-  # types a building has, so that no place is called a room the building lacks. A layer replaces the whole list.
+  # room types most office floors have. label.building (above; a lab configuration sets it), or your own layer,
+  # names the room types a building has, so that no place is called a room the building lacks. A layer
+  # replaces the whole list.
   rooms:
     - {name: corridor, also: [hallway, hall, passage], objects: [potted plant, bench, clock]}
     - {name: kitchen, also: [kitchenette, coffee kitchen, break room],

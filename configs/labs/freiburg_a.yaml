@@ -11,14 +11,5 @@ graph:
   rewire_distance_m: 2.5
   passing_close_m: 0.7
 label:
-  # The room types of Freiburg's part A (COLD: corridor, printer area, kitchen, one- and two-person and large
-  # offices, stairs, bathroom); the offices are one room type, their objects cannot tell them apart.
-  rooms:
-    - {name: corridor, also: [hallway, hall, passage], objects: [potted plant, bench, clock]}
-    - {name: kitchen, also: [kitchenette, coffee kitchen, break room],
-       objects: [refrigerator, microwave, oven, sink, toaster, cup, bottle],
-       requires: [refrigerator, microwave, oven, toaster]}
-    - {name: toilet, also: [bathroom, restroom, washroom, lavatory, WC], objects: [toilet, sink]}
-    - {name: office, also: [study, workplace, desk], objects: [chair, laptop, tv, keyboard, mouse, book]}
-    - {name: printer area, also: [printer, copy room, photocopier], objects: [book, clock, potted plant]}
-    - {name: stairs, also: [staircase, stairway, steps], objects: [potted plant]}
+  # The room types of Freiburg's part A (configs/buildings/freiburg_a.yaml).
+  building: freiburg_a

@@ -41,6 +41,33 @@ class TestLoadConfig:
         config = load_config([bundled_config_dir() / "labs" / "saarbruecken_a.yaml"])
         assert config["graph"]["rewire_distance_loop_m"] == 1.25
 
+    def test_a_building_names_the_room_types_of_its_file(self, tmp_path: Path) -> None:
+        saarbruecken = load_config(["saarbruecken_a"])["label"]
+        assert saarbruecken["building"] == "saarbruecken_a"
+        assert [r["name"] for r in saarbruecken["rooms"]][-2:] == ["terminal room", "robotics lab"]
+        freiburg = load_config(overrides=["label.building=freiburg_a"])["label"]["rooms"]
+        assert "stairs" in [r["name"] for r in freiburg] and "lab" not in [r["name"] for r in freiburg]
+        general = load_config()["label"]
+        assert general["building"] == "" and "conference room" in [r["name"] for r in general["rooms"]]
+        own = tmp_path / "my_floor.yaml"
+        own.write_text("rooms:\n  - {name: lobby, objects: [couch]}\n", encoding="utf-8")
+        assert load_config(overrides=[f"label.building={own}"])["label"]["rooms"] == [
+            {"name": "lobby", "objects": ["couch"]}]
+
+    @pytest.mark.parametrize(("text", "message"), [
+        ("", "no room-type file for 'nowhere'"),
+        ("rooms: []\n", "non-empty list"),
+        ("rooms:\n  - {name: lobby}\nsegment: {window: 3}\n", "holds rooms only"),
+    ])
+    def test_a_missing_or_bad_building_file_is_one_config_error(self, tmp_path: Path, text: str,
+                                                                message: str) -> None:
+        name = "nowhere"
+        if text:
+            (tmp_path / "b.yaml").write_text(text, encoding="utf-8")
+            name = str(tmp_path / "b.yaml")
+        with pytest.raises(ConfigError, match=message):
+            load_config(overrides=[f"label.building={name}"])
+
     def test_set_overrides_and_int_widens_to_float(self) -> None:
         config = load_config(overrides=["segment.gamma=1", "segment.window=20"])
         assert config["segment"]["gamma"] == 1.0 and isinstance(config["segment"]["gamma"], float)

@@ -26,6 +26,7 @@ from vtslam_cli.io.strict_yaml import DuplicateKeyError, safe_load_unique
 
 __all__ = [
     "SECTIONS",
+    "building_file",
     "bundled_config_dir",
     "load_config",
     "parse_override",
@@ -200,7 +201,41 @@ def load_config(
     for text in overrides:
         section_name, key, value = parse_override(text)
         _layer(resolved, {section_name: {key: value}}, f"--set {text}")
+    _apply_building(resolved)
     return resolved
+
+
+def building_file(name: str) -> Path:
+    """The room-type file of ``label.building``: a path as given, else the bundled ``configs/buildings/<name>.yaml``."""
+    path = Path(name)
+    if path.suffix in {".yaml", ".yml"} or len(path.parts) > 1:
+        if not path.is_file():
+            raise ConfigError(f"label.building: room-type file not found: {path}")
+        return path
+    bundled = bundled_config_dir() / "buildings" / f"{name}.yaml"
+    if not bundled.is_file():
+        known = sorted(p.stem for p in (bundled_config_dir() / "buildings").glob("*.yaml"))
+        raise ConfigError(f"label.building: no room-type file for {name!r} (bundled: {', '.join(known)}; or give a "
+                          "path to a YAML file)")
+    return bundled
+
+
+def _apply_building(resolved: dict[str, dict[str, Any]]) -> None:
+    """``label.building`` names the room types a building has: its file's ``rooms`` replace ``label.rooms``, so
+    the resolved configuration (and every manifest made from it) holds the list itself."""
+    label = resolved.get("label", {})
+    name = label.get("building", "")
+    if not name:
+        return
+    path = building_file(str(name))
+    data = read_config_file(path)
+    unknown = sorted(set(data) - {"rooms"})
+    if unknown:
+        raise ConfigError(f"{path}: unknown keys {unknown} (a room-type file holds rooms only)")
+    rooms = data.get("rooms")
+    if not isinstance(rooms, list) or not rooms or not all(isinstance(r, dict) for r in rooms):
+        raise ConfigError(f"{path}: rooms must be a non-empty list of room types ({{name, also, objects}})")
+    label["rooms"] = rooms
 
 
 def _coerce(key: str, value: Any, annotation: Any) -> Any:

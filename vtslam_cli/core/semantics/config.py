@@ -187,6 +187,7 @@ class LabelConfig:
     prominence_quantile: float = 0.75
     prominence_exponent: float = 0.25
     room_evidence_exponent: float = 0.5
+    building: str = ""
     rooms: tuple[RoomType, ...] = ()
     object_names: tuple[ObjectNames, ...] = ()
 
