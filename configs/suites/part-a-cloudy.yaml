@@ -5,11 +5,12 @@
 #   make eval SUITE=part-a-cloudy
 name: part-a-cloudy
 data_root: ../../../shared/data/cold
+# Each recording's labels name its building's room types (configs/buildings/).
 recordings:
-  - cold-freiburg_part_a_seq1_cloudy1
-  - cold-freiburg_part_a_seq2_cloudy1
-  - cold-saarbruecken_part_a_seq1_cloudy1
-  - cold-saarbruecken_part_a_seq2_cloudy1
+  - {trajectory: cold-freiburg_part_a_seq1_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-freiburg_part_a_seq2_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq1_cloudy1, set: [label.building=saarbruecken_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq2_cloudy1, set: [label.building=saarbruecken_a]}
 conditions: [cloudy]
 cameras: [forward]
 odometry_noise: [realistic]

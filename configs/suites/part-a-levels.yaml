@@ -6,11 +6,12 @@
 #   make eval SUITE=part-a-levels
 name: part-a-levels
 data_root: ../../../shared/data/cold
+# Each recording's labels name its building's room types (configs/buildings/).
 recordings:
-  - cold-freiburg_part_a_seq1_cloudy1
-  - cold-freiburg_part_a_seq2_cloudy1
-  - cold-saarbruecken_part_a_seq1_cloudy1
-  - cold-saarbruecken_part_a_seq2_cloudy1
+  - {trajectory: cold-freiburg_part_a_seq1_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-freiburg_part_a_seq2_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq1_cloudy1, set: [label.building=saarbruecken_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq2_cloudy1, set: [label.building=saarbruecken_a]}
 conditions: [cloudy]
 cameras: [forward, panoramic]
 odometry_noise: [2x, protocol]

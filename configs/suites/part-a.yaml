@@ -6,11 +6,12 @@
 # Paths are relative to this file; data_root is ../shared/data/cold of the repository.
 name: part-a
 data_root: ../../../shared/data/cold
+# Each recording's labels name its building's room types (configs/buildings/).
 recordings:
-  - cold-freiburg_part_a_seq1_cloudy1
-  - cold-freiburg_part_a_seq2_cloudy1
-  - cold-saarbruecken_part_a_seq1_cloudy1
-  - cold-saarbruecken_part_a_seq2_cloudy1
+  - {trajectory: cold-freiburg_part_a_seq1_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-freiburg_part_a_seq2_cloudy1, set: [label.building=freiburg_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq1_cloudy1, set: [label.building=saarbruecken_a]}
+  - {trajectory: cold-saarbruecken_part_a_seq2_cloudy1, set: [label.building=saarbruecken_a]}
 conditions: [cloudy, sunny, night]
 cameras: [forward, panoramic]
 # simulate.odometry_noise levels: realistic (the default), 2x, protocol (TopoSIGMA's alpha), none

@@ -107,7 +107,19 @@ def test_evaluate_query(labelled: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert table.code == 0 and "R@1" in table.out
 
 
+def test_evaluate_labels(labelled: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    result = run_cli(capsys, ["evaluate", "labels", labelled, "--json"])
+    assert result.code == 0, result.err
+    payload = json.loads(result.out)
+    assert payload["nodes"] == 18 and 0 < payload["scored"] <= 18
+    assert payload["room_type_accuracy"] == pytest.approx(payload["correct"] / payload["scored"])
+    assert sum(n for *_, n in payload["confusion"]) == payload["scored"] - payload["correct"]
+    table = run_cli(capsys, ["evaluate", "labels", labelled])
+    assert table.code == 0 and "room-type accuracy" in table.out
+
+
 @pytest.mark.parametrize("args", [
+    ["evaluate", "labels", "{missing}"],
     ["query", "{missing}", "kitchen"],
     ["query", "{run}", "kitchen", "--set", "query.temperature=-1"],
     ["route", "{run}", "kitchen", "--from", "x"],

@@ -14,7 +14,7 @@ import yaml
 
 from tests.support.helpers import run_cli
 from tests.support.html_page import Page, assert_self_contained
-from vtslam_cli.errors import InputError
+from vtslam_cli.errors import ConfigError, InputError
 from vtslam_cli.io.descriptors import read_descriptors
 from vtslam_cli.io.frames_table import read_frames
 from vtslam_cli.stages import embed as embed_stage
@@ -72,13 +72,26 @@ def test_odometry_levels_map_to_the_config_key(sim_office: Path, tmp_path: Path)
         suite.load_spec(_write_spec(tmp_path / "b", sim_office, odometry_noise=["3x"]))
 
 
+def test_a_recordings_own_overrides_follow_the_specs(sim_office: Path, tmp_path: Path) -> None:
+    recording = {"name": "office", "trajectory": str(sim_office), "set": ["label.building=freiburg_a"]}
+    plans = suite.plan_runs(suite.load_spec(_write_spec(tmp_path, sim_office, recordings=[recording])))
+    assert plans[0].config["label"]["building"] == "freiburg_a"
+    assert "stairs" in [room["name"] for room in plans[0].config["label"]["rooms"]]
+    assert plans[0].config["label"]["detector"] == "groundtruth"  # the spec's set still applies
+    for bad, message in (("label.building", "overrides"), (["label.building=nowhere"], "nowhere")):
+        with pytest.raises((InputError, ConfigError), match=message):
+            suite.load_spec(_write_spec(tmp_path / "bad", sim_office, recordings=[{**recording, "set": bad}]))
+
+
 def test_suite_writes_figures_per_run_mean_and_worst_and_the_report_files(suite_report: tuple[Path, Path]) -> None:
     _, report = suite_report
     payload = json.loads((report / "suite.json").read_text(encoding="utf-8"))
     (record,) = payload["runs"]
     assert record["id"] == "office-cloudy-forward-protocol-17"
-    for figure in ("segments.boundary_f1", "map.lc_recall", "map.ate_opt_m", "query.all.recall_at_1"):
+    for figure in ("segments.boundary_f1", "map.lc_recall", "map.ate_opt_m", "query.all.recall_at_1",
+                   "labels.room_type_accuracy"):
         assert figure in record["figures"]
+    assert 0 < record["figures"]["labels.room_type_accuracy"] <= 1
     assert set(payload["groups"]) == {"all forward", "cloudy forward"}
     stats = payload["recordings"]["office cloudy forward"]["segments.boundary_f1"]
     assert stats["mean"] == record["figures"]["segments.boundary_f1"] == stats["worst"]

@@ -182,6 +182,15 @@ def route_command(
     emit(result.as_result(engine.map, plot), as_json=as_json, console=console)
 
 
+@evaluate_app.command("labels")
+def evaluate_labels_command(graph: GraphDir, as_json: JsonFlag = False) -> None:
+    """Room-type accuracy of the nodes' labels against their ground-truth room categories, with the confusions."""
+    from vtslam_cli.io.vtmap import map_folder
+    from vtslam_cli.stages.label import evaluate
+
+    emit(evaluate(map_folder(graph)).as_result(str(graph)), as_json=as_json, console=console)
+
+
 @evaluate_app.command("query")
 def evaluate_query_command(
     graph: GraphDir,

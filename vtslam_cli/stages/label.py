@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from vtslam_cli.core.evaluation.semantic_eval import RoomTypeEvaluation, evaluate_room_types
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.memory import label_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
@@ -42,7 +43,7 @@ from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
-__all__ = ["LabelOutputs", "check_config", "frame_image_paths", "labelled_frames", "run"]
+__all__ = ["LabelOutputs", "check_config", "evaluate", "frame_image_paths", "labelled_frames", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -363,3 +364,15 @@ def run(
              "odometry": nodes_manifest.extra.get("odometry")}
     write_labels(out_dir, labels, embeddings, config=config, inputs=inputs, extra=extra)
     return _summary(labels, out_dir, detector_name, encoder.name, source.value, False, fallback)
+
+
+def evaluate(run_dir: Path) -> RoomTypeEvaluation:
+    """Room-type accuracy of ``RUN/labels.parquet`` against its graph's ground-truth node categories, the truth
+    being the room type (of the building's list the labels were made with) that each category is."""
+    from vtslam_cli.stages.query import load_semantic_map
+
+    smap = load_semantic_map(run_dir)
+    if not any(smap.graph.category):
+        raise InputError(f"{run_dir}: the map's nodes carry no ground-truth room categories to evaluate against")
+    return evaluate_room_types([lab.room_type for lab in smap.labels], smap.graph.category,
+                               [room.names for room in smap.rooms])

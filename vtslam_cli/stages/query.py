@@ -18,7 +18,7 @@ from vtslam_cli.core.evaluation.semantic_eval import LabelledQuery, QueryEvaluat
 from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.route import Route, nearest_node, shortest_route
 from vtslam_cli.core.result import Result, Section, fmt
-from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig, QueryMethod, TextEncoderName
+from vtslam_cli.core.semantics.config import LabelConfig, QueryConfig, QueryMethod, RoomType, TextEncoderName
 from vtslam_cli.core.semantics.semantic import QueryScores, rank_nodes, score_queries
 from vtslam_cli.errors import ArtefactError, InputError, NoMatchError
 from vtslam_cli.io.graph_store import read_graph, read_graph_manifest
@@ -49,6 +49,7 @@ class SemanticMap:
     text_encoder: TextEncoderName
     run_dir: Path
     languages: tuple[str, ...] = ()  # label.languages the labels were made with (their background places too)
+    rooms: tuple[RoomType, ...] = ()  # label.rooms the labels were made with: the building's room types
 
 
 def load_semantic_map(run_dir: Path) -> SemanticMap:
@@ -75,7 +76,7 @@ def load_semantic_map(run_dir: Path) -> SemanticMap:
         raise ArtefactError(f"{LABELS.path(run_dir)}: labels do not cover the graph's nodes; rerun vtslam label")
     ordered = tuple(by_node[int(n)] for n in graph.node_id.tolist())
     encoder = TextEncoderName(labels_manifest.extra.get("text_encoder", label_conf.text_encoder.value))
-    return SemanticMap(graph, ordered, embeddings, encoder, run_dir, label_conf.languages)
+    return SemanticMap(graph, ordered, embeddings, encoder, run_dir, label_conf.languages, label_conf.rooms)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -47,6 +47,7 @@ from vtslam_cli.io.artefacts import atomic_path, file_sha256, json_sha256, write
 from vtslam_cli.io.config import load_config, section
 from vtslam_cli.io.labels_store import read_queries
 from vtslam_cli.stages import evaluate_map, pipeline
+from vtslam_cli.stages import label as label_stage
 from vtslam_cli.stages import segment as segment_stage
 from vtslam_cli.stages import simulate as simulate_stage
 from vtslam_cli.stages import vpr as vpr_stage
@@ -79,11 +80,13 @@ ODOMETRY_LEVELS = tuple(level.value for level in OdometryNoise)
 _CAMERA_PRESET = {"forward": (), "panoramic": ("panoramic",)}
 _SPEC_KEYS = frozenset({"name", "description", "data_root", "cache", "recordings", "conditions", "cameras",
                         "odometry_noise", "draws", "config", "set", "queries", "vpr", "segments_tolerance"})
-_RECORDING_KEYS = frozenset({"name", "trajectory", "dataset"})
+_RECORDING_KEYS = frozenset({"name", "trajectory", "dataset", "set"})
 _DONE = ".suite-done.json"
 #: a suite run's figures, saved in its run folder (what ``vtslam report`` shows of a run made by a suite)
 EVALUATION_FILE = "evaluation.json"
 _FORMAT = 1  # of suite.json and the completion markers; a change invalidates both
+#: what a run's evaluation measures (2: room-type accuracy); a change re-evaluates completed runs, renders kept
+_EVALUATION = 2
 
 #: the figures ``suite.md`` shows (every figure is in ``suite.json``)
 HEADLINE = (
@@ -92,6 +95,7 @@ HEADLINE = (
     "map.loop_closures", "map.lc_precision", "map.lc_recall", "map.lc_recall_camera", "map.false_merge_rate",
     "map.ate_raw_m", "map.ate_opt_m", "map.nodes_in_own_room", "map.edges_through_walls",
     "map.edge_paths_through_walls", "query.all.recall_at_1", "query.all.accepted_precision",
+    "labels.room_type_accuracy",
 )
 
 
@@ -102,6 +106,7 @@ class Recording:
     name: str
     path: Path
     rendered: bool  # True: a trajectory rendered per condition/camera/level/draw
+    overrides: tuple[str, ...] = ()  # --set overrides of this recording's runs, after the spec's (its building)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,7 +203,7 @@ def _recording_name(folder: Path) -> str:
 
 
 def _read_recording(spec_path: Path, entry: object, data_root: Path) -> Recording:
-    """One entry of ``recordings``: a trajectory path, or ``{trajectory|dataset: PATH, name: WORD}``."""
+    """One entry of ``recordings``: a trajectory path, or ``{trajectory|dataset: PATH, name: WORD, set: [..]}``."""
     if isinstance(entry, str):
         entry = {"trajectory": entry}
     if not isinstance(entry, dict):
@@ -221,7 +226,10 @@ def _read_recording(spec_path: Path, entry: object, data_root: Path) -> Recordin
     name = entry.get("name", _recording_name(path))
     if not isinstance(name, str) or not name or any(c in name for c in "/ \\"):
         raise _fail(spec_path, f"a recording's name must be a word, got {name!r}")
-    return Recording(name, path, rendered)
+    overrides = entry.get("set", [])
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise _fail(spec_path, f"a recording's set must be a list of key=value overrides, got {overrides!r}")
+    return Recording(name, path, rendered, tuple(overrides))
 
 
 def _read_recordings(spec_path: Path, entries: object, data_root: Path) -> tuple[Recording, ...]:
@@ -297,7 +305,8 @@ def load_spec(path: Path) -> SuiteSpec:
     config = _list_of(path, data, "config", str)
     overrides = _list_of(path, data, "set", str)
     identity = {
-        "recordings": [[r.name, r.rendered] for r in recordings], "conditions": list(conditions),
+        "recordings": [[r.name, r.rendered, *([list(r.overrides)] if r.overrides else [])] for r in recordings],
+        "conditions": list(conditions),
         "cameras": list(cameras), "odometry_noise": list(levels), "draws": list(draws), "config": list(config),
         "set": list(overrides), "queries": None if queries is None else Path(queries).name,
         "vpr": [p.name for p in vpr], "segments_tolerance": tolerance,
@@ -312,9 +321,9 @@ def load_spec(path: Path) -> SuiteSpec:
     return spec
 
 
-def _run_config(spec: SuiteSpec, camera: str, condition: str | None, level: str, seed: int
-                ) -> dict[str, dict[str, Any]]:
-    extra = [f"simulate.odometry_seed={seed}"]
+def _run_config(spec: SuiteSpec, camera: str, condition: str | None, level: str, seed: int,
+                recording: Recording | None = None) -> dict[str, dict[str, Any]]:
+    extra = [*(() if recording is None else recording.overrides), f"simulate.odometry_seed={seed}"]
     if condition is not None:
         extra.append(f"simulate.condition={condition}")
     extra.append(f"simulate.odometry_noise={level}")
@@ -334,7 +343,7 @@ def plan_runs(spec: SuiteSpec) -> list[RunPlan]:
             for condition in conditions:
                 for camera in spec.cameras:
                     for level in levels:
-                        config = _run_config(spec, camera, condition, level, seed)
+                        config = _run_config(spec, camera, condition, level, seed, recording)
                         section(config, "simulate", SimulateConfig)
                         section(config, "query", QueryConfig)
                         plans.append(RunPlan(recording, condition or "as_recorded", camera, level, seed, config))
@@ -376,6 +385,7 @@ def _evaluate_run(plan: RunPlan, spec: SuiteSpec, run_dir: Path) -> dict[str, An
         results = engine.evaluate(read_queries(spec.queries))
         out["query"] = {lang: {k: v for k, v in dataclasses.asdict(r).items() if k != "curve"}
                         for lang, r in results.items()}
+        out["labels"] = {k: v for k, v in label_stage.evaluate(run_dir).as_dict().items() if k != "confusion"}
     return out
 
 
@@ -388,8 +398,9 @@ def _figures(evaluation: Mapping[str, Any]) -> dict[str, float | None]:
 
 def _run_key(plan: RunPlan, spec: SuiteSpec, source: str) -> str:
     """What a run's results depend on: its source, its whole configuration and the query file."""
-    return json_sha256({"source": source, "config": plan.config, "format": _FORMAT, "k": spec.segments_tolerance,
-                    "queries": None if spec.queries is None else file_sha256(spec.queries)})
+    return json_sha256({"source": source, "config": plan.config, "format": _FORMAT, "evaluation": _EVALUATION,
+                        "k": spec.segments_tolerance,
+                        "queries": None if spec.queries is None else file_sha256(spec.queries)})
 
 
 def _read_done(run_dir: Path, key: str) -> dict[str, Any] | None:

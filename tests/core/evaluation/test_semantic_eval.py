@@ -7,9 +7,11 @@ from vtslam_cli.core.evaluation.semantic_eval import (
     LabelledQuery,
     auroc,
     evaluate_queries,
+    evaluate_room_types,
     fit_threshold,
     precision_coverage,
     ranking_measures,
+    room_type_of_category,
 )
 from vtslam_cli.errors import ShapeError
 
@@ -81,3 +83,43 @@ def test_evaluate_queries_per_language_and_absent_categories() -> None:
     assert out["all"].false_accept_rate == 0.0 and out["all"].true_accept_rate == 1.0
     with pytest.raises(ShapeError):
         evaluate_queries(queries, scores[:2], scores[:2], np.array([1, 2, 3]), category, 0.5)
+
+
+FREIBURG = [("corridor", "hallway"), ("office", "study"), ("printer area",), ("stairs",), ("toilet", "bathroom")]
+
+
+class TestRoomTypes:
+    def test_a_category_is_the_room_type_named_after_it_or_after_its_kind(self) -> None:
+        assert room_type_of_category("CR", FREIBURG) == 0
+        assert room_type_of_category("1PO", FREIBURG) == 1  # a one-person office is an office here
+        assert room_type_of_category("LO", FREIBURG) == 1
+        assert room_type_of_category("PT", FREIBURG) == 2  # the floor plans' printer code
+        assert room_type_of_category("BA", FREIBURG) == 4  # bath: the toilet
+        assert room_type_of_category("KT", FREIBURG) is None  # no kitchen in this list
+        assert room_type_of_category("XYZ", FREIBURG) is None
+        assert room_type_of_category("LAB", [("robotics lab", "lab")]) == 0  # named by its also
+
+    def test_accuracy_counts_scored_unknown_and_uncovered_nodes(self) -> None:
+        given = ["corridor", "stairs", "office", None, "office", "toilet", "kitchen"]
+        truth = ["CR", "CR", "2PO", "PA", None, "DW", "KT"]
+        result = evaluate_room_types(given, truth, FREIBURG)
+        assert (result.nodes, result.scored, result.correct) == (7, 5, 2)
+        assert result.unknown == 1 and result.uncovered == 1  # PA unknown; no kitchen in the list
+        assert result.accuracy == pytest.approx(2 / 5)
+        assert result.confusion == (("corridor", "stairs", 1), ("kitchen", "kitchen", 1), ("printer area", "", 1))
+        assert result.as_dict()["room_type_accuracy"] == pytest.approx(0.4)
+        table = result.as_result("run")
+        assert [s.title for s in table.sections][1] == "wrong room types"
+
+    def test_nothing_to_score_is_nan_and_lengths_must_match(self) -> None:
+        assert np.isnan(evaluate_room_types(["office"], [None], FREIBURG).accuracy)
+        with pytest.raises(ShapeError):
+            evaluate_room_types(["office"], ["CR", "CR"], FREIBURG)
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.tuples(st.sampled_from(["corridor", "office", "stairs", None]),
+                              st.sampled_from(["CR", "1PO", "ST", "KT", "DW", None])), max_size=30))
+    def test_right_plus_wrong_is_scored(self, nodes: list) -> None:
+        result = evaluate_room_types([g for g, _ in nodes], [c for _, c in nodes], FREIBURG)
+        assert result.correct + sum(n for *_, n in result.confusion) == result.scored
+        assert result.unknown <= result.scored and result.uncovered <= result.scored - result.correct

@@ -13,7 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vtslam_cli.core.places import normalise_category
+from vtslam_cli.core.places import CATEGORY_NAMES, normalise_category
+from vtslam_cli.core.result import Result, Section, fmt
 from vtslam_cli.core.semantics.semantic import rank_nodes
 from vtslam_cli.errors import ShapeError
 
@@ -22,11 +23,14 @@ __all__ = [
     "LabelledQuery",
     "QueryEvaluation",
     "RankingResult",
+    "RoomTypeEvaluation",
     "auroc",
     "evaluate_queries",
+    "evaluate_room_types",
     "fit_threshold",
     "precision_coverage",
     "ranking_measures",
+    "room_type_of_category",
 ]
 
 
@@ -222,3 +226,93 @@ def evaluate_queries(
             curve=tuple(precision_coverage(best[sel], top1_right[sel])),
         )
     return out
+
+
+def room_type_of_category(category: str, room_types: Sequence[tuple[str, ...]]) -> int | None:
+    """Index of the room type (each given by its names: name first, then ``also``) that a COLD category is,
+    or None where the building's list has none.
+
+    A room type is a category whose COLD name (``CATEGORY_NAMES``) is one of its names; failing that, the
+    one named by the last word(s) of that name, as the generic kind it is: a one-person or large office is
+    an ``office`` where the building lists only offices.
+    """
+    name = CATEGORY_NAMES.get(normalise_category(category))
+    if name is None:
+        return None
+    for i, names in enumerate(room_types):
+        if name in names:
+            return i
+    words = name.split()
+    for start in range(1, len(words)):
+        tail = " ".join(words[start:])
+        for i, names in enumerate(room_types):
+            if tail in names:
+                return i
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class RoomTypeEvaluation:
+    """How many nodes got their true room type (``vtslam evaluate labels``).
+
+    ``scored`` nodes have a true category that is not a doorway; ``uncovered`` of them have one the
+    building's room types do not name (always wrong: the list misses a room of the building), and
+    ``unknown`` of them were given no room type. ``confusion`` counts (true, given) pairs, given ``""``
+    where unknown, most frequent first.
+    """
+
+    nodes: int
+    scored: int
+    correct: int
+    unknown: int
+    uncovered: int
+    accuracy: float
+    confusion: tuple[tuple[str, str, int], ...]
+
+    def as_dict(self) -> dict[str, object]:
+        return {"nodes": self.nodes, "scored": self.scored, "correct": self.correct, "unknown": self.unknown,
+                "uncovered": self.uncovered, "room_type_accuracy": self.accuracy,
+                "confusion": [list(c) for c in self.confusion]}
+
+    def as_result(self, run: str) -> Result:
+        """``vtslam evaluate labels``' report on the map ``run``: accuracy with its target, then the confusions."""
+        rows = (
+            ("room-type accuracy", fmt(self.accuracy), "≥ 0.85"),
+            ("nodes right / scored / in the map", f"{self.correct} / {self.scored} / {self.nodes}", ""),
+            ("scored nodes of unknown room type", str(self.unknown), ""),
+            ("scored nodes of a room the building's list lacks", str(self.uncovered), ""),
+        )
+        wrong = tuple((truth, given or "unknown", str(n)) for truth, given, n in self.confusion)
+        return Result(self.as_dict(), (
+            Section(f"room types of {run} against the nodes' ground-truth categories", ("measure", "value", "target"),
+                    rows, right=("value", "target")),
+            *((Section("wrong room types", ("true", "given", "nodes"), wrong, right=("nodes",)),) if wrong else ()),
+        ))
+
+
+def evaluate_room_types(given: Sequence[str | None], node_category: Sequence[str | None],
+                        room_types: Sequence[tuple[str, ...]]) -> RoomTypeEvaluation:
+    """Room-type accuracy of ``given`` (a room type name or None per node) against each node's ground-truth
+    COLD category, the truth being the room type of ``room_types`` that category is
+    (:func:`room_type_of_category`). Nodes without a category, and doorway nodes, are not scored."""
+    if len(given) != len(node_category):
+        raise ShapeError(f"{len(given)} room types for {len(node_category)} nodes")
+    pairs: dict[tuple[str, str], int] = {}
+    scored = correct = unknown = uncovered = 0
+    for room, category in zip(given, node_category, strict=True):
+        code = normalise_category(category) if category else ""
+        if not code or code == "DW":
+            continue
+        scored += 1
+        index = room_type_of_category(code, room_types)
+        truth = room_types[index][0] if index is not None else CATEGORY_NAMES.get(code, code)
+        uncovered += index is None
+        unknown += room is None
+        if index is not None and room == truth:
+            correct += 1
+        else:
+            key = (truth, room or "")
+            pairs[key] = pairs.get(key, 0) + 1
+    confusion = tuple((t, g, n) for (t, g), n in sorted(pairs.items(), key=lambda kv: (-kv[1], kv[0])))
+    return RoomTypeEvaluation(len(given), scored, correct, unknown, uncovered,
+                              correct / scored if scored else float("nan"), confusion)

@@ -38,6 +38,7 @@ _HIGHER = frozenset({
     "doorway_coverage", "lc_precision", "lc_recall", "lc_f1", "lc_precision_segments", "lc_recall_segments",
     "recall_at_1", "recall_at_3", "recall_at_5", "recall_at_10", "mrr", "rejection_auroc", "true_accept_rate",
     "coverage", "accepted_precision", "pr_auc", "recall_at_100_precision", "lc_recall_camera", "nodes_in_own_room",
+    "room_type_accuracy",
 })
 _LOWER = frozenset({
     "over_segmentation", "false_merge_rate", "ate_raw_m", "ate_opt_m", "edges_through_walls", "map_bytes",
