@@ -5,7 +5,7 @@
 name: ci
 data_root: ../../../shared/data/cold
 recordings:
-  - cold-saarbruecken_part_a_seq1_cloudy1
+  - {trajectory: cold-saarbruecken_part_a_seq1_cloudy1, set: [label.building=saarbruecken_a]}
 conditions: [cloudy]
 cameras: [forward, panoramic]
 odometry_noise: [realistic]
