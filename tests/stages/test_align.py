@@ -238,13 +238,16 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     decisions = read_decisions(tmp_path / "ab")
     fused = [d for d in decisions if d.reason.startswith("align:")]
     assert len(fused) == result.merged_input_nodes and all(d.accepted for d in fused)
-    # A fusion records the frames it ties as one spot: the representatives of its node's first visit and of
-    # the fused place's earliest one, so that evaluate map judges it like a loop closure.
-    representative = dict(zip(segments.column("segment").to_pylist(), segments.column("representative").to_pylist(),
-                              strict=True))
-    first_visit = {int(n): min(row) for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
-    assert fused and all(d.frame_new == representative[d.segment] for d in fused)
-    assert all(d.frame_old == representative[first_visit[d.node]] and d.frame_old < d.frame_new for d in fused)
+    # A fusion records the frames its "same place" factor ties as one spot (the two members' most alike shared
+    # views), so that evaluate map judges it like a loop closure: two frames of the fused node's segments.
+    span = {int(sg): (int(a), int(b)) for sg, a, b in zip(segments.column("segment").to_pylist(),
+                                                         segments.column("start").to_pylist(),
+                                                         segments.column("end").to_pylist(), strict=True)}
+    node_segments = {int(n): row for n, row in zip(graph.node_id.tolist(), graph.segments, strict=True)}
+    assert fused and all(d.frame_new != d.frame_old for d in fused)
+    for d in fused:
+        assert any(span[sg][0] <= d.frame_new <= span[sg][1] for sg in node_segments[d.node])
+        assert any(span[sg][0] <= d.frame_old <= span[sg][1] for sg in node_segments[d.node])
     scored = evaluate_map.evaluate(tmp_path / "ab")
     assert scored.loop_closures_unpaired == 0
     # a fused map's own figures: every fusion and every edge judged against both recordings' ground truth

@@ -21,8 +21,8 @@ each recording's own frame), ``segments.parquet`` (segment ids offset per record
 ``extra.segment_offsets``), ``trajectory.parquet`` (raw odometry and optimised poses in the aligned
 frame; each frame follows its node's correction by the joint optimisation) and
 ``decisions.parquet`` (every input's decisions on the fused nodes, plus one accepted ``loop``
-decision per input node that alignment fused into an earlier place, with the frame pair the fusion
-ties: the representatives of both nodes' first visits).
+decision per input node that alignment fused into a place, with the frame pair the fusion ties: the
+two nodes' most alike shared views, or the representatives of their first visits where they share none).
 
 Incremental alignment: an input that is itself an aligned map is replaced by the run folders it
 was aligned from (``extra.aligned_from``, recursively) when they are all still there and unchanged
@@ -323,7 +323,7 @@ def _views(item: _Input, traj: Trajectory, segments: pa.Table) -> Views | None:
     order = np.argsort(starts)
     seg_ids, starts, ends = seg_ids[order], starts[order], ends[order]
     at = np.searchsorted(starts, frames.frame, side="right") - 1
-    keep, node, pose = [], [], []
+    keep, node, pose, frame = [], [], [], []
     for i, (f, s) in enumerate(zip(frames.frame.tolist(), at.tolist(), strict=True)):
         r = row_of.get(int(f))
         if s < 0 or f > ends[s] or r is None or int(seg_ids[s]) not in node_of or not np.isfinite(traj.opt[r]).all():
@@ -331,9 +331,11 @@ def _views(item: _Input, traj: Trajectory, segments: pa.Table) -> Views | None:
         keep.append(i)
         node.append(node_of[int(seg_ids[s])])
         pose.append(traj.opt[r])
+        frame.append(int(f) + item.frame_offset)
     if not keep:
         return None
-    return Views(frames.descriptors[np.array(keep)], np.array(node, dtype=np.int64), np.array(pose).reshape(-1, 3))
+    return Views(frames.descriptors[np.array(keep)], np.array(node, dtype=np.int64), np.array(pose).reshape(-1, 3),
+                 np.array(frame, dtype=np.int64))
 
 
 def _descriptor_groups(item: _Input) -> np.ndarray | None:

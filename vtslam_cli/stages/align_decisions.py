@@ -42,10 +42,11 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
                segments_tables: Sequence[pa.Table | None]) -> list[Decision]:
     """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused.
 
-    A fused place's earliest member on the fused timeline is the place; every other member (of another
-    input, or another node of the same input) was fused into it. Its decision records the frame pair the
-    fusion asserts were taken at one spot — the representatives of the two nodes' first visits, the poses
-    the association factor ties — so that ``vtslam evaluate map`` judges it like any loop closure.
+    A fused place's first member is the place; every other member (of another input, or another node of
+    the same input) was fused into it. Its decision records the frame pair the fusion's "same place" factor
+    says were taken at one spot — the two members' most alike shared views (``AlignResult.evidence``), or the
+    representatives of their first visits where they share none — so that ``vtslam evaluate map`` judges it
+    like any loop closure.
     """
     out: list[Decision] = []
     for k, item in enumerate(inputs):
@@ -60,27 +61,38 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
                 frame_old=d.frame_old + item.frame_offset if d.frame_old >= 0 else -1,
             ))
     representative = [_representatives(item, table) for item, table in zip(inputs, segments_tables, strict=True)]
+    evidence = {e.member: e for e in result.evidence}
+
+    def first_visit(member: tuple[int, int]) -> tuple[int, int] | None:
+        """(first segment on the fused timeline, its representative frame) of a member; None without segments."""
+        k, node = member
+        own = inputs[k].graph.segments[result.registered[k].index_of(node)]
+        if not own:
+            return None
+        first = min(own) + inputs[k].segment_offset
+        return first, representative[k].get(first, -1)
+
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
-        visits: list[tuple[int, int, int]] = []  # (first segment on the fused timeline, input, its representative)
-        for k, node in group:
-            own = inputs[k].graph.segments[result.registered[k].index_of(node)]
-            if own:
-                first = min(own) + inputs[k].segment_offset
-                visits.append((first, k, representative[k].get(first, -1)))
-        if not visits:
-            continue
-        visits.sort()
-        _, k_old, frame_old = visits[0]
-        for segment, k, frame in visits[1:]:
-            paired = frame >= 0 and frame_old >= 0
+        head = group[0]
+        for member in group[1:]:
+            visit, head_visit = first_visit(member), first_visit(head)
+            if visit is None:
+                continue
+            tie = evidence.get(member)
+            if tie is not None and tie.member_frame >= 0 and tie.head_frame >= 0:
+                frame_new, frame_old = tie.member_frame, tie.head_frame
+            elif head_visit is not None and visit[1] >= 0 and head_visit[1] >= 0:
+                frame_new, frame_old = visit[1], head_visit[1]
+            else:
+                frame_new = frame_old = -1
             out.append(Decision(
-                segment=segment, node=fused_id, candidates=(fused_id,),
+                segment=visit[0], node=fused_id, candidates=(fused_id,),
                 best_candidate=fused_id, mahalanobis=float("nan"), visual_similarity=float("nan"),
                 margin=float("nan"), accepted=True, kind=DecisionKind.LOOP,
-                reason=f"{FUSION_REASON}{inputs[k].graph.sequence or k} fused into a place of "
-                       f"{inputs[k_old].graph.sequence or k_old}",
-                frame_new=frame if paired else -1, frame_old=frame_old if paired else -1,
+                reason=f"{FUSION_REASON}{inputs[member[0]].graph.sequence or member[0]} fused into a place of "
+                       f"{inputs[head[0]].graph.sequence or head[0]}",
+                frame_new=frame_new, frame_old=frame_old,
             ))
     out.extend(_undone_decisions(inputs, result, fused_of))
     return sorted(out, key=lambda d: d.segment)

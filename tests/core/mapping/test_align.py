@@ -418,6 +418,23 @@ def test_fusion_can_require_shared_views(three):
     assert align_graphs(graphs, AlignConfig(match_min_views=10**6)).fused_nodes == 0
 
 
+def test_a_fusion_ties_its_members_most_alike_shared_views(three):
+    """Each member beyond a place's first is tied to it through their most alike shared views (one of each
+    node's keyframes), not through the nodes' own poses, and the result says which frames those are."""
+    graphs = _graphs(three)
+    result = align_graphs(graphs, AlignConfig())
+    assert len(result.evidence) == result.merged_input_nodes
+    members = {m for group in result.members for m in group[1:]}
+    assert {e.member for e in result.evidence} == members
+    viewed = [e for e in result.evidence if e.member_frame >= 0]
+    assert len(viewed) > 0.8 * len(result.evidence)
+    for e in viewed:
+        member, head = graphs[e.member[0]], graphs[e.head[0]]
+        assert e.member[0] != e.head[0]
+        assert e.member_frame in member.descriptor_frame[member.descriptor_node == e.member[1]]
+        assert e.head_frame in head.descriptor_frame[head.descriptor_node == e.head[1]]
+
+
 def test_shared_views_fuse_places_that_drift_put_apart(world):
     """A loose 5 m gate with one shared view against position alone (2.5 m) on strongly drifting maps (0.3 m a
     step, protocol-like: their views lie up to 3 m apart after registration, so the view gate is opened to 3 m)."""
@@ -470,7 +487,7 @@ def test_views_replace_the_keyframes_in_registration(world):
     b_moved = offset_frames(b.with_poses(shifted), 10_000)
     without = align_graphs([a.graph, b_moved], AlignConfig())
     assert not np.allclose(without.registrations[1].transform, _inverse(truth), atol=1e-3)
-    views = [None, Views(b.descriptors, b.descriptor_node, true_kf)]
+    views = [None, Views(b.descriptors, b.descriptor_node, true_kf, b_moved.descriptor_frame)]
     with_views = align_graphs([a.graph, b_moved], AlignConfig(), views=views)
     assert np.allclose(with_views.registrations[1].transform, _inverse(truth), atol=1e-6)
 
@@ -479,26 +496,29 @@ class TestViews:
     def test_shapes_are_checked(self, three):
         g = three[0].graph
         with pytest.raises(ShapeError, match="Views needs"):
-            Views(g.descriptors, g.descriptor_node[:-1], np.zeros((len(g.descriptors), 3)))
+            Views(g.descriptors, g.descriptor_node[:-1], np.zeros((len(g.descriptors), 3)), g.descriptor_frame)
+        with pytest.raises(ShapeError, match="Views needs"):
+            Views(g.descriptors, g.descriptor_node, np.zeros((len(g.descriptors), 3)), g.descriptor_frame[:-1])
         with pytest.raises(ShapeError, match="finite"):
-            Views(g.descriptors, g.descriptor_node, np.full((len(g.descriptors), 3), np.nan))
+            Views(g.descriptors, g.descriptor_node, np.full((len(g.descriptors), 3), np.nan), g.descriptor_frame)
 
     def test_views_must_fit_their_graph(self, three):
         graphs = _graphs(three)
         g = graphs[1]
-        good = Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)])
+        good = Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)], g.descriptor_frame)
         with pytest.raises(ShapeError, match="one entry per graph"):
             align_graphs(graphs, AlignConfig(), views=[None, good])
-        unknown = Views(g.descriptors, g.descriptor_node + 10_000, good.pose)
+        unknown = Views(g.descriptors, g.descriptor_node + 10_000, good.pose, good.frame)
         with pytest.raises(ShapeError, match=r"views\[1\] name nodes"):
             align_graphs(graphs, AlignConfig(), views=[None, unknown, None])
-        narrow = Views(g.descriptors[:, :5], g.descriptor_node, good.pose)
+        narrow = Views(g.descriptors[:, :5], g.descriptor_node, good.pose, good.frame)
         with pytest.raises(ShapeError, match=r"views\[1\] descriptors are 5-d"):
             align_graphs(graphs, AlignConfig(), views=[None, narrow, None])
 
     def test_keyframes_as_views_change_nothing(self, three):
         graphs = _graphs(three)
-        views = [Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)]) for g in graphs]
+        views = [Views(g.descriptors, g.descriptor_node, g.pose[g.rows_of(g.descriptor_node)], g.descriptor_frame)
+                 for g in graphs]
         plain = align_graphs(graphs, AlignConfig())
         viewed = align_graphs(graphs, AlignConfig(), views=views)
         np.testing.assert_allclose(viewed.graph.pose, plain.graph.pose, atol=1e-9)

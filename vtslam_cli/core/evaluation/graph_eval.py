@@ -14,7 +14,8 @@ when that pair lies where one place is: both frames in the same room instance, `
 ``revisit_radius_m`` of where the closure puts it (of ``frame_old``, for one spot) — however little the
 robot drove between them (a re-observation of the place just left is a correct closure). Without room
 labels, ``frame_old`` must be among ``frame_new``'s revisits (``revisits.parquet``). An aligned map's fusions record the
-representatives of both nodes' first visits, the poses their factor ties; a closure that records no
+two views their factor ties (the members' most alike shared views, else their first visits'
+representatives); a closure that records no
 matched pair (an aligned map of an older vtslam) is judged at segment level. Recall is over the
 segments that revisit some older segment (after travel: it went away and came back); one counts as
 recalled when it got a correct closure. Recall is judged per camera (``lc_recall_camera``): a

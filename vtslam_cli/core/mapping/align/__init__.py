@@ -56,6 +56,7 @@ from vtslam_cli.core.mapping.align.register import (
 from vtslam_cli.core.mapping.align.types import (
     AlignConfig,
     AlignResult,
+    FusionEvidence,
     MatchViews,
     OdometryChain,
     OptimiseFrom,
@@ -67,6 +68,7 @@ from vtslam_cli.core.mapping.align.types import (
 __all__ = [
     "AlignConfig",
     "AlignResult",
+    "FusionEvidence",
     "MatchViews",
     "OdometryChain",
     "OptimiseFrom",

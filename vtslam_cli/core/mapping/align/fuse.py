@@ -15,6 +15,7 @@ from vtslam_cli.core.geometry import (
     fit_se2,
     inverse_se2,
     pose_rotation,
+    relative,
     wrap_angle,
 )
 from vtslam_cli.core.mapping.align.associate import (
@@ -43,6 +44,7 @@ from vtslam_cli.core.mapping.align.register import (
 from vtslam_cli.core.mapping.align.types import (
     AlignConfig,
     AlignResult,
+    FusionEvidence,
     OdometryChain,
     Registration,
     UndoneFusion,
@@ -209,20 +211,12 @@ def _pair_similarity(matches: dict[tuple[int, int], _PairMatch], shared: _Shared
             for key, m in matches.items()}
 
 
-def _place_ties(members: Sequence[Sequence[tuple[int, int]]], head_of: Sequence[np.ndarray],
-                init: np.ndarray, config: AlignConfig) -> list[PlaceTie]:
-    """A robust "same place" factor from the first member of each fused node to each other member (zero
-    translation, the heading difference of the initial poses)."""
-    ties = []
-    for c, group in enumerate(members):
-        head = int(head_of[group[0][0]][group[0][1]])
-        for k, r in group[1:]:
-            other = int(head_of[k][r])
-            dtheta = float(wrap_angle(init[other, 2] - init[head, 2]))
-            factor = _Between(head, other, np.array([0.0, 0.0, dtheta]), config.match_sigma_xy_m,
-                              config.match_sigma_theta_rad, robust=True)
-            ties.append(PlaceTie(factor, c, (k, r), group[0]))
-    return ties
+def _node_tie(head: int, other: int, init: np.ndarray, config: AlignConfig) -> _Between:
+    """A robust "same place" factor between two nodes' own variables: zero translation, the heading difference of
+    the initial poses (for members that share no view)."""
+    dtheta = float(wrap_angle(init[other, 2] - init[head, 2]))
+    return _Between(head, other, np.array([0.0, 0.0, dtheta]), config.match_sigma_xy_m, config.match_sigma_theta_rad,
+                    robust=True)
 
 
 def _in_first_frame(graphs: Sequence[Graph], first: int, node_pose: list[np.ndarray], node_cov: list[np.ndarray],
@@ -254,7 +248,7 @@ class _Joint:
 
     def __init__(self, variables: Sequence[_Variables], graphs: Sequence[Graph],
                  matches: dict[tuple[int, int], _PairMatch], match_owner: Sequence[np.ndarray],
-                 kf_pose: Sequence[np.ndarray], config: AlignConfig) -> None:
+                 kf_pose: Sequence[np.ndarray], match_frame: Sequence[np.ndarray], config: AlignConfig) -> None:
         self.variables, self.graphs, self.matches, self.config = variables, graphs, matches, config
         self.match_owner, self.kf_pose = match_owner, kf_pose
         self.offsets = np.cumsum([0] + [len(v.node_row) for v in variables])
@@ -264,6 +258,8 @@ class _Joint:
         self.factors: list[_Between] = [f for own in self.own for f in own]  # + appearance factors (caller)
         self.head_of = [int(self.offsets[k]) + v.head for k, v in enumerate(variables)]
         self.var_of_view = [view_variables(v, match_owner[k], kf_pose[k]) for k, v in enumerate(variables)]
+        self.match_frame = match_frame
+        self.tie_xy: list[np.ndarray] | None = None  # view positions the ties check their views at (None: init)
 
     def view_xy(self, opt: np.ndarray) -> list[np.ndarray]:
         """Every input's view positions (M_k, 2) at the joint estimate ``opt``."""
@@ -289,22 +285,69 @@ class _Joint:
                                               self.config)
         self.factors += self.appearance
 
+    def _best_shared_view(self, head: tuple[int, int], member: tuple[int, int],
+                          view_xy: Sequence[np.ndarray]) -> tuple[int, int] | None:
+        """(head's view, member's view): of the two nodes' mutual view matches alike enough
+        (``appearance_min_similarity``) whose cameras lie within ``fusion_view_offset_m`` at ``view_xy``, the most
+        alike; None where they share none (two nodes of one input have no matches)."""
+        h, k = head[0], member[0]
+        if h == k:
+            return None
+        (a, ra), (b, rb) = (head, member) if h < k else (member, head)
+        m = self.matches[(a, b)]
+        if not len(m.pairs):
+            return None
+        near = np.linalg.norm(view_xy[a][m.pairs[:, 0]] - view_xy[b][m.pairs[:, 1]], axis=1)
+        ok = ((self.match_owner[a][m.pairs[:, 0]] == ra) & (self.match_owner[b][m.pairs[:, 1]] == rb)
+              & (m.cosine >= self.config.appearance_min_similarity) & (near <= self.config.fusion_view_offset_m))
+        if not ok.any():
+            return None
+        va, vb = (int(v) for v in m.pairs[np.flatnonzero(ok)[np.argmax(m.cosine[ok])]])
+        return (va, vb) if h < k else (vb, va)
+
     def ties(self, members: Sequence[Sequence[tuple[int, int]]]) -> list[PlaceTie]:
-        return _place_ties(members, self.head_of, self.init, self.config)
+        """A robust "same place" factor from the first member of each fused node to each other member: between
+        the variables their most alike shared views stand on, measured so that the two cameras stand at one spot
+        (heading difference as initially estimated: a place may be passed either way); without a shared view,
+        between the nodes' own variables at zero translation."""
+        view_xy = self.tie_xy if self.tie_xy is not None else self.view_xy(self.init)
+        out = []
+        for c, group in enumerate(members):
+            head = group[0]
+            for member in group[1:]:
+                views = self._best_shared_view(head, member, view_xy)
+                if views is None:
+                    factor = _node_tie(int(self.head_of[head[0]][head[1]]), int(self.head_of[member[0]][member[1]]),
+                                       self.init, self.config)
+                    out.append(PlaceTie(factor, c, member, head))
+                    continue
+                (h, _), (k, _), (hv, mv) = head, member, views
+                i = int(self.offsets[h] + self.var_of_view[h][hv])
+                j = int(self.offsets[k] + self.var_of_view[k][mv])
+                camera_h = relative(self.variables[h].own_pose[self.var_of_view[h][hv]], self.kf_pose[h][hv])
+                camera_m = relative(self.variables[k].own_pose[self.var_of_view[k][mv]], self.kf_pose[k][mv])
+                dtheta = float(wrap_angle(self.init[j, 2] - self.init[i, 2]))
+                at = camera_h[:2] - pose_rotation(dtheta)[:2, :2] @ camera_m[:2]  # j's position in i's frame
+                factor = _Between(i, j, np.array([at[0], at[1], dtheta]), self.config.match_sigma_xy_m,
+                                  self.config.match_sigma_theta_rad, robust=True)
+                out.append(PlaceTie(factor, c, member, head,
+                                    (int(self.match_frame[h][hv]), int(self.match_frame[k][mv]))))
+        return out
 
     def optimise(self, start: np.ndarray, ties: Sequence[PlaceTie], covariances: bool = False
                  ) -> tuple[np.ndarray, np.ndarray]:
         return _optimise(start, self.factors + [t.factor for t in ties], self.config, covariances=covariances)
 
     def run(self, progress: Callable[[int], None]
-            ) -> tuple[list[list[tuple[int, int]]], np.ndarray, np.ndarray, list[GuardStep], _Shared]:
-        """Association rounds, then the guard; returns members, poses, covariances, undone ties and the
-        consistent shared views at the final poses."""
+            ) -> tuple[list[list[tuple[int, int]]], np.ndarray, np.ndarray, list[GuardStep], _Shared, list[PlaceTie]]:
+        """Association rounds, then the guard; returns members, poses, covariances, undone ties, the
+        consistent shared views at the final poses and the final ties."""
         config, o = self.config, self.offsets
         opt = self.init
         members: list[list[tuple[int, int]]] = []
         for round_ in range(config.association_rounds):
-            shared = self.shared(opt)
+            self.tie_xy = self.view_xy(opt)
+            shared = _Shared(self.graphs, self.matches, self.match_owner, self.tie_xy, config)
             node_xy = [v.node_pose(opt[o[k]:o[k + 1]])[:, :2] for k, v in enumerate(self.variables)]
             members = _associate(self.graphs, _pair_similarity(self.matches, shared, config), node_xy, config)
             opt, _ = self.optimise(self.init if round_ == 0 else opt, self.ties(members))
@@ -313,8 +356,9 @@ class _Joint:
         reference = self.optimise(self.init, [])[0] if config.guard_max_rounds else self.init
         members, opt, steps = guard_fusions(members, self.own, self.ties,
                                             lambda start, ties: self.optimise(start, ties)[0], reference, opt, config)
-        opt, cov = self.optimise(opt, self.ties(members), covariances=True)
-        return members, opt, cov, steps, self.shared(opt)
+        ties = self.ties(members)
+        opt, cov = self.optimise(opt, ties, covariances=True)
+        return members, opt, cov, steps, self.shared(opt), ties
 
 
 def align_graphs(
@@ -349,8 +393,8 @@ def align_graphs(
     total_steps = len(graphs) + config.association_rounds + 1
     rows = [{int(n): r for r, n in enumerate(g.node_id)} for g in graphs]
     desc_owner = [np.array([rows[k][int(n)] for n in g.descriptor_node], dtype=np.int64) for k, g in enumerate(graphs)]
-    match_desc, match_owner, kf_pose, groups = _match_inputs(graphs, desc_owner, keyframe_pose, descriptor_groups,
-                                                             views)
+    match_desc, match_owner, kf_pose, groups, match_frame = _match_inputs(graphs, desc_owner, keyframe_pose,
+                                                                          descriptor_groups, views)
     kf_xy = [p[:, :2] for p in kf_pose]
     # Every pair of inputs compared once: place similarity and mutual keyframe matches.
     matches = {(j, k): _grouped_pair_match(match_desc[j], match_owner[j], graphs[j].num_nodes, groups[j],
@@ -370,6 +414,7 @@ def align_graphs(
     match_owner = [match_owner[k] for k in order]
     kf_pose = [kf_pose[k] for k in order]
     kf_xy = [kf_xy[k] for k in order]
+    match_frame = [match_frame[k] for k in order]
     chains = None if chains is None else [chains[k] for k in order]
     matches = _reorder_matches(matches, order)
     within = {(int(position[k]), int(position[k])): m for (k, _), m in within.items()}
@@ -383,9 +428,9 @@ def align_graphs(
     # 2.–3. Association and joint optimisation; later rounds associate at the optimised positions.
     variables = [_variables(graphs[k], registrations[k], None if chains is None else chains[k], config)
                  for k in range(len(graphs))]
-    joint = _Joint(variables, graphs, matches, match_owner, kf_pose, config)
+    joint = _Joint(variables, graphs, matches, match_owner, kf_pose, match_frame, config)
     joint.add_appearance({**matches, **within})
-    members, opt, opt_cov, steps, shared = joint.run(lambda r: progress(len(graphs) + r, total_steps,
+    members, opt, opt_cov, steps, shared, ties = joint.run(lambda r: progress(len(graphs) + r, total_steps,
                                                                         f"association round {r + 1}"))
     offsets = joint.offsets
     node_pose = [v.node_pose(opt[offsets[k]:offsets[k + 1]]) for k, v in enumerate(variables)]
@@ -409,5 +454,9 @@ def align_graphs(
                                 graphs[st.input].sequence, st.value, st.limit, st.residual,
                                 st.reason)
                    for st in steps)
+    def given_id(k: int, r: int) -> tuple[int, int]:
+        return int(order[k]), int(graphs[k].node_id[r])
+
+    evidence = tuple(FusionEvidence(given_id(*t.member), given_id(*t.head), t.frames[1], t.frames[0]) for t in ties)
     return AlignResult(fused, tuple(registrations[p] for p in position), tuple(registered[p] for p in position),
-                       optimised, member_ids, multi, merged, splits, undone)
+                       optimised, member_ids, multi, merged, splits, undone, evidence)

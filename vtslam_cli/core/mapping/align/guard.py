@@ -36,6 +36,7 @@ class PlaceTie:
     place: int  # index into the members list
     member: tuple[int, int]
     head: tuple[int, int]
+    frames: tuple[int, int] = (-1, -1)  # (head's view, member's view) the factor ties; (−1, −1): the nodes
 
 
 @dataclasses.dataclass(frozen=True)

@@ -360,15 +360,17 @@ def _match_inputs(
     keyframe_pose: Sequence[np.ndarray | None] | None,
     descriptor_groups: Sequence[np.ndarray | None] | None,
     views: Sequence[Views | None] | None,
-) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray | None]]:
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray | None], list[np.ndarray]]:
     """What registration and the appearance factors match, per input: descriptors, their node rows, camera
-    poses and recording groups — an input's views when given, else its keyframes (see :func:`align_graphs`)."""
+    poses, recording groups and frames — an input's views when given, else its keyframes (see
+    :func:`align_graphs`)."""
     kf_pose = _keyframe_poses(graphs, desc_owner, keyframe_pose)
     groups = _descriptor_groups(graphs, descriptor_groups)
     if views is not None and len(views) != len(graphs):
         raise ShapeError(f"views needs one entry per graph ({len(graphs)}), got {len(views)}")
     match_desc = [g.descriptors for g in graphs]
     match_owner = list(desc_owner)
+    match_frame = [g.descriptor_frame for g in graphs]
     for k, g in enumerate(graphs):
         v = None if views is None else views[k]
         if v is None:
@@ -380,8 +382,8 @@ def _match_inputs(
             match_owner[k] = g.rows_of(v.node)
         except KeyError:
             raise ShapeError(f"views[{k}] name nodes graph {k} does not have") from None
-        match_desc[k], kf_pose[k], groups[k] = v.descriptors, v.pose, None
-    return match_desc, match_owner, kf_pose, groups
+        match_desc[k], kf_pose[k], groups[k], match_frame[k] = v.descriptors, v.pose, None, v.frame
+    return match_desc, match_owner, kf_pose, groups, match_frame
 
 
 def _register_in_order(

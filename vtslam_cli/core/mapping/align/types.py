@@ -12,8 +12,8 @@ from vtslam_cli.core.mapping.graph import Graph
 from vtslam_cli.core.mapping.pose_graph import RobustKernel
 from vtslam_cli.errors import ConfigError, ShapeError
 
-__all__ = ["AlignConfig", "AlignResult", "MatchViews", "OdometryChain", "OptimiseFrom", "Registration", "UndoneFusion",
-           "Views"]
+__all__ = ["AlignConfig", "AlignResult", "FusionEvidence", "MatchViews", "OdometryChain", "OptimiseFrom",
+           "Registration", "UndoneFusion", "Views"]
 
 
 class MatchViews(str, enum.Enum):
@@ -159,19 +159,23 @@ class Views:
     descriptors: np.ndarray  # (M, D) float32, L2-normalised
     node: np.ndarray  # (M,) int64 id of the node whose segment holds the frame
     pose: np.ndarray  # (M, 3) float64 camera pose at the frame, in the input's pose frame
+    frame: np.ndarray  # (M,) int64 the frame itself, numbered as the graph's keyframes (unique across inputs)
 
     def __post_init__(self) -> None:
         desc = np.asarray(self.descriptors, dtype=np.float32)
         node = np.asarray(self.node, dtype=np.int64).reshape(-1)
         pose = np.asarray(self.pose, dtype=float)
-        if desc.ndim != 2 or node.shape != (len(desc),) or pose.shape != (len(desc), 3):
-            raise ShapeError(f"Views needs descriptors (M, D), node (M,), pose (M, 3); got {desc.shape}, "
-                             f"{node.shape}, {pose.shape}")
+        frame = np.asarray(self.frame, dtype=np.int64).reshape(-1)
+        if (desc.ndim != 2 or node.shape != (len(desc),) or pose.shape != (len(desc), 3)
+                or frame.shape != (len(desc),)):
+            raise ShapeError(f"Views needs descriptors (M, D), node (M,), pose (M, 3), frame (M,); got {desc.shape}, "
+                             f"{node.shape}, {pose.shape}, {frame.shape}")
         if not np.isfinite(pose).all():
             raise ShapeError("Views poses must be finite")
         object.__setattr__(self, "descriptors", desc)
         object.__setattr__(self, "node", node)
         object.__setattr__(self, "pose", pose)
+        object.__setattr__(self, "frame", frame)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +201,18 @@ class UndoneFusion:
 
 
 @dataclasses.dataclass(frozen=True)
+class FusionEvidence:
+    """What ties a fused node's member to its place's head: the two views (frames, as the graphs number
+    them) the "same place" factor says were taken at one pose — the pair of their shared views that looks
+    most alike — or (−1, −1) where the two share no view and the factor ties the nodes' own poses."""
+
+    member: tuple[int, int]  # (input, node id), given order
+    head: tuple[int, int]  # (input, node id) of the place's first member
+    member_frame: int
+    head_frame: int
+
+
+@dataclasses.dataclass(frozen=True)
 class AlignResult:
     """The fused map and how it came about.
 
@@ -212,3 +228,4 @@ class AlignResult:
     merged_input_nodes: int  # input nodes beyond the first of each fused node
     rerouted_edges: int
     undone: tuple[UndoneFusion, ...] = ()  # fusions the guard undid, in the order it undid them
+    evidence: tuple[FusionEvidence, ...] = ()  # one per member beyond the first of each fused node
