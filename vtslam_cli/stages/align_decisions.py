@@ -42,9 +42,9 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
                segments_tables: Sequence[pa.Table | None]) -> list[Decision]:
     """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused.
 
-    A fused place's first member is the place; every other member (of another input, or another node of
-    the same input) was fused into it. Its decision records the frame pair the fusion's "same place" factor
-    says were taken at one spot — the two members' most alike shared views (``AlignResult.evidence``), or the
+    Every member of a fused place beyond its first (of another input, or another node of the same input) was
+    fused into it, tied to an earlier member (``AlignResult.evidence``). Its decision records the frame pair
+    that "same place" factor says were taken at one spot — the two members' most alike shared views, or the
     representatives of their first visits where they share none — so that ``vtslam evaluate map`` judges it
     like any loop closure.
     """
@@ -74,16 +74,17 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
 
     for row, group in enumerate(result.members):
         fused_id = int(result.graph.node_id[row])
-        head = group[0]
         for member in group[1:]:
-            visit, head_visit = first_visit(member), first_visit(head)
+            visit = first_visit(member)
             if visit is None:
                 continue
             tie = evidence.get(member)
-            if tie is not None and tie.member_frame >= 0 and tie.head_frame >= 0:
-                frame_new, frame_old = tie.member_frame, tie.head_frame
-            elif head_visit is not None and visit[1] >= 0 and head_visit[1] >= 0:
-                frame_new, frame_old = visit[1], head_visit[1]
+            partner = tie.partner if tie is not None else group[0]
+            partner_visit = first_visit(partner)
+            if tie is not None and tie.member_frame >= 0 and tie.partner_frame >= 0:
+                frame_new, frame_old = tie.member_frame, tie.partner_frame
+            elif partner_visit is not None and visit[1] >= 0 and partner_visit[1] >= 0:
+                frame_new, frame_old = visit[1], partner_visit[1]
             else:
                 frame_new = frame_old = -1
             out.append(Decision(
@@ -91,7 +92,7 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
                 best_candidate=fused_id, mahalanobis=float("nan"), visual_similarity=float("nan"),
                 margin=float("nan"), accepted=True, kind=DecisionKind.LOOP,
                 reason=f"{FUSION_REASON}{inputs[member[0]].graph.sequence or member[0]} fused into a place of "
-                       f"{inputs[head[0]].graph.sequence or head[0]}",
+                       f"{inputs[partner[0]].graph.sequence or partner[0]}",
                 frame_new=frame_new, frame_old=frame_old,
             ))
     out.extend(_undone_decisions(inputs, result, fused_of))

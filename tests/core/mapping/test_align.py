@@ -419,8 +419,9 @@ def test_fusion_can_require_shared_views(three):
 
 
 def test_a_fusion_ties_its_members_most_alike_shared_views(three):
-    """Each member beyond a place's first is tied to it through their most alike shared views (one of each
-    node's keyframes), not through the nodes' own poses, and the result says which frames those are."""
+    """Each member beyond a place's first is tied to an earlier member of another recording through their most
+    alike shared views (one of each node's keyframes), not through the nodes' own poses, and the result says
+    which frames those are."""
     graphs = _graphs(three)
     result = align_graphs(graphs, AlignConfig())
     assert len(result.evidence) == result.merged_input_nodes
@@ -428,11 +429,14 @@ def test_a_fusion_ties_its_members_most_alike_shared_views(three):
     assert {e.member for e in result.evidence} == members
     viewed = [e for e in result.evidence if e.member_frame >= 0]
     assert len(viewed) > 0.8 * len(result.evidence)
+    place_of = {m: c for c, group in enumerate(result.members) for m in group}
     for e in viewed:
-        member, head = graphs[e.member[0]], graphs[e.head[0]]
-        assert e.member[0] != e.head[0]
+        member, partner = graphs[e.member[0]], graphs[e.partner[0]]
+        assert e.member[0] != e.partner[0] and place_of[e.member] == place_of[e.partner]
+        group = result.members[place_of[e.member]]
+        assert group.index(e.partner) < group.index(e.member)
         assert e.member_frame in member.descriptor_frame[member.descriptor_node == e.member[1]]
-        assert e.head_frame in head.descriptor_frame[head.descriptor_node == e.head[1]]
+        assert e.partner_frame in partner.descriptor_frame[partner.descriptor_node == e.partner[1]]
 
 
 def test_shared_views_fuse_places_that_drift_put_apart(world):

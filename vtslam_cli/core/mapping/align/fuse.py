@@ -285,15 +285,15 @@ class _Joint:
                                               self.config)
         self.factors += self.appearance
 
-    def _best_shared_view(self, head: tuple[int, int], member: tuple[int, int],
-                          view_xy: Sequence[np.ndarray]) -> tuple[int, int] | None:
-        """(head's view, member's view): of the two nodes' mutual view matches alike enough
+    def _best_shared_view(self, one: tuple[int, int], other: tuple[int, int],
+                          view_xy: Sequence[np.ndarray]) -> tuple[int, int, float] | None:
+        """(one's view, other's view, their cosine): of the two nodes' mutual view matches alike enough
         (``appearance_min_similarity``) whose cameras lie within ``fusion_view_offset_m`` at ``view_xy``, the most
         alike; None where they share none (two nodes of one input have no matches)."""
-        h, k = head[0], member[0]
+        h, k = one[0], other[0]
         if h == k:
             return None
-        (a, ra), (b, rb) = (head, member) if h < k else (member, head)
+        (a, ra), (b, rb) = (one, other) if h < k else (other, one)
         m = self.matches[(a, b)]
         if not len(m.pairs):
             return None
@@ -302,36 +302,43 @@ class _Joint:
               & (m.cosine >= self.config.appearance_min_similarity) & (near <= self.config.fusion_view_offset_m))
         if not ok.any():
             return None
-        va, vb = (int(v) for v in m.pairs[np.flatnonzero(ok)[np.argmax(m.cosine[ok])]])
-        return (va, vb) if h < k else (vb, va)
+        best = int(np.flatnonzero(ok)[np.argmax(m.cosine[ok])])
+        va, vb = (int(v) for v in m.pairs[best])
+        return (va, vb, float(m.cosine[best])) if h < k else (vb, va, float(m.cosine[best]))
+
+    def _view_tie(self, partner: tuple[int, int], member: tuple[int, int], views: tuple[int, int, float],
+                  place: int) -> PlaceTie:
+        """The "same place" factor between the variables two shared views stand on, measured so that the two
+        cameras stand at one spot (heading difference as initially estimated: a place may be passed either way)."""
+        (h, _), (k, _), (hv, mv, _) = partner, member, views
+        i = int(self.offsets[h] + self.var_of_view[h][hv])
+        j = int(self.offsets[k] + self.var_of_view[k][mv])
+        camera_h = relative(self.variables[h].own_pose[self.var_of_view[h][hv]], self.kf_pose[h][hv])
+        camera_m = relative(self.variables[k].own_pose[self.var_of_view[k][mv]], self.kf_pose[k][mv])
+        dtheta = float(wrap_angle(self.init[j, 2] - self.init[i, 2]))
+        at = camera_h[:2] - pose_rotation(dtheta)[:2, :2] @ camera_m[:2]  # j's position in i's frame
+        factor = _Between(i, j, np.array([at[0], at[1], dtheta]), self.config.match_sigma_xy_m,
+                          self.config.match_sigma_theta_rad, robust=True)
+        return PlaceTie(factor, place, member, partner, (int(self.match_frame[h][hv]), int(self.match_frame[k][mv])))
 
     def ties(self, members: Sequence[Sequence[tuple[int, int]]]) -> list[PlaceTie]:
-        """A robust "same place" factor from the first member of each fused node to each other member: between
-        the variables their most alike shared views stand on, measured so that the two cameras stand at one spot
-        (heading difference as initially estimated: a place may be passed either way); without a shared view,
-        between the nodes' own variables at zero translation."""
+        """One robust "same place" factor per member beyond the first of each fused node, tying it to the earlier
+        member it shares the most alike view with (:meth:`_view_tie`; two nodes of one input share none); a
+        member that shares no view with any is tied to the first member's node at zero translation."""
         view_xy = self.tie_xy if self.tie_xy is not None else self.view_xy(self.init)
         out = []
         for c, group in enumerate(members):
-            head = group[0]
-            for member in group[1:]:
-                views = self._best_shared_view(head, member, view_xy)
-                if views is None:
-                    factor = _node_tie(int(self.head_of[head[0]][head[1]]), int(self.head_of[member[0]][member[1]]),
-                                       self.init, self.config)
-                    out.append(PlaceTie(factor, c, member, head))
+            for p, member in enumerate(group[1:], start=1):
+                shared = [(views, partner) for partner in group[:p]
+                          if (views := self._best_shared_view(partner, member, view_xy)) is not None]
+                if shared:
+                    views, partner = max(shared, key=lambda vp: vp[0][2])
+                    out.append(self._view_tie(partner, member, views, c))
                     continue
-                (h, _), (k, _), (hv, mv) = head, member, views
-                i = int(self.offsets[h] + self.var_of_view[h][hv])
-                j = int(self.offsets[k] + self.var_of_view[k][mv])
-                camera_h = relative(self.variables[h].own_pose[self.var_of_view[h][hv]], self.kf_pose[h][hv])
-                camera_m = relative(self.variables[k].own_pose[self.var_of_view[k][mv]], self.kf_pose[k][mv])
-                dtheta = float(wrap_angle(self.init[j, 2] - self.init[i, 2]))
-                at = camera_h[:2] - pose_rotation(dtheta)[:2, :2] @ camera_m[:2]  # j's position in i's frame
-                factor = _Between(i, j, np.array([at[0], at[1], dtheta]), self.config.match_sigma_xy_m,
-                                  self.config.match_sigma_theta_rad, robust=True)
-                out.append(PlaceTie(factor, c, member, head,
-                                    (int(self.match_frame[h][hv]), int(self.match_frame[k][mv]))))
+                head = group[0]
+                factor = _node_tie(int(self.head_of[head[0]][head[1]]), int(self.head_of[member[0]][member[1]]),
+                                   self.init, self.config)
+                out.append(PlaceTie(factor, c, member, head))
         return out
 
     def optimise(self, start: np.ndarray, ties: Sequence[PlaceTie], covariances: bool = False

@@ -202,14 +202,15 @@ class UndoneFusion:
 
 @dataclasses.dataclass(frozen=True)
 class FusionEvidence:
-    """What ties a fused node's member to its place's head: the two views (frames, as the graphs number
-    them) the "same place" factor says were taken at one pose — the pair of their shared views that looks
-    most alike — or (−1, −1) where the two share no view and the factor ties the nodes' own poses."""
+    """What ties a fused node's member to its place: the earlier member it shares the most alike view with
+    (``partner``) and the two views (frames, as the graphs number them) the "same place" factor says were taken
+    at one spot; (−1, −1) where it shares no view with any (two nodes of one input) and the factor ties its node
+    to the place's first member's node."""
 
     member: tuple[int, int]  # (input, node id), given order
-    head: tuple[int, int]  # (input, node id) of the place's first member
+    partner: tuple[int, int]  # (input, node id) of the member it is tied to
     member_frame: int
-    head_frame: int
+    partner_frame: int
 
 
 @dataclasses.dataclass(frozen=True)
