@@ -318,8 +318,10 @@ align:
   ransac_iterations: 2000
   # RANSAC inlier distance (m) between a matched node and its transformed counterpart.
   ransac_inlier_m: 1.5
-  # Least RANSAC inliers for a registration to be accepted (otherwise exit 1: no match).
-  registration_min_inliers: 4
+  # Least RANSAC inliers for a registration to be accepted (otherwise exit 1: no match). A wrong registration
+  # corrupts the whole fused map: on rendered part-A pairs the correct ones had 21-179 inliers, while 6-7 of 17
+  # matches (Saarbrücken seq1 sunny + seq2 night, forward) agreed on a transform several metres off.
+  registration_min_inliers: 10
   # Shortest baseline (m) between the two matches of a RANSAC sample (shorter ones fix the rotation badly).
   registration_min_baseline_m: 1.0
   # Seed of the RANSAC sampling (runs are deterministic).

@@ -47,7 +47,7 @@ class AlignConfig:
     registration_min_similarity: float = 0.6
     ransac_iterations: int = 2000
     ransac_inlier_m: float = 1.5
-    registration_min_inliers: int = 4
+    registration_min_inliers: int = 10
     registration_min_baseline_m: float = 1.0
     seed: int = 0
     reroute_distance_m: float = 1.0
