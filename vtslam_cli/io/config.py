@@ -28,6 +28,7 @@ __all__ = [
     "SECTIONS",
     "building_file",
     "bundled_config_dir",
+    "bundled_data_file",
     "load_config",
     "parse_override",
     "read_config_file",
@@ -205,19 +206,25 @@ def load_config(
     return resolved
 
 
-def building_file(name: str) -> Path:
-    """The room-type file of ``label.building``: a path as given, else the bundled ``configs/buildings/<name>.yaml``."""
+def bundled_data_file(name: str, folder: str, key: str, what: str) -> Path:
+    """A data file a config key names: a path as given, else the bundled ``configs/<folder>/<name>.yaml``; one
+    ConfigError line (naming ``key`` and the bundled ones) when it is missing."""
     path = Path(name)
     if path.suffix in {".yaml", ".yml"} or len(path.parts) > 1:
         if not path.is_file():
-            raise ConfigError(f"label.building: room-type file not found: {path}")
+            raise ConfigError(f"{key}: {what} not found: {path}")
         return path
-    bundled = bundled_config_dir() / "buildings" / f"{name}.yaml"
+    bundled = bundled_config_dir() / folder / f"{name}.yaml"
     if not bundled.is_file():
-        known = sorted(p.stem for p in (bundled_config_dir() / "buildings").glob("*.yaml"))
-        raise ConfigError(f"label.building: no room-type file for {name!r} (bundled: {', '.join(known)}; or give a "
-                          "path to a YAML file)")
+        known = sorted(p.stem for p in (bundled_config_dir() / folder).glob("*.yaml"))
+        raise ConfigError(f"{key}: no {what} for {name!r} (bundled: {', '.join(known)}; or give a path to a YAML "
+                          "file)")
     return bundled
+
+
+def building_file(name: str) -> Path:
+    """The room-type file of ``label.building``: a path as given, else the bundled ``configs/buildings/<name>.yaml``."""
+    return bundled_data_file(name, "buildings", "label.building", "room-type file")
 
 
 def _apply_building(resolved: dict[str, dict[str, Any]]) -> None:

@@ -11,26 +11,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from vtslam_cli.core.semantics.config import LanguageVocabulary
-from vtslam_cli.errors import ConfigError
 from vtslam_cli.io.artefacts import file_sha256
-from vtslam_cli.io.config import bundled_config_dir, read_config_file
+from vtslam_cli.io.config import bundled_data_file, read_config_file
 
 __all__ = ["language_file", "read_languages"]
 
 
 def language_file(name: str) -> Path:
     """The file of ``name``: a path as given, else the bundled ``configs/languages/<name>.yaml``."""
-    path = Path(name)
-    if path.suffix in {".yaml", ".yml"} or len(path.parts) > 1:
-        if not path.is_file():
-            raise ConfigError(f"label.languages: vocabulary file not found: {path}")
-        return path
-    bundled = bundled_config_dir() / "languages" / f"{name}.yaml"
-    if not bundled.is_file():
-        known = sorted(p.stem for p in (bundled_config_dir() / "languages").glob("*.yaml"))
-        raise ConfigError(f"label.languages: no vocabulary file for {name!r} (bundled: {', '.join(known)}; "
-                          "or give a path to a YAML file)")
-    return bundled
+    return bundled_data_file(name, "languages", "label.languages", "vocabulary file")
 
 
 def read_languages(names: Sequence[str]) -> tuple[tuple[LanguageVocabulary, ...], dict[str, str]]:
