@@ -270,6 +270,7 @@ class RoomTypeEvaluation:
     confusion: tuple[tuple[str, str, int], ...]
 
     def as_dict(self) -> dict[str, object]:
+        """snake_case keys, plain numbers and the confusions as [true, given, nodes] (for ``--json``)."""
         return {"nodes": self.nodes, "scored": self.scored, "correct": self.correct, "unknown": self.unknown,
                 "uncovered": self.uncovered, "room_type_accuracy": self.accuracy,
                 "confusion": [list(c) for c in self.confusion]}
