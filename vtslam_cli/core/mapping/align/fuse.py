@@ -185,12 +185,16 @@ class _Shared:
     def __init__(self, graphs: Sequence[Graph], matches: dict[tuple[int, int], _PairMatch],
                  match_owner: Sequence[np.ndarray], view_xy: Sequence[np.ndarray], config: AlignConfig) -> None:
         self.counts: dict[tuple[int, int], np.ndarray] = {}
+        self.consistent: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # (pairs (P, 2), cosine (P,))
+        self.match_owner = match_owner
         for (j, k), m in matches.items():
             near = np.linalg.norm(view_xy[j][m.pairs[:, 0]] - view_xy[k][m.pairs[:, 1]], axis=1)
             ok = near <= config.fusion_view_offset_m
             self.counts[(j, k)] = shared_views(m.pairs[ok], m.cosine[ok], match_owner[j], match_owner[k],
                                                graphs[j].num_nodes, graphs[k].num_nodes,
                                                config.appearance_min_similarity)
+            alike = ok & (m.cosine >= config.appearance_min_similarity)
+            self.consistent[(j, k)] = (m.pairs[alike], m.cosine[alike])
 
     def __call__(self, node: tuple[int, int], k: int, rows: np.ndarray) -> np.ndarray:
         """Views node ``node`` (input, row) shares with rows ``rows`` of input ``k``."""
@@ -198,6 +202,20 @@ class _Shared:
         if i == k:
             return np.zeros(len(rows), dtype=np.int64)
         return self.counts[(i, k)][r, rows] if i < k else self.counts[(k, i)][rows, r]
+
+    def best(self, one: tuple[int, int], other: tuple[int, int]) -> tuple[int, int, float] | None:
+        """(one's view, other's view, their cosine): the most alike of the views the two places (input, row)
+        share; None where they share none (two nodes of one input have no matches)."""
+        if one[0] == other[0]:
+            return None
+        (a, ra), (b, rb) = (one, other) if one[0] < other[0] else (other, one)
+        pairs, cosine = self.consistent[(a, b)]
+        mine = (self.match_owner[a][pairs[:, 0]] == ra) & (self.match_owner[b][pairs[:, 1]] == rb)
+        if not mine.any():
+            return None
+        best = int(np.flatnonzero(mine)[np.argmax(cosine[mine])])
+        va, vb = (int(v) for v in pairs[best])
+        return (va, vb, float(cosine[best])) if one[0] < other[0] else (vb, va, float(cosine[best]))
 
 
 def _pair_similarity(matches: dict[tuple[int, int], _PairMatch], shared: _Shared,
@@ -259,7 +277,7 @@ class _Joint:
         self.head_of = [int(self.offsets[k]) + v.head for k, v in enumerate(variables)]
         self.var_of_view = [view_variables(v, match_owner[k], kf_pose[k]) for k, v in enumerate(variables)]
         self.match_frame = match_frame
-        self.tie_xy: list[np.ndarray] | None = None  # view positions the ties check their views at (None: init)
+        self.tie_shared: _Shared | None = None  # the shared views ties are drawn from (None: at the initial poses)
 
     def view_xy(self, opt: np.ndarray) -> list[np.ndarray]:
         """Every input's view positions (M_k, 2) at the joint estimate ``opt``."""
@@ -285,27 +303,6 @@ class _Joint:
                                               self.config)
         self.factors += self.appearance
 
-    def _best_shared_view(self, one: tuple[int, int], other: tuple[int, int],
-                          view_xy: Sequence[np.ndarray]) -> tuple[int, int, float] | None:
-        """(one's view, other's view, their cosine): of the two nodes' mutual view matches alike enough
-        (``appearance_min_similarity``) whose cameras lie within ``fusion_view_offset_m`` at ``view_xy``, the most
-        alike; None where they share none (two nodes of one input have no matches)."""
-        h, k = one[0], other[0]
-        if h == k:
-            return None
-        (a, ra), (b, rb) = (one, other) if h < k else (other, one)
-        m = self.matches[(a, b)]
-        if not len(m.pairs):
-            return None
-        near = np.linalg.norm(view_xy[a][m.pairs[:, 0]] - view_xy[b][m.pairs[:, 1]], axis=1)
-        ok = ((self.match_owner[a][m.pairs[:, 0]] == ra) & (self.match_owner[b][m.pairs[:, 1]] == rb)
-              & (m.cosine >= self.config.appearance_min_similarity) & (near <= self.config.fusion_view_offset_m))
-        if not ok.any():
-            return None
-        best = int(np.flatnonzero(ok)[np.argmax(m.cosine[ok])])
-        va, vb = (int(v) for v in m.pairs[best])
-        return (va, vb, float(m.cosine[best])) if h < k else (vb, va, float(m.cosine[best]))
-
     def _view_tie(self, partner: tuple[int, int], member: tuple[int, int], views: tuple[int, int, float],
                   place: int) -> PlaceTie:
         """The "same place" factor between the variables two shared views stand on, measured so that the two
@@ -325,12 +322,12 @@ class _Joint:
         """One robust "same place" factor per member beyond the first of each fused node, tying it to the earlier
         member it shares the most alike view with (:meth:`_view_tie`; two nodes of one input share none); a
         member that shares no view with any is tied to the first member's node at zero translation."""
-        view_xy = self.tie_xy if self.tie_xy is not None else self.view_xy(self.init)
+        consistent = self.tie_shared if self.tie_shared is not None else self.shared(self.init)
         out = []
         for c, group in enumerate(members):
             for p, member in enumerate(group[1:], start=1):
                 shared = [(views, partner) for partner in group[:p]
-                          if (views := self._best_shared_view(partner, member, view_xy)) is not None]
+                          if (views := consistent.best(partner, member)) is not None]
                 if shared:
                     views, partner = max(shared, key=lambda vp: vp[0][2])
                     out.append(self._view_tie(partner, member, views, c))
@@ -353,8 +350,7 @@ class _Joint:
         opt = self.init
         members: list[list[tuple[int, int]]] = []
         for round_ in range(config.association_rounds):
-            self.tie_xy = self.view_xy(opt)
-            shared = _Shared(self.graphs, self.matches, self.match_owner, self.tie_xy, config)
+            shared = self.tie_shared = self.shared(opt)
             node_xy = [v.node_pose(opt[o[k]:o[k + 1]])[:, :2] for k, v in enumerate(self.variables)]
             members = _associate(self.graphs, _pair_similarity(self.matches, shared, config), node_xy, config)
             opt, _ = self.optimise(self.init if round_ == 0 else opt, self.ties(members))
