@@ -16,7 +16,7 @@ import collections
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,7 +43,11 @@ from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
 from vtslam_cli.models.text import TextEncoder, load_text_encoder
 
-__all__ = ["LabelOutputs", "check_config", "evaluate", "frame_image_paths", "labelled_frames", "run"]
+if TYPE_CHECKING:
+    from vtslam_cli.stages.query import SemanticMap
+
+__all__ = ["LabelOutputs", "check_config", "evaluate", "evaluate_semantic_map", "frame_image_paths",
+           "labelled_frames", "run"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -367,12 +371,17 @@ def run(
 
 
 def evaluate(run_dir: Path) -> RoomTypeEvaluation:
-    """Room-type accuracy of ``RUN/labels.parquet`` against its graph's ground-truth node categories, the truth
-    being the room type (of the building's list the labels were made with) that each category is."""
+    """Room-type accuracy of ``RUN/labels.parquet`` against its graph's ground-truth node categories
+    (:func:`evaluate_semantic_map`)."""
     from vtslam_cli.stages.query import load_semantic_map
 
-    smap = load_semantic_map(run_dir)
+    return evaluate_semantic_map(load_semantic_map(run_dir))
+
+
+def evaluate_semantic_map(smap: SemanticMap) -> RoomTypeEvaluation:
+    """Room-type accuracy of a labelled map, the truth being the room type (of the building's list the labels
+    were made with) that each node's ground-truth category is."""
     if not any(smap.graph.category):
-        raise InputError(f"{run_dir}: the map's nodes carry no ground-truth room categories to evaluate against")
+        raise InputError(f"{smap.run_dir}: the map's nodes carry no ground-truth room categories to evaluate against")
     return evaluate_room_types([lab.room_type for lab in smap.labels], smap.graph.category,
                                [room.names for room in smap.rooms])

@@ -385,7 +385,8 @@ def _evaluate_run(plan: RunPlan, spec: SuiteSpec, run_dir: Path) -> dict[str, An
         results = engine.evaluate(read_queries(spec.queries))
         out["query"] = {lang: {k: v for k, v in dataclasses.asdict(r).items() if k != "curve"}
                         for lang, r in results.items()}
-        out["labels"] = {k: v for k, v in label_stage.evaluate(run_dir).as_dict().items() if k != "confusion"}
+        labels = label_stage.evaluate_semantic_map(engine.map).as_dict()
+        out["labels"] = {k: v for k, v in labels.items() if k != "confusion"}
     return out
 
 

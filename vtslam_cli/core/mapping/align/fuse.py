@@ -308,10 +308,10 @@ class _Joint:
         """The "same place" factor between the variables two shared views stand on, measured so that the two
         cameras stand at one spot (heading difference as initially estimated: a place may be passed either way)."""
         (h, _), (k, _), (hv, mv, _) = partner, member, views
-        i = int(self.offsets[h] + self.var_of_view[h][hv])
-        j = int(self.offsets[k] + self.var_of_view[k][mv])
-        camera_h = relative(self.variables[h].own_pose[self.var_of_view[h][hv]], self.kf_pose[h][hv])
-        camera_m = relative(self.variables[k].own_pose[self.var_of_view[k][mv]], self.kf_pose[k][mv])
+        var_h, var_m = int(self.var_of_view[h][hv]), int(self.var_of_view[k][mv])
+        i, j = int(self.offsets[h]) + var_h, int(self.offsets[k]) + var_m
+        camera_h = relative(self.variables[h].own_pose[var_h], self.kf_pose[h][hv])
+        camera_m = relative(self.variables[k].own_pose[var_m], self.kf_pose[k][mv])
         dtheta = float(wrap_angle(self.init[j, 2] - self.init[i, 2]))
         at = camera_h[:2] - pose_rotation(dtheta)[:2, :2] @ camera_m[:2]  # j's position in i's frame
         factor = _Between(i, j, np.array([at[0], at[1], dtheta]), self.config.match_sigma_xy_m,
