@@ -252,9 +252,10 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     assert scored.loop_closures_unpaired == 0
     # a fused map's own figures: every fusion and every edge judged against both recordings' ground truth
     assert scored.fusion is not None and scored.fusion["recordings"] == 2
-    assert scored.fusion["fusions"] == len(fused) and scored.fusion["edges_without_traversal"] == 0
+    assert scored.fusion["fusions"] == len(fused) and scored.edges_without_traversal == 0
     assert scored.fusion["fusion_precision"] >= 0.9 and scored.fusion["cross_revisits"] > 0
-    assert evaluate_map.evaluate(runs[0]).fusion is None
+    single = evaluate_map.evaluate(runs[0])
+    assert single.fusion is None and single.edges_without_traversal == 0
     # evaluate query counts every room category a recording visited (a lost room is a miss)
     assert set(visited_categories(tmp_path / "ab")) == {c for c in frames.category if c} and frames.category[0]
     assert visited_categories(runs[0]) == ()

@@ -1,4 +1,4 @@
-"""A small hand-made graph (three nodes, a loop) for the readers', writers' and exporters' tests."""
+"""Small hand-made graphs for the readers', writers', exporters' and evaluators' tests."""
 
 from __future__ import annotations
 
@@ -30,4 +30,19 @@ def small_graph() -> Graph:
         descriptor_frame=np.array([0, 1, 5, 9, 10]),
         pose_frame=PoseFrame.ODOMETRY,
         sequence="seq",
+    )
+
+
+def graph_at(gt: np.ndarray, edges: list[tuple[int, int]], segments: list[tuple[int, ...]]) -> Graph:
+    """An aligned map whose K nodes stand at their ground truth ``gt`` (K, 2), with ``edges`` and the segments of
+    each node."""
+    k = len(gt)
+    return Graph(
+        node_id=np.arange(k), pose=np.column_stack([gt, np.zeros(k)]), cov=np.tile(np.eye(3), (k, 1, 1)),
+        keyframes=tuple(() for _ in range(k)), keyframe_images=tuple(() for _ in range(k)),
+        segments=tuple(segments), gt_xy=gt, room=tuple("R-A" for _ in range(k)), category=tuple("R" for _ in range(k)),
+        edge_u=np.array([u for u, _ in edges]), edge_v=np.array([v for _, v in edges]),
+        edge_kind=tuple(EdgeKind.SEQUENTIAL for _ in edges), edge_length_m=np.ones(len(edges)),
+        descriptors=np.zeros((0, 4), np.float32), descriptor_node=np.zeros(0), descriptor_frame=np.zeros(0),
+        pose_frame=PoseFrame.ALIGNED,
     )

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from vtslam_cli.core.evaluation.fusion_eval import fused_map_evaluation
-from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map, frame_recordings
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest
@@ -44,11 +44,12 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
     map_bytes = sum(p.stat().st_size for p in (NODES.path(run_dir), EDGES.path(run_dir),
                                                 NODE_DESCRIPTORS.path(run_dir)))
     camera = _camera(run_dir, frames_manifest)
+    offsets = read_graph_manifest(run_dir).extra.get("frame_offsets")
     result = evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
                           frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
                           frame_revisits=_simulated_revisits(frames_manifest, frames),
-                          camera=camera, odometry=_odometry(frames_manifest))
-    offsets = read_graph_manifest(run_dir).extra.get("frame_offsets")
+                          camera=camera, odometry=_odometry(frames_manifest),
+                          recording=frame_recordings(offsets, trajectory.frame))
     fusion = fused_map_evaluation(offsets, graph, decisions, trajectory, segments.start, segments.end, frames.room,
                                   camera)
     return dataclasses.replace(result, fusion=fusion.as_dict()) if fusion is not None else result

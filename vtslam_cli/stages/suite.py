@@ -85,8 +85,9 @@ _DONE = ".suite-done.json"
 #: a suite run's figures, saved in its run folder (what ``vtslam report`` shows of a run made by a suite)
 EVALUATION_FILE = "evaluation.json"
 _FORMAT = 1  # of suite.json and the completion markers; a change invalidates both
-#: what a run's evaluation measures (2: room-type accuracy); a change re-evaluates completed runs, renders kept
-_EVALUATION = 2
+#: what a run's evaluation measures (2: room-type accuracy; 3: edges with no traversal behind them, in every
+#: map); a change re-evaluates completed runs, renders kept
+_EVALUATION = 3
 
 #: the figures ``suite.md`` shows (every figure is in ``suite.json``)
 HEADLINE = (
@@ -94,8 +95,8 @@ HEADLINE = (
     "map.nodes", "map.rooms_covered", "map.nodes_per_room_instance", "map.node_purity", "map.doorway_coverage",
     "map.loop_closures", "map.lc_precision", "map.lc_recall", "map.lc_recall_camera", "map.false_merge_rate",
     "map.ate_raw_m", "map.ate_opt_m", "map.nodes_in_own_room", "map.edges_through_walls",
-    "map.edge_paths_through_walls", "query.all.recall_at_1", "query.all.accepted_precision",
-    "labels.room_type_accuracy",
+    "map.edge_paths_through_walls", "map.edges_without_traversal", "query.all.recall_at_1",
+    "query.all.accepted_precision", "labels.room_type_accuracy",
 )
 
 

@@ -11,27 +11,23 @@ adds what only a fusion has:
 - **Fusion recall**: the cross-recording revisits — segment pairs of two recordings with a frame pair in one
   room instance within ``radius_m``, for a forward camera also facing the same way (within 45°: only then
   do they share a view) — whose segments ended up in one fused node.
-- **Edges without a traversal behind them**: an edge (a, b) is driven when some recording went from a to b
-  directly (consecutive nodes along its frames; frames without a node skipped), or went from a to another
-  place passing within ``radius_m`` of b's ground-truth position (b lies on the way: a re-routed edge), or
-  the same from b. Any other edge links places that no recording drove between.
+
+Edges with no traversal behind them are a figure of every map (:func:`.graph_eval.undriven_edges`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from vtslam_cli.core.evaluation.graph_eval import segment_revisits
+from vtslam_cli.core.evaluation.graph_eval import frame_recordings, segment_revisits
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["FUSION_REASON", "GUARD_REASON", "FusionEvaluation", "evaluate_fusion", "fused_map_evaluation",
-           "undriven_edges"]
+__all__ = ["FUSION_REASON", "GUARD_REASON", "FusionEvaluation", "evaluate_fusion", "fused_map_evaluation"]
 
 #: Reason prefixes of the decisions alignment writes for its fusions and for those its guard undid.
 FUSION_REASON = "align: "
@@ -49,66 +45,10 @@ class FusionEvaluation:
     cross_revisits: int  # cross-recording revisiting segment pairs (same-facing for a forward camera)
     cross_revisits_fused: int
     fusion_recall: float | None
-    edges_without_traversal: int
     undone_fusions: int  # decisions of the guard (rejected)
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
-
-
-def _runs(node: np.ndarray) -> list[tuple[int, int, int]]:
-    """Runs (node, first frame, last frame) of equal labels along ``node`` (N,), frames labelled −1 skipped."""
-    runs: list[tuple[int, int, int]] = []
-    for f, n in enumerate(node.tolist()):
-        if n < 0:
-            continue
-        if runs and runs[-1][0] == n:
-            runs[-1] = (n, runs[-1][1], f)
-        else:
-            runs.append((n, f, f))
-    return runs
-
-
-def undriven_edges(graph: Graph, frame_node: np.ndarray, gt_xy: np.ndarray, recording: np.ndarray,
-                   radius_m: float = 1.5) -> list[int]:
-    """Rows of the edges no recording drove between (see the module docstring).
-
-    ``frame_node`` (N,) is each frame's fused node id (−1: none), ``gt_xy`` (N, 2) its ground-truth position,
-    ``recording`` (N,) which recording it belongs to (frames of one recording in time order).
-    """
-    frame_node, recording = np.asarray(frame_node, np.int64), np.asarray(recording, np.int64)
-    gt_xy = np.asarray(gt_xy, float)
-    if frame_node.shape != recording.shape or gt_xy.shape != (len(frame_node), 2):
-        raise ShapeError(f"frame_node, recording (N,) and gt_xy (N, 2) disagree: {frame_node.shape}, "
-                         f"{recording.shape}, {gt_xy.shape}")
-    direct: set[tuple[int, int]] = set()
-    leaving: dict[int, list[np.ndarray]] = {}  # node → frame ranges of passages out of it (both runs)
-    for r in np.unique(recording):
-        frames = np.flatnonzero(recording == r)
-        runs = _runs(frame_node[frames])
-        for (a, a0, _), (c, _, c1) in itertools.pairwise(runs):
-            direct.add((min(a, c), max(a, c)))
-            span = frames[a0: c1 + 1]
-            leaving.setdefault(a, []).append(span)
-            leaving.setdefault(c, []).append(span)
-    rows = {int(n): i for i, n in enumerate(graph.node_id)}
-
-    def passes(a: int, b: int) -> bool:
-        target = graph.gt_xy[rows[b]]
-        if not np.isfinite(target).all():
-            return False
-        for span in leaving.get(a, []):
-            pts = gt_xy[span]
-            pts = pts[np.isfinite(pts).all(axis=1)]
-            if len(pts) and float(np.min(np.linalg.norm(pts - target[None], axis=1))) <= radius_m:
-                return True
-        return False
-
-    out = []
-    for e, (u, v) in enumerate(zip(graph.edge_u.tolist(), graph.edge_v.tolist(), strict=True)):
-        if (min(u, v), max(u, v)) not in direct and not passes(u, v) and not passes(v, u):
-            out.append(e)
-    return out
 
 
 def _fusion_truth(decisions: Sequence[Decision], gt_xy: np.ndarray, room: Sequence[str | None],
@@ -128,7 +68,7 @@ def _fusion_truth(decisions: Sequence[Decision], gt_xy: np.ndarray, room: Sequen
 def evaluate_fusion(graph: Graph, decisions: Sequence[Decision], trajectory: Trajectory,
                     frame_segment: np.ndarray, room: Sequence[str | None], recording: np.ndarray, *,
                     camera: str = "forward", radius_m: float = 1.5) -> FusionEvaluation:
-    """Score a fused map's fusions and edges (see the module docstring).
+    """Score a fused map's fusions (see the module docstring).
 
     ``trajectory`` and ``room`` (N,) cover every recording's frames in the fused numbering,
     ``frame_segment`` (N,) is each frame's segment (−1: none), ``recording`` (N,) its recording.
@@ -148,12 +88,11 @@ def evaluate_fusion(graph: Graph, decisions: Sequence[Decision], trajectory: Tra
     node_of = {s: int(node) for node, segs in zip(graph.node_id.tolist(), graph.segments, strict=True) for s in segs}
     cross = [(s, t) for s, t in pairs if seg_recording.get(s) != seg_recording.get(t)]
     fused = sum(1 for s, t in cross if s in node_of and node_of.get(s) == node_of.get(t))
-    undriven = undriven_edges(graph, trajectory.node, gt_xy, recording, radius_m)
     undone = sum(1 for d in decisions if not d.accepted and d.reason.startswith(GUARD_REASON))
     return FusionEvaluation(
         recordings=len(np.unique(recording)), fusions=fusions, fusion_true=true,
         fusion_precision=true / fusions if fusions else None, cross_revisits=len(cross), cross_revisits_fused=fused,
-        fusion_recall=fused / len(cross) if cross else None, edges_without_traversal=len(undriven),
+        fusion_recall=fused / len(cross) if cross else None,
         undone_fusions=undone,
     )
 
@@ -170,5 +109,5 @@ def fused_map_evaluation(frame_offsets: Sequence[int] | None, graph: Graph, deci
     frame_segment = np.full(n, -1, dtype=np.int64)
     for s, (a, b) in enumerate(zip(np.asarray(seg_start).tolist(), np.asarray(seg_end).tolist(), strict=True)):
         frame_segment[a: b + 1] = s
-    recording = np.searchsorted(np.asarray(offsets, np.int64), trajectory.frame, side="right") - 1
+    recording = frame_recordings(offsets, trajectory.frame)
     return evaluate_fusion(graph, decisions, trajectory, frame_segment, room, recording, camera=camera)

@@ -44,13 +44,14 @@ def map_result(scores: MapEvaluation, run: str) -> Result:
         ("edges through walls: straight / driven paths",
          f"{fmt(s.edges_through_walls)} / {fmt(s.edge_paths_through_walls)} "
          f"({s.edges_with_path} of {s.edges} with a path)"),
+        ("edges with no traversal behind them", "—" if s.edges_without_traversal is None
+         else str(s.edges_without_traversal)),
         ("odometry", s.odometry or "—"),
         ("map size", f"{s.map_bytes / 1024:.1f} KiB"),
     )
-    if s.fusion:  # a fused map (vtslam align): its fusions and edges
+    if s.fusion:  # a fused map (vtslam align): its fusions
         f = s.fusion
         rows += (("fusion precision / recall", f"{fmt(f['fusion_precision'])} ({f['fusion_true']} of {f['fusions']}) "
-                  f"/ {fmt(f['fusion_recall'])} ({f['cross_revisits_fused']} of {f['cross_revisits']})"),
-                 ("edges with no traversal behind them", str(f["edges_without_traversal"])))
+                  f"/ {fmt(f['fusion_recall'])} ({f['cross_revisits_fused']} of {f['cross_revisits']})"),)
     title = f"evaluate map {run} ({s.pose_frame} poses)"
     return Result(s.as_dict(), (Section(title, ("measure", "value"), rows, right=("value",)),))

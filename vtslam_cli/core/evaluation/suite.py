@@ -43,7 +43,7 @@ _HIGHER = frozenset({
 _LOWER = frozenset({
     "over_segmentation", "false_merge_rate", "ate_raw_m", "ate_opt_m", "edges_through_walls", "map_bytes",
     "false_accept_rate", "lc_pair_gt_distance_median_m", "lc_pair_gt_distance_max_m", "nodes_per_room_instance",
-    "edge_paths_through_walls",
+    "edge_paths_through_walls", "edges_without_traversal",
 })
 
 
