@@ -243,6 +243,11 @@ class TestLoopHeading:
         assert stage.recording_odometry_noise(real, GraphConfig()) is OdometryNoise.REALISTIC  # a real robot's
         said = GraphConfig(view_odometry_noise=OdometryNoise.DOUBLE)
         assert stage.recording_odometry_noise(simulated, said) is OdometryNoise.DOUBLE
+        # what the frames stage recorded of the run's own odometry comes first (a cached render is redrawn)
+        redrawn = dataclasses.replace(simulated, extra={**simulated.extra, "odometry": {"noise": "2x", "seed": 18}})
+        assert stage.simulated_odometry_noise(redrawn) is OdometryNoise.DOUBLE
+        assert stage.simulated_odometry_noise(simulated) is OdometryNoise.PROTOCOL
+        assert stage.simulated_odometry_noise(real) is None
 
     def test_image_compass_reads_the_turn_between_two_panoramas(self, tmp_path: Path) -> None:
         import cv2

@@ -182,9 +182,18 @@ def recording_odometry_noise(frames_manifest: Manifest, conf: GraphConfig) -> Od
     """The noise level of a recording's odometry: ``conf``'s, else the simulator's, else a real robot's."""
     if conf.view_odometry_noise is not None:
         return conf.view_odometry_noise
-    sim = simulated_config(frames_manifest)
-    level = None if sim is None else sim.get("odometry_noise")
-    return OdometryNoise(level) if level in {n.value for n in OdometryNoise} else OdometryNoise.REALISTIC
+    return simulated_odometry_noise(frames_manifest) or OdometryNoise.REALISTIC
+
+
+def simulated_odometry_noise(frames_manifest: Manifest) -> OdometryNoise | None:
+    """The noise level ``vtslam simulate`` gave a recording's odometry, as the frames stage recorded it (else as
+    the simulator's configuration says now); None for a recording it did not make."""
+    recorded = frames_manifest.extra.get("odometry")
+    level = recorded.get("noise") if isinstance(recorded, dict) else None
+    if level is None:
+        sim = simulated_config(frames_manifest)
+        level = None if sim is None else sim.get("odometry_noise")
+    return OdometryNoise(level) if level in {n.value for n in OdometryNoise} else None
 
 
 def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
@@ -270,6 +279,8 @@ def run(
     if camera is not None:  # the camera the offsets were measured with, wherever it came from, and the odometry
         conf = dataclasses.replace(conf, camera_hfov_deg=camera.hfov_deg, camera_height_m=camera.height_m,
                                    view_odometry_noise=recording_odometry_noise(frames_manifest, conf))
+    else:  # a views key, left out of this build's manifest: it must not act unrecorded
+        conf = dataclasses.replace(conf, view_odometry_noise=None)
     conf = dataclasses.replace(conf, evidence=conf.evidence.resolved(heading in (LoopHeading.PANORAMA,
                                                                                  LoopHeading.VIEWS)))
     config = manifest_config(conf, pose_frame, heading)
@@ -293,7 +304,7 @@ def run(
             poses=poses, pose_frame=pose_frame, descriptors=descriptors, seg_start=segments.start,
             seg_end=segments.end, seg_representative=segments.representative, seg_keyframes=segments.keyframes,
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
-            sequence=frames.sequence,
+            sequence=frames.sequence, odometry_noise=simulated_odometry_noise(frames_manifest),
             compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
             view_pose=None if camera is None else image_view_pose(frames.image_path, camera, conf.min_view_inliers),
         )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
-from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
+from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, traversal_paths
 from vtslam_cli.errors import ShapeError
 
 
@@ -42,6 +42,42 @@ def test_a_passing_close_edge_runs_through_where_the_robot_passed() -> None:
     kept, paths = traversal_paths(edges, np.arange(3), rep, frame_node, rep[frame_node], opt, opt[rep], 0.3)
     assert (0, 2) in kept
     assert np.abs(paths[(0, 2)][:, 1]).max() <= 3.1  # along the driven frames, not off the run
+
+
+def drift_growing_with_frames(variance_per_frame_m2: float):
+    """A drift model: each frame between two adds ``variance_per_frame_m2`` to their relative position's variance."""
+    def drift_covs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        cov = np.zeros((len(a), 3, 3))
+        cov[:, 0, 0] = cov[:, 1, 1] = variance_per_frame_m2 * (np.asarray(b) - np.asarray(a))
+        return cov
+    return drift_covs
+
+
+def test_a_passing_close_edge_stands_only_where_the_two_frames_are_known_together() -> None:
+    """Node 2's last frames (55–59) come back near node 0's (frames 0–19). By odometry alone, 40 frames of drift
+    lie between: σ 0.63 m at 0.01 m² a frame, too uncertain for 0.5 m; a loop tying frames 18 and 57 makes them
+    known to 0.2 m, and the edge stands again."""
+    opt, frame_node, rep = l_shaped_run()
+    edges = {(0, 1): EdgeKind.SEQUENTIAL, (1, 2): EdgeKind.SEQUENTIAL, (0, 2): EdgeKind.LOOP}
+    opt = opt.copy()
+    opt[55:, :2] = [[2.0 - 0.1 * i, 0.2] for i in range(5)]
+    drift = drift_growing_with_frames(0.01)
+    args = (edges, np.arange(3), rep, frame_node, rep[frame_node], opt, opt[rep], 0.3)
+    unknown = traversal_paths(*args, LinkCertainty(drift, np.zeros((0, 2), np.int64), 0.01), 0.5)[0]
+    assert (0, 2) not in unknown and {(0, 1), (1, 2)} <= set(unknown)  # the passages stand whatever the drift
+    tied = traversal_paths(*args, LinkCertainty(drift, np.array([[57, 18]]), 0.01), 0.5)[0]
+    assert (0, 2) in tied
+
+
+def test_link_certainty_takes_the_surest_chain_through_the_loops() -> None:
+    drift = drift_growing_with_frames(0.01)
+    alone = LinkCertainty(drift, np.zeros((0, 2), np.int64), 0.04)
+    assert alone.sigma_m(5, 95) == pytest.approx([np.sqrt(0.9)])
+    looped = LinkCertainty(drift, np.array([[90, 10]]), 0.04)  # frame 90 revisits where frame 10 was
+    np.testing.assert_allclose(looped.sigma_m(np.array([5, 95, 40]), np.array([95, 5, 45])),
+                               np.sqrt([0.05 + 0.04 + 0.05, 0.05 + 0.04 + 0.05, 0.05]))  # close in time: the drift
+    chained = LinkCertainty(drift, np.array([[90, 10], [190, 100]]), 0.04)  # 5 → 10 ~ 90 → 100 ~ 190 → 195
+    assert chained.sigma_m(5, 195) == pytest.approx([np.sqrt(0.05 + 0.04 + 0.1 + 0.04 + 0.05)])
 
 
 def graph_with_paths() -> Graph:

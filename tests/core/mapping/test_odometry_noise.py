@@ -77,6 +77,12 @@ class TestWheelDrift:
             white_only.relative_covariance(0, 399)[:2, :2])
         np.testing.assert_allclose(full.relative_covariance(7, 7), np.zeros((3, 3)), atol=1e-12)
 
+    def test_many_pairs_at_once_are_the_pairs_one_by_one(self) -> None:
+        drift = WheelDrift(_tour(), REALISTIC)
+        start, stop = np.array([0, 20, 7, 150]), np.array([399, 380, 7, 151])
+        np.testing.assert_allclose(drift.relative_covariances(start, stop),
+                                   [drift.relative_covariance(a, b) for a, b in zip(start, stop, strict=True)])
+
     def test_exact_odometry_does_not_drift(self) -> None:
         np.testing.assert_array_equal(WheelDrift(_tour(), REALISTIC.scaled(0.0)).relative_covariance(0, 399),
                                       np.zeros((3, 3)))

@@ -113,14 +113,23 @@ class WheelDrift:
 
     def relative_covariance(self, start: int, stop: int) -> np.ndarray:
         """Covariance (3, 3) of ``poses[start]⁻¹ ⊕ poses[stop]`` in the frame of ``poses[start]`` (start ≤ stop)."""
-        cov = self.white_covariance(start, stop)
-        weight = self._weight[stop] - self._weight[start]  # (2,) base, curvature
-        arm = weight[:, None] * self.poses[stop, :2] - (self._moment[stop] - self._moment[start])  # Σ w·(p_stop − p_i)
+        if not 0 <= start <= stop < len(self.poses):
+            raise ShapeError(f"need 0 <= start <= stop < {len(self.poses)}, got {start}, {stop}")
+        return self.relative_covariances(np.array([start]), np.array([stop]))[0]
+
+    def relative_covariances(self, start: np.ndarray, stop: np.ndarray) -> np.ndarray:
+        """:meth:`relative_covariance` of many pairs at once: (Q, 3, 3) for ``start`` ≤ ``stop`` (Q,)."""
+        cov = self._white.relative_covariance(start, stop)  # checks the pairs
+        start, stop = np.atleast_1d(np.asarray(start, np.int64)), np.atleast_1d(np.asarray(stop, np.int64))
+        weight = self._weight[stop] - self._weight[start]  # (Q, 2) base, curvature
+        # Σ w·(p_stop − p_i): (Q, 2 weights, 2 coordinates)
+        arm = weight[:, :, None] * self.poses[stop, None, :2] - (self._moment[stop] - self._moment[start])
         c, s = np.cos(self.poses[start, 2]), np.sin(self.poses[start, 2])
-        to_start = np.array([[c, s], [-s, c]])
-        jac = np.zeros((3, 3))  # ∂(relative pose)/∂(scale, base, curvature)
-        jac[:2, 0] = relative(self.poses[start], self.poses[stop])[:2]
-        jac[:2, 1:] = to_start @ np.stack([-arm[:, 1], arm[:, 0]])  # perpendicular of each moment arm, as columns
-        jac[2, 1:] = weight
+        to_start = np.stack([np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)], axis=1)  # (Q, 2, 2)
+        perpendicular = np.stack([-arm[:, :, 1], arm[:, :, 0]], axis=-1)  # (Q, 2 weights, 2)
+        jac = np.zeros((len(start), 3, 3))  # ∂(relative pose)/∂(scale, base, curvature)
+        jac[:, :2, 0] = relative(self.poses[start], self.poses[stop])[:, :2]
+        jac[:, :2, 1:] = np.einsum("qij,qkj->qik", to_start, perpendicular)
+        jac[:, 2, 1:] = weight
         spread = np.array([self.noise.scale_sd, self.noise.base_sd, self.noise.curvature_sd_rad_m])
-        return cov + (jac * spread**2) @ jac.T
+        return cov + np.einsum("qij,j,qkj->qik", jac, spread**2, jac)

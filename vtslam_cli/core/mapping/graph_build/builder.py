@@ -14,7 +14,7 @@ import numpy as np
 from vtslam_cli.core.geometry import pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
-from vtslam_cli.core.mapping.graph_build.edge_paths import traversal_paths
+from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, traversal_paths
 from vtslam_cli.core.mapping.graph_build.pair_measurement import PairMeasurement
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
@@ -484,6 +484,15 @@ class _Builder(PairMeasurement):
             self.add_edge(here, node, EdgeKind.PROXIMITY)
 
     # -- the result -------------------------------------------------------------------------------
+    def link_certainty(self) -> tuple[LinkCertainty | None, float]:
+        """What an edge resting on an approach needs (:func:`traversal_paths`): how well two frames are known
+        relative to each other, through the odometry and the loops closed, and the largest σ allowed."""
+        limit = self.conf.link_max_sigma_m
+        if limit is None or self.gt_mode:
+            return None, math.inf
+        loops = np.array([(new, old) for new, old, _ in self.closures], dtype=np.int64).reshape(-1, 2)
+        return LinkCertainty(self.drift_covs, loops, self.conf.loop_sigma_m**2), limit
+
     def finish(self) -> BuildResult:
         inp = self.inp
         raw_seg = self.raw[self.rep].copy()
@@ -511,7 +520,8 @@ class _Builder(PairMeasurement):
         opt = _hang_frames(self.raw, self.rep, self.var_pose[: self.n_vars])
         frame_rep = np.where(frame_seg >= 0, self.rep[np.maximum(frame_seg, 0)], -1)
         edges, paths = traversal_paths(self.edges, self.var_node[: self.n_vars], self.rep[: self.n_vars],
-                                       frame_node, frame_rep, opt, pose, self.conf.passing_close_m)
+                                       frame_node, frame_rep, opt, pose, self.conf.passing_close_m,
+                                       *self.link_certainty())
         edge_keys = sorted(edges, key=lambda e: (e[1], e[0]))
         eu = np.array([e[0] for e in edge_keys], dtype=np.int64)
         ev = np.array([e[1] for e in edge_keys], dtype=np.int64)

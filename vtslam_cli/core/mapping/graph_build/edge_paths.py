@@ -1,9 +1,15 @@
 """Edge paths: the path the robot drove between two places, from the optimised per-frame poses.
 
-An edge the traversal does not support is dropped; see :func:`traversal_paths`.
+An edge the traversal does not support is dropped; see :func:`traversal_paths`. Where the support is the robot
+coming near the other place rather than driving straight there, the two frames of that approach must be known
+relative to each other (:class:`LinkCertainty`): in a map that drifted, two frames can lie together in the
+estimate and metres apart in the building.
 """
 
 from __future__ import annotations
+
+import math
+from collections.abc import Callable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -11,6 +17,62 @@ from scipy.spatial import cKDTree
 from vtslam_cli.core.mapping.graph import EdgeKind
 
 _PATH_SPACING_M = 0.1
+
+#: drift_covs(a, b): covariances (Q, 3, 3) of the raw odometry's relative pose between frames a ≤ b (Q,)
+DriftCovariances = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _largest_variance(cov: np.ndarray) -> np.ndarray:
+    """The larger eigenvalue (Q,) of each position block of ``cov`` (Q, 3, 3): the variance along the worst
+    direction."""
+    a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+    return 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)
+
+
+class LinkCertainty:
+    """How well the odometry and the loops it closed know where two frames lie relative to each other.
+
+    The variance of the two frames' relative position (along its worst direction) is the odometry's drift
+    between them (``drift_covs``), or, where loops closed in between, the least sum along a chain of drifts
+    and loop ties (each tie ``loop_variance_m2``, the loop factors' own σ²): a loop makes two frames far
+    apart in time as well known as the frames it tied. Variances add along a chain, an approximation that
+    leaves out how one link's heading error swings the next.
+
+    Args:
+        drift_covs: the odometry's relative covariance between frames (see :data:`DriftCovariances`).
+        loops: (L, 2) the frame pairs the accepted loop closures tied.
+        loop_variance_m2: the variance (m²) of one tie.
+    """
+
+    def __init__(self, drift_covs: DriftCovariances, loops: np.ndarray, loop_variance_m2: float) -> None:
+        self.drift_covs = drift_covs
+        self.ends = np.asarray(loops, dtype=np.int64).reshape(-1)  # (2L,) loop ends, pair i at 2i and 2i + 1
+        m = len(self.ends)
+        chain = self._variance(np.repeat(self.ends, m), np.tile(self.ends, m)).reshape(m, m)
+        tie = np.arange(0, m, 2)
+        chain[tie, tie + 1] = chain[tie + 1, tie] = np.minimum(chain[tie, tie + 1], loop_variance_m2)
+        for k in range(m):  # the least-variance chain between every two loop ends (Floyd–Warshall)
+            chain = np.minimum(chain, chain[:, k, None] + chain[None, k, :])
+        self.chain = chain
+
+    def _variance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        if not len(a):
+            return np.zeros(0)
+        return _largest_variance(self.drift_covs(np.minimum(a, b), np.maximum(a, b)))
+
+    def sigma_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """σ (m) of the position of each frame ``b`` (Q,) relative to frame ``a`` (Q,), along its worst direction."""
+        a, b = np.atleast_1d(np.asarray(a, np.int64)), np.atleast_1d(np.asarray(b, np.int64))
+        least = self._variance(a, b)
+        m = len(self.ends)
+        if m and len(a):
+            to_a = self._variance(np.repeat(a, m), np.tile(self.ends, len(a))).reshape(len(a), m)
+            to_b = self._variance(np.repeat(b, m), np.tile(self.ends, len(b))).reshape(len(b), m)
+            through = np.full((len(a), m), np.inf)  # least variance from a to each loop end
+            for k in range(m):
+                through = np.minimum(through, to_a[:, k, None] + self.chain[None, k, :])
+            least = np.minimum(least, np.min(through + to_b, axis=1))
+        return np.sqrt(least)
 
 
 def _thin(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
@@ -23,15 +85,17 @@ def _thin(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
     return path[keep]
 
 
-def _densify(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
-    """``path`` (P, 2) with points added so that consecutive ones lie at most ``spacing_m`` apart."""
+def _densify(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> tuple[np.ndarray, np.ndarray]:
+    """``path`` (P, 2) with points added so that consecutive ones lie at most ``spacing_m`` apart, and for each
+    point the index of the nearer of the two ``path`` points it lies between."""
     if len(path) < 2:
-        return path
+        return path, np.arange(len(path))
     step = np.linalg.norm(np.diff(path, axis=0), axis=1)
     count = np.maximum(1, np.ceil(step / spacing_m).astype(np.int64))
     seg = np.repeat(np.arange(len(step)), count)
     frac = (np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)) / np.repeat(count, count)
-    return np.vstack([path[seg] + frac[:, None] * (path[seg + 1] - path[seg]), path[-1:]])
+    points = np.vstack([path[seg] + frac[:, None] * (path[seg + 1] - path[seg]), path[-1:]])
+    return points, np.concatenate([seg + (frac > 0.5), [len(path) - 1]])
 
 
 def _passages(var_node: np.ndarray, rep: np.ndarray) -> dict[tuple[int, int], tuple[int, int]]:
@@ -59,8 +123,9 @@ class _Traversal:
     """The optimised frame positions grouped by node, to find where the robot came close to a node."""
 
     def __init__(self, xy: np.ndarray, frame_node: np.ndarray, frame_rep: np.ndarray, k: int,
-                 passages: dict[tuple[int, int], tuple[int, int]], hop_m: float) -> None:
-        self.xy, self.frame_rep, self.hop_m = xy, frame_rep, hop_m
+                 passages: dict[tuple[int, int], tuple[int, int]], hop_m: float,
+                 trusted: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> None:
+        self.xy, self.frame_rep, self.hop_m, self.trusted = xy, frame_rep, hop_m, trusted
         self.order = np.argsort(frame_node, kind="stable")
         self.bounds = np.searchsorted(frame_node[self.order], np.arange(k + 1))
         self.trees: dict[int, tuple[cKDTree, np.ndarray] | None] = {}
@@ -86,7 +151,12 @@ class _Traversal:
         return self.along(g, int(self.frame_rep[g]))
 
     def approach(self, side: int, other: int) -> tuple[float, np.ndarray] | None:
-        """Closest way from ``side`` to ``other``'s frames: (hop length, path side → other), None beyond hop_m."""
+        """Closest trusted way from ``side`` to ``other``'s frames: (hop length, path side → other), None
+        beyond hop_m or where no hop is trusted.
+
+        A hop leaves from one of ``side``'s own frames or from a point along a passage out of it, to the closest
+        of ``other``'s frames; between frames f and g it stands only where ``trusted(f, g)``.
+        """
         target = self.tree_of(other)
         if target is None:
             return None
@@ -95,17 +165,29 @@ class _Traversal:
         own = self.frames_of(side)
         if len(own):  # among its own frames
             dist, idx = tree.query(self.xy[own], distance_upper_bound=self.hop_m)
-            i = int(np.argmin(dist))
-            if np.isfinite(dist[i]):
+            i = self._closest_trusted(dist, own, frames, idx)
+            if i is not None:
                 f, g = int(own[i]), int(frames[idx[i]])
                 best = (float(dist[i]), np.vstack([self.along(int(self.frame_rep[f]), f), self._to_rep(g)]))
         for walk in self.leaving.get(side, []):  # along a passage out of it
-            points = _densify(self.xy[walk])
+            points, origin = _densify(self.xy[walk])
             dist, idx = tree.query(points, distance_upper_bound=self.hop_m)
-            i = int(np.argmin(dist))
-            if np.isfinite(dist[i]) and (best is None or dist[i] < best[0]):
+            if best is not None:
+                dist = np.where(dist < best[0], dist, np.inf)
+            i = self._closest_trusted(dist, walk[origin], frames, idx)
+            if i is not None:
                 best = (float(dist[i]), np.vstack([points[: i + 1], self._to_rep(int(frames[idx[i]]))]))
         return best
+
+    def _closest_trusted(self, dist: np.ndarray, start: np.ndarray, frames: np.ndarray, idx: np.ndarray
+                         ) -> int | None:
+        """The hop of least finite ``dist`` whose frames (``start[i]``, ``frames[idx[i]]``) are trusted."""
+        near = np.flatnonzero(np.isfinite(dist))
+        if not len(near):
+            return None
+        near = near[np.argsort(dist[near], kind="stable")]
+        trusted = self.trusted(start[near], frames[idx[near]])
+        return int(near[np.argmax(trusted)]) if trusted.any() else None
 
     def path(self, u: int, v: int) -> np.ndarray | None:
         """The middle of edge (u, v)'s path (u's side first) by the closer approach either way; None if neither."""
@@ -141,7 +223,8 @@ def _reconnect(kept: dict[tuple[int, int], EdgeKind], passages: dict[tuple[int, 
 
 def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray, rep: np.ndarray,
                     frame_node: np.ndarray, frame_rep: np.ndarray, opt: np.ndarray, node_pose: np.ndarray,
-                    hop_m: float) -> tuple[dict[tuple[int, int], EdgeKind], dict[tuple[int, int], np.ndarray]]:
+                    hop_m: float, certainty: LinkCertainty | None = None, max_sigma_m: float = math.inf
+                    ) -> tuple[dict[tuple[int, int], EdgeKind], dict[tuple[int, int], np.ndarray]]:
     """The edges a traversal supports, each with the path the robot drove between its nodes.
 
     A *passage* is the robot going from one node straight to another (consecutive segments; its path
@@ -150,12 +233,17 @@ def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray
     robot coming within ``hop_m`` of v's frames on its way out of u (or of u's frames leaving v): along
     a passage out of the one node, or among its own frames (each frame's path starting from its
     segment's representative ``frame_rep``), to the closest point, across, and along the other node's
-    frames to their representative. Unsupported edges are dropped; where that leaves two consecutive
-    places unconnected, the passage between them becomes a sequential edge again. Paths run from node
-    u's pose to node v's.
+    frames to their representative. Such a hop, between frames f and g, stands only where ``certainty``
+    knows g relative to f to σ ≤ ``max_sigma_m`` (every hop stands without one). Unsupported edges are
+    dropped; where that leaves two consecutive places unconnected, the passage between them becomes a
+    sequential edge again. Paths run from node u's pose to node v's.
     """
     passages = _passages(var_node, rep)
-    walk = _Traversal(opt[:, :2], frame_node, frame_rep, len(node_pose), passages, hop_m)
+
+    def trusted(f: np.ndarray, g: np.ndarray) -> np.ndarray:
+        return np.ones(len(f), bool) if certainty is None else certainty.sigma_m(f, g) <= max_sigma_m
+
+    walk = _Traversal(opt[:, :2], frame_node, frame_rep, len(node_pose), passages, hop_m, trusted)
 
     def framed(u: int, v: int, middle: np.ndarray) -> np.ndarray:
         return _thin(np.vstack([node_pose[u, :2], middle, node_pose[v, :2]]))

@@ -92,11 +92,23 @@ class MapState:
 
     def drift_cov(self, a: int, b: int) -> np.ndarray:
         """Covariance of the raw odometry's relative motion from frame a to frame b (a ≤ b, frame of a) under
-        the odometry's own noise (``view_odometry_noise``): a wheel robot's drift, systematic part included,
+        the odometry's own noise (:attr:`odometry_noise`): a wheel robot's drift, systematic part included,
         or the motion model's α where the odometry is the protocol's."""
-        if self.wheel_drift is None:
-            return self.rel_cov(a, b)
-        return self.wheel_drift.relative_covariance(a, b)
+        return self.drift_covs(np.array([a]), np.array([b]))[0]
+
+    def drift_covs(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """:meth:`drift_cov` of many frame pairs at once: (Q, 3, 3) for ``a`` ≤ ``b`` (Q,)."""
+        if self.wheel_drift is not None:
+            return self.wheel_drift.relative_covariances(a, b)
+        if self.dr is None:
+            c = self.conf
+            return np.tile(np.diag([c.gt_sigma_m**2, c.gt_sigma_m**2, c.gt_sigma_rad**2]), (np.size(a), 1, 1))
+        return self.dr.relative_covariance(a, b)
+
+    @property
+    def odometry_noise(self) -> OdometryNoise:
+        """The noise level of the odometry: ``view_odometry_noise``, else the recording's, else a real robot's."""
+        return self.conf.view_odometry_noise or self.inp.odometry_noise or OdometryNoise.REALISTIC
 
     def white_drift_cov(self, a: int, b: int) -> np.ndarray:
         """The part of :meth:`drift_cov` that white noise makes, which no calibration of the wheels removes
@@ -108,7 +120,7 @@ class MapState:
     @functools.cached_property
     def wheel_drift(self) -> WheelDrift | None:
         """The wheel model of the odometry's noise level; None where the motion model's α is that model."""
-        level = self.conf.view_odometry_noise or OdometryNoise.REALISTIC
+        level = self.odometry_noise
         if self.dr is None or level is OdometryNoise.PROTOCOL:
             return None
         return WheelDrift(self.raw, wheel_noise(level))

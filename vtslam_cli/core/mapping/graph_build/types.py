@@ -56,6 +56,7 @@ class GraphConfig:
     rewire_distance_m: float = 2.5
     passing_close_m: float = 0.7
     rewire_max_detour: float = 1.2
+    link_max_sigma_m: float | None = 0.75
     poses: PoseSource = PoseSource.AUTO
     odometry_alpha: tuple[float, float, float, float] = (0.025, 0.005, 0.01, 0.0025)
     gate_chi2: float = 9.21
@@ -139,6 +140,8 @@ class GraphConfig:
                              f"{self.camera_height_m}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
+        if self.link_max_sigma_m is not None and not self.link_max_sigma_m > 0:
+            raise ConfigError(f"graph.link_max_sigma_m must be > 0 or null, got {self.link_max_sigma_m}")
         if self.rewire_max_detour < 1.0:
             raise ConfigError(f"graph.rewire_max_detour must be >= 1, got {self.rewire_max_detour}")
         if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
@@ -170,6 +173,9 @@ class GraphInputs:
     room: Sequence[str | None] = ()  # (N,) or empty
     category: Sequence[str | None] = ()  # (N,) or empty
     sequence: str = ""
+    #: the odometry's noise level where it is known (the simulator's): how far apart two of its frames may
+    #: really be; None: a real robot's (``realistic``)
+    odometry_noise: OdometryNoise | None = None
     #: compass(a, b) of frames a, b: (heading of a's view minus b's in rad, agreement in [−1, 1] of the two
     #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
     #: same way. Asked once per loop-closure attempt.
