@@ -89,12 +89,12 @@ graph:
   rewire_max_detour: 1.2
   # An edge that rests on the robot passing near a place (a rewired or passing-close link), not on driving
   # straight between the two, stands only where the odometry and the loops closed in between know the two
-  # frames of that approach relative to each other to this sigma (m, worst direction); null: always.
+  # frames of that pass relative to each other to this sigma (m, worst direction); null: always.
   # In a map that drifted two frames can lie together in the estimate and metres apart in the building:
-  # on part-A renders (forward and panoramic, realistic, 2x and protocol odometry) every such approach that
-  # was more than 1.5 m apart in truth had sigma >= 1.0, while at realistic 85 % (forward) and 71 %
-  # (panoramic) of the true ones are within 0.75. Chosen on those renders.
-  link_max_sigma_m: 0.75
+  # on part-A renders (forward and panoramic; realistic, 2x and protocol odometry) every such pass whose
+  # frames lay more than 1.5 m apart in truth had sigma >= 1.0, while at realistic 88 % (forward) and 73 %
+  # (panoramic) of the true ones are within 0.9. Chosen on those renders, a tenth below the least wrong one.
+  link_max_sigma_m: 0.9
   # Pose source: auto (odometry when the recording has it, else ground truth), odometry or gt.
   poses: auto
   # Odometry noise (alpha1..alpha4) of the rotation-translation-rotation motion model: variances

@@ -17,6 +17,10 @@ from scipy.spatial import cKDTree
 from vtslam_cli.core.mapping.graph import EdgeKind
 
 _PATH_SPACING_M = 0.1
+#: how many of the closest hops towards a place are tried before the approach is given up as unknown
+_HOPS_TRIED = 21
+#: up to this many loops, chains through any number of them are searched (see :class:`LinkCertainty`)
+_CHAIN_LOOPS = 64
 
 #: drift_covs(a, b): covariances (Q, 3, 3) of the raw odometry's relative pose between frames a ≤ b (Q,)
 DriftCovariances = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -33,10 +37,14 @@ class LinkCertainty:
     """How well the odometry and the loops it closed know where two frames lie relative to each other.
 
     The variance of the two frames' relative position (along its worst direction) is the odometry's drift
-    between them (``drift_covs``), or, where loops closed in between, the least sum along a chain of drifts
-    and loop ties (each tie ``loop_variance_m2``, the loop factors' own σ²): a loop makes two frames far
-    apart in time as well known as the frames it tied. Variances add along a chain, an approximation that
-    leaves out how one link's heading error swings the next.
+    between them (``drift_covs``), or, where loops closed, the least sum along a chain that drives from the one
+    frame to a loop's end, jumps to the frame that loop tied it to (``loop_variance_m2``, the loop factors' own
+    σ²), drives on to the next loop or to the other frame, and so on: a loop makes two frames far apart in time
+    as well known as the frames it tied. Variances add along a chain, an approximation that leaves out how one
+    leg's heading error swings the next. Chains through any number of loops are searched where a map closed at
+    most ``_CHAIN_LOOPS`` of them; beyond that (long recordings, where that search grows with the cube of the
+    loops), through one loop, among the 16 that begin nearest the one frame in time and the 16 that end nearest
+    the other (the shortest legs).
 
     Args:
         drift_covs: the odometry's relative covariance between frames (see :data:`DriftCovariances`).
@@ -46,14 +54,25 @@ class LinkCertainty:
 
     def __init__(self, drift_covs: DriftCovariances, loops: np.ndarray, loop_variance_m2: float) -> None:
         self.drift_covs = drift_covs
-        self.ends = np.asarray(loops, dtype=np.int64).reshape(-1)  # (2L,) loop ends, pair i at 2i and 2i + 1
-        m = len(self.ends)
-        chain = self._variance(np.repeat(self.ends, m), np.tile(self.ends, m)).reshape(m, m)
-        tie = np.arange(0, m, 2)
-        chain[tie, tie + 1] = chain[tie + 1, tie] = np.minimum(chain[tie, tie + 1], loop_variance_m2)
-        for k in range(m):  # the least-variance chain between every two loop ends (Floyd–Warshall)
-            chain = np.minimum(chain, chain[:, k, None] + chain[None, k, :])
-        self.chain = chain
+        loops = np.asarray(loops, dtype=np.int64).reshape(-1, 2)
+        # each loop both ways: a chain enters at ``enter`` and leaves, after the tie, at ``leave``
+        self.enter = np.concatenate([loops[:, 0], loops[:, 1]])
+        self.leave = np.concatenate([loops[:, 1], loops[:, 0]])
+        self.enter_order = np.argsort(self.enter, kind="stable")
+        self.leave_order = np.argsort(self.leave, kind="stable")
+        self.tie = loop_variance_m2
+        self.chain: np.ndarray | None = None  # (2L, 2L): least variance from entering tie i to leaving tie j
+        if 0 < len(loops) <= _CHAIN_LOOPS:
+            m = len(self.enter)
+            legs = self._variance(np.repeat(self.leave, m), np.tile(self.enter, m)).reshape(m, m)
+            chain = np.full((m, m), math.inf)
+            np.fill_diagonal(chain, self.tie)
+            for _ in range(m):  # relax until no chain through one more loop is surer (at most m rounds)
+                longer = np.minimum(chain, np.min(chain[:, :, None] + legs[None, :, :] + self.tie, axis=1))
+                if np.array_equal(longer, chain):
+                    break
+                chain = longer
+            self.chain = chain
 
     def _variance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if not len(a):
@@ -63,16 +82,45 @@ class LinkCertainty:
     def sigma_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """σ (m) of the position of each frame ``b`` (Q,) relative to frame ``a`` (Q,), along its worst direction."""
         a, b = np.atleast_1d(np.asarray(a, np.int64)), np.atleast_1d(np.asarray(b, np.int64))
-        least = self._variance(a, b)
-        m = len(self.ends)
-        if m and len(a):
-            to_a = self._variance(np.repeat(a, m), np.tile(self.ends, len(a))).reshape(len(a), m)
-            to_b = self._variance(np.repeat(b, m), np.tile(self.ends, len(b))).reshape(len(b), m)
-            through = np.full((len(a), m), np.inf)  # least variance from a to each loop end
-            for k in range(m):
-                through = np.minimum(through, to_a[:, k, None] + self.chain[None, k, :])
-            least = np.minimum(least, np.min(through + to_b, axis=1))
-        return np.sqrt(least)
+        return np.sqrt(np.minimum(self._variance(a, b), self._via_loops(a, b)))
+
+    def within(self, a: np.ndarray, b: np.ndarray, sigma_m: float) -> np.ndarray:
+        """Whether each frame pair (``a``, ``b``) (Q,) is known to σ ≤ ``sigma_m``: the chains through the loops
+        are searched only where the drift between the two alone is too large."""
+        a, b = np.atleast_1d(np.asarray(a, np.int64)), np.atleast_1d(np.asarray(b, np.int64))
+        ok = self._variance(a, b) <= sigma_m**2
+        unsure = np.flatnonzero(~ok)
+        if len(unsure):
+            ok[unsure] = self._via_loops(a[unsure], b[unsure]) <= sigma_m**2
+        return ok
+
+    def _via_loops(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The least variance (Q,) from each frame ``a`` to frame ``b`` along a chain through at least one loop
+        (inf without loops)."""
+        m, q = len(self.enter), len(a)
+        if not m or not q:
+            return np.full(q, math.inf)
+        if self.chain is None:  # one loop, among those that begin nearest a in time or end nearest b
+            near = [np.union1d(_nearest_in_time(self.enter, self.enter_order, int(x)),
+                               _nearest_in_time(self.leave, self.leave_order, int(y)))
+                    for x, y in zip(a, b, strict=True)]
+            query = np.repeat(np.arange(q), [len(n) for n in near])
+            loop = np.concatenate(near)
+            total = (self._variance(a[query], self.enter[loop]) + self.tie
+                     + self._variance(self.leave[loop], b[query]))
+            least = np.full(q, math.inf)
+            np.minimum.at(least, query, total)
+            return least
+        to_enter = self._variance(np.repeat(a, m), np.tile(self.enter, q)).reshape(q, m)  # a to where loop i begins
+        from_leave = self._variance(np.tile(self.leave, q), np.repeat(b, m)).reshape(q, m)  # where loop j ends to b
+        return np.min(np.min(to_enter[:, :, None] + self.chain[None], axis=1) + from_leave, axis=1)
+
+
+def _nearest_in_time(frames: np.ndarray, order: np.ndarray, frame: int, count: int = 8) -> np.ndarray:
+    """Indices of the ``2 count`` entries of ``frames`` (sorted by ``order``) nearest ``frame`` in time: the legs
+    that drift the least."""
+    at = int(np.searchsorted(frames[order], frame))
+    return order[max(0, at - count): at + count]
 
 
 def _thin(path: np.ndarray, spacing_m: float = _PATH_SPACING_M) -> np.ndarray:
@@ -181,13 +229,19 @@ class _Traversal:
 
     def _closest_trusted(self, dist: np.ndarray, start: np.ndarray, frames: np.ndarray, idx: np.ndarray
                          ) -> int | None:
-        """The hop of least finite ``dist`` whose frames (``start[i]``, ``frames[idx[i]]``) are trusted."""
+        """The hop of least finite ``dist`` among the closest ``_HOPS_TRIED`` whose frames (``start[i]``,
+        ``frames[idx[i]]``) are trusted: the closest first, then the next 4, then the next 16 (most closest hops
+        are trusted, and a hop that only far-off frames would support is not the robot's way)."""
         near = np.flatnonzero(np.isfinite(dist))
-        if not len(near):
-            return None
-        near = near[np.argsort(dist[near], kind="stable")]
-        trusted = self.trusted(start[near], frames[idx[near]])
-        return int(near[np.argmax(trusted)]) if trusted.any() else None
+        near = near[np.argsort(dist[near], kind="stable")][:_HOPS_TRIED]
+        batch = 1
+        while len(near):
+            head, near = near[:batch], near[batch:]
+            trusted = self.trusted(start[head], frames[idx[head]])
+            if trusted.any():
+                return int(head[np.argmax(trusted)])
+            batch *= 4
+        return None
 
     def path(self, u: int, v: int) -> np.ndarray | None:
         """The middle of edge (u, v)'s path (u's side first) by the closer approach either way; None if neither."""
@@ -241,7 +295,7 @@ def traversal_paths(edges: dict[tuple[int, int], EdgeKind], var_node: np.ndarray
     passages = _passages(var_node, rep)
 
     def trusted(f: np.ndarray, g: np.ndarray) -> np.ndarray:
-        return np.ones(len(f), bool) if certainty is None else certainty.sigma_m(f, g) <= max_sigma_m
+        return np.ones(len(f), bool) if certainty is None else certainty.within(f, g, max_sigma_m)
 
     walk = _Traversal(opt[:, :2], frame_node, frame_rep, len(node_pose), passages, hop_m, trusted)
 

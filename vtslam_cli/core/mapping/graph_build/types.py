@@ -56,7 +56,7 @@ class GraphConfig:
     rewire_distance_m: float = 2.5
     passing_close_m: float = 0.7
     rewire_max_detour: float = 1.2
-    link_max_sigma_m: float | None = 0.75
+    link_max_sigma_m: float | None = 0.9
     poses: PoseSource = PoseSource.AUTO
     odometry_alpha: tuple[float, float, float, float] = (0.025, 0.005, 0.01, 0.0025)
     gate_chi2: float = 9.21
