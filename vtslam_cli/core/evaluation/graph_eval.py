@@ -465,12 +465,10 @@ def evaluate_map(
     node_gt = graph.gt_xy
     finite = np.isfinite(node_gt).all(axis=1)
     ate_raw, ate_opt = _node_ate(graph, trajectory, seg_rep, finite)
-    doorways_traversed, doorway_coverage = 0, None
+    doorways_traversed, doorway_coverage, undriven = 0, None, None
     if truth.have_gt:
         doorways_traversed, doorway_coverage = _doorway_measures(node_gt[finite], gt_xy_frames, floorplan, in_doorway,
                                                                  doorway_radius_m)
-    undriven = None
-    if truth.have_gt:
         undriven = len(undriven_edges(graph, trajectory.node, gt_xy_frames,
                                       np.zeros(n, np.int64) if recording is None else recording, revisit_radius_m))
     walls = path_walls = in_room = None
