@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from vtslam_cli.core.evaluation.fusion_eval import fused_map_evaluation
-from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map, frame_recordings
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.evaluation.traversal_eval import frame_recordings
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.errors import ArtefactError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest

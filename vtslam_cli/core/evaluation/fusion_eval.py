@@ -23,7 +23,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vtslam_cli.core.evaluation.graph_eval import frame_recordings, segment_revisits
+from vtslam_cli.core.evaluation.graph_eval import segment_revisits
+from vtslam_cli.core.evaluation.traversal_eval import frame_recordings
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
