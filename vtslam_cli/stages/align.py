@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from vtslam_cli.core.evaluation.traversal_eval import frame_recordings
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.geometry import apply_se2, compose, compose_se2, inverse_se2, relative
 from vtslam_cli.core.mapping.align import (
@@ -641,8 +642,8 @@ def alignment_view(run_dir: Path, floorplan_dir: Path | None = None) -> Alignmen
             continue
         moved = transform_graph(graph, np.array(summary["transform"]))
         inputs.append((summary["sequence"] or Path(source).name, moved))
-    offsets = np.array(manifest.extra["frame_offsets"], dtype=np.int64)
-    shared = np.array([len({int(np.searchsorted(offsets, f, side="right")) for f in row}) > 1
+    offsets = manifest.extra["frame_offsets"]
+    shared = np.array([len(np.unique(frame_recordings(offsets, np.asarray(row, np.int64)))) > 1
                        for row in fused.keyframes], dtype=bool)
     floorplan = recorded_floorplan(run_dir, floorplan_dir)
     return AlignmentView(fused, tuple(inputs), shared, floorplan)

@@ -25,7 +25,7 @@ __all__ = ["frame_recordings", "undriven_edges"]
 def frame_recordings(frame_offsets: Sequence[int] | None, frame: np.ndarray) -> np.ndarray:
     """Which recording (N,) each of a map's frames ``frame`` (N,) belongs to, from each recording's first frame
     (``frame_offsets``, as a fused map's manifest lists them); all 0 for a map of one recording."""
-    if not frame_offsets:
+    if frame_offsets is None or len(frame_offsets) == 0:
         return np.zeros(len(frame), dtype=np.int64)
     return np.searchsorted(np.asarray(frame_offsets, np.int64), np.asarray(frame), side="right") - 1
 

@@ -86,9 +86,14 @@ class MapState:
     def rel_cov(self, a: int, b: int) -> np.ndarray:
         """Covariance of the raw relative motion from frame a to frame b (frame of a)."""
         if self.dr is None:
-            c = self.conf
-            return np.diag([c.gt_sigma_m**2, c.gt_sigma_m**2, c.gt_sigma_rad**2])
+            return self.gt_cov
         return self.dr.relative_covariance(np.array([a]), np.array([b]))[0]
+
+    @functools.cached_property
+    def gt_cov(self) -> np.ndarray:
+        """The covariance (3, 3) ground-truth poses are taken to have between any two frames."""
+        c = self.conf
+        return np.diag([c.gt_sigma_m**2, c.gt_sigma_m**2, c.gt_sigma_rad**2])
 
     def drift_cov(self, a: int, b: int) -> np.ndarray:
         """Covariance of the raw odometry's relative motion from frame a to frame b (a ≤ b, frame of a) under
@@ -101,8 +106,7 @@ class MapState:
         if self.wheel_drift is not None:
             return self.wheel_drift.relative_covariances(a, b)
         if self.dr is None:
-            c = self.conf
-            return np.tile(np.diag([c.gt_sigma_m**2, c.gt_sigma_m**2, c.gt_sigma_rad**2]), (np.size(a), 1, 1))
+            return np.tile(self.gt_cov, (np.size(a), 1, 1))
         return self.dr.relative_covariance(a, b)
 
     @property
