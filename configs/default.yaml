@@ -170,9 +170,9 @@ graph:
   # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
   # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
   # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
-  # camera from no closure to 2.5 per map, all true, and optimised/raw node ATE from 1.00 to 0.38; on the
-  # built-in office 12 closures, 11 true (the twelfth ties a doorway), node ATE 0.41 -> 0.11 m, but its
-  # segments straddle doorways and the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
+  # camera from no closure to 3.4 per map, all true, and optimised/raw node ATE from 1.00 to 0.37; on the
+  # built-in office 14 closures, all true, node ATE 0.41 -> 0.15 m, but its segments straddle doorways and
+  # the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
@@ -188,6 +188,19 @@ graph:
   # Views only: the best-scored candidates that look alike, at most this many, are checked in turn; the
   # first whose views agree closes the loop (the views, not a margin over rivals, tell look-alikes apart).
   view_candidates: 5
+  # Views only: frame pairs of each of those candidates whose views are checked in turn: the best-looking
+  # pair first, then the most alike and the nearest in the map by turns. A forward camera's best-looking
+  # pair often lies 3-11 m from the revisited spot, too far for its views to match, where a pair taken at
+  # the spot matches on 80-260. Forward, 12 part-A recordings x 3 realistic draws, 1 -> 4: closures 91 ->
+  # 124, all true; same-facing recall 0.59 -> 0.69; optimised node ATE 0.22 (worst 0.66) -> 0.21 (0.48) m;
+  # nodes per room instance 3.01 -> 2.89. At 2x: 33 -> 42 closures, all true. 8 pairs found no more.
+  view_pairs: 4
+  # Views only: the pairs after the best-looking one are checked only where the odometry's drift between
+  # their frames is at most this (m, 1 sigma, worst direction; the drift check stands behind them). Where it
+  # drifts more, a look-alike spot passes that check as easily as the right one. Chosen on the forward
+  # views at 2x (the closures the other pairs add lie 0.4-1.5 m apart in drift, every one true) and
+  # protocol (3.9-52 m; 3 of the 9 they add false).
+  view_pair_max_sigma_m: 2.0
   # Views only: a closure fuses the new place into the old one only where the earlier visit passed within
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
   # without revisiting it.

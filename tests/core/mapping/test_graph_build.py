@@ -475,12 +475,54 @@ class TestViewLoops:
         assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 0.1
         assert len({b for _, b in asked}) > 2  # the best-looking frame, the ones around it, the nearest
         once = build_graph(dataclasses.replace(inputs, view_pose=near_only),
-                           dataclasses.replace(self.conf, view_retry_spacing_m=0.0))
+                           dataclasses.replace(self.conf, view_retry_spacing_m=0.0, view_pairs=1))
         assert once.loop_closures == 0 and "too few matches" in once.decisions[2].reason
         # where the odometry drifts too far to tell a spot from one 3 m off, only the best-looking pair counts
         loose = build_graph(dataclasses.replace(inputs, view_pose=near_only),
-                            dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL))
+                            dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL, view_pairs=1))
         assert loose.loop_closures == 0
+
+    def test_other_pairs_are_checked_where_the_best_looking_one_does_not_match(self) -> None:
+        """Without the retries around the best-looking pair, the other pairs that look alike (the nearest in
+        the map among them) are checked: one taken at the spot matches. Where the odometry drifts too far to
+        tell a spot from a look-alike a few metres off, only the best-looking pair counts."""
+        inputs = forward_revisit()
+        exact = self.exact_views(inputs)
+
+        def near_only(a: int, b: int) -> ViewPose | None:
+            return exact(a, b) if abs(inputs.poses[a, 0] - inputs.poses[b, 0]) <= 1.0 else None
+
+        one = dataclasses.replace(self.conf, view_retry_spacing_m=0.0, view_pairs=1)
+        views = dataclasses.replace(inputs, view_pose=near_only)
+        assert build_graph(views, one).loop_closures == 0
+        more = build_graph(views, dataclasses.replace(one, view_pairs=4))
+        last = more.decisions[2]
+        assert more.loop_closures == 1, last.reason
+        assert abs(inputs.poses[last.frame_new, 0] - inputs.poses[last.frame_old, 0]) <= 1.0
+        loose = dataclasses.replace(one, view_pairs=4, view_odometry_noise=OdometryNoise.PROTOCOL)
+        assert build_graph(views, loose).loop_closures == 0
+
+    def test_the_pairs_checked_start_with_the_best_looking_and_lie_apart(self) -> None:
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        inputs = forward_revisit()
+        conf = dataclasses.replace(self.conf, view_pairs=4)
+        builder = _Builder(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), conf)
+        for seg in range(2):
+            builder.step(seg)
+        builder.add_variable(2)
+        scored = builder.frame_candidates(2)
+        best = next(row for row in scored if row[1] == 0)
+        options = builder.pair_options[0]
+        assert 2 <= len(options) <= 4 and options[0][:2] == (best[6], best[7])
+        assert all(sim >= conf.frame_min_similarity for *_, sim in options)
+        path = builder.path_m
+        for i, (a_new, a_old, _) in enumerate(options):
+            for b_new, b_old, _ in options[:i]:
+                assert (abs(path[a_new] - path[b_new]) >= conf.view_retry_spacing_m
+                        or abs(path[a_old] - path[b_old]) >= conf.view_retry_spacing_m)
+        gaps = [abs(inputs.poses[n, 0] - inputs.poses[o, 0]) for n, o, _ in options]
+        assert gaps[0] >= 1.5 and min(gaps) <= 0.3  # the best-looking pair lies metres apart, a later one at the spot
 
     def test_retries_ask_only_the_frames_of_the_candidate_place(self) -> None:
         """Around the end of the first corridor (node 0) the robot drove on into the next place; a match
@@ -506,10 +548,15 @@ class TestViewLoops:
         assert asked and max(asked) <= 40
 
     def test_a_look_alike_spot_the_odometry_puts_metres_away_is_refused(self) -> None:
-        """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart; the odometry,
-        which drifts some centimetres over the 12 m between them, says otherwise."""
+        """Views of a corridor whose walls repeat a pattern say "one spot" for frames 2 m apart (and, here,
+        nothing for the frames at the spot); the odometry, which drifts some centimetres over the 12 m between
+        them, says otherwise."""
         inputs = forward_revisit()
-        one_spot = dataclasses.replace(inputs, view_pose=lambda a, b: ViewPose(np.zeros(3), 120, 30))
+
+        def look_alike(a: int, b: int) -> ViewPose | None:
+            return ViewPose(np.zeros(3), 120, 30) if abs(inputs.poses[a, 0] - inputs.poses[b, 0]) >= 1.5 else None
+
+        one_spot = dataclasses.replace(inputs, view_pose=look_alike)
         refused = build_graph(one_spot, self.conf)
         assert refused.loop_closures == 0
         assert "from where the odometry has it, more than its drift allows" in refused.decisions[2].reason

@@ -37,7 +37,9 @@ A forward camera's best-looking pair of a revisit lies metres apart along the tr
 line of sight, not where along it the camera stood), so with perspective images and a known camera the
 inputs carry ``view_pose`` instead: where the newer frame's camera stood seen from the older one's,
 measured from the two views (:mod:`vtslam_cli.core.mapping.view_pose`). The best-scored candidates
-that look alike are checked in turn (``view_candidates``); a pair whose views agree on fewer than
+that look alike are checked in turn (``view_candidates``), each on up to ``view_pairs`` frame pairs (the
+best-looking first, then the most alike and the nearest in the map by turns, where the odometry drifts
+less than ``view_pair_max_sigma_m`` between them); a pair whose views agree on fewer than
 ``min_view_inliers`` matches does not see one scene and is refused, one the earlier visit passed no
 nearer than ``view_revisit_m`` to is a view of the place and not a revisit, one the views place
 farther from where the raw odometry has it than the odometry's own drift between the two frames allows

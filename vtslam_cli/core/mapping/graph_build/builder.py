@@ -181,6 +181,7 @@ class _Builder(PairMeasurement):
         node keeps its pair of highest sequence similarity.
         """
         conf = self.conf
+        self.pair_options = {}
         query = self.evidence[seg]
         q_pose = self.frame_in_map(seg, query)  # (Q, 3)
         radius = self.gate_radius_m(seg, conf.evidence_gate_m)
@@ -226,7 +227,41 @@ class _Builder(PairMeasurement):
             out.append((score, int(nodes[i]), int(rows[other_row[o]]), float(maha[q, o]), float(dist[q, o]),
                         float(sim[i]), int(query[q]), int(other[o])))
         out.sort(key=lambda row: (row[0], row[1]))
+        if self.inp.view_pose is not None and conf.view_pairs > 1:
+            self.pair_options = self.view_pair_options(query[qi], other[ei], sim, dist[qi, ei], nodes)
         return out
+
+    def view_pair_options(self, new: np.ndarray, old: np.ndarray, sim: np.ndarray, dist_m: np.ndarray,
+                          nodes: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:
+        """Per candidate node, up to ``view_pairs`` frame pairs (new, old, similarity) that look alike enough
+        (``frame_min_similarity``), whose views :meth:`close_by_views` checks in turn.
+
+        The best-looking pair of a forward revisit often lies metres from the revisited spot (down a
+        corridor, the views of a few metres look alike) and its two views then share too few matches,
+        while a pair the robot took at one spot looks a little less alike. So the most alike pairs and the
+        pairs nearest each other in the map take turns, the best-looking first; a pair whose two frames
+        both lie within ``view_retry_spacing_m`` (at least ``evidence_spacing_m``) of travel of a pair
+        already taken is skipped. The pairs
+        after the first are checked only where the odometry drifts little between their frames
+        (:meth:`other_pairs_allowed`).
+        """
+        conf = self.conf
+        spacing = max(conf.view_retry_spacing_m, conf.evidence_spacing_m)
+        options: dict[int, list[tuple[int, int, float]]] = {}
+        alike = sim >= conf.frame_min_similarity
+        for node in np.unique(nodes[alike]).tolist():
+            idx = np.flatnonzero(alike & (nodes == node))
+            by_sim = idx[np.lexsort((dist_m[idx], -sim[idx]))]
+            by_near = idx[np.lexsort((-sim[idx], dist_m[idx]))]
+            taken: list[int] = []
+            for i in (int(k) for pair in zip(by_sim, by_near, strict=True) for k in pair):
+                if len(taken) == conf.view_pairs:
+                    break
+                if all(abs(self.path_m[new[i]] - self.path_m[new[j]]) >= spacing
+                       or abs(self.path_m[old[i]] - self.path_m[old[j]]) >= spacing for j in taken):
+                    taken.append(i)
+            options[int(node)] = [(int(new[i]), int(old[i]), float(sim[i])) for i in taken]
+        return options
 
     def nearest_alike(self, seg: int, node: int, frame_new: int, frame_old: int, sim: float) -> int:
         """The frame of ``node`` that ``frame_new`` was taken nearest to, among those that look as alike.
@@ -361,13 +396,19 @@ class _Builder(PairMeasurement):
         # would become one node (the built-in office lost its kitchen and an office so)
         tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates]
         refusals = [] if tried else [f"the only place that looks alike is the one just left (node {prev_node})"]
-        for rank, (_, node, var, maha, dist, sim, frame_new, frame_old) in enumerate(tried):
-            # the frames around the pair are tried for the best-scored candidate only: each try matches two
-            # images (up to some 60 ms with the motion search), and the others are mostly look-alike places
-            # whose every frame fails
-            refusal = self.image_check(node, frame_new, frame_old, sim, retry=rank == 0)
-            if refusal:
+        for rank, (_, node, var, maha, dist, best_sim, best_new, best_old) in enumerate(tried):
+            others = [p for p in self.pair_options.get(node, [])
+                      if p[:2] != (best_new, best_old) and self.other_pairs_allowed(p[0], p[1])]
+            pairs = [(best_new, best_old, best_sim), *others[: conf.view_pairs - 1]]
+            for k, (frame_new, frame_old, sim) in enumerate(pairs):
+                # the frames around the pair are tried for the best-scored candidate's best-looking pair only:
+                # each try matches two images (up to some 60 ms with the motion search), and the others are
+                # mostly look-alike places whose every frame fails
+                refusal = self.image_check(node, frame_new, frame_old, sim, retry=rank == 0 and k == 0)
+                if not refusal:
+                    break
                 refusals.append(refusal)
+            else:
                 continue
             if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node)) is not None:
                 refusals.append(f"loop with node {node} (similarity {sim:.3f}) rejected by the pose graph: its factor "

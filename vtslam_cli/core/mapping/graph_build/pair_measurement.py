@@ -145,8 +145,21 @@ class PairMeasurement(MapState):
         around ``frame_old`` may be of any of them, and only the best-looking pair is measured."""
         if self.gt_mode or not self.conf.view_odometry_chi2:  # exact poses; no drift check to lean on
             return self.gt_mode
-        largest = float(np.linalg.eigvalsh(self.offset_cov(frame_old, frame_new))[-1])
-        return self.conf.pair_search_m**2 / largest > self.conf.view_odometry_chi2
+        return self.conf.pair_search_m**2 / self.drift_sigma_m(frame_new, frame_old) ** 2 > self.conf.view_odometry_chi2
+
+    def other_pairs_allowed(self, frame_new: int, frame_old: int) -> bool:
+        """Whether pairs other than the best-looking one may be checked (``view_pairs``): where the drift check
+        stands behind them and the odometry's drift between the two frames is at most
+        ``view_pair_max_sigma_m``. Where it drifts more, a look-alike spot passes the check as easily as the
+        right one, and each further pair checked is another chance for one to."""
+        if self.gt_mode or not self.conf.view_odometry_chi2:
+            return self.gt_mode
+        return self.drift_sigma_m(frame_new, frame_old) <= self.conf.view_pair_max_sigma_m
+
+    def drift_sigma_m(self, frame_new: int, frame_old: int) -> float:
+        """1 σ (m, worst direction) of :meth:`offset_cov`: how far the views may put ``frame_new`` seen from
+        ``frame_old`` from where the raw odometry has it."""
+        return float(np.sqrt(np.linalg.eigvalsh(self.offset_cov(frame_old, frame_new))[-1]))
 
     def spot_offsets(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The frames around ``frame_old`` (:meth:`frames_around`) and where ``frame_new``'s spot lies seen

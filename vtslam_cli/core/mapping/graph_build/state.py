@@ -69,6 +69,9 @@ class MapState:
         self.loop_agreement = float("nan")  # and how well its two images lined up at that turn
         self.loop_view: ViewPose | None = None  # the latest loop attempt's pose measured from two views
         self.loop_frame_old = -1  # the older frame that attempt ties (the view check may pick a nearer one)
+        # frame evidence with views: per candidate node of the latest attempt, the frame pairs (new, old,
+        # sequence similarity) whose views may be checked, the best-looking first
+        self.pair_options: dict[int, list[tuple[int, int, float]]] = {}
         self.max_var_xy = 0.0  # largest xy variance among the variables (bounds the search radius)
         self._tree: tuple[cKDTree, np.ndarray] | None = None
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)

@@ -89,6 +89,8 @@ class GraphConfig:
     min_compass_agreement: float = 0.36
     min_view_inliers: int = 30
     view_candidates: int = 5
+    view_pairs: int = 4
+    view_pair_max_sigma_m: float = 2.0
     view_revisit_m: float = 1.5
     view_retry_spacing_m: float = 0.5
     view_odometry_chi2: float = 13.8
@@ -126,9 +128,11 @@ class GraphConfig:
                              f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
-        if self.view_candidates < 1 or not self.view_revisit_m > 0:
-            raise ConfigError(f"graph.view_candidates must be >= 1 and view_revisit_m > 0, got "
-                             f"{self.view_candidates}, {self.view_revisit_m}")
+        if self.view_candidates < 1 or self.view_pairs < 1 or not self.view_revisit_m > 0:
+            raise ConfigError(f"graph.view_candidates and view_pairs must be >= 1 and view_revisit_m > 0, got "
+                             f"{self.view_candidates}, {self.view_pairs}, {self.view_revisit_m}")
+        if not self.view_pair_max_sigma_m > 0:
+            raise ConfigError(f"graph.view_pair_max_sigma_m must be > 0, got {self.view_pair_max_sigma_m}")
         if self.view_odometry_chi2 < 0 or not self.view_sigma_m > 0 or self.view_retry_spacing_m < 0:
             raise ConfigError(f"graph.view_odometry_chi2 and view_retry_spacing_m must be >= 0 and view_sigma_m > 0, "
                              f"got {self.view_odometry_chi2}, {self.view_retry_spacing_m}, {self.view_sigma_m}")
