@@ -252,6 +252,10 @@ class TestChecks:
             GraphConfig(sequence_frames=4)
         with pytest.raises(ConfigError, match="evidence_gate_m"):
             GraphConfig(evidence_gate_m=0.0)
+        with pytest.raises(ConfigError, match="view_pairs"):
+            GraphConfig(view_pairs=0)
+        with pytest.raises(ConfigError, match="view_pair_max_sigma_m"):
+            GraphConfig(view_pair_max_sigma_m=0.0)
 
 
 def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
