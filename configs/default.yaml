@@ -178,6 +178,13 @@ graph:
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m
   # 0.37-0.92, matched look-alike pairs 2-3.4 m apart 0.26-0.35.
   min_compass_agreement: 0.36
+  # Panorama heading only: the compass's turn is the one that the two panoramas' matched ORB features agree
+  # on, where at least this many agree (0: the column profiles' turn always). Two panoramas taken a few
+  # decimetres apart see near walls shift more than far ones, and the profiles follow the nearest: on the
+  # part-A renders' panoramic closures (draw 17) the profiles were off by a median 2.6 deg, by more than
+  # 10 deg in 11 of 110, the features by 0.6 deg, never by 10. With the preset's similarity at 0.94 (the
+  # same 185 closures), optimised/raw node ATE 0.46 (worst 1.39, 3 maps above raw) -> 0.39 (0.98, none).
+  compass_min_matches: 10
   # Views only: a closure is refused unless at least this many ORB matches of its two images agree with
   # their planar motion (they see one scene). Rendered COLD forward pairs: true revisits 30-400, pairs of
   # look-alike places 4 m or more apart up to 55 (the view_revisit_m check and the odometry gate stop

@@ -30,7 +30,7 @@ from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import GraphConfig, GraphInputs, LoopHeading, PoseSource, build_graph
 from vtslam_cli.core.mapping.odometry_noise import fit_motion_alpha
-from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass
+from vtslam_cli.core.mapping.panorama import PANORAMA_ENCODER, column_signature, compass, feature_yaw
 from vtslam_cli.core.mapping.view_pose import ViewPose, relative_view_pose
 from vtslam_cli.core.memory import build_graph_peak_bytes
 from vtslam_cli.core.progress import ProgressFn
@@ -113,7 +113,7 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
 
 
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
-_PANORAMA_KEYS = ("loop_heading", "min_compass_agreement")
+_PANORAMA_KEYS = ("loop_heading", "min_compass_agreement", "compass_min_matches")
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
 _VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_pairs", "view_pair_max_sigma_m", "view_revisit_m",
               "view_retry_spacing_m", "view_odometry_chi2", "view_odometry_noise", "view_sigma_m", "camera_hfov_deg",
@@ -207,7 +207,8 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
         for key in _PANORAMA_KEYS:
             config.pop(key)
     elif heading is LoopHeading.VIEWS:
-        config.pop("min_compass_agreement")
+        for key in _PANORAMA_KEYS[1:]:
+            config.pop(key)
     if heading is not LoopHeading.VIEWS:
         for key in _VIEW_KEYS:
             config.pop(key)
@@ -233,19 +234,31 @@ def image_view_pose(image_path: list[str | None], camera: Camera, min_matches: i
     return view_pose
 
 
-def image_compass(image_path: list[str | None]) -> Callable[[int, int], tuple[float, float]]:
+def image_compass(image_path: list[str | None], min_matches: int = 0) -> Callable[[int, int], tuple[float, float]]:
     """``yaw(a, b)``: heading (rad) of panorama ``a``'s view minus ``b``'s (frame indices) and the two
     images' agreement at that turn (:func:`vtslam_cli.core.mapping.panorama.compass`).
 
-    Each image is read once, when first asked, and kept as its column signature (3·3 × W float32).
+    With ``min_matches`` > 0 the heading is the turn that the panoramas' matched ORB features agree on
+    (:func:`vtslam_cli.core.mapping.panorama.feature_yaw`) wherever at least that many agree, else the
+    column profiles' turn; the agreement is always the profiles'. Each image is read once, when first
+    asked, and kept as its column signature (3·3 × W float32) and its features.
     """
 
     @functools.cache
-    def signature(frame: int) -> np.ndarray:
-        return column_signature(read_image_bgr(image_path[frame]))  # type: ignore[arg-type]
+    def image(frame: int) -> tuple[np.ndarray, ViewFeatures | None, int]:
+        bgr = read_image_bgr(image_path[frame])  # type: ignore[arg-type]
+        features = view_features(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)) if min_matches > 0 else None
+        return column_signature(bgr), features, bgr.shape[1]
 
     def yaw(a: int, b: int) -> tuple[float, float]:
-        return compass(signature(a), signature(b))
+        (sig_a, feat_a, width), (sig_b, feat_b, _) = image(a), image(b)
+        turn, agreement = compass(sig_a, sig_b)
+        if feat_a is not None and feat_b is not None:
+            uv_old, uv_new = match_features(feat_b, feat_a)
+            measured, agreeing = feature_yaw(uv_new, uv_old, width)
+            if agreeing >= min_matches:
+                turn = measured
+        return turn, agreement
 
     return yaw
 
@@ -306,7 +319,8 @@ def run(
             seg_end=segments.end, seg_representative=segments.representative, seg_keyframes=segments.keyframes,
             image_name=frames.image_name, gt=frames.pose_gt, room=frames.room, category=frames.category,
             sequence=frames.sequence, odometry_noise=simulated_odometry_noise(frames_manifest),
-            compass=image_compass(frames.image_path) if heading is LoopHeading.PANORAMA else None,
+            compass=image_compass(frames.image_path, conf.compass_min_matches)
+            if heading is LoopHeading.PANORAMA else None,
             view_pose=None if camera is None else image_view_pose(frames.image_path, camera, conf.min_view_inliers),
         )
     except ValueError as exc:

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.support.scenes import box_scene, chair
-from vtslam_cli.core.mapping.panorama import column_signature, compass
+from vtslam_cli.core.mapping.panorama import column_signature, compass, feature_yaw
 from vtslam_cli.core.simulation.render import Renderer
 from vtslam_cli.core.simulation.world import Camera, Condition, Projection
 from vtslam_cli.errors import ShapeError
@@ -71,3 +71,42 @@ class TestCompassAgreement:
         image = np.random.default_rng(4).integers(0, 255, (9, 64, 3)).astype(np.uint8)
         _, agreement = compass(column_signature(np.roll(image, 5, axis=1)), column_signature(image))
         assert agreement == pytest.approx(1.0, abs=1e-4)
+
+
+class TestFeatureYaw:
+    @settings(max_examples=40, deadline=None)
+    @given(st.floats(-math.pi + 0.01, math.pi))
+    def test_the_turn_most_matches_agree_on_outvotes_the_rest(self, turn: float) -> None:
+        rng = np.random.default_rng(5)
+        width = 512
+        old = np.column_stack([rng.uniform(0, width, 60), rng.uniform(0, 160, 60)])
+        new = old.copy()
+        new[:, 0] = (old[:, 0] + turn / (2 * math.pi) * width + rng.normal(0, 0.5, 60)) % width
+        new[40:, 0] = rng.uniform(0, width, 20)  # a third mismatched
+        yaw, agreeing = feature_yaw(new, old, width)
+        assert abs((yaw - turn + math.pi) % (2 * math.pi) - math.pi) < math.radians(0.5)
+        assert 40 <= agreeing <= 44
+
+    def test_rendered_turn_from_matched_features(self) -> None:
+        from vtslam_cli.models.orb import match_features, view_features
+
+        scene = box_scene((chair(1.2, 0.3), chair(-0.8, -1.1)), inner_wall_x=1.6)
+        renderer = Renderer(scene, Camera(512, 160, projection=Projection.PANORAMIC), Condition.CLOUDY, seed=1)
+        pose = np.array([0.3, -0.2, 0.4])
+
+        def features(p: np.ndarray, sensor: int):
+            image = renderer.render(p, sensor).image
+            return view_features(np.ascontiguousarray(image.mean(axis=2).astype(np.uint8)))
+
+        old = features(pose, 0)
+        turned = features(pose + np.array([0.0, 0.0, 1.3]), 1)
+        uv_old, uv_new = match_features(old, turned)
+        yaw, agreeing = feature_yaw(uv_new, uv_old, 512)
+        assert agreeing >= 10 and abs(yaw - 1.3) <= math.radians(1.0), (yaw, agreeing)
+
+    def test_no_matches_and_mismatched_points(self) -> None:
+        yaw, agreeing = feature_yaw(np.zeros((0, 2)), np.zeros((0, 2)), 64)
+        assert math.isnan(yaw) and agreeing == 0
+        with pytest.raises(ShapeError, match="matched points"):
+            feature_yaw(np.zeros((3, 2)), np.zeros((2, 2)), 64)
+

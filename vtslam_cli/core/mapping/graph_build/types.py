@@ -87,6 +87,7 @@ class GraphConfig:
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
     min_compass_agreement: float = 0.36
+    compass_min_matches: int = 10
     min_view_inliers: int = 30
     view_candidates: int = 5
     view_pairs: int = 4
@@ -128,6 +129,8 @@ class GraphConfig:
                              f"{self.pair_search_m}")
         if not -1.0 <= self.min_compass_agreement <= 1.0:
             raise ConfigError(f"graph.min_compass_agreement must be within [-1, 1], got {self.min_compass_agreement}")
+        if self.compass_min_matches < 0:
+            raise ConfigError(f"graph.compass_min_matches must be >= 0, got {self.compass_min_matches}")
         if self.view_candidates < 1 or self.view_pairs < 1 or not self.view_revisit_m > 0:
             raise ConfigError(f"graph.view_candidates and view_pairs must be >= 1 and view_revisit_m > 0, got "
                              f"{self.view_candidates}, {self.view_pairs}, {self.view_revisit_m}")
