@@ -256,6 +256,8 @@ class TestChecks:
             GraphConfig(view_pairs=0)
         with pytest.raises(ConfigError, match="view_pair_max_sigma_m"):
             GraphConfig(view_pair_max_sigma_m=0.0)
+        with pytest.raises(ConfigError, match="compass_min_matches"):
+            GraphConfig(compass_min_matches=-1)
 
 
 def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
