@@ -181,9 +181,9 @@ graph:
   # Panorama heading only: the compass's turn is the one that the two panoramas' matched ORB features agree
   # on, where at least this many agree (0: the column profiles' turn always). Two panoramas taken a few
   # decimetres apart see near walls shift more than far ones, and the profiles follow the nearest: on the
-  # part-A renders' panoramic closures (draw 17) the profiles were off by a median 2.6 deg, by more than
-  # 10 deg in 11 of 110, the features by 0.6 deg, never by 10. With the preset's similarity at 0.94 (the
-  # same 185 closures), optimised/raw node ATE 0.46 (worst 1.39, 3 maps above raw) -> 0.39 (0.98, none).
+  # part-A renders' 60 panoramic closures of draw 17 the profiles were off by a median 2.2 deg (p90 6.9),
+  # the features by 0.4 deg (p90 2.1). 12 recordings x 3 realistic draws, the same 185 closures:
+  # optimised/raw node ATE 0.46 (worst 1.39, 3 maps above raw) -> 0.39 (0.98, none).
   compass_min_matches: 10
   # Views only: a closure is refused unless at least this many ORB matches of its two images agree with
   # their planar motion (they see one scene). Rendered COLD forward pairs: true revisits 30-400, pairs of

@@ -9,10 +9,11 @@ cross-correlation in O(W log W). This is the classic compass of omnidirectional 
 "The visual compass", J. Field Robotics 2006).
 
 Where the two views stood a little apart, nearby walls shift more than far ones and the profiles'
-best shift follows the nearest large surface: on the accepted panoramic closures of the part-A renders
-(draw 17, frames 0.1–0.5 m apart) the profile compass was off by a median 2.7°, by more than 10° in 12 of
-108. :func:`feature_yaw` measures the turn from matched features instead, each match voting for its own
-column shift, and the turn most of them agree on is kept: median 0.6°, none beyond 10°.
+best shift follows the nearest large surface: on the 60 panoramic closures of the part-A renders' draw 17
+(frames 0.1–0.5 m apart) the profile compass was off by a median 2.2° (p90 6.9°, two beyond 10°), and on
+the 110 that a looser similarity (0.92) accepts by 2.6° (11 beyond 10°, up to 24°). :func:`feature_yaw`
+measures the turn from matched features instead, each match voting for its own column shift, and keeps
+the turn most of them agree on: median 0.4° and 0.6°, none beyond 10°.
 
 Measured on rendered Freiburg part-A sequence 1 (512×160): the loop pairs a rotation-invariant
 descriptor matched, median error 2.3° against the ground-truth heading difference. The height of the
