@@ -231,38 +231,6 @@ class _Builder(PairMeasurement):
             self.pair_options = self.view_pair_options(query[qi], other[ei], sim, dist[qi, ei], nodes)
         return out
 
-    def view_pair_options(self, new: np.ndarray, old: np.ndarray, sim: np.ndarray, dist_m: np.ndarray,
-                          nodes: np.ndarray) -> dict[int, list[tuple[int, int, float]]]:
-        """Per candidate node, up to ``view_pairs`` frame pairs (new, old, similarity) that look alike enough
-        (``frame_min_similarity``), whose views :meth:`close_by_views` checks in turn.
-
-        The best-looking pair of a forward revisit often lies metres from the revisited spot (down a
-        corridor, the views of a few metres look alike) and its two views then share too few matches,
-        while a pair the robot took at one spot looks a little less alike. So the most alike pairs and the
-        pairs nearest each other in the map take turns, the best-looking first; a pair whose two frames
-        both lie within ``view_retry_spacing_m`` (at least ``evidence_spacing_m``) of travel of a pair
-        already taken is skipped. The pairs
-        after the first are checked only where the odometry drifts little between their frames
-        (:meth:`other_pairs_allowed`).
-        """
-        conf = self.conf
-        spacing = max(conf.view_retry_spacing_m, conf.evidence_spacing_m)
-        options: dict[int, list[tuple[int, int, float]]] = {}
-        alike = sim >= conf.frame_min_similarity
-        for node in np.unique(nodes[alike]).tolist():
-            idx = np.flatnonzero(alike & (nodes == node))
-            by_sim = idx[np.lexsort((dist_m[idx], -sim[idx]))]
-            by_near = idx[np.lexsort((-sim[idx], dist_m[idx]))]
-            taken: list[int] = []
-            for i in (int(k) for pair in zip(by_sim, by_near, strict=True) for k in pair):
-                if len(taken) == conf.view_pairs:
-                    break
-                if all(abs(self.path_m[new[i]] - self.path_m[new[j]]) >= spacing
-                       or abs(self.path_m[old[i]] - self.path_m[old[j]]) >= spacing for j in taken):
-                    taken.append(i)
-            options[int(node)] = [(int(new[i]), int(old[i]), float(sim[i])) for i in taken]
-        return options
-
     def nearest_alike(self, seg: int, node: int, frame_new: int, frame_old: int, sim: float) -> int:
         """The frame of ``node`` that ``frame_new`` was taken nearest to, among those that look as alike.
 
