@@ -112,8 +112,10 @@ def resolve_pose_source(source: PoseSource, frames: Frames) -> PoseFrame:
     return PoseFrame.ODOMETRY if source is PoseSource.ODOMETRY else PoseFrame.GT
 
 
+#: graph keys that only the panoramas' compass reads (left out of every other manifest)
+_COMPASS_KEYS = ("min_compass_agreement", "compass_min_matches")
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
-_PANORAMA_KEYS = ("loop_heading", "min_compass_agreement", "compass_min_matches")
+_PANORAMA_KEYS = ("loop_heading", *_COMPASS_KEYS)
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
 _VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_pairs", "view_pair_max_sigma_m", "view_revisit_m",
               "view_retry_spacing_m", "view_odometry_chi2", "view_odometry_noise", "view_sigma_m", "camera_hfov_deg",
@@ -207,7 +209,7 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
         for key in _PANORAMA_KEYS:
             config.pop(key)
     elif heading is LoopHeading.VIEWS:
-        for key in _PANORAMA_KEYS[1:]:
+        for key in _COMPASS_KEYS:
             config.pop(key)
     if heading is not LoopHeading.VIEWS:
         for key in _VIEW_KEYS:
