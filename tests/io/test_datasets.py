@@ -152,3 +152,17 @@ def test_room_visits_orders_rooms_and_counts_runs() -> None:
     from vtslam_cli.core.places import room_visits
 
     assert room_visits(["CR-A", "CR-A", None, "KT-A", "CR-A", "KT-A"]) == (["CR-A", "KT-A"], 4)
+
+
+def test_fingerprint_ignores_another_writers_temporary_files(tmp_path: Path) -> None:
+    from vtslam_cli.io.datasets import dataset_fingerprint
+
+    root = make_cold(tmp_path / "seq")
+    before = dataset_fingerprint(root)
+    temporary = root / ".odom-4242" / "odom_scans"  # what a concurrent odometry redraw writes beside the data
+    temporary.mkdir(parents=True)
+    (temporary / "odom.tdf").write_text("half written")
+    (root / ".frames.parquet.tmp-4242").write_bytes(b"partial")
+    assert dataset_fingerprint(root) == before
+    (root / "odom_scans" / "odom.tdf").write_text((root / "odom_scans" / "odom.tdf").read_text() + "\n")
+    assert dataset_fingerprint(root) != before

@@ -9,6 +9,7 @@ import csv
 import hashlib
 import io
 import math
+import os
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -376,15 +377,29 @@ def find_floorplan(root: str | Path) -> Path | None:
     return candidate if (candidate / "map.yaml").is_file() else None
 
 
+def _visible_files(root: Path) -> list[Path]:
+    """The files under ``root``, sorted, none in or under a hidden (dot) entry; a folder that vanishes while
+    it is walked is skipped."""
+    found: list[Path] = []
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        found.extend(p for p in (Path(folder) / f for f in files if not f.startswith(".")) if p.is_file())
+    return sorted(found)
+
+
 def dataset_fingerprint(root: str | Path) -> str:
-    """A checksum of what a dataset reader reads: file names and sizes of images, contents of the rest."""
+    """A checksum of what a dataset reader reads: file names and sizes of images, contents of the rest.
+
+    Hidden entries (a leading dot: another process's temporary files, which come and go as it writes) are
+    left out: no reader reads them, and a file that vanished between listing and reading stopped a suite
+    that shared its render cache with another."""
     from vtslam_cli.io.bags import BAG_FILE_SUFFIXES, bag_checksum
 
     root = Path(root)
     if root.is_file():
         return bag_checksum(root)
     digest = hashlib.sha256()
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+    for path in _visible_files(root):
         rel = path.relative_to(root).as_posix()
         if rel.startswith("floorplan/"):
             continue
