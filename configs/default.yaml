@@ -155,6 +155,12 @@ graph:
   # views' check behind it (forward camera, 12 part-A recordings x 3 realistic draws: 0.75 -> 0.7 found
   # Saarbruecken seq1's second closure; every closure stayed true).
   frame_min_similarity: 0.7
+  # A closure fuses the new place into the old one only where the two look alike as wholes: the cosine of
+  # their segments' mean descriptors (the best over the old place's visits) at least this. Below it the
+  # places only meet (a segment that starts in the room the robot is leaving matches there): the closure
+  # ties the two frames in the pose graph and the new segment stays a place of its own (null: every
+  # closure fuses; the panoramic preset sets it).
+  fuse_min_place_similarity: null
   # Frame evidence, forward camera (no compass): the matched old frame is, among the closing node's
   # frames within pair_search_m (m of travel) of the best-looking one and facing the same way, the one
   # nearest the new frame in the map whose sequence similarity is within pair_tolerance of the best (a

@@ -364,3 +364,12 @@ def test_odometry_with_a_nan_is_refused_not_replaced_by_ground_truth(tmp_path: P
         with pytest.raises(InputError, match="odometry is not finite at every frame"):
             stage.run(GraphConfig(poses=source), run)
     assert stage.run(GraphConfig(poses=PoseSource.GT), run).pose_frame is PoseFrame.GT
+
+
+def test_manifests_name_the_fusion_rule_only_where_it_is_set() -> None:
+    from vtslam_cli.core.mapping.graph_build import LoopHeading
+
+    plain = stage.manifest_config(GraphConfig(), PoseFrame.ODOMETRY, LoopHeading.ODOMETRY)
+    assert "fuse_min_place_similarity" not in plain
+    conf = GraphConfig(frame_min_similarity=0.92, fuse_min_place_similarity=0.94)
+    assert stage.manifest_config(conf, PoseFrame.ODOMETRY, LoopHeading.PANORAMA)["fuse_min_place_similarity"] == 0.94

@@ -202,7 +202,8 @@ def simulated_odometry_noise(frames_manifest: Manifest) -> OdometryNoise | None:
 def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeading) -> dict[str, Any]:
     """The configuration a map's manifest records: the keys its build read, with the sources resolved.
 
-    Manifests of forward-camera maps stay as they were before panoramas and views were measured.
+    Manifests of forward-camera maps stay as they were before panoramas and views were measured, and those
+    of builds that fuse every closure as they were before ties.
     """
     config: dict[str, Any] = {**dataclasses.asdict(conf), "poses": pose_frame.value, "loop_heading": heading.value}
     if heading is LoopHeading.ODOMETRY:
@@ -214,6 +215,8 @@ def manifest_config(conf: GraphConfig, pose_frame: PoseFrame, heading: LoopHeadi
     if heading is not LoopHeading.VIEWS:
         for key in _VIEW_KEYS:
             config.pop(key)
+    if conf.fuse_min_place_similarity is None:
+        config.pop("fuse_min_place_similarity")
     return config
 
 

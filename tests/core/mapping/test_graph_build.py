@@ -604,3 +604,69 @@ class TestViewLoops:
         result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
         assert result.loop_closures == 0
         assert "the only place that looks alike is the one just left (node 0)" in result.decisions[1].reason
+
+
+def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
+    """Two passes along a 6 m corridor facing +x, one segment each, with odometry (exact but for ``shift_y``,
+    m sideways on the second pass). The second pass looks like the first over its first 2 m only, then sees
+    a room beyond: the two places meet there, they are not one place."""
+    rng = np.random.default_rng(seed)
+    codes = rng.normal(size=(2, 13, 32))  # (which place, 0.5 m cell, D)
+    x = np.linspace(0.0, 6.0, 61)
+    cell = np.round(x * 2).astype(int)
+    second = np.where((x <= 2.0)[:, None], codes[0, cell], codes[1, cell])
+    desc = (np.vstack([codes[0, cell], second]) + 0.1 * rng.normal(size=(122, 32))).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    gt = np.column_stack([np.tile(x, 2), np.zeros(122), np.zeros(122)])
+    odo = gt.copy()
+    odo[61:, 1] = shift_y
+    start, end = np.array([0, 61]), np.array([60, 121])
+    return GraphInputs(poses=odo, pose_frame=PoseFrame.ODOMETRY, descriptors=desc, seg_start=start, seg_end=end,
+                       seg_representative=np.array([30, 91]),
+                       seg_keyframes=(np.array([10, 30, 50]), np.array([71, 91, 111])), gt=gt)
+
+
+class TestTies:
+    """A closure fuses two places only where they look alike as wholes; where they only meet it ties them."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False)
+
+    def test_places_that_only_meet_are_tied_not_fused(self) -> None:
+        inputs = meeting_walk()
+        fused = build_graph(inputs, self.conf)
+        assert fused.decisions[1].kind is DecisionKind.LOOP and fused.graph.num_nodes == 1
+        tied = build_graph(inputs, dataclasses.replace(self.conf, fuse_min_place_similarity=0.9))
+        last = tied.decisions[1]
+        assert last.kind is DecisionKind.TIE and last.accepted, last.reason
+        assert (last.node, last.best_candidate) == (1, 0) and tied.graph.num_nodes == 2
+        assert "tied, not fused: the places look alike as wholes at" in last.reason
+        assert tied.loop_closures == 1 and len(tied.loop_weights) == 1
+        assert inputs.poses[last.frame_new, 0] <= 2.0  # the pair lies where the places meet
+        assert tuple(tied.segment_node) == (0, 1)
+
+    def test_a_tie_corrects_the_drift_as_a_fusion_does(self) -> None:
+        inputs = meeting_walk(shift_y=0.5)
+        tied = build_graph(inputs, dataclasses.replace(self.conf, fuse_min_place_similarity=0.9))
+        fused = build_graph(inputs, self.conf)
+        assert tied.decisions[1].kind is DecisionKind.TIE
+        # the factor pulls the second pass back towards the first, by as much as the fusion's
+        assert abs(tied.segment_pose_opt[1, 1]) < 0.25
+        assert tied.segment_pose_opt[1, 1] == pytest.approx(fused.segment_pose_opt[1, 1], abs=1e-6)
+
+    def test_places_alike_as_wholes_still_fuse(self) -> None:
+        conf = GraphConfig(evidence=Evidence.FRAMES, fuse_min_place_similarity=0.9)
+        result = build_graph(corridor_walk([1, 1]), conf)
+        assert result.decisions[1].kind is DecisionKind.LOOP and result.graph.num_nodes == 1
+
+    def test_evaluation_counts_a_tie_as_a_closure_and_no_merge(self) -> None:
+        inputs = meeting_walk()
+        result = build_graph(inputs, dataclasses.replace(self.conf, fuse_min_place_similarity=0.9))
+        room = ["corridor"] * 122
+        ev = evaluate_map(result.graph, result.decisions, result.trajectory, inputs.seg_start, inputs.seg_end,
+                          inputs.seg_representative, room)
+        assert (ev.loop_closures, ev.loop_ties, ev.lc_true_positives, ev.lc_true_positives_segments) == (1, 1, 1, 1)
+        assert ev.false_merge_rate == 0.0 and ev.nodes == 2
+
+    def test_config_values(self) -> None:
+        with pytest.raises(ConfigError, match="fuse_min_place_similarity"):
+            GraphConfig(fuse_min_place_similarity=1.5)

@@ -56,7 +56,7 @@ from vtslam_cli.core.evaluation.map_summary import map_result
 from vtslam_cli.core.evaluation.traversal_eval import undriven_edges
 from vtslam_cli.core.floorplan import OCCUPIED, Floorplan, points_in_polygon
 from vtslam_cli.core.geometry import fit_se2_svd, relative, transform_points, wrap_angle
-from vtslam_cli.core.mapping.graph import Decision, Graph, PoseFrame, Trajectory
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.result import Result
 from vtslam_cli.errors import ShapeError
 
@@ -104,6 +104,7 @@ class MapEvaluation:
     lc_precision_segments: float | None = None  # segment-level truth (the looser, older figure)
     lc_recall_segments: float | None = None
     loop_closures_unpaired: int = 0  # accepted closures with no matched frame pair (judged at segment level)
+    loop_ties: int = 0  # accepted closures that tied a new place to an old one without fusing them
     lc_pair_gt_distance_median_m: float | None = None  # ground-truth distance of the closures' matched frames
     lc_pair_gt_distance_max_m: float | None = None
     camera: str | None = None  # forward or panoramic (what recall is judged over)
@@ -337,7 +338,9 @@ def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitT
     recalled_seg: set[int] = set()
     pair_dist: list[float] = []
     for d in accepted:
-        members = graph.segments[rows[d.node]] if d.node in rows else ()
+        tied = d.kind is DecisionKind.TIE  # a new place: its segment is judged against the place it tied to
+        place = d.best_candidate if tied else d.node
+        members = graph.segments[rows[place]] if place in rows else ()
         segment_ok = any((d.segment, m) in truth.revisits for m in members if m < d.segment)
         paired = 0 <= d.frame_new < n and 0 <= d.frame_old < n
         if paired:
@@ -362,7 +365,7 @@ def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitT
             tp_seg += 1
             recalled_seg.add(d.segment)
         first = min(members) if members else None
-        if room_arr is not None and first is not None and seg_room[d.segment] != seg_room[first]:
+        if not tied and room_arr is not None and first is not None and seg_room[d.segment] != seg_room[first]:
             false_merges += 1
     return _JudgedClosures(tp, tp_seg, unpaired, false_merges, recalled, recalled_seg, pair_dist)
 
@@ -484,6 +487,7 @@ def evaluate_map(
         revisit_segments_same_facing=truth.same_facing, same_facing_share=truth.same_facing_share,
         lc_true_positives_segments=judged.true_positives_segments, lc_precision_segments=precision_seg,
         lc_recall_segments=recall_seg, loop_closures_unpaired=judged.unpaired,
+        loop_ties=sum(1 for d in accepted if d.kind is DecisionKind.TIE),
         lc_pair_gt_distance_median_m=float(np.median(judged.pair_dist_m)) if judged.pair_dist_m else None,
         lc_pair_gt_distance_max_m=max(judged.pair_dist_m) if judged.pair_dist_m else None,
         camera=camera, lc_recall_same_facing=recall_facing, lc_recall_camera=recall_camera,

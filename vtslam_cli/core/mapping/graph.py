@@ -53,6 +53,7 @@ class DecisionKind(str, enum.Enum):
     FIRST = "first"  # the first place of the map
     NEW = "new"  # a new place, linked to the previous one
     LOOP = "loop"  # fused into an existing place (loop closure)
+    TIE = "tie"  # a new place, tied by a loop closure to an existing one it only meets (not fused)
 
 
 def _as_tuple_of_int_tuples(values: object, name: str, n: int) -> tuple[tuple[int, ...], ...]:

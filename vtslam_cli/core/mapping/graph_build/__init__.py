@@ -47,6 +47,11 @@ farther from where the raw odometry has it than the odometry's own drift between
 and the factor then ties the measured offset, re-measured from the frame of the earlier visit the robot
 passed nearest.
 
+With ``fuse_min_place_similarity`` a closure fuses only places that look alike as wholes (the best cosine
+of their segments' mean descriptors): a segment that begins in the room the robot is leaving matches that
+room where it begins, and fused, one room would lose its node. Below it the closure is a tie: the same loop
+factor, but the segment becomes a new place (``DecisionKind.TIE``).
+
 The pose graph has one variable per segment (the pose at its representative frame): a node that
 fused several segments owns several variables, tied by loop factors, and its pose is their mean.
 

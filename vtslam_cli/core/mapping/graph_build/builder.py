@@ -288,6 +288,7 @@ class _Builder(PairMeasurement):
         rival_sim = max((row[5] for row in rivals), default=float("nan"))
         margin = sim - rival_sim if rivals else float("nan")  # NaN: no rival to be confused with
         cand = tuple(row[1] for row in scored)
+        fuse = self.fuses(seg, best)
         numbers = dict(
             distance_m=dist, **_candidate_numbers(scored), frame_new=int(frame_new), frame_old=int(frame_old),
         )
@@ -300,7 +301,7 @@ class _Builder(PairMeasurement):
                       f"(< margin {conf.min_margin:.3f})")
         elif refusal := self.image_check(best, frame_new, frame_old, sim):
             reason = refusal
-        elif (rejected := self.close_loop(seg, best, var, frame_new, self.loop_frame_old, prev_node)) is not None:
+        elif (rejected := self.close_loop(seg, best, var, frame_new, self.loop_frame_old, prev_node, fuse)) is not None:
             reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
                       f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
                       f"{rejected.residual:.1f} σ){self.heading_note()}")
@@ -311,12 +312,13 @@ class _Builder(PairMeasurement):
                    f"distance {dist:.2f} m")
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
-            why += self.heading_note()
+            why += self.heading_note() + self.tie_note(seg, best, fuse)
             self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
             numbers["frame_old"] = self.loop_frame_old
             numbers["loop_offset"] = tuple(float(v) for v in self.closures[-1][2])
-            self.decisions.append(Decision(seg, best, cand, best, maha, sim, margin, True, DecisionKind.LOOP, why,
-                                           **numbers))
+            kind = DecisionKind.LOOP if fuse else DecisionKind.TIE
+            self.decisions.append(Decision(seg, int(self.var_node[seg]), cand, best, maha, sim, margin, True, kind,
+                                           why, **numbers))
             self.passing_close(seg)
             return
         node = self.new_place(seg, prev_node)
@@ -378,16 +380,20 @@ class _Builder(PairMeasurement):
                 refusals.append(refusal)
             else:
                 continue
-            if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node)) is not None:
+            fuse = self.fuses(seg, node)
+            if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node, fuse)
+                    ) is not None:
                 refusals.append(f"loop with node {node} (similarity {sim:.3f}) rejected by the pose graph: its factor "
                                 f"keeps robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
                                 f"{rejected.residual:.1f} σ){self.heading_note()}")
                 continue
             self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
             why = (f"loop closed with node {node}: similarity {sim:.3f}, distance {dist:.2f} m"
-                   + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note())
+                   + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note()
+                   + self.tie_note(seg, node, fuse))
             self.decisions.append(Decision(
-                seg, node, cand, node, maha, sim, float("nan"), True, DecisionKind.LOOP, why, distance_m=dist,
+                seg, int(self.var_node[seg]), cand, node, maha, sim, float("nan"), True,
+                DecisionKind.LOOP if fuse else DecisionKind.TIE, why, distance_m=dist,
                 **_candidate_numbers(scored), frame_new=int(frame_new), frame_old=self.loop_frame_old,
                 loop_offset=tuple(float(v) for v in self.closures[-1][2])))
             self.passing_close(seg)
@@ -418,8 +424,9 @@ class _Builder(PairMeasurement):
         return node
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
-                   prev_node: int) -> LoopResidual | None:
-        """Fuse segment ``seg`` into ``node`` and constrain it to the visit seen in ``frame_old``.
+                   prev_node: int, fuse: bool = True) -> LoopResidual | None:
+        """Fuse segment ``seg`` into ``node`` (or, not ``fuse``, make it a new place tied to ``node``) and
+        constrain it to the visit seen in ``frame_old``.
 
         The loop factor is added and the graph optimised first; if the optimised graph still
         gives the factor less robust weight than ``min_loop_weight`` (odometry and the other loops
@@ -445,12 +452,15 @@ class _Builder(PairMeasurement):
         if check.weight < conf.min_loop_weight:
             self.pg.remove_loop(fid, restore=saved)
             return check
-        self.node_members[node].append(seg)
-        self.node_desc[node] = np.vstack([self.node_desc[node], self.desc[self.keyframes[seg]]])
-        self.node_desc_frame[node] = np.concatenate([self.node_desc_frame[node], self.keyframes[seg]])
-        self.join(seg, node)
+        if fuse:
+            self.node_members[node].append(seg)
+            self.node_desc[node] = np.vstack([self.node_desc[node], self.desc[self.keyframes[seg]]])
+            self.node_desc_frame[node] = np.concatenate([self.node_desc_frame[node], self.keyframes[seg]])
+            self.join(seg, node)
+            self.add_edge(prev_node, node, EdgeKind.LOOP)
+        else:
+            self.add_edge(prev_node, self.new_node(seg), EdgeKind.SEQUENTIAL)
         self.loop_count += 1
-        self.add_edge(prev_node, node, EdgeKind.LOOP)
         self.move(moved_rows, np.array([self.pg.pose(int(k)) for k in moved_rows]))
         if not self.gt_mode:  # now known through the visit it matched, as well as through odometry
             rot = pose_rotation(float(self.var_pose[member, 2]))
@@ -463,7 +473,24 @@ class _Builder(PairMeasurement):
         for other in loop_nodes[(moved > _REWIRE_MOVE_M) & (loop_nodes != node)].tolist():
             self.checked_xy[other] = self.node_poses[other, :2]
             self.rewire(other, conf.rewire_distance_loop_m)
+        if not fuse:
+            place = int(self.var_node[seg])
+            self.checked_xy[place] = self.node_poses[place, :2]
+            self.rewire(place, conf.rewire_distance_m)
         return None
+
+    def fuses(self, seg: int, node: int) -> bool:
+        """Whether a closure of ``seg`` with ``node`` fuses them: they look alike as wholes
+        (:meth:`MapState.place_similarity` at least ``fuse_min_place_similarity``), not only where they meet."""
+        threshold = self.conf.fuse_min_place_similarity
+        return threshold is None or self.place_similarity(seg, node) >= threshold
+
+    def tie_note(self, seg: int, node: int, fuse: bool) -> str:
+        """What the reason says of a closure that tied rather than fused."""
+        if fuse:
+            return ""
+        return (f"; tied, not fused: the places look alike as wholes at {self.place_similarity(seg, node):.3f} < "
+                f"{self.conf.fuse_min_place_similarity:.3f}, a new place")
 
     def visit_of(self, node: int, frame: int) -> int:
         """The segment of ``node`` whose visit holds ``frame``, else (a view measured from a frame just

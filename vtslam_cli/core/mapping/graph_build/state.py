@@ -112,6 +112,21 @@ class MapState:
             return np.tile(self.gt_cov, (np.size(a), 1, 1))
         return self.dr.relative_covariance(a, b)
 
+    @functools.cached_property
+    def segment_mean_desc(self) -> np.ndarray:
+        """(S, D) unit mean descriptor of each segment's frames: what a place looks like as a whole."""
+        start = np.asarray(self.inp.seg_start, dtype=np.int64)
+        stop = np.asarray(self.inp.seg_end, dtype=np.int64) + 1
+        means = np.array([self.desc[a:b].astype(np.float64).mean(axis=0) for a, b in zip(start, stop, strict=True)])
+        norm = np.linalg.norm(means, axis=1, keepdims=True)
+        return means / np.where(norm > 0, norm, 1.0)
+
+    def place_similarity(self, seg: int, node: int) -> float:
+        """How alike segment ``seg`` and place ``node`` look as wholes: the best cosine of their segments'
+        mean descriptors over the place's visits."""
+        members = np.asarray(self.node_members[node], dtype=np.int64)
+        return float((self.segment_mean_desc[members] @ self.segment_mean_desc[seg]).max())
+
     @property
     def odometry_noise(self) -> OdometryNoise:
         """The noise level of the odometry: ``view_odometry_noise``, else the recording's, else a real robot's."""

@@ -83,6 +83,7 @@ class GraphConfig:
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.7
+    fuse_min_place_similarity: float | None = None
     pair_tolerance: float = 0.0
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
@@ -154,6 +155,12 @@ class GraphConfig:
         if len(self.odometry_alpha) != 4 or any(a < 0 for a in self.odometry_alpha):
             raise ConfigError(f"graph.odometry_alpha must be four numbers >= 0, got {self.odometry_alpha}")
         self._check_calibration()
+        self._check_fusion()
+
+    def _check_fusion(self) -> None:
+        fuse = self.fuse_min_place_similarity
+        if fuse is not None and not -1.0 <= fuse <= 1.0:
+            raise ConfigError(f"graph.fuse_min_place_similarity must be within [-1, 1] or null, got {fuse}")
 
     def _check_calibration(self) -> None:
         if self.calibration_min_loops < 1 or self.calibration_min_view_loops < 1:
