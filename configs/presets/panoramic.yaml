@@ -53,8 +53,18 @@ graph:
   # 0.95 did as well there but missed the one closure of the small 256x80 office (similarity 0.944).
   sequence_frames: 5
   # Least sequence similarity for a closure: the rotation-invariant descriptors of different places
-  # are more alike than the perspective ones; 0.94 over 5 frames kept every closure true.
-  frame_min_similarity: 0.94
+  # are more alike than the perspective ones. 0.94 over 5 frames kept every closure true, but every
+  # closure it missed failed there ("no candidate looks alike"); 0.92 then needs fuse_min_place_similarity.
+  frame_min_similarity: 0.92
+  # A closure fuses only places alike as wholes (their segments' mean descriptors at cosine 0.94); below,
+  # it ties the two frames and the segment stays a place. At 0.92 a segment that begins in the room the
+  # robot is leaving matches that room there: 49 of 326 closures on the part-A renders fused places of
+  # different rooms (2 of 185 at 0.94), and rooms covered fell to 0.93. On the 12 part-A recordings x 3
+  # realistic draws, 0.94 alone -> 0.92 with this rule (chosen on them; nothing held out): recall
+  # 0.41 -> 0.69, 185/185 -> 318/320 closures true (28 ties), optimised/raw node ATE 0.39 (worst 0.98) ->
+  # 0.37 (0.99), draws above 0.5 of raw 10 -> 6, nodes per room instance 2.38 -> 1.91, rooms covered
+  # 0.99 -> 0.98, doorway coverage 0.91 -> 0.86; at 2x worst optimised/raw 0.66 -> 0.46.
+  fuse_min_place_similarity: 0.94
   # The loop factor's heading from the two panoramas (visual compass), whatever the encoder.
   loop_heading: panorama
   # Refuse a closure whose two panoramas line up worse than this at the compass's turn (not one spot).
