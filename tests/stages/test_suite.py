@@ -259,3 +259,37 @@ def test_the_committed_ci_baseline_is_of_the_ci_spec(cold_dir: Path) -> None:
     baseline = suite.load_baseline(folder / "ci-baseline.json", spec)
     assert [r["id"] for r in baseline["runs"]] == [p.run_id for p in suite.plan_runs(spec)]
     suite.load_tolerance(folder / "ci-tolerance.yaml")
+
+
+def test_a_cached_render_is_held_by_one_run_at_a_time(tmp_path: Path) -> None:
+    """Two suites on one cache: the second run of a render waits until the first has read its odometry."""
+    import threading
+    import time
+
+    folder = tmp_path / "renders" / "freiburg-cloudy-forward-0123"
+    order: list[str] = []
+    inside, release = threading.Event(), threading.Event()
+
+    def first() -> None:
+        with suite.render_lock(folder):
+            order.append("first in")
+            inside.set()
+            release.wait(10)
+            order.append("first out")
+
+    def second() -> None:
+        inside.wait(10)
+        with suite.render_lock(folder):
+            order.append("second in")
+
+    threads = [threading.Thread(target=first), threading.Thread(target=second)]
+    for t in threads:
+        t.start()
+    inside.wait(10)
+    time.sleep(0.3)  # room for the second run to get in, were the render not held
+    assert order == ["first in"]
+    release.set()
+    for t in threads:
+        t.join(10)
+    assert order == ["first in", "first out", "second in"]
+    assert not folder.exists() and not folder.parent.exists()  # the lock lies outside the renders

@@ -15,12 +15,13 @@ recording (over draws) and per group (over recordings, conditions and draws).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
@@ -366,13 +367,42 @@ def render_key(plan: RunPlan, trajectory_hashes: Mapping[str, str]) -> str:
     return json_sha256({"trajectory": dict(trajectory_hashes), "simulate": simulate, "format": _FORMAT})
 
 
-def _render(plan: RunPlan, cache: Path, hashes: Mapping[str, str], progress: ProgressFn) -> Path:
-    """The rendered sequence of ``plan``: from the cache, or rendered into it now."""
+def _render_folder(plan: RunPlan, cache: Path, hashes: Mapping[str, str]) -> Path:
+    """Where the cache keeps the rendered sequence of ``plan`` (one folder for every level and draw)."""
     key = render_key(plan, hashes)
-    folder = cache / "renders" / f"{plan.recording.name}-{plan.condition}-{plan.camera}-{key[:16]}"
+    return cache / "renders" / f"{plan.recording.name}-{plan.condition}-{plan.camera}-{key[:16]}"
+
+
+def _render(plan: RunPlan, folder: Path, progress: ProgressFn) -> Path:
+    """The rendered sequence of ``plan`` in ``folder``: from the cache, or rendered into it now; an up-to-date
+    render gets only the draw's odometry."""
     conf = section(plan.config, "simulate", SimulateConfig)
     simulate_stage.run(conf, folder, trajectory=plan.recording.path, progress=progress)
     return folder
+
+
+@contextlib.contextmanager
+def render_lock(folder: Path) -> Iterator[None]:
+    """Hold the cached render ``folder`` for one run, from its odometry redraw until the run has read it.
+
+    Every level and draw of a recording shares one render and redraws its ``odom.tdf`` in place: a second
+    suite on the same cache could otherwise redraw it between this run's redraw and its read (and its
+    temporary files once stopped one). Another holder makes this wait. An advisory ``flock`` on
+    ``CACHE/.locks/NAME.lock``; where the platform has none (Windows), nothing is held.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - POSIX only
+        yield
+        return
+    locks = folder.parent.with_name(".locks")
+    locks.mkdir(parents=True, exist_ok=True)
+    with open(locks / f"{folder.name}.lock", "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _evaluate_run(plan: RunPlan, spec: SuiteSpec, run_dir: Path) -> dict[str, Any]:
@@ -483,14 +513,16 @@ def run(
         if evaluation is None:
             t0 = time.perf_counter()
             dataset, kept = plan.recording.path, None
-            if plan.recording.rendered:
-                with nullcontext(no_progress) if step_progress is None else step_progress("simulate") as bar:
-                    dataset = _render(plan, cache, hashes[plan.recording.name], bar)
-                kept = DescriptorCache.of_render(cache, source, section(plan.config, "embed", EmbedConfig))
-            pipeline.run(plan.config, dataset, run_dir, progress=step_progress,
-                         embed_source=None if kept is None else kept.source())
-            if kept is not None:
-                kept.keep(run_dir)
+            folder = _render_folder(plan, cache, hashes[plan.recording.name]) if plan.recording.rendered else None
+            with nullcontext() if folder is None else render_lock(folder):
+                if folder is not None:
+                    with nullcontext(no_progress) if step_progress is None else step_progress("simulate") as bar:
+                        dataset = _render(plan, folder, bar)
+                    kept = DescriptorCache.of_render(cache, source, section(plan.config, "embed", EmbedConfig))
+                pipeline.run(plan.config, dataset, run_dir, progress=step_progress,
+                             embed_source=None if kept is None else kept.source())
+                if kept is not None:
+                    kept.keep(run_dir)
             evaluation = _evaluate_run(plan, spec, run_dir)
             seconds = time.perf_counter() - t0
             write_json(run_dir / EVALUATION_FILE, evaluation)
