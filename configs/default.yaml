@@ -112,7 +112,9 @@ graph:
   min_similarity: 0.92
   # Visual confirmation: least similarity margin over the best rival candidate.
   min_margin: 0.02
-  # A rival is a candidate not linked to the chosen one and farther than this (m) from it.
+  # A rival is a candidate not linked to the chosen one and farther than this (m) from it and, with frame
+  # evidence, matched at a frame this far from the chosen one's (two places matched at one spot of the map
+  # are that spot seen twice, not a look-alike elsewhere).
   rival_distance_m: 2.0
   # A place is a loop-closure candidate only once the robot has travelled this far (m) since it left it.
   min_revisit_path_m: 3.0

@@ -63,7 +63,8 @@ graph:
   # realistic draws, 0.94 alone -> 0.92 with this rule (chosen on them; nothing held out): recall
   # 0.41 -> 0.69, 185/185 -> 318/320 closures true (28 ties), optimised/raw node ATE 0.39 (worst 0.98) ->
   # 0.37 (0.99), draws above 0.5 of raw 10 -> 6, nodes per room instance 2.38 -> 1.91, rooms covered
-  # 0.99 -> 0.98, doorway coverage 0.91 -> 0.86; at 2x worst optimised/raw 0.66 -> 0.46.
+  # 0.99 -> 0.98, doorway coverage 0.91 -> 0.86; at 2x worst optimised/raw 0.66 -> 0.46. With rivals
+  # matched at the chosen place's spot no longer rivals (build-graph): recall 0.71, 333/335 true.
   fuse_min_place_similarity: 0.94
   # The loop factor's heading from the two panoramas (visual compass), whatever the encoder.
   loop_heading: panorama

@@ -1,4 +1,5 @@
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -182,7 +183,7 @@ class TestRules:
         desc[seg_of == 4] = desc[seg_of == 0]  # and so does the new place between them
         result = build_graph(dataclasses.replace(inputs, descriptors=desc), GraphConfig())
         last = result.decisions[-1]
-        assert set(last.candidates) >= {0, 2}
+        assert set(last.candidates) >= {0, 2}  # both looked alike: before, "ambiguous" (margin 0.002)
         assert not last.accepted and "ambiguous" in last.reason and last.margin == pytest.approx(0.0, abs=1e-6)
 
     def test_a_closure_the_pose_graph_disagrees_with_is_undone(self) -> None:
@@ -670,3 +671,50 @@ class TestTies:
     def test_config_values(self) -> None:
         with pytest.raises(ConfigError, match="fuse_min_place_similarity"):
             GraphConfig(fuse_min_place_similarity=1.5)
+
+
+def one_spot_twice_drawn(seed: int = 0) -> GraphInputs:
+    """Ground-truth walk whose last segment comes back to a spot that two places share.
+
+    Segment 0 runs along a corridor (x 0 → 8); segment 1 goes round (up, left); segment 2 comes down and
+    back along the corridor to x = 1, matching segment 0 over its last metre only (a place tied to it, its
+    centre 5 m from segment 0's); segment 3 goes down and comes back to x 0.4 → 1, the spot both share.
+    A frame's descriptor depends on where it is (a panorama), and on which part of the walk it is in."""
+    rng = np.random.default_rng(seed)
+    corridor = rng.normal(size=(41, 32))  # the corridor's 0.2 m cells, x 0..8
+
+    def walk(*corners: tuple[float, float]) -> np.ndarray:
+        pts = [np.array(corners[0], float)]
+        for a, b in itertools.pairwise(corners):
+            n = max(1, round(np.hypot(b[0] - a[0], b[1] - a[1]) / 0.1))
+            pts.extend(np.linspace(a, b, n + 1)[1:])
+        return np.array(pts)
+
+    segs = [walk((0, 0), (8, 0)), walk((8, 0.1), (8, 6), (-4, 6)), walk((-4, 5.9), (-4, 0), (1, 0)),
+            walk((1, -0.1), (1, -5), (0.4, -5), (0.4, 0), (1, 0))]
+    xy = np.vstack(segs)
+    on_corridor = (np.abs(xy[:, 1]) < 1e-6) & (xy[:, 0] >= -1e-6)
+    desc = rng.normal(size=(len(xy), 32))  # everywhere else a view of its own
+    desc[on_corridor] = corridor[np.round(xy[on_corridor, 0] / 0.2).astype(int)]
+    desc = (desc + 0.05 * rng.normal(size=desc.shape)).astype(np.float32)
+    desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+    poses = np.column_stack([xy, np.zeros(len(xy))])
+    start = np.cumsum([0] + [len(s) for s in segs[:-1]])
+    end = np.append(start[1:] - 1, len(xy) - 1)
+    return GraphInputs(poses=poses, pose_frame=PoseFrame.GT, descriptors=desc, seg_start=start, seg_end=end,
+                       seg_representative=(start + end) // 2,
+                       seg_keyframes=tuple(np.array([a, (a + b) // 2, b]) for a, b in zip(start, end, strict=True)))
+
+
+class TestRivals:
+    conf = GraphConfig(evidence=Evidence.FRAMES, evidence_max_dtheta_rad=np.pi, sequence_frames=1,
+                       fuse_min_place_similarity=0.9)
+
+    def test_two_places_matched_at_one_spot_are_no_rivals(self) -> None:
+        result = build_graph(one_spot_twice_drawn(), self.conf)
+        kinds = [d.kind for d in result.decisions]
+        why = [d.reason for d in result.decisions]
+        assert kinds[:3] == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.TIE], why
+        last = result.decisions[3]
+        assert last.accepted and last.best_candidate in (0, 2), last.reason
+        assert set(last.candidates) >= {0, 2}  # both looked alike: before, "ambiguous" (margin 0.002)
