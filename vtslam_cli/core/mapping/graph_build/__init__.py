@@ -62,7 +62,8 @@ from odometry corrected by the wheel-base and curvature errors those closures re
 cannot undo a systematic drift outside the loops it closes.
 """
 
-from vtslam_cli.core.mapping.graph_build.builder import build_graph, combined_score, visual_similarity
+from vtslam_cli.core.mapping.graph_build.builder import build_graph
+from vtslam_cli.core.mapping.graph_build.candidates import combined_score, visual_similarity
 from vtslam_cli.core.mapping.graph_build.types import (
     BuildResult,
     Evidence,
