@@ -200,6 +200,13 @@ graph:
   # left still fused): closure precision 1.00 both, recall 0.60 -> 0.62, optimised/raw node ATE 0.44
   # (worst 1.42) -> 0.45 (worst 1.00).
   min_view_inliers: 30
+  # Views only: where the odometry drifts more than view_pair_max_sigma_m between the two frames, its drift
+  # check cannot refuse a look-alike spot, and a closure needs at least this many agreeing matches: one more
+  # than views of two look-alike places 4 m or more apart shared (55). Forward, cloudy part A x 3 draws at
+  # protocol noise (drift 3.4-83 m at every closure): the 4 false closures of 26 had 31-55 matches, the true
+  # ones 77 or more; closures 22/26 -> 22/22 true. 12 part-A recordings x 3 realistic draws: 154 -> 153, all
+  # true (one of 54 matches at 4.4 m of drift refused); 2x unchanged (57, all true).
+  min_view_inliers_drifted: 56
   # Views only: the best-scored candidates that look alike, at most this many, are checked in turn; the
   # first whose views agree closes the loop (the views, not a margin over rivals, tell look-alikes apart).
   view_candidates: 5

@@ -117,9 +117,9 @@ _COMPASS_KEYS = ("min_compass_agreement", "compass_min_matches")
 #: graph keys that only panoramic builds read (left out of forward-camera manifests)
 _PANORAMA_KEYS = ("loop_heading", *_COMPASS_KEYS)
 #: graph keys that only builds measuring loops from perspective views read (left out of other manifests)
-_VIEW_KEYS = ("min_view_inliers", "view_candidates", "view_pairs", "view_pair_max_sigma_m", "view_revisit_m",
-              "view_retry_spacing_m", "view_odometry_chi2", "view_odometry_noise", "view_sigma_m", "camera_hfov_deg",
-              "camera_height_m", "calibration_min_view_loops")
+_VIEW_KEYS = ("min_view_inliers", "min_view_inliers_drifted", "view_candidates", "view_pairs",
+              "view_pair_max_sigma_m", "view_revisit_m", "view_retry_spacing_m", "view_odometry_chi2",
+              "view_odometry_noise", "view_sigma_m", "camera_hfov_deg", "camera_height_m", "calibration_min_view_loops")
 
 
 def recording_is_panoramic(frames_manifest: Manifest, desc_manifest: Manifest) -> bool:

@@ -575,6 +575,23 @@ class TestViewLoops:
         with pytest.raises(ConfigError, match="view_odometry_chi2"):
             GraphConfig(view_odometry_chi2=-1.0)
 
+    def test_where_the_odometry_drifts_metres_the_views_alone_must_tell_look_alikes_apart(self) -> None:
+        """45 agreeing matches close the loop where the odometry knows the pair's offset to centimetres; where it
+        drifts metres (the protocol's motion model over the 12 m between the visits) they do not: views of two
+        look-alike places share that many."""
+        inputs = dataclasses.replace(forward_revisit(), view_pose=None)
+        views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=45))
+        assert build_graph(views, self.conf).loop_closures == 1
+        protocol = dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL)
+        refused = build_graph(views, protocol)
+        assert refused.loop_closures == 0
+        assert "too far to tell a look-alike spot; that needs 56" in refused.decisions[2].reason
+        assert build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=60)),
+                           protocol).loop_closures == 1
+        assert build_graph(views, dataclasses.replace(protocol, min_view_inliers_drifted=45)).loop_closures == 1
+        with pytest.raises(ConfigError, match="min_view_inliers_drifted"):
+            GraphConfig(min_view_inliers_drifted=20)
+
     def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
         inputs = forward_revisit()
         with pytest.raises(ShapeError, match="not both"):

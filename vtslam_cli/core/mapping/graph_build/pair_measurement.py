@@ -80,7 +80,8 @@ class PairMeasurement(MapState):
         (:meth:`view_from_nearby`); the pair is then re-measured against the frame of the
         earlier visit that the robot passed nearest to that spot (:meth:`nearest_view_frame`), kept when
         it is seen as well; refused when the earlier visit passed no nearer than ``view_revisit_m`` to
-        the spot (from a doorway the robot sees a corridor it does not enter), and when the views put the
+        the spot (from a doorway the robot sees a corridor it does not enter), when fewer matches agree than
+        the odometry's drift between the two asks for (:meth:`inliers_needed`), and when the views put the
         newer frame where the odometry's drift cannot (:meth:`odometry_disagreement` above
         ``view_odometry_chi2``). The frame the closure ties is left in ``loop_frame_old``.
         """
@@ -111,6 +112,12 @@ class PairMeasurement(MapState):
             return (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from "
                     f"{passed_m:.2f} m off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, "
                     f"not a revisit")
+        if view.inliers < (need := self.inliers_needed(frame_new, self.loop_frame_old)):
+            return (f"frames {frame_new} and {self.loop_frame_old} (similarity {sim:.3f} to node {node}): only "
+                    f"{view.inliers} matches agree with their two-view geometry, and the odometry drifts "
+                    f"{self.drift_sigma_m(frame_new, self.loop_frame_old):.1f} m between them (> "
+                    f"{conf.view_pair_max_sigma_m:.1f} m), too far to tell a look-alike spot; that needs "
+                    f"{need}")
         off_m, d2 = self.odometry_disagreement(frame_new, self.loop_frame_old, view.pose)
         if conf.view_odometry_chi2 and d2 > conf.view_odometry_chi2:
             return (f"frames {frame_new} and {self.loop_frame_old} (similarity {sim:.3f} to node {node}): the views "
@@ -118,6 +125,18 @@ class PairMeasurement(MapState):
                     f"allows (chi-square {d2:.1f} > {conf.view_odometry_chi2:.1f}; a look-alike spot)")
         self.loop_view = view
         return ""
+
+    def inliers_needed(self, frame_new: int, frame_old: int) -> int:
+        """The agreeing matches a views pair needs: ``min_view_inliers``, and ``min_view_inliers_drifted`` where
+        the odometry drifts more than ``view_pair_max_sigma_m`` between the two frames.
+
+        Views of two look-alike places share up to some 55 agreeing matches (rendered COLD forward pairs 4 m
+        or more apart). Where the odometry knows the two frames' offset well, its drift check refuses those;
+        where it drifts several metres it cannot, and the views alone must tell the places apart.
+        """
+        if self.gt_mode or self.drift_sigma_m(frame_new, frame_old) <= self.conf.view_pair_max_sigma_m:
+            return self.conf.min_view_inliers
+        return self.conf.min_view_inliers_drifted
 
     def odometry_disagreement(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[float, float]:
         """How far (m) and how improbably (chi-square, 2 dof) the views' position of ``frame_new`` seen from

@@ -90,6 +90,7 @@ class GraphConfig:
     min_compass_agreement: float = 0.36
     compass_min_matches: int = 10
     min_view_inliers: int = 30
+    min_view_inliers_drifted: int = 56
     view_candidates: int = 5
     view_pairs: int = 4
     view_pair_max_sigma_m: float = 2.0
@@ -146,6 +147,9 @@ class GraphConfig:
             raise ConfigError(f"graph.min_view_inliers must be >= 8, camera_hfov_deg within [10, 170] and "
                              f"camera_height_m > 0 (or null), got {self.min_view_inliers}, {self.camera_hfov_deg}, "
                              f"{self.camera_height_m}")
+        if self.min_view_inliers_drifted < self.min_view_inliers:
+            raise ConfigError(f"graph.min_view_inliers_drifted must be >= min_view_inliers ({self.min_view_inliers}), "
+                             f"got {self.min_view_inliers_drifted}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
         if self.link_max_sigma_m is not None and not self.link_max_sigma_m > 0:
