@@ -161,8 +161,12 @@ graph:
   # their segments' mean descriptors (the best over the old place's visits) at least this. Below it the
   # places only meet (a segment that starts in the room the robot is leaving matches there): the closure
   # ties the two frames in the pose graph and the new segment stays a place of its own (null: every
-  # closure fuses; the panoramic preset sets it).
-  fuse_min_place_similarity: null
+  # closure fuses). Forward views (the default where the camera is known): the built-in office's segments
+  # straddle doorways, and fused, its nodes become half corridor, half room: 14 closures fused there give
+  # query R@1 0.29 on tests/data/queries.yaml, 19 with 0.93 (5 fused, 14 tied, all true) 0.67, as without
+  # views. 12 part-A recordings x 3 realistic draws: nodes per room instance 2.89 fused -> 3.26. The
+  # panoramic preset sets 0.94.
+  fuse_min_place_similarity: 0.93
   # Frame evidence, forward camera (no compass): the matched old frame is, among the closing node's
   # frames within pair_search_m (m of travel) of the best-looking one and facing the same way, the one
   # nearest the new frame in the map whose sequence similarity is within pair_tolerance of the best (a
@@ -176,11 +180,12 @@ graph:
   # forward camera sees a place again), panorama (measured from the two 360° images, visual compass), views
   # (heading and offset measured from two perspective images: planar motion, scaled by the camera's height
   # above the floor; the camera is the simulator's or camera_hfov_deg and camera_height_m below) or auto:
-  # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano, else
-  # odometry. Views are opt-in: on the 12 rendered part-A recordings x 3 realistic draws they take the forward
-  # camera from no closure to 3.4 per map, all true, and optimised/raw node ATE from 1.00 to 0.37; on the
-  # built-in office 14 closures, all true, node ATE 0.41 -> 0.15 m, but its segments straddle doorways and
-  # the closures fuse them into half-corridor nodes: query R@1 0.67 -> 0.42.
+  # panorama when the simulator recorded projection panoramic or the encoder is efficientnet-lite0-pano,
+  # views where the perspective camera is known, else odometry. Forward camera, 12 rendered part-A
+  # recordings x 3 realistic draws, odometry -> views (with fuse_min_place_similarity 0.93): closures 0 ->
+  # 153, all true (same-facing recall 0.81, worst map 0.17); optimised/raw node ATE 1.00 -> 0.33 (worst
+  # 0.65); nodes in their own room 0.82 -> 0.95; nodes per room instance 3.44 -> 3.26; edge paths through
+  # walls 0.32 -> 0.05; query R@1 0.89 -> 0.90. Built-in office: 19 closures, all true, R@1 0.67 both.
   loop_heading: auto
   # Panorama heading only: a closure is refused when the two matched panoramas line up worse than this at
   # the compass's turn (mean column-profile correlation, -1..1). Rendered Freiburg: pairs within 0.5 m

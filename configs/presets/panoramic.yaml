@@ -4,8 +4,9 @@
 # saarbruecken seq2 cloudy / freiburg seq1 night): loop closures 4/8/3/2, all tying true revisit segments
 # (7 of fr2's 8 matched frame pairs are revisit pairs; the 8th, 0.25 m apart, is 1.6 m of true travel
 # from its match, under the truth's 3 m, where the odometry measured 3.3 m), node ATE
-# 2.12->1.57, 5.13->1.96, 10.51->4.48, 5.89->4.47 m; the perspective defaults on the forward camera
-# close no loop on these recordings. The settings below replace defaults that do not suit panoramas.
+# 2.12->1.57, 5.13->1.96, 10.51->4.48, 5.89->4.47 m; the forward camera then closed no loop on these
+# recordings (its views now do: graph.loop_heading). The settings below replace defaults that do not suit
+# panoramas.
 # Places (vtslam evaluate segments, 12 rendered part-A recordings: 4 routes x cloudy/sunny/night): boundary
 # F1 0.64 (min 0.49), purity 0.96, rooms covered 0.99, 1.81 segments per room visit; the forward camera with
 # the defaults reaches F1 0.39, its turns on the spot making valleys as deep as doorways. delta 0.015 gives

@@ -162,9 +162,10 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
 
 
 class TestLoopHeading:
-    """Panoramic recordings get the loop factor's heading from their images; forward cameras stay as they were."""
+    """Panoramic recordings get the loop factor's heading from their compass, perspective cameras whose lens is
+    known from their two views; a camera nothing is known of keeps the odometry's, and its manifest as it was."""
 
-    def test_forward_camera_manifest_has_no_heading_key(self, run_dir: Path) -> None:
+    def test_a_camera_of_unknown_lens_keeps_its_manifest(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
         views = {"min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg",
                  "camera_height_m", "calibration_min_view_loops"}
@@ -202,7 +203,8 @@ class TestLoopHeading:
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, True) is LoopHeading.PANORAMA
         assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False) is LoopHeading.ODOMETRY
-        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False, True) is LoopHeading.ODOMETRY
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, has_images, False, True) is LoopHeading.VIEWS
+        assert stage.resolve_loop_heading(LoopHeading.AUTO, no_images, False, True) is LoopHeading.ODOMETRY
         assert stage.resolve_loop_heading(LoopHeading.ODOMETRY, has_images, True) is LoopHeading.ODOMETRY
         with pytest.raises(InputError, match="needs the recording's images"):
             stage.resolve_loop_heading(LoopHeading.PANORAMA, no_images, False)
@@ -281,7 +283,7 @@ class TestLoopHeading:
         shutil.copytree(sim_office_run, run)
         segment.run(section(load_config(), "segment", SegmentConfig), run)
         auto = stage.run(GraphConfig(), run)
-        assert "loop_heading" not in read_graph_manifest(run).config  # a perspective simulation
+        assert read_graph_manifest(run).config["loop_heading"] == "views"  # a perspective simulation: its camera
         out = stage.run(GraphConfig(loop_heading=LoopHeading.PANORAMA), run)
         assert not out.skipped and read_graph_manifest(run).config["loop_heading"] == "panorama"
         tried = [d for d in read_decisions(run) if d.accepted or "rejected by the pose graph" in d.reason]
@@ -369,7 +371,7 @@ def test_odometry_with_a_nan_is_refused_not_replaced_by_ground_truth(tmp_path: P
 def test_manifests_name_the_fusion_rule_only_where_it_is_set() -> None:
     from vtslam_cli.core.mapping.graph_build import LoopHeading
 
-    plain = stage.manifest_config(GraphConfig(), PoseFrame.ODOMETRY, LoopHeading.ODOMETRY)
+    plain = stage.manifest_config(GraphConfig(fuse_min_place_similarity=None), PoseFrame.ODOMETRY, LoopHeading.ODOMETRY)
     assert "fuse_min_place_similarity" not in plain
     conf = GraphConfig(frame_min_similarity=0.92, fuse_min_place_similarity=0.94)
     assert stage.manifest_config(conf, PoseFrame.ODOMETRY, LoopHeading.PANORAMA)["fuse_min_place_similarity"] == 0.94

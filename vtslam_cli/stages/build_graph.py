@@ -148,14 +148,16 @@ def simulated_config(frames_manifest: Manifest) -> dict[str, Any] | None:
 
 def resolve_loop_heading(heading: LoopHeading, frames: Frames, panoramic: bool, camera_known: bool = False
                          ) -> LoopHeading:
-    """The heading rule a build uses: ``auto`` measures it from the images of panoramic recordings.
-
-    Views stay opt-in (``views``): on the built-in office, whose segments straddle doorways, the closures
-    they add fuse corridor and room frames into one node, and its labels answer fewer requests (R@1 0.67 ->
-    0.42 on tests/data/queries.yaml), though every closure but one doorway pair is true.
+    """The heading rule a build uses: ``auto`` measures it from the images where they can, the compass of
+    panoramic recordings or the two views of a perspective camera whose field of view and height are known
+    (the simulator's, or ``camera_hfov_deg`` and ``camera_height_m``); else the odometry's.
     """
     if heading is LoopHeading.AUTO:
-        return LoopHeading.PANORAMA if panoramic and frames.has_images else LoopHeading.ODOMETRY
+        if not frames.has_images:
+            return LoopHeading.ODOMETRY
+        if panoramic:
+            return LoopHeading.PANORAMA
+        return LoopHeading.VIEWS if camera_known else LoopHeading.ODOMETRY
     if heading in (LoopHeading.PANORAMA, LoopHeading.VIEWS) and not frames.has_images:
         raise InputError(f"graph.loop_heading {heading.value} needs the recording's images (the frames table has "
                          "none)")
@@ -292,7 +294,7 @@ def run(
         conf = dataclasses.replace(conf, odometry_alpha=fit_motion_alpha(frames.pose_odom, frames.odom_variance)
                                    or conf.odometry_alpha)
     panoramic = recording_is_panoramic(frames_manifest, desc_manifest)
-    views = conf.loop_heading is LoopHeading.VIEWS and not panoramic
+    views = conf.loop_heading in (LoopHeading.AUTO, LoopHeading.VIEWS) and not panoramic and frames.has_images
     camera = recording_camera(frames_manifest, frames, conf) if views else None
     heading = resolve_loop_heading(conf.loop_heading, frames, panoramic, camera is not None)
     if camera is not None:  # the camera the offsets were measured with, wherever it came from, and the odometry

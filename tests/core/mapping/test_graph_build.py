@@ -647,7 +647,8 @@ def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
 class TestTies:
     """A closure fuses two places only where they look alike as wholes; where they only meet it ties them."""
 
-    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False)
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False,
+                       fuse_min_place_similarity=None)
 
     def test_places_that_only_meet_are_tied_not_fused(self) -> None:
         inputs = meeting_walk()

@@ -83,7 +83,7 @@ class GraphConfig:
     sequence_frames: int = 11
     sequence_stride_frames: int = 2
     frame_min_similarity: float = 0.7
-    fuse_min_place_similarity: float | None = None
+    fuse_min_place_similarity: float | None = 0.93
     pair_tolerance: float = 0.0
     pair_search_m: float = 3.0
     loop_heading: LoopHeading = LoopHeading.AUTO
