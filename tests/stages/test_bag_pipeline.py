@@ -77,7 +77,9 @@ def test_odometry_covariance_sets_build_graphs_motion_model(sim_office: Path, tm
     _, covs = propagate(poses[0], inc, increment_covariance(inc, MotionNoise(tuple(2 * default), (0.0, 0.0, 0.0))))
     bag = write_bag(read_dataset(sim_office), (t_odom, poses), tmp_path / "bag", BagStorage.MCAP,
                     odometry_variance=np.diagonal(covs, axis1=1, axis2=2))
-    conf = load_config((), FAST)
+    # both maps close their loops on the odometry's heading: a bag does not say what its camera is, the
+    # simulator does, and views would close other loops
+    conf = load_config((), [*FAST, "graph.loop_heading=odometry"])
     pipeline.run(conf, sim_office, tmp_path / "run_cold", until=pipeline.Step.BUILD_GRAPH)
     pipeline.run(conf, bag, tmp_path / "run_bag", until=pipeline.Step.BUILD_GRAPH)
     fitted = np.asarray(read_graph_manifest(tmp_path / "run_bag").config["odometry_alpha"])
