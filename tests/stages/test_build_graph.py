@@ -163,9 +163,9 @@ def test_rendered_office_holds_the_level(sim_office_run: Path, tmp_path: Path) -
 
 class TestLoopHeading:
     """Panoramic recordings get the loop factor's heading from their compass, perspective cameras whose lens is
-    known from their two views; a camera nothing is known of keeps the odometry's, and its manifest as it was."""
+    known from their two views; a camera nothing is known of keeps the odometry's, and its manifest no view key."""
 
-    def test_a_camera_of_unknown_lens_keeps_its_manifest(self, run_dir: Path) -> None:
+    def test_a_camera_of_unknown_lens_names_no_heading_or_view_key(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
         views = {"min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg",
                  "camera_height_m", "calibration_min_view_loops"}
