@@ -134,7 +134,7 @@ class PairMeasurement(MapState):
         or more apart). Where the odometry knows the two frames' offset well, its drift check refuses those;
         where it drifts several metres it cannot, and the views alone must tell the places apart.
         """
-        if self.gt_mode or self.drift_sigma_m(frame_new, frame_old) <= self.conf.view_pair_max_sigma_m:
+        if self.gt_mode or self.drifts_little(frame_new, frame_old):
             return self.conf.min_view_inliers
         return self.conf.min_view_inliers_drifted
 
@@ -204,6 +204,11 @@ class PairMeasurement(MapState):
         right one, and each further pair checked is another chance for one to."""
         if self.gt_mode or not self.conf.view_odometry_chi2:
             return self.gt_mode
+        return self.drifts_little(frame_new, frame_old)
+
+    def drifts_little(self, frame_new: int, frame_old: int) -> bool:
+        """Whether the odometry drifts at most ``view_pair_max_sigma_m`` between the two frames
+        (:meth:`drift_sigma_m`): little enough for its drift check to refuse a look-alike spot."""
         return self.drift_sigma_m(frame_new, frame_old) <= self.conf.view_pair_max_sigma_m
 
     def drift_sigma_m(self, frame_new: int, frame_old: int) -> float:
