@@ -8,7 +8,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from tests.support import graph_world
-from tests.support.synthetic_maps import loop_route, make_recording, make_world, snake_route, write_recording
+from tests.support.synthetic_maps import (
+    EITHER_WAY,
+    loop_route,
+    make_recording,
+    make_world,
+    snake_route,
+    write_recording,
+)
 from vtslam_cli.core.geometry import apply_se2, fit_se2
 from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph import PoseFrame
@@ -166,7 +173,7 @@ def test_ground_truth_moves_into_the_first_recordings_frame(tmp_path, plans):
         graph = rec.graph.with_poses(rec.graph.pose)
         graph = type(graph)(**{**graph.__dict__, "gt_xy": apply_se2(inverse, rec.graph.gt_xy)})
         graphs.append(write_recording(tmp_path / name, graph, traj_to_map=written, grid=grid))
-    result = align_stage.run(AlignConfig(), graphs, tmp_path / "ab")
+    result = align_stage.run(EITHER_WAY, graphs, tmp_path / "ab")
     fused = read_graph(tmp_path / "ab")
     fit = fit_se2(fused.pose[:, :2], fused.gt_xy)
     residual = np.linalg.norm(apply_se2(fit, fused.pose[:, :2]) - fused.gt_xy, axis=1)

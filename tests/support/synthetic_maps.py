@@ -6,6 +6,9 @@ recording closes the loop onto its earlier node of that place (with probability 
 otherwise a duplicate node appears, as a real builder sometimes fails to close). Its node poses are
 ground truth plus a drifting error, expressed in the recording's own odometry frame (an arbitrary
 SE(2) away from the world frame); its keyframe descriptors are the place's appearance plus noise.
+
+The appearance depends on the place alone, as a panoramic camera's views do: recordings that cross a place
+along the rows and along the columns see one view. :data:`EITHER_WAY` is the alignment that takes them so.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import pyarrow as pa
 from vtslam_cli.core.floorplan import Floorplan
 from vtslam_cli.core.frames import Frames
 from vtslam_cli.core.geometry import apply_se2, wrap_angle
+from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.io.artefacts import write_table
 from vtslam_cli.io.floorplan import write_floorplan
@@ -27,6 +31,9 @@ from vtslam_cli.io.graph_store import write_graph
 from vtslam_cli.io.schemas import FRAMES, SEGMENTS
 
 SPACING_M = 4.0
+
+#: Alignment of these maps' views by position alone: their appearance is a place's, whichever way it is crossed.
+EITHER_WAY = AlignConfig(appearance_max_turn_rad=None)
 
 
 @dataclasses.dataclass(frozen=True)

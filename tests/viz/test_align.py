@@ -1,8 +1,7 @@
 import numpy as np
 
-from tests.support.synthetic_maps import make_recording, make_world, snake_route, write_recording
+from tests.support.synthetic_maps import EITHER_WAY, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.core.floorplan import Floorplan
-from vtslam_cli.core.mapping.align import AlignConfig
 from vtslam_cli.stages import align as align_stage
 from vtslam_cli.viz.align import save_alignment_figure
 
@@ -14,7 +13,7 @@ def _aligned(tmp_path):
     a = make_recording(world, snake_route(world, "rows"), seed=1, sequence="a")
     b = make_recording(world, snake_route(world, "cols"), seed=2, sequence="b", world_from_frame=(0.5, 2.0, 1.0))
     runs = [write_recording(tmp_path / "a", a.graph), write_recording(tmp_path / "b", b.graph)]
-    align_stage.run(AlignConfig(), runs, tmp_path / "ab")
+    align_stage.run(EITHER_WAY, runs, tmp_path / "ab")
     return align_stage.alignment_view(tmp_path / "ab")
 
 

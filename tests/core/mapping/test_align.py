@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.support.synthetic_maps import SPACING_M, loop_route, make_recording, make_world, snake_route
+from tests.support.synthetic_maps import EITHER_WAY, SPACING_M, loop_route, make_recording, make_world, snake_route
 from vtslam_cli.core.geometry import apply_se2, fit_se2
 from vtslam_cli.core.mapping.align import (
     AlignConfig,
@@ -22,6 +22,7 @@ from vtslam_cli.core.mapping.align import (
     shared_views,
     transform_graph,
 )
+from vtslam_cli.core.mapping.align.associate import consistent_views
 from vtslam_cli.core.mapping.align.register import _pair_match
 from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
 from vtslam_cli.errors import ConfigError, NoMatchError, ShapeError
@@ -172,7 +173,7 @@ class TestAlignGraphs:
         assert np.allclose(result.graph.pose[:, :2], a.graph.pose[:, :2], atol=1e-4)
 
     def test_fused_map_beats_every_single_recording(self, three):
-        result = align_graphs(_graphs(three), AlignConfig())
+        result = align_graphs(_graphs(three), EITHER_WAY)
         fused = result.graph
         assert fused.pose_frame is PoseFrame.ALIGNED
         assert _ate_m(fused) < min(_ate_m(r.graph) for r in three)
@@ -269,7 +270,7 @@ class TestAlignGraphs:
     def test_assume_same_frame_skips_registration(self, world):
         a = make_recording(world, snake_route(world, "rows"), seed=1, sequence="a", pose_frame=PoseFrame.GT)
         b = make_recording(world, snake_route(world, "cols"), seed=2, sequence="b", pose_frame=PoseFrame.GT)
-        result = align_graphs([a.graph, offset_frames(b.graph, 1000)], AlignConfig(), assume_same_frame=True)
+        result = align_graphs([a.graph, offset_frames(b.graph, 1000)], EITHER_WAY, assume_same_frame=True)
         assert not result.registrations[1].estimated
         assert np.allclose(result.registrations[1].transform, 0.0)
         assert result.fused_nodes > 0.8 * a.graph.num_nodes
@@ -413,7 +414,7 @@ def test_shared_views_counts_alike_matches_by_place():
 def test_fusion_can_require_shared_views(three):
     """match_min_views: a node fuses into a place only when enough of their views match; the true places still do."""
     graphs = _graphs(three)
-    gated = align_graphs(graphs, AlignConfig(match_min_views=1))
+    gated = align_graphs(graphs, dataclasses.replace(EITHER_WAY, match_min_views=1))
     assert gated.fused_nodes > 0.8 * max(r.graph.num_nodes for r in three)
     assert align_graphs(graphs, AlignConfig(match_min_views=10**6)).fused_nodes == 0
 
@@ -439,12 +440,48 @@ def test_a_fusion_ties_its_members_most_alike_shared_views(three):
         assert e.partner_frame in partner.descriptor_frame[partner.descriptor_node == e.partner[1]]
 
 
+def test_views_agree_only_where_the_cameras_stood_close_and_faced_one_way():
+    """Two cameras 1.2 m apart facing opposite ways (within the offset: aliasing) are no evidence; null turns
+    the heading test off, as for a panoramic camera that sees one view either way."""
+    here = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.1], [0.0, 0.0, 3.0], [0.0, 0.0, 0.1]])
+    there = np.array([[0.5, 0.5, 0.5], [1.2, 0.0, 0.1 + np.pi], [0.0, 0.0, -3.0], [3.0, 0.0, 0.1]])
+    assert consistent_views(here, there, AlignConfig()).tolist() == [True, False, True, False]
+    assert consistent_views(here, there, EITHER_WAY).tolist() == [True, True, True, False]
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(angles, angles, angles, angles, angles, angles), min_size=1, max_size=8), angles,
+       st.floats(-5, 5), st.floats(-5, 5))
+def test_view_agreement_is_symmetric_and_frame_free(rows, theta, tx, ty):
+    """Whether two views agree depends on neither their order nor the common frame they are drawn in."""
+    poses = np.array(rows, dtype=float).reshape(-1, 6)
+    a, b = poses[:, :3] * [0.5, 0.5, 1.0], poses[:, 3:] * [0.5, 0.5, 1.0]
+    move = np.array([theta, tx, ty])
+    near_edge = np.abs(np.linalg.norm(a[:, :2] - b[:, :2], axis=1) - AlignConfig().fusion_view_offset_m) < 1e-6
+    agree = consistent_views(a, b, AlignConfig())
+    assert (agree == consistent_views(b, a, AlignConfig())).all()
+    moved = consistent_views(apply_se2(move, a), apply_se2(move, b), AlignConfig())
+    assert (agree == moved)[~near_edge].all()
+
+
+def test_a_route_driven_backwards_shares_no_view_with_a_forward_camera(world):
+    """Places alike in descriptor but passed facing the other way are not a view seen again: with the heading
+    test no node fuses by shared views; without it (a panoramic camera) the places fuse."""
+    route = snake_route(world, "rows")
+    a = make_recording(world, route, seed=1, sequence="a", drift_m=0.0, place_noise_m=0.0)
+    b = make_recording(world, route[::-1], seed=2, sequence="b", drift_m=0.0, place_noise_m=0.0)
+    graphs = [a.graph, offset_frames(b.graph, 10_000)]
+    assert align_graphs(graphs, AlignConfig()).fused_nodes == 0
+    either_way = align_graphs(graphs, AlignConfig(appearance_max_turn_rad=None))
+    assert either_way.fused_nodes > 0.8 * a.graph.num_nodes
+
+
 def test_shared_views_fuse_places_that_drift_put_apart(world):
     """A loose 5 m gate with one shared view against position alone (2.5 m) on strongly drifting maps (0.3 m a
     step, protocol-like: their views lie up to 3 m apart after registration, so the view gate is opened to 3 m)."""
     graphs = _graphs(_three_recordings(world, 0.3))
     by_position = align_graphs(graphs, AlignConfig(match_distance_m=2.5, match_min_views=0))
-    by_views = align_graphs(graphs, AlignConfig(fusion_view_offset_m=3.0))
+    by_views = align_graphs(graphs, dataclasses.replace(EITHER_WAY, fusion_view_offset_m=3.0))
     assert _duplicates_per_room(by_views.graph) < _duplicates_per_room(by_position.graph)
     assert _ate_m(by_views.graph) < _ate_m(by_position.graph)
 
@@ -456,6 +493,9 @@ def test_config_is_checked():
         AlignConfig(match_min_views=-1)
     with pytest.raises(ConfigError, match="reroute_cosine"):
         AlignConfig(reroute_cosine=1.5)
+    for turn in (0.0, 3.5):
+        with pytest.raises(ConfigError, match="appearance_max_turn_rad"):
+            AlignConfig(appearance_max_turn_rad=turn)
 
 
 def test_keyframe_positions_steer_registration(world):
@@ -558,7 +598,7 @@ class TestOdometryChains:
         stretched[:, :2] *= 1.25
         bent_a = a.graph.with_poses(stretched)
         graphs = [bent_a, offset_frames(b.graph, 10_000)]
-        config = AlignConfig(fusion_view_offset_m=3.0)  # the stretched estimate puts views metres apart
+        config = dataclasses.replace(EITHER_WAY, fusion_view_offset_m=3.0)  # the stretched estimate: views metres apart
         from_estimate = align_graphs(graphs, config)
         from_odometry = align_graphs(graphs, config, chains=[_visit_chain(bent_a, a.graph.pose),
                                                                     _visit_chain(b.graph, b.graph.pose)])

@@ -333,11 +333,23 @@ def view_variables(variables: _Variables, owner: np.ndarray, pose: np.ndarray) -
     return out
 
 
-def view_positions(var_pose: np.ndarray, variables: _Variables, var_of_view: np.ndarray,
-                   pose: np.ndarray) -> np.ndarray:
-    """Camera positions (M, 2) of an input's views in the common frame, carried by their variables' poses
-    ``var_pose`` (V_k, 3): each view keeps its offset from its variable in the input's own map."""
+def view_poses(var_pose: np.ndarray, variables: _Variables, var_of_view: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Camera poses (M, 3) of an input's views in the common frame, carried by their variables' poses
+    ``var_pose`` (V_k, 3): each view keeps its pose relative to its variable in the input's own map."""
     if len(var_of_view) == 0:
-        return np.zeros((0, 2))
+        return np.zeros((0, 3))
     local = relative(variables.own_pose[var_of_view], np.asarray(pose, dtype=float))
-    return compose(var_pose[var_of_view], local)[:, :2]
+    return compose(var_pose[var_of_view], local)
+
+
+def consistent_views(pose_a: np.ndarray, pose_b: np.ndarray, config: AlignConfig) -> np.ndarray:
+    """Which matched view pairs (camera poses (P, 3) each, common frame) the geometry agrees with: the two
+    cameras within ``fusion_view_offset_m`` and, unless ``appearance_max_turn_rad`` is None, facing one way
+    within it. A match the geometry contradicts is aliasing, not evidence: a forward camera sees a view
+    again only facing the same way, and on rendered COLD the few matches of cameras facing opposite ways
+    (1-1.5 m apart, so within the offset) bent the fused maps most."""
+    pose_a, pose_b = np.asarray(pose_a, dtype=float).reshape(-1, 3), np.asarray(pose_b, dtype=float).reshape(-1, 3)
+    ok = np.linalg.norm(pose_a[:, :2] - pose_b[:, :2], axis=1) <= config.fusion_view_offset_m
+    if config.appearance_max_turn_rad is not None:
+        ok &= np.abs(wrap_angle(pose_a[:, 2] - pose_b[:, 2])) <= config.appearance_max_turn_rad
+    return ok

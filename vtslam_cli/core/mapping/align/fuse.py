@@ -26,7 +26,8 @@ from vtslam_cli.core.mapping.align.associate import (
     _PairMatch,
     _Variables,
     _variables,
-    view_positions,
+    consistent_views,
+    view_poses,
     view_variables,
 )
 from vtslam_cli.core.mapping.align.edges import fused_edges
@@ -179,17 +180,16 @@ def _check_inputs(graphs: Sequence[Graph], chains: Sequence[OdometryChain | None
 
 class _Shared:
     """Views each pair of places of two inputs shares: mutual view matches alike enough
-    (``appearance_min_similarity``) whose cameras lie within ``fusion_view_offset_m`` in the current joint
-    estimate (a match the geometry contradicts is aliasing, not evidence)."""
+    (``appearance_min_similarity``) whose cameras the current joint estimate puts where one view is seen
+    (:func:`consistent_views`)."""
 
     def __init__(self, graphs: Sequence[Graph], matches: dict[tuple[int, int], _PairMatch],
-                 match_owner: Sequence[np.ndarray], view_xy: Sequence[np.ndarray], config: AlignConfig) -> None:
+                 match_owner: Sequence[np.ndarray], view_pose: Sequence[np.ndarray], config: AlignConfig) -> None:
         self.counts: dict[tuple[int, int], np.ndarray] = {}
         self.consistent: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # (pairs (P, 2), cosine (P,))
         self.match_owner = match_owner
         for (j, k), m in matches.items():
-            near = np.linalg.norm(view_xy[j][m.pairs[:, 0]] - view_xy[k][m.pairs[:, 1]], axis=1)
-            ok = near <= config.fusion_view_offset_m
+            ok = consistent_views(view_pose[j][m.pairs[:, 0]], view_pose[k][m.pairs[:, 1]], config)
             self.counts[(j, k)] = shared_views(m.pairs[ok], m.cosine[ok], match_owner[j], match_owner[k],
                                                graphs[j].num_nodes, graphs[k].num_nodes,
                                                config.appearance_min_similarity)
@@ -279,25 +279,24 @@ class _Joint:
         self.match_frame = match_frame
         self.tie_shared: _Shared | None = None  # the shared views ties are drawn from (None: at the initial poses)
 
-    def view_xy(self, opt: np.ndarray) -> list[np.ndarray]:
-        """Every input's view positions (M_k, 2) at the joint estimate ``opt``."""
+    def view_pose(self, opt: np.ndarray) -> list[np.ndarray]:
+        """Every input's view camera poses (M_k, 3) at the joint estimate ``opt``."""
         o = self.offsets
-        return [view_positions(opt[o[k]:o[k + 1]], v, self.var_of_view[k], self.kf_pose[k])
+        return [view_poses(opt[o[k]:o[k + 1]], v, self.var_of_view[k], self.kf_pose[k])
                 for k, v in enumerate(self.variables)]
 
     def shared(self, opt: np.ndarray) -> _Shared:
         """Consistent shared views at the joint estimate ``opt``."""
-        return _Shared(self.graphs, self.matches, self.match_owner, self.view_xy(opt), self.config)
+        return _Shared(self.graphs, self.matches, self.match_owner, self.view_pose(opt), self.config)
 
     def add_appearance(self, matches: dict[tuple[int, int], _PairMatch]) -> None:
-        """Appearance factors for the view matches the registration agrees with: both cameras within
-        ``fusion_view_offset_m`` once registered (a match that registration contradicts is aliasing, and as a
-        factor it would bend the maps towards the wrong place)."""
-        view_xy = self.view_xy(self.init)
+        """Appearance factors for the view matches the registration agrees with (:func:`consistent_views` at
+        the registered poses: a match that registration contradicts is aliasing, and as a factor it would bend
+        the maps towards the wrong place)."""
+        view_pose = self.view_pose(self.init)
         kept = {}
         for (a, b), m in matches.items():
-            near = np.linalg.norm(view_xy[a][m.pairs[:, 0]] - view_xy[b][m.pairs[:, 1]], axis=1)
-            ok = near <= self.config.fusion_view_offset_m
+            ok = consistent_views(view_pose[a][m.pairs[:, 0]], view_pose[b][m.pairs[:, 1]], self.config)
             kept[(a, b)] = _PairMatch(m.node_sim, m.pairs[ok], m.cosine[ok])
         self.appearance = _appearance_factors(kept, self.match_owner, self.kf_pose, self.variables, self.offsets,
                                               self.config)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 
 import numpy as np
 
@@ -42,6 +43,7 @@ class AlignConfig:
     match_max_score: float = 0.7
     match_min_views: int = 1
     fusion_view_offset_m: float = 1.5
+    appearance_max_turn_rad: float | None = 0.785
     same_input_gap_m: float = 3.0
     association_rounds: int = 2
     registration_min_similarity: float = 0.6
@@ -95,11 +97,17 @@ class AlignConfig:
                 f"align.pose_weight and align.visual_weight must be non-negative and not both zero, got "
                 f"{self.pose_weight} and {self.visual_weight}"
             )
-        if not -1.0 <= self.reroute_cosine <= 1.0:
-            raise ConfigError(f"align.reroute_cosine must lie in [-1, 1], got {self.reroute_cosine}")
+        self._check_angles()
         object.__setattr__(self, "robust_kernel", RobustKernel(self.robust_kernel))
         object.__setattr__(self, "match_views", MatchViews(self.match_views))
         object.__setattr__(self, "optimise_from", OptimiseFrom(self.optimise_from))
+
+    def _check_angles(self) -> None:
+        if self.appearance_max_turn_rad is not None and not 0.0 < self.appearance_max_turn_rad <= math.pi:
+            raise ConfigError(f"align.appearance_max_turn_rad must lie in (0, pi] or be null, got "
+                              f"{self.appearance_max_turn_rad!r}")
+        if not -1.0 <= self.reroute_cosine <= 1.0:
+            raise ConfigError(f"align.reroute_cosine must lie in [-1, 1], got {self.reroute_cosine}")
 
 
 @dataclasses.dataclass(frozen=True)
