@@ -23,7 +23,21 @@ def test_fusion_precision_and_recall():
     ev = evaluate_fusion(graph, [fusion(2, 0), fusion(2, 1)], traj, np.arange(4), ["R-A"] * 4, np.array([0, 0, 1, 1]))
     assert (ev.fusions, ev.fusion_true, ev.fusion_precision) == (2, 1, 0.5)
     assert (ev.cross_revisits, ev.cross_revisits_fused, ev.fusion_recall) == (2, 1, 0.5)
+    assert (ev.revisiting_segments, ev.revisiting_segments_fused, ev.fusion_recall_revisits) == (4, 2, 0.5)
     assert ev.recordings == 2
+
+
+def test_recall_over_revisiting_segments_counts_a_segment_once():
+    """Recording a's one segment spans the corridor that b cut in two: both of b's segments revisit it. Fused
+    with the first, a's segment is recalled, as is b's first; b's second is not: 2 of 3 segments, while only
+    1 of the 2 pairs lies in one node."""
+    gt = np.array([[0.0, 0.0, 0.0], [6.0, 0.0, 0.0], [0.2, 0.0, 0.0], [6.1, 0.0, 0.0]])
+    traj = Trajectory(np.arange(4), gt.copy(), gt.copy(), gt, np.array([0, 0, 1, 2]))
+    graph = graph_at(np.array([[0.0, 0.0], [6.0, 0.0]]), [(0, 1)], [(0, 1), (2,)])
+    ev = evaluate_fusion(graph, [], traj, np.array([0, 0, 1, 2]), ["R-A"] * 4, np.array([0, 0, 1, 1]))
+    assert (ev.cross_revisits, ev.cross_revisits_fused, ev.fusion_recall) == (2, 1, 0.5)
+    assert (ev.revisiting_segments, ev.revisiting_segments_fused) == (3, 2)
+    assert ev.fusion_recall_revisits == 2 / 3
 
 
 def test_a_room_a_fused_map_lost_is_a_miss_not_absent():

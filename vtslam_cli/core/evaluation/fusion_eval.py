@@ -11,6 +11,12 @@ adds what only a fusion has:
 - **Fusion recall**: the cross-recording revisits — segment pairs of two recordings with a frame pair in one
   room instance within ``radius_m``, for a forward camera also facing the same way (within 45°: only then
   do they share a view) — whose segments ended up in one fused node.
+- **Fusion recall over revisiting segments** (``fusion_recall_revisits``): the segments in a cross-recording
+  revisit that ended up in one fused node with at least one of the other recordings' segments they revisit,
+  as :mod:`.graph_eval` judges a recording's own loop-closure recall (a segment counts as recalled when
+  one of its revisits was closed). Two segmentations of one route cut it in different places, so a segment
+  shares a spot with 2-4 of the other recording's (3.2 on rendered COLD part A): a fusion of places one to
+  one leaves most of those pairs apart, and the pair figure counts each.
 
 Edges with no traversal behind them are a figure of every map (:func:`.graph_eval.undriven_edges`).
 """
@@ -46,6 +52,9 @@ class FusionEvaluation:
     cross_revisits: int  # cross-recording revisiting segment pairs (same-facing for a forward camera)
     cross_revisits_fused: int
     fusion_recall: float | None
+    revisiting_segments: int  # segments in at least one cross-recording revisit
+    revisiting_segments_fused: int  # of them, fused with at least one segment they revisit
+    fusion_recall_revisits: float | None
     undone_fusions: int  # decisions of the guard (rejected)
 
     def as_dict(self) -> dict[str, object]:
@@ -88,12 +97,16 @@ def evaluate_fusion(graph: Graph, decisions: Sequence[Decision], trajectory: Tra
             seg_recording.setdefault(int(s), int(r))
     node_of = {s: int(node) for node, segs in zip(graph.node_id.tolist(), graph.segments, strict=True) for s in segs}
     cross = [(s, t) for s, t in pairs if seg_recording.get(s) != seg_recording.get(t)]
-    fused = sum(1 for s, t in cross if s in node_of and node_of.get(s) == node_of.get(t))
+    together = [s in node_of and node_of.get(s) == node_of.get(t) for s, t in cross]
+    revisiting = {s for pair in cross for s in pair}
+    recalled = {s for (a, b), one in zip(cross, together, strict=True) if one for s in (a, b)}
     undone = sum(1 for d in decisions if not d.accepted and d.reason.startswith(GUARD_REASON))
     return FusionEvaluation(
         recordings=len(np.unique(recording)), fusions=fusions, fusion_true=true,
-        fusion_precision=true / fusions if fusions else None, cross_revisits=len(cross), cross_revisits_fused=fused,
-        fusion_recall=fused / len(cross) if cross else None,
+        fusion_precision=true / fusions if fusions else None, cross_revisits=len(cross),
+        cross_revisits_fused=sum(together), fusion_recall=sum(together) / len(cross) if cross else None,
+        revisiting_segments=len(revisiting), revisiting_segments_fused=len(recalled),
+        fusion_recall_revisits=len(recalled) / len(revisiting) if revisiting else None,
         undone_fusions=undone,
     )
 
