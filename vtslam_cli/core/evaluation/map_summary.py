@@ -52,9 +52,10 @@ def map_result(scores: MapEvaluation, run: str) -> Result:
     )
     if s.fusion:  # a fused map (vtslam align): its fusions
         f = s.fusion
-        rows += (("fusion precision / recall", f"{fmt(f['fusion_precision'])} ({f['fusion_true']} of {f['fusions']}) "
+        rows += (("fusion precision / recall (pairs)",
+                  f"{fmt(f['fusion_precision'])} ({f['fusion_true']} of {f['fusions']}) "
                   f"/ {fmt(f['fusion_recall'])} ({f['cross_revisits_fused']} of {f['cross_revisits']})"),
-                 ("fusion recall over revisiting segments",
+                 ("fusion recall (revisiting segments)",
                   f"{fmt(f['fusion_recall_revisits'])} ({f['revisiting_segments_fused']} of "
                   f"{f['revisiting_segments']})"),)
     title = f"evaluate map {run} ({s.pose_frame} poses)"
