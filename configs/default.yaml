@@ -355,12 +355,14 @@ align:
   # 0.77 / 0.73 / 0.71 / 0.53 (mean), recall 0.20 / 0.22 / 0.25 / 0.29, fused node ATE above 1.25 × the
   # recordings' mean in 2 / 2 / 3 / 4 of 6. The synthetic worlds of the unit tests drift more and need 3.0.
   fusion_view_offset_m: 1.5
-  # ... and only when the two cameras face one way within this (rad) there; null: any heading (a panorama's
-  # views). A forward camera sees a view again only facing the same way: on rendered COLD, 2-3 of the 20-26
-  # appearance factors of a fusion tied cameras 1-1.5 m apart that faced opposite ways, and bent the maps
-  # most. On the 18 forward fusions of #23 (realistic, 3 draws; not held out), null -> 0.785: fused / mean
-  # single node ATE 1.39 (worst 2.53) -> 1.05 (1.49), fusions above 1.25x 10 -> 4, fusion precision 0.978 ->
-  # 0.982, recall 0.31 both; 0.436 and 1.571 gave 1.05 and 1.06.
+  # ... and only when the two cameras face one way within this (rad) there; null: any heading. A forward
+  # camera sees a view again only facing the same way, and an appearance factor says the two cameras faced
+  # one way (a panorama's too): on rendered COLD, 2-3 of the 20-26 appearance factors of a forward fusion
+  # tied cameras 1-1.5 m apart that faced opposite ways, and bent the maps most. Null -> 0.785 (not held
+  # out): the 18 forward fusions of #23 (realistic, 3 draws): fused / mean single node ATE 1.39 (worst
+  # 2.53) -> 1.05 (1.49), fusions above 1.25x 10 -> 4, fusion precision 0.978 -> 0.982, pair recall 0.31
+  # both (0.436 and 1.571 gave 1.05 and 1.06); panoramic Saarbruecken seq1 + seq2 (3 draws): 1.40-1.99 ->
+  # 1.19-1.27, pair recall 0.44-0.47 -> 0.50-0.53, the one new false fusion two doorway frames 0.2 m apart.
   appearance_max_turn_rad: 0.785
   # Two nodes of one input share a fused place only when the input's own map (its odometry and closures) puts
   # them within this (m); farther apart, the recording itself says they are different places.

@@ -74,8 +74,3 @@ graph:
   # Keep every closure that passed appearance and the compass: the pose-graph check (robust weight at
   # least 0.3 under the Cauchy kernel) refused true panoramic closures 0.1 m apart at 3.4 sigma.
   min_loop_weight: 0.0
-
-align:
-  # A panorama sees a place's view whichever way the robot faces there: two recordings' views agree by
-  # position alone (the default's heading test is a forward camera's). Unmeasured on panoramic pairs here.
-  appearance_max_turn_rad: null
