@@ -346,8 +346,9 @@ def consistent_views(pose_a: np.ndarray, pose_b: np.ndarray, config: AlignConfig
     """Which matched view pairs (camera poses (P, 3) each, common frame) the geometry agrees with: the two
     cameras within ``fusion_view_offset_m`` and, unless ``appearance_max_turn_rad`` is None, facing one way
     within it. A match the geometry contradicts is aliasing, not evidence: a forward camera sees a view
-    again only facing the same way, and on rendered COLD the few matches of cameras facing opposite ways
-    (1-1.5 m apart, so within the offset) bent the fused maps most."""
+    again only facing the same way, and the appearance factor a match becomes says the two cameras faced one
+    way (whatever the lens). On rendered COLD the few matches of cameras facing opposite ways (1-1.5 m apart,
+    so within the offset) bent the fused maps most."""
     pose_a, pose_b = np.asarray(pose_a, dtype=float).reshape(-1, 3), np.asarray(pose_b, dtype=float).reshape(-1, 3)
     ok = np.linalg.norm(pose_a[:, :2] - pose_b[:, :2], axis=1) <= config.fusion_view_offset_m
     if config.appearance_max_turn_rad is not None:
