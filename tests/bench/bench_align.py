@@ -2,7 +2,9 @@
 
 Two maps: the recordings walk the same 40 × 25 lattice of places row by row and column by column,
 each in its own odometry frame, so registration, association, the joint optimisation (2,000 poses)
-and the fusion all run at full size. Measured through the core, as the stage adds only reading and
+and the fusion all run at full size (the synthetic views are a place's whichever way it is crossed, so they
+are aligned as such: ``EITHER_WAY``; with the forward camera's heading test, rows and columns would share
+almost no view and fuse nothing). Measured through the core, as the stage adds only reading and
 writing.
 
 Five recordings (300 places each, alternately row- and column-wise, each in its own frame) through
@@ -19,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tests.support.synthetic_maps import make_recording, make_world, snake_route, write_recording
+from tests.support.synthetic_maps import EITHER_WAY, make_recording, make_world, snake_route, write_recording
 from vtslam_cli.core.mapping.align import AlignConfig, align_graphs, offset_frames
 from vtslam_cli.stages import align as align_stage
 
@@ -34,7 +36,7 @@ def run(report) -> None:
                        world_from_frame=(0.9, 12.0, -7.0))
     graphs = [a.graph, offset_frames(b.graph, 10_000)]
     start = time.perf_counter()
-    result = align_graphs(graphs, AlignConfig())
+    result = align_graphs(graphs, EITHER_WAY)
     elapsed = time.perf_counter() - start
     report("align two 1,000-node maps", f"{elapsed:.2f} s ({a.graph.num_nodes} + {b.graph.num_nodes} nodes → "
            f"{result.graph.num_nodes}, {result.registrations[1].inliers} inliers)", f"< {TARGET_S:.0f} s",
@@ -50,7 +52,7 @@ def _timed(conf: AlignConfig, inputs: list[Path], out: Path, *, expand: bool = T
 
 def _incremental(report) -> None:
     world = make_world(rows=15, cols=20, dim=1024, seed=0)
-    conf = AlignConfig()
+    conf = EITHER_WAY
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         runs = [write_recording(root / f"r{k}", make_recording(
