@@ -124,7 +124,7 @@ def test_later_commands_read_the_fused_folder(tmp_path, capsys):
                                                  ("b", snake_route(world, "cols"), (0.7, 3.0, 1.0)))):
         rec = make_recording(world, route, seed=seed, sequence=name, world_from_frame=frame, drift_m=0.15)
         runs.append(write_recording(tmp_path / name, rec.graph, per_frame=True))
-    # The synthetic views depend on the place alone (a panoramic camera's): rows and columns see one view.
+    # The synthetic views depend on the place alone: rows and columns see one view (synthetic_maps.EITHER_WAY).
     either_way = ["--set", "align.appearance_max_turn_rad=null"]
     assert run_cli(capsys, ["align", *runs, "-o", tmp_path / "ab", *either_way]).code == 0
     plot = run_cli(capsys, ["plot", "map", tmp_path / "ab", "-o", tmp_path / "map.png"])

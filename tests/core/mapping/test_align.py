@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.support.synthetic_maps import EITHER_WAY, SPACING_M, loop_route, make_recording, make_world, snake_route
-from vtslam_cli.core.geometry import apply_se2, fit_se2
+from vtslam_cli.core.geometry import apply_se2, fit_se2, wrap_angle
 from vtslam_cli.core.mapping.align import (
     AlignConfig,
     AlignResult,
@@ -442,7 +442,7 @@ def test_a_fusion_ties_its_members_most_alike_shared_views(three):
 
 def test_views_agree_only_where_the_cameras_stood_close_and_faced_one_way():
     """Two cameras 1.2 m apart facing opposite ways (within the offset: aliasing) are no evidence; null turns
-    the heading test off, as for a panoramic camera that sees one view either way."""
+    the heading test off (views that are a place's whichever way it is crossed)."""
     here = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.1], [0.0, 0.0, 3.0], [0.0, 0.0, 0.1]])
     there = np.array([[0.5, 0.5, 0.5], [1.2, 0.0, 0.1 + np.pi], [0.0, 0.0, -3.0], [3.0, 0.0, 0.1]])
     assert consistent_views(here, there, AlignConfig()).tolist() == [True, False, True, False]
@@ -457,22 +457,24 @@ def test_view_agreement_is_symmetric_and_frame_free(rows, theta, tx, ty):
     poses = np.array(rows, dtype=float).reshape(-1, 6)
     a, b = poses[:, :3] * [0.5, 0.5, 1.0], poses[:, 3:] * [0.5, 0.5, 1.0]
     move = np.array([theta, tx, ty])
-    near_edge = np.abs(np.linalg.norm(a[:, :2] - b[:, :2], axis=1) - AlignConfig().fusion_view_offset_m) < 1e-6
-    agree = consistent_views(a, b, AlignConfig())
-    assert (agree == consistent_views(b, a, AlignConfig())).all()
-    moved = consistent_views(apply_se2(move, a), apply_se2(move, b), AlignConfig())
+    conf = AlignConfig()
+    near_edge = ((np.abs(np.linalg.norm(a[:, :2] - b[:, :2], axis=1) - conf.fusion_view_offset_m) < 1e-6)
+                 | (np.abs(np.abs(wrap_angle(a[:, 2] - b[:, 2])) - conf.appearance_max_turn_rad) < 1e-9))
+    agree = consistent_views(a, b, conf)
+    assert (agree == consistent_views(b, a, conf)).all()
+    moved = consistent_views(apply_se2(move, a), apply_se2(move, b), conf)
     assert (agree == moved)[~near_edge].all()
 
 
 def test_a_route_driven_backwards_shares_no_view_with_a_forward_camera(world):
     """Places alike in descriptor but passed facing the other way are not a view seen again: with the heading
-    test no node fuses by shared views; without it (a panoramic camera) the places fuse."""
+    test no node fuses by shared views; without it the places fuse."""
     route = snake_route(world, "rows")
     a = make_recording(world, route, seed=1, sequence="a", drift_m=0.0, place_noise_m=0.0)
     b = make_recording(world, route[::-1], seed=2, sequence="b", drift_m=0.0, place_noise_m=0.0)
     graphs = [a.graph, offset_frames(b.graph, 10_000)]
     assert align_graphs(graphs, AlignConfig()).fused_nodes == 0
-    either_way = align_graphs(graphs, AlignConfig(appearance_max_turn_rad=None))
+    either_way = align_graphs(graphs, EITHER_WAY)
     assert either_way.fused_nodes > 0.8 * a.graph.num_nodes
 
 
