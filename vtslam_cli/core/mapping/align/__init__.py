@@ -14,9 +14,10 @@ becomes the fused map's ``aligned`` frame, by a rigid fit of its optimised nodes
    not depend on which map is "new") links the two; linked nodes fuse (complete linkage: a fused
    place never spans more than ``match_distance_m``), the others are inserted. A counterpart is a
    candidate only when the two places share at least ``match_min_views`` views (mutual
-   nearest-neighbour frame matches that look alike): the maps still disagree by a metre or two
-   after the joint optimisation, and by position alone 6 of 10 fusions tied frames more than
-   1.5 m apart or in different rooms.
+   nearest-neighbour frame matches that look alike, whose cameras the estimate puts within
+   ``fusion_view_offset_m`` facing one way within ``appearance_max_turn_rad``): the maps still
+   disagree by a metre or two after the joint optimisation, and by position alone 6 of 10 fusions
+   tied frames more than 1.5 m apart or in different rooms.
 3. **Joint optimisation** (GTSAM, Levenberg–Marquardt, robust factors, Huber by default): by default
    (``optimise_from: estimate``) each input is held to its own optimised map; with an
    input's odometry chain (:class:`OdometryChain`), one ``Pose2`` per visit, raw-odometry factors
@@ -24,8 +25,9 @@ becomes the fused map's ``aligned`` frame, by a rigid fit of its optimised nodes
    the visits of one node; without, one pose per node and a factor per input edge measured from the
    input's estimate. Across inputs: a robust "same place" factor between the members of each fused
    node (zero translation, loose heading: a place may be passed either way) and an appearance factor
-   between keyframes of two recordings that look alike (their cameras stood at one pose), which pull
-   together maps that a rigid registration could only align roughly. Association (2) and
+   between keyframes of two recordings that look alike and that the registration puts where one
+   view is seen (their cameras stood at one pose), which pull together maps that a rigid
+   registration could only align roughly. Association (2) and
    optimisation (3) alternate ``association_rounds`` times, associating at the optimised positions.
 4. **Fusion**: a fused node's position is the mean of its members', its heading their circular mean
    (the thesis averaged headings without wrap-around), its keyframes theirs (capped, so a node's
