@@ -167,7 +167,7 @@ class TestLoopHeading:
 
     def test_a_camera_of_unknown_lens_names_no_heading_or_view_key(self, run_dir: Path) -> None:
         stage.run(GraphConfig(), run_dir)
-        views = {"min_view_inliers", "view_candidates", "view_revisit_m", "camera_hfov_deg",
+        views = {"min_view_inliers", "min_view_inliers_drifted", "view_candidates", "view_revisit_m", "camera_hfov_deg",
                  "camera_height_m", "calibration_min_view_loops"}
         assert not {"loop_heading", "min_compass_agreement", *views} & set(read_graph_manifest(run_dir).config)
 

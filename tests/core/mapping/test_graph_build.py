@@ -579,7 +579,7 @@ class TestViewLoops:
         """45 agreeing matches close the loop where the odometry knows the pair's offset to centimetres; where it
         drifts metres (the protocol's motion model over the 12 m between the visits) they do not: views of two
         look-alike places share that many."""
-        inputs = dataclasses.replace(forward_revisit(), view_pose=None)
+        inputs = forward_revisit()
         views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs, inliers=45))
         assert build_graph(views, self.conf).loop_closures == 1
         protocol = dataclasses.replace(self.conf, view_odometry_noise=OdometryNoise.PROTOCOL)
