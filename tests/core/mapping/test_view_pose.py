@@ -20,9 +20,11 @@ CAMERA = Camera()  # 320 × 240, 68.9°, 1.1 m above the floor: the simulator's 
 
 
 def _projected(points: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Pixels in OpenCV's coordinates, as ORB gives them: the renderer's pixel i spans [i, i + 1) and
+    OpenCV puts its centre at i, so the optical axis, through the image's centre W / 2, lies at W / 2 − 1/2."""
     f = CAMERA.focal_px
     uv = points[keep] @ np.array([[f, 0.0, CAMERA.width / 2.0], [0.0, f, CAMERA.height / 2.0], [0.0, 0.0, 1.0]]).T
-    return uv[:, :2] / uv[:, 2:]
+    return uv[:, :2] / uv[:, 2:] - 0.5
 
 
 def _exact_views(forward_m: float, left_m: float, turn_rad: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -48,7 +50,7 @@ class TestExactGeometry:
         if math.hypot(forward, left) < 0.05:  # no baseline: the length cannot be measured
             return
         assert seen is not None and seen.inliers >= 0.9 * len(old)
-        assert float(np.hypot(seen.pose[0] - forward, seen.pose[1] - left)) <= 0.03 * math.hypot(forward, left) + 0.02
+        assert float(np.hypot(seen.pose[0] - forward, seen.pose[1] - left)) <= 0.005 * math.hypot(forward, left) + 0.005
         assert abs(seen.pose[2] - turn) <= math.radians(0.2)
 
     def test_fewer_matches_than_the_caller_needs_are_not_looked_at(self) -> None:

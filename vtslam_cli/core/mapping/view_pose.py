@@ -50,11 +50,16 @@ _MIN_FLOOR_POINTS = 5
 
 
 def _intrinsics(camera: Camera) -> np.ndarray:
-    """(3, 3) intrinsic matrix of a perspective camera: square pixels, principal point at the image centre."""
+    """(3, 3) intrinsic matrix of a perspective camera: square pixels, principal point at the image centre.
+
+    In OpenCV's pixel coordinates, which the matched points come in, a pixel's centre lies at integers, so
+    the centre of a W-pixel row is at (W − 1) / 2, not W / 2: half a pixel that, taken wrongly, puts every
+    point below the horizon nearer it, and so farther away on the floor, and lengthens every baseline.
+    """
     if camera.projection is not Projection.PERSPECTIVE:
         raise ShapeError(f"two-view geometry needs a perspective camera, got {camera.projection.value}")
     f = camera.focal_px
-    return np.array([[f, 0.0, camera.width / 2.0], [0.0, f, camera.height / 2.0], [0.0, 0.0, 1.0]])
+    return np.array([[f, 0.0, (camera.width - 1) / 2.0], [0.0, f, (camera.height - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +75,7 @@ def _floor_rays(uv: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]
     """Unit-depth rays (M, 3) of pixels, and where each would meet the floor (M, 3; NaN above the horizon)."""
     k_inv = np.linalg.inv(_intrinsics(camera))
     rays = np.column_stack([uv, np.ones(len(uv))]) @ k_inv.T  # x right, y down, z forward; z = 1
-    below = uv[:, 1] > camera.height / 2.0 + _BELOW_HORIZON_PX
+    below = rays[:, 1] * camera.focal_px > _BELOW_HORIZON_PX
     depth = np.where(below, camera.height_m / np.where(below, rays[:, 1], 1.0), np.nan)
     return rays, rays * depth[:, None]
 
