@@ -113,6 +113,19 @@ class TestRenderedViews:
             seen = _seen(_features(old_pose, 0), other)
             assert seen is None or seen.inliers < GraphConfig().min_view_inliers, turn
 
+    def test_orb_puts_pixel_centres_at_integers(self) -> None:
+        """The convention the intrinsics rely on: a corner ORB finds at u in an image it finds at W − 1 − u in
+        the mirror image (at the full-resolution pyramid level, which is symmetric)."""
+        gray = cv2.cvtColor(_corridor()[0].render(_corridor()[1], 0).image, cv2.COLOR_RGB2GRAY)
+        orb = cv2.ORB_create(1500, fastThreshold=7, edgeThreshold=15)
+        seen = [np.array([k.pt for k in orb.detect(image, None) if k.octave == 0])
+                for image in (gray, gray[:, ::-1].copy())]
+        mirrored = np.column_stack([CAMERA.width - 1 - seen[1][:, 0], seen[1][:, 1]])
+        gap = np.linalg.norm(seen[0][:, None, :] - mirrored[None, :, :], axis=2)
+        same = gap.min(axis=1) < 0.5
+        assert same.sum() >= 100
+        np.testing.assert_allclose(seen[0][same, 0], mirrored[gap.argmin(axis=1)[same], 0], atol=1e-3)
+
     def test_a_blank_image_has_no_features(self) -> None:
         blank = view_features(np.full((240, 320), 128, np.uint8))
         assert len(blank.uv) == 0 and blank.descriptors.shape == (0, 32)
