@@ -601,9 +601,9 @@ class TestViewLoops:
         with pytest.raises(ConfigError, match="view_candidates"):
             GraphConfig(view_candidates=0)
 
-    def test_the_place_just_left_is_not_fused_again(self) -> None:
-        """A lap of a 6 m × 2 m block in one segment, then the first side again in the next: the only place
-        that looks alike is the one just left, which a forward segment ending past a doorway resembles."""
+    @staticmethod
+    def lap_and_again() -> GraphInputs:
+        """A lap of a 6 m × 2 m block in one segment, then its first side again in the next."""
         rng = np.random.default_rng(1)
         side = np.linspace(0.0, 6.0, 61)
         lap = np.vstack([np.column_stack([side, np.zeros(61), np.zeros(61)]),
@@ -611,17 +611,56 @@ class TestViewLoops:
                          np.column_stack([side[::-1], np.full(61, 2.0), np.full(61, np.pi)]),
                          np.column_stack([np.zeros(21), np.linspace(2, 0, 21), np.full(21, -np.pi / 2)])])
         again = np.column_stack([side, np.zeros(61), np.zeros(61)])
-        poses = np.vstack([lap, again])
         codes = rng.normal(size=(61, 32))
         desc = np.vstack([codes, rng.normal(size=(103, 32)), codes + 0.01 * rng.normal(size=(61, 32))])
         desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
-        inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
-                             seg_start=np.array([0, 164]), seg_end=np.array([163, 224]),
-                             seg_representative=np.array([30, 194]),
-                             seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
+        return GraphInputs(poses=np.vstack([lap, again]), pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                           seg_start=np.array([0, 164]), seg_end=np.array([163, 224]),
+                           seg_representative=np.array([30, 194]),
+                           seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
+
+    def test_the_place_just_left_closes_a_loop_the_robot_drove_round(self) -> None:
+        """Round the block (16 m of travel) and back to where it began: a revisit of the place just left."""
+        inputs = self.lap_and_again()
         result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
-        assert result.loop_closures == 0
-        assert "the only place that looks alike is the one just left (node 0)" in result.decisions[1].reason
+        assert result.loop_closures == 1
+        assert "loop closed with node 0" in result.decisions[1].reason
+        never = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)),
+                            dataclasses.replace(self.conf, return_path_ratio=None))
+        assert never.loop_closures == 0
+        assert "no same-facing frame within the gate" in never.decisions[1].reason
+        with pytest.raises(ConfigError, match="return_path_ratio"):
+            GraphConfig(return_path_ratio=0.5)
+
+    def test_driving_straight_on_does_not_return_to_the_place_just_left(self) -> None:
+        """Down a corridor and on past a doorway, 0.3 m to the side: the first metres beyond it look like the
+        corridor 2.8 m before, as two segments meeting at a doorway do. The robot drove hardly farther than the
+        frames lie apart (1.07 times), so it did not come back: the corridor is no candidate. At a ratio of 1
+        the look-alike frames would be its evidence."""
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        rng = np.random.default_rng(2)
+        x = np.linspace(0.0, 12.0, 121)
+        codes = rng.normal(size=(121, 32))
+        codes[61:81] = codes[33:53] + 0.01 * rng.normal(size=(20, 32))
+        desc = (codes / np.linalg.norm(codes, axis=1, keepdims=True)).astype(np.float32)
+        poses = np.column_stack([x, np.where(x > 6.0, 0.3, 0.0), np.zeros(121)])
+        inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                             seg_start=np.array([0, 61]), seg_end=np.array([60, 120]),
+                             seg_representative=np.array([30, 90]),
+                             seg_keyframes=(np.array([20, 30, 40]), np.array([80, 90, 100])))
+        views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
+        assert build_graph(views, self.conf).loop_closures == 0
+
+        def candidates(conf: GraphConfig) -> list:
+            builder = _Builder(views, conf)
+            builder.step(0)
+            builder.add_variable(1)
+            return builder.frame_candidates(1)
+
+        assert candidates(self.conf) == []
+        (row,) = candidates(dataclasses.replace(self.conf, return_path_ratio=1.0))
+        assert row[1] == 0 and row[5] > 0.99 and 61 <= row[6] <= 80 and row[7] == row[6] - 28
 
 
 def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:

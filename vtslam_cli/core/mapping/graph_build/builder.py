@@ -114,11 +114,16 @@ class _Builder(CandidateSearch):
         """
         conf = self.conf
         cand = tuple(row[1] for row in scored)
-        # not the place just left: a forward segment often ends a few metres past a doorway and the next
-        # begins in the room beyond, so two such segments share a view where they meet; fused, the two rooms
-        # would become one node (the built-in office lost its kitchen and an office so)
-        tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates]
-        refusals = [] if tried else [f"the only place that looks alike is the one just left (node {prev_node})"]
+        # the place just left only when the robot came back to it round a loop, and last: a forward segment
+        # often ends a few metres past a doorway and the next begins in the room beyond, so two such segments
+        # share a view where they meet; fused, the two rooms would become one node (the built-in office lost
+        # its kitchen and an office so). Frame evidence keeps only the pairs of a loop with it
+        # (:meth:`frame_candidates`); segment evidence never offers it. Tried after the older places (and
+        # beyond their ``view_candidates``): a closure with the place just left spans only the loop back to
+        # it, one with an older place more of the route.
+        back = [row for row in passing if row[1] == prev_node]
+        tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates] + back
+        refusals: list[str] = []
         for rank, (_, node, var, maha, dist, best_sim, best_new, best_old) in enumerate(tried):
             others = [p for p in self.pair_options.get(node, [])
                       if p[:2] != (best_new, best_old) and self.other_pairs_allowed(p[0], p[1])]

@@ -168,8 +168,10 @@ class CandidateSearch(PairMeasurement):
         two frames (the previous place too, when the robot left it and came back), the frames'
         positions pass the gate (Mahalanobis under the segments' gate covariance;
         ``evidence_gate_m`` with ground-truth poses) and their headings differ by at most
-        ``evidence_max_dtheta_rad`` (a camera sees a place again only facing the same way). Each
-        node keeps its pair of highest sequence similarity.
+        ``evidence_max_dtheta_rad`` (a camera sees a place again only facing the same way). With
+        views, a pair with the place just left counts only when the robot travelled at least
+        ``return_path_ratio`` times as far as the two frames lie apart: round a loop, not straight on
+        past a doorway. Each node keeps its pair of highest sequence similarity.
         """
         conf = self.conf
         self.pair_options = {}
@@ -190,6 +192,11 @@ class CandidateSearch(PairMeasurement):
         dtheta = np.abs(wrap_angle(q_pose[:, None, 2] - o_pose[None, :, 2]))
         away = self.path_m[query][:, None] - self.path_m[other][None, :]
         ok = (away >= conf.min_revisit_path_m) & (dtheta <= conf.evidence_max_dtheta_rad)
+        if self.inp.view_pose is not None:  # the place just left only by a loop (see close_by_views)
+            just_left = self.var_node[rows[other_row]] == self.var_node[seg - 1]
+            returned = (np.zeros(dist.shape, dtype=bool) if conf.return_path_ratio is None
+                        else away >= conf.return_path_ratio * dist)
+            ok &= ~just_left[None, :] | returned
         if self.gt_mode:
             maha = np.full(dist.shape, np.nan)
             ok &= dist <= conf.evidence_gate_m

@@ -66,6 +66,7 @@ class GraphConfig:
     min_margin: float = 0.02
     rival_distance_m: float = 2.0
     min_revisit_path_m: float = 3.0
+    return_path_ratio: float | None = 3.0
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
@@ -152,6 +153,8 @@ class GraphConfig:
                              f"got {self.min_view_inliers_drifted}")
         if self.window_segments < 2:
             raise ConfigError(f"graph.window_segments must be >= 2, got {self.window_segments}")
+        if self.return_path_ratio is not None and not self.return_path_ratio >= 1:
+            raise ConfigError(f"graph.return_path_ratio must be >= 1 or null, got {self.return_path_ratio}")
         if self.link_max_sigma_m is not None and not self.link_max_sigma_m > 0:
             raise ConfigError(f"graph.link_max_sigma_m must be > 0 or null, got {self.link_max_sigma_m}")
         if self.rewire_max_detour < 1.0:
