@@ -119,10 +119,12 @@ graph:
   # A place is a loop-closure candidate only once the robot has travelled this far (m) since it left it.
   min_revisit_path_m: 3.0
   # With a forward camera's views, the place just left is a candidate only by frame pairs between which the
-  # robot travelled at least this many times as far as the two frames lie apart: it went round a loop and
-  # came back. Driving straight on past a doorway, the frames on either side look alike and lie as far
-  # apart as the robot drove (ratio 1), and fused they would make two rooms one node; null: never a
-  # candidate. On the part-A renders the missed revisits of the place just left had ratios 5 and 14.
+  # robot travelled at least this many times as far as the two frames lie apart, and went at least half of
+  # min_revisit_path_m away from the older frame: it went round a loop and came back. Driving straight on
+  # past a doorway, the frames on either side look alike and lie as far apart as the robot drove (ratio 1),
+  # and fused they would make two rooms one node; odometry that jitters on the spot adds path, not
+  # distance. null: never a candidate. On the part-A renders the missed revisits of the place just left
+  # had ratios 5-12 and went 2.5-4.3 m away; 36 forward realistic runs: closures 157/157 -> 161/161.
   return_path_ratio: 3.0
   # Metres per unit of visual distance in the combined score (1.0 = the thesis's eq. 5).
   position_scale_m: 1.0

@@ -663,6 +663,37 @@ class TestViewLoops:
         assert row[1] == 0 and row[5] > 0.99 and 61 <= row[6] <= 80 and row[7] == row[6] - 28
 
 
+    def test_odometry_that_jitters_on_the_spot_has_not_gone_round_a_loop(self) -> None:
+        """Three metres down a corridor, then 40 odometry steps back and forth by 0.2 m at its end (8 m of
+        path the robot never drove), then on: the frames just beyond look like the corridor 0.5 m before.
+        The path is 17 times the frames' distance, yet the robot never went farther than 0.5 m from the older
+        frame: no loop, and the look-alike frames are no evidence. Were half of ``min_revisit_path_m`` below
+        that, they would be."""
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        rng = np.random.default_rng(3)
+        x = np.concatenate([np.linspace(0.0, 3.0, 31), np.tile([3.2, 3.0], 20), np.linspace(3.2, 4.2, 11)])
+        codes = rng.normal(size=(len(x), 32))
+        codes[71:76] = codes[26:31] + 0.01 * rng.normal(size=(5, 32))  # x 3.2-3.6 look like x 2.6-3.0
+        desc = (codes / np.linalg.norm(codes, axis=1, keepdims=True)).astype(np.float32)
+        inputs = GraphInputs(poses=np.column_stack([x, np.zeros(len(x)), np.zeros(len(x))]),
+                             pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                             seg_start=np.array([0, 71]), seg_end=np.array([70, 81]),
+                             seg_representative=np.array([15, 76]),
+                             seg_keyframes=(np.array([10, 15, 20]), np.array([73, 76, 79])))
+        views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
+
+        def candidates(conf: GraphConfig) -> list:
+            builder = _Builder(views, conf)
+            builder.step(0)
+            builder.add_variable(1)
+            return builder.frame_candidates(1)
+
+        assert all(row[5] < 0.9 for row in candidates(self.conf))  # frames farther on pass, unlike ones
+        (row,) = candidates(dataclasses.replace(self.conf, min_revisit_path_m=0.5))
+        assert row[1] == 0 and row[5] > 0.99 and 71 <= row[6] <= 75
+
+
 def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
     """Two passes along a 6 m corridor facing +x, one segment each, with odometry (exact but for ``shift_y``,
     m sideways on the second pass). The second pass looks like the first over its first 2 m only, then sees

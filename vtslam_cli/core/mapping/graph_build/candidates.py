@@ -169,9 +169,9 @@ class CandidateSearch(PairMeasurement):
         positions pass the gate (Mahalanobis under the segments' gate covariance;
         ``evidence_gate_m`` with ground-truth poses) and their headings differ by at most
         ``evidence_max_dtheta_rad`` (a camera sees a place again only facing the same way). With
-        views, a pair with the place just left counts only when the robot travelled at least
-        ``return_path_ratio`` times as far as the two frames lie apart: round a loop, not straight on
-        past a doorway. Each node keeps its pair of highest sequence similarity.
+        views, a pair with the place just left counts only when the robot came back to it round a loop
+        (:meth:`came_back`), not straight on past a doorway. Each node keeps its pair of highest sequence
+        similarity.
         """
         conf = self.conf
         self.pair_options = {}
@@ -194,9 +194,7 @@ class CandidateSearch(PairMeasurement):
         ok = (away >= conf.min_revisit_path_m) & (dtheta <= conf.evidence_max_dtheta_rad)
         if self.inp.view_pose is not None:  # the place just left only by a loop (see close_by_views)
             just_left = self.var_node[rows[other_row]] == self.var_node[seg - 1]
-            returned = (np.zeros(dist.shape, dtype=bool) if conf.return_path_ratio is None
-                        else away >= conf.return_path_ratio * dist)
-            ok &= ~just_left[None, :] | returned
+            ok &= ~just_left[None, :] | self.came_back(query, other, dist, just_left)
         if self.gt_mode:
             maha = np.full(dist.shape, np.nan)
             ok &= dist <= conf.evidence_gate_m
@@ -227,6 +225,25 @@ class CandidateSearch(PairMeasurement):
         out.sort(key=lambda row: (row[0], row[1]))
         if self.inp.view_pose is not None and conf.view_pairs > 1:
             self.pair_options = self.view_pair_options(query[qi], other[ei], sim, dist[qi, ei], nodes)
+        return out
+
+    def came_back(self, query: np.ndarray, other: np.ndarray, dist: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """(Q, E) whether the robot went round a loop from frame ``other[e]`` (for the ``columns`` asked) to
+        frame ``query[q]``, ``dist`` (m) apart in the map: it travelled at least ``return_path_ratio`` times as
+        far as that, and went at least half of ``min_revisit_path_m`` away from the older frame on the way.
+        Driving straight on, the robot travels as far as the frames lie apart; the second test holds where
+        odometry that jitters on the spot adds path the robot never drove."""
+        conf = self.conf
+        if conf.return_path_ratio is None:
+            return np.zeros(dist.shape, dtype=bool)
+        away = self.path_m[query][:, None] - self.path_m[other][None, :]
+        out = (away >= conf.return_path_ratio * dist) & (query[:, None] > other[None, :]) & columns[None, :]
+        for e in np.flatnonzero(out.any(axis=0)).tolist():
+            start = int(other[e])
+            stretch = self.raw[start: int(query.max()) + 1, :2] - self.raw[start, :2]
+            farthest = np.maximum.accumulate(np.hypot(stretch[:, 0], stretch[:, 1]))  # from the older frame so far
+            later = query > start
+            out[later, e] &= farthest[query[later] - start] >= conf.min_revisit_path_m / 2.0
         return out
 
     def nearest_alike(self, seg: int, node: int, frame_new: int, frame_old: int, sim: float) -> int:
