@@ -620,11 +620,14 @@ class TestViewLoops:
                            seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
 
     def test_the_place_just_left_closes_a_loop_the_robot_drove_round(self) -> None:
-        """Round the block (16 m of travel) and back to where it began: a revisit of the place just left."""
+        """Round the block (16 m of travel) and back to where it began: a revisit of the place just left, tied
+        to it and not fused (the segment would go on into whatever lies beyond)."""
         inputs = self.lap_and_again()
         result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
         assert result.loop_closures == 1
-        assert "loop closed with node 0" in result.decisions[1].reason
+        last = result.decisions[1]
+        assert last.kind is DecisionKind.TIE and "loop closed with node 0" in last.reason
+        assert "tied, not fused: the place just left" in last.reason and len(result.graph.node_id) == 2
         never = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)),
                             dataclasses.replace(self.conf, return_path_ratio=None))
         assert never.loop_closures == 0

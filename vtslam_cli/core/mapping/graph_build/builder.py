@@ -120,7 +120,9 @@ class _Builder(CandidateSearch):
         # its kitchen and an office so). Frame evidence keeps only the pairs of a loop with it
         # (:meth:`frame_candidates`); segment evidence never offers it. Tried after the older places (and
         # beyond their ``view_candidates``): a closure with the place just left spans only the loop back to
-        # it, one with an older place more of the route.
+        # it, one with an older place more of the route. And tied, never fused: the segment goes on past the
+        # loop into the places beyond, and fused with it the place would take them in (on the small rendered
+        # office the second office became a corridor node so).
         back = [row for row in passing if row[1] == prev_node]
         tried = [row for row in passing if row[1] != prev_node][: conf.view_candidates] + back
         refusals: list[str] = []
@@ -138,7 +140,7 @@ class _Builder(CandidateSearch):
                 refusals.append(refusal)
             else:
                 continue
-            fuse = self.fuses(seg, node)
+            fuse = node != prev_node and self.fuses(seg, node)
             if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node, fuse)
                     ) is not None:
                 refusals.append(f"loop with node {node} (similarity {sim:.3f}) rejected by the pose graph: its factor "
@@ -148,7 +150,7 @@ class _Builder(CandidateSearch):
             self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
             why = (f"loop closed with node {node}: similarity {sim:.3f}, distance {dist:.2f} m"
                    + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note()
-                   + self.tie_note(seg, node, fuse))
+                   + self.tie_note(seg, node, fuse, just_left=node == prev_node))
             self.decisions.append(Decision(
                 seg, int(self.var_node[seg]), cand, node, maha, sim, float("nan"), True,
                 DecisionKind.LOOP if fuse else DecisionKind.TIE, why, distance_m=dist,
@@ -243,10 +245,12 @@ class _Builder(CandidateSearch):
         threshold = self.conf.fuse_min_place_similarity
         return threshold is None or self.place_similarity(seg, node) >= threshold
 
-    def tie_note(self, seg: int, node: int, fuse: bool) -> str:
+    def tie_note(self, seg: int, node: int, fuse: bool, just_left: bool = False) -> str:
         """What the reason says of a closure that tied rather than fused."""
         if fuse:
             return ""
+        if just_left:  # the segment came back to it and, past the loop, leaves it again
+            return "; tied, not fused: the place just left, which this segment leaves again, a new place"
         return (f"; tied, not fused: the places look alike as wholes at {self.place_similarity(seg, node):.3f} < "
                 f"{self.conf.fuse_min_place_similarity:.3f}, a new place")
 
