@@ -194,7 +194,7 @@ class CandidateSearch(PairMeasurement):
         ok = (away >= conf.min_revisit_path_m) & (dtheta <= conf.evidence_max_dtheta_rad)
         if self.inp.view_pose is not None:  # the place just left only by a loop (see close_by_views)
             just_left = self.var_node[rows[other_row]] == self.var_node[seg - 1]
-            ok &= ~just_left[None, :] | self.came_back(query, other, dist, just_left)
+            ok &= ~just_left[None, :] | self.came_back(query, other, away, dist, just_left)
         if self.gt_mode:
             maha = np.full(dist.shape, np.nan)
             ok &= dist <= conf.evidence_gate_m
@@ -227,23 +227,23 @@ class CandidateSearch(PairMeasurement):
             self.pair_options = self.view_pair_options(query[qi], other[ei], sim, dist[qi, ei], nodes)
         return out
 
-    def came_back(self, query: np.ndarray, other: np.ndarray, dist: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    def came_back(self, query: np.ndarray, other: np.ndarray, away: np.ndarray, dist: np.ndarray,
+                  columns: np.ndarray) -> np.ndarray:
         """(Q, E) whether the robot went round a loop from frame ``other[e]`` (for the ``columns`` asked) to
-        frame ``query[q]``, ``dist`` (m) apart in the map: it travelled at least ``return_path_ratio`` times as
-        far as that, and went at least half of ``min_revisit_path_m`` away from the older frame on the way.
-        Driving straight on, the robot travels as far as the frames lie apart; the second test holds where
-        odometry that jitters on the spot adds path the robot never drove."""
+        frame ``query[q]``, ``away`` (m) of travel after it and ``dist`` (m) from it in the map: it travelled
+        at least ``return_path_ratio`` times as far as the frames lie apart, and went at least half of
+        ``min_revisit_path_m`` away from the older frame on the way. Driving straight on, the robot travels
+        as far as the frames lie apart; the second test holds where odometry that jitters on the spot adds
+        path the robot never drove."""
         conf = self.conf
         if conf.return_path_ratio is None:
             return np.zeros(dist.shape, dtype=bool)
-        away = self.path_m[query][:, None] - self.path_m[other][None, :]
-        out = (away >= conf.return_path_ratio * dist) & (query[:, None] > other[None, :]) & columns[None, :]
+        out = (away > 0) & (away >= conf.return_path_ratio * dist) & columns[None, :]
         for e in np.flatnonzero(out.any(axis=0)).tolist():
-            start = int(other[e])
-            stretch = self.raw[start: int(query.max()) + 1, :2] - self.raw[start, :2]
+            start, rows = int(other[e]), np.flatnonzero(out[:, e])
+            stretch = self.raw[start: int(query[rows].max()) + 1, :2] - self.raw[start, :2]
             farthest = np.maximum.accumulate(np.hypot(stretch[:, 0], stretch[:, 1]))  # from the older frame so far
-            later = query > start
-            out[later, e] &= farthest[query[later] - start] >= conf.min_revisit_path_m / 2.0
+            out[rows, e] = farthest[query[rows] - start] >= conf.min_revisit_path_m / 2.0
         return out
 
     def nearest_alike(self, seg: int, node: int, frame_new: int, frame_old: int, sim: float) -> int:
