@@ -619,6 +619,16 @@ class TestViewLoops:
                            seg_representative=np.array([30, 194]),
                            seg_keyframes=(np.array([20, 30, 40]), np.array([184, 194, 204])))
 
+    @staticmethod
+    def second_segment_candidates(inputs: GraphInputs, conf: GraphConfig) -> list:
+        """The frame-evidence candidates of segment 1, after segment 0 made the first place."""
+        from vtslam_cli.core.mapping.graph_build.builder import _Builder
+
+        builder = _Builder(inputs, conf)
+        builder.step(0)
+        builder.add_variable(1)
+        return builder.frame_candidates(1)
+
     def test_the_place_just_left_closes_a_loop_the_robot_drove_round(self) -> None:
         """Round the block (16 m of travel) and back to where it began: a revisit of the place just left, tied
         to it and not fused (the segment would go on into whatever lies beyond)."""
@@ -640,8 +650,6 @@ class TestViewLoops:
         corridor 2.8 m before, as two segments meeting at a doorway do. The robot drove hardly farther than the
         frames lie apart (1.07 times), so it did not come back: the corridor is no candidate. At a ratio of 1
         the look-alike frames would be its evidence."""
-        from vtslam_cli.core.mapping.graph_build.builder import _Builder
-
         rng = np.random.default_rng(2)
         x = np.linspace(0.0, 12.0, 121)
         codes = rng.normal(size=(121, 32))
@@ -655,16 +663,9 @@ class TestViewLoops:
         views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
         assert build_graph(views, self.conf).loop_closures == 0
 
-        def candidates(conf: GraphConfig) -> list:
-            builder = _Builder(views, conf)
-            builder.step(0)
-            builder.add_variable(1)
-            return builder.frame_candidates(1)
-
-        assert candidates(self.conf) == []
-        (row,) = candidates(dataclasses.replace(self.conf, return_path_ratio=1.0))
+        assert self.second_segment_candidates(views, self.conf) == []
+        (row,) = self.second_segment_candidates(views, dataclasses.replace(self.conf, return_path_ratio=1.0))
         assert row[1] == 0 and row[5] > 0.99 and 61 <= row[6] <= 80 and row[7] == row[6] - 28
-
 
     def test_odometry_that_jitters_on_the_spot_has_not_gone_round_a_loop(self) -> None:
         """Three metres down a corridor, then 40 odometry steps back and forth by 0.2 m at its end (8 m of
@@ -672,8 +673,6 @@ class TestViewLoops:
         The path is 17 times the frames' distance, yet the robot never went farther than 0.5 m from the older
         frame: no loop, and the look-alike frames are no evidence. Were half of ``min_revisit_path_m`` below
         that, they would be."""
-        from vtslam_cli.core.mapping.graph_build.builder import _Builder
-
         rng = np.random.default_rng(3)
         x = np.concatenate([np.linspace(0.0, 3.0, 31), np.tile([3.2, 3.0], 20), np.linspace(3.2, 4.2, 11)])
         codes = rng.normal(size=(len(x), 32))
@@ -686,14 +685,9 @@ class TestViewLoops:
                              seg_keyframes=(np.array([10, 15, 20]), np.array([73, 76, 79])))
         views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
 
-        def candidates(conf: GraphConfig) -> list:
-            builder = _Builder(views, conf)
-            builder.step(0)
-            builder.add_variable(1)
-            return builder.frame_candidates(1)
-
-        assert all(row[5] < 0.9 for row in candidates(self.conf))  # frames farther on pass, unlike ones
-        (row,) = candidates(dataclasses.replace(self.conf, min_revisit_path_m=0.5))
+        # frames farther on pass, unlike ones
+        assert all(row[5] < 0.9 for row in self.second_segment_candidates(views, self.conf))
+        (row,) = self.second_segment_candidates(views, dataclasses.replace(self.conf, min_revisit_path_m=0.5))
         assert row[1] == 0 and row[5] > 0.99 and 71 <= row[6] <= 75
 
 
