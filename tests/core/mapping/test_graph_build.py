@@ -290,8 +290,9 @@ def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
 
 class TestFrameEvidence:
     def test_same_facing_revisit_closes_opposite_does_not(self) -> None:
-        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0)
-        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0); the
+        # passes' representatives all stand mid-corridor, which would make each a further visit of the last
+        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES, same_place_m=0.0))
         kinds = [d.kind for d in result.decisions]
         assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.LOOP], [d.reason for d in result.decisions]
         assert result.decisions[2].node == 0 and result.graph.num_nodes == 2
@@ -633,11 +634,17 @@ class TestViewLoops:
         """Round the block (16 m of travel) and back to where it began: a revisit of the place just left, tied
         to it and not fused (the segment would go on into whatever lies beyond)."""
         inputs = self.lap_and_again()
-        result = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)), self.conf)
+        views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
+        result = build_graph(views, dataclasses.replace(self.conf, same_place_m=0.0))
         assert result.loop_closures == 1
         last = result.decisions[1]
         assert last.kind is DecisionKind.TIE and "loop closed with node 0" in last.reason
         assert "tied, not fused: the place just left" in last.reason and len(result.graph.node_id) == 2
+        # both representatives stand on one spot, and the lap's odometry knows them to be: one place, tied
+        on_spot = build_graph(views, self.conf)
+        last = on_spot.decisions[1]
+        assert last.kind is DecisionKind.TIE and on_spot.loop_closures == 1 and len(on_spot.graph.node_id) == 1
+        assert "on the spot the last segment stood" in last.reason and tuple(on_spot.segment_node) == (0, 0)
         never = build_graph(dataclasses.replace(inputs, view_pose=self.exact_views(inputs)),
                             dataclasses.replace(self.conf, return_path_ratio=None))
         assert never.loop_closures == 0
@@ -691,6 +698,74 @@ class TestViewLoops:
         assert row[1] == 0 and row[5] > 0.99 and 71 <= row[6] <= 75
 
 
+def into_a_room_and_out(back_rep_x: float | None = None, noise: OdometryNoise | None = None,
+                        depth_m: float = 3.0) -> GraphInputs:
+    """Exact odometry of a robot that drives ``depth_m`` into a dead-end room facing +x (a frame per 0.1 m),
+    turns on the spot at its end and drives back out, one segment each way; a forward camera's two directions
+    look unalike. The first segment's representative stands half-way in, the second's at ``back_rep_x``
+    (default: the same spot)."""
+    rng = np.random.default_rng(4)
+    steps = round(depth_m * 10) + 1
+    x = np.linspace(0.0, depth_m, steps)
+    turn = np.linspace(0.0, np.pi, 11)[1:-1]
+    poses = np.vstack([np.column_stack([x, np.zeros(steps), np.zeros(steps)]),
+                       np.column_stack([np.full(9, depth_m), np.zeros(9), turn]),
+                       np.column_stack([x[::-1], np.zeros(steps), np.full(steps, np.pi)])])
+    desc = rng.normal(size=(len(poses), 32))
+    desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+    rep = steps // 2
+    back = steps + 9
+    back_rep = back + int(np.argmin(np.abs(x[::-1] - (x[rep] if back_rep_x is None else back_rep_x))))
+    return GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                       seg_start=np.array([0, back]), seg_end=np.array([back - 1, len(poses) - 1]),
+                       seg_representative=np.array([rep, back_rep]),
+                       seg_keyframes=(np.array([rep - 10, rep, rep + 10]), back_rep + np.array([-5, 0, 5])),
+                       gt=poses, room=["office"] * len(poses), odometry_noise=noise)
+
+
+class TestSameSpot:
+    """A segment whose representative stands where the previous one's did, as the odometry knows, is a further
+    visit of that place: the way into a room and the way back out past the same spot are one place."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, calibrate_odometry=False)
+
+    def test_the_way_back_out_is_the_place_of_the_way_in(self) -> None:
+        inputs = into_a_room_and_out()
+        result = build_graph(inputs, self.conf)
+        last = result.decisions[1]
+        assert last.kind is DecisionKind.STAY and not last.accepted and last.node == 0, last.reason
+        assert "on the spot the last segment stood (0.00 m from it" in last.reason
+        assert result.graph.num_nodes == 1 and tuple(result.segment_node) == (0, 0)
+        assert result.graph.keyframes[0] == (5, 15, 25, 50, 55, 60)  # the node keeps the views of both ways
+        assert len(result.graph.edge_u) == 0 and result.loop_closures == 0
+        ev = evaluate_map(result.graph, result.decisions, result.trajectory, inputs.seg_start, inputs.seg_end,
+                          inputs.seg_representative, inputs.room)
+        assert (ev.nodes, ev.loop_closures, ev.nodes_per_room_instance) == (1, 0, 1.0)
+        never = build_graph(inputs, dataclasses.replace(self.conf, same_place_m=0.0))
+        assert never.decisions[1].kind is DecisionKind.NEW and never.graph.num_nodes == 2
+
+    def test_a_spot_farther_than_same_place_m_is_a_new_place(self) -> None:
+        """0.8 m apart, as consecutive segments of two rooms meeting at a doorway lie at the least."""
+        result = build_graph(into_a_room_and_out(back_rep_x=0.7), self.conf)
+        assert result.decisions[1].kind is DecisionKind.NEW and result.graph.num_nodes == 2
+        assert build_graph(into_a_room_and_out(back_rep_x=0.7), dataclasses.replace(self.conf, same_place_m=1.0)
+                           ).decisions[1].kind is DecisionKind.STAY
+
+    def test_odometry_that_does_not_know_the_way_back_makes_a_new_place(self) -> None:
+        """5 m into the room and back: a real robot's odometry knows the spot to 0.23 m (1 σ), the protocol's,
+        whose half-turn at the room's end is far noisier, not to half of ``same_place_m``; 8 m in and back, not
+        even a real robot's. Where the odometry does not know the way back, the spot could be another's."""
+        assert build_graph(into_a_room_and_out(depth_m=5.0), self.conf).decisions[1].kind is DecisionKind.STAY
+        for inputs in (into_a_room_and_out(depth_m=5.0, noise=OdometryNoise.PROTOCOL),
+                       into_a_room_and_out(depth_m=8.0)):
+            result = build_graph(inputs, self.conf)
+            assert result.decisions[1].kind is DecisionKind.NEW and result.graph.num_nodes == 2
+
+    def test_config_value(self) -> None:
+        with pytest.raises(ConfigError, match="same_place_m"):
+            GraphConfig(same_place_m=-0.5)
+
+
 def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
     """Two passes along a 6 m corridor facing +x, one segment each, with odometry (exact but for ``shift_y``,
     m sideways on the second pass). The second pass looks like the first over its first 2 m only, then sees
@@ -714,8 +789,9 @@ def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
 class TestTies:
     """A closure fuses two places only where they look alike as wholes; where they only meet it ties them."""
 
+    # the second pass begins again where the first began, so that its representative stands on the first's spot
     conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False,
-                       fuse_min_place_similarity=None)
+                       fuse_min_place_similarity=None, same_place_m=0.0)
 
     def test_places_that_only_meet_are_tied_not_fused(self) -> None:
         inputs = meeting_walk()

@@ -89,20 +89,20 @@ class _Builder(CandidateSearch):
                                            why, **numbers))
             self.passing_close(seg)
             return
-        node = self.new_place(seg, prev_node)
-        self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, DecisionKind.NEW,
-                                       reason + "; new place", **numbers))
+        node, kind, what = self.place_of(seg, prev_node)
+        self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, kind, reason + what,
+                                       **numbers))
         self.passing_close(seg)
 
     def no_candidate(self, seg: int, prev_node: int) -> None:
         """A new place: no older place lies within the gate."""
         conf = self.conf
-        node = self.new_place(seg, prev_node)
+        node, kind, what = self.place_of(seg, prev_node)
         gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
         gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
-        what = "no same-facing frame" if self.frame_evidence else "no place"
+        found = "no same-facing frame" if self.frame_evidence else "no place"
         self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
-                                       DecisionKind.NEW, f"{what} within the gate ({gate}); new place"))
+                                       kind, f"{found} within the gate ({gate}){what}"))
         self.passing_close(seg)
 
     def close_by_views(self, seg: int, scored: list[Scored], passing: list[Scored], prev_node: int) -> None:
@@ -159,12 +159,38 @@ class _Builder(CandidateSearch):
             self.passing_close(seg)
             return
         _, best, _, maha, dist, sim, frame_new, frame_old = passing[0]
-        node = self.new_place(seg, prev_node)
+        node, kind, what = self.place_of(seg, prev_node)
         self.decisions.append(Decision(
-            seg, node, cand, best, maha, sim, float("nan"), False, DecisionKind.NEW,
-            "; ".join(refusals) + "; new place", distance_m=dist, **_candidate_numbers(scored),
+            seg, node, cand, best, maha, sim, float("nan"), False, kind,
+            "; ".join(refusals) + what, distance_m=dist, **_candidate_numbers(scored),
             frame_new=int(frame_new), frame_old=int(frame_old)))
         self.passing_close(seg)
+
+    def place_of(self, seg: int, prev_node: int) -> tuple[int, DecisionKind, str]:
+        """The node of a segment no older place took in, its decision's kind and the end of its reason: the
+        place just left where the segment stands on its spot (:meth:`same_spot`), else a new place."""
+        if spot := self.same_spot(seg):
+            self.add_visit(seg, prev_node)
+            return prev_node, DecisionKind.STAY, f"; {spot}: the place just left"
+        return self.new_place(seg, prev_node), DecisionKind.NEW, "; new place"
+
+    def same_spot(self, seg: int) -> str:
+        """Why ``seg`` stands where the previous segment stood ("" where it does not): their representative
+        frames lie within ``same_place_m`` in the raw odometry, which knows the way between them to half that
+        (1 σ, worst direction). The robot went on into the place, turned and came back past that spot
+        facing the other way (or turned where it stood): a forward camera saw the place's other side, and
+        the odometry over those few metres says it is one place, where over a longer or noisier way the
+        spot could be the neighbouring room's."""
+        if seg == 0 or not self.conf.same_place_m > 0:
+            return ""
+        a, b = int(self.rep[seg - 1]), int(self.rep[seg])
+        apart = float(np.linalg.norm(self.raw[b, :2] - self.raw[a, :2]))
+        if apart >= self.conf.same_place_m:
+            return ""
+        sigma = math.sqrt(float(np.linalg.eigvalsh(self.drift_cov(a, b)[:2, :2]).max()))
+        if sigma > self.conf.same_place_m / 2:
+            return ""
+        return f"on the spot the last segment stood ({apart:.2f} m from it, σ {sigma:.2f} m)"
 
     def new_place(self, seg: int, prev_node: int) -> int:
         """A new node for ``seg``, linked to the place before it and rewired onto the edges it lies near."""
@@ -212,12 +238,12 @@ class _Builder(CandidateSearch):
         if check.weight < conf.min_loop_weight:
             self.pg.remove_loop(fid, restore=saved)
             return check
+        stays = not fuse and bool(self.same_spot(seg))  # tied, and a further visit of the place just left
         if fuse:
-            self.node_members[node].append(seg)
-            self.node_desc[node] = np.vstack([self.node_desc[node], self.desc[self.keyframes[seg]]])
-            self.node_desc_frame[node] = np.concatenate([self.node_desc_frame[node], self.keyframes[seg]])
-            self.join(seg, node)
+            self.add_visit(seg, node)
             self.add_edge(prev_node, node, EdgeKind.LOOP)
+        elif stays:
+            self.add_visit(seg, prev_node)
         else:
             self.add_edge(prev_node, self.new_node(seg), EdgeKind.SEQUENTIAL)
         self.loop_count += 1
@@ -233,11 +259,18 @@ class _Builder(CandidateSearch):
         for other in loop_nodes[(moved > _REWIRE_MOVE_M) & (loop_nodes != node)].tolist():
             self.checked_xy[other] = self.node_poses[other, :2]
             self.rewire(other, conf.rewire_distance_loop_m)
-        if not fuse:
+        if not fuse and not stays:
             place = int(self.var_node[seg])
             self.checked_xy[place] = self.node_poses[place, :2]
             self.rewire(place, conf.rewire_distance_m)
         return None
+
+    def add_visit(self, seg: int, node: int) -> None:
+        """Segment ``seg`` becomes a further visit of ``node``: its keyframes join the node's views."""
+        self.node_members[node].append(seg)
+        self.node_desc[node] = np.vstack([self.node_desc[node], self.desc[self.keyframes[seg]]])
+        self.node_desc_frame[node] = np.concatenate([self.node_desc_frame[node], self.keyframes[seg]])
+        self.join(seg, node)
 
     def fuses(self, seg: int, node: int) -> bool:
         """Whether a closure of ``seg`` with ``node`` fuses them: they look alike as wholes
@@ -249,10 +282,12 @@ class _Builder(CandidateSearch):
         """What the reason says of a closure that tied rather than fused."""
         if fuse:
             return ""
+        spot = self.same_spot(seg)
+        place = f"{spot}: the place just left" if spot else "a new place"
         if just_left:  # the segment came back to it and, past the loop, leaves it again
-            return "; tied, not fused: the place just left, which this segment leaves again, a new place"
+            return f"; tied, not fused: the place just left, which this segment leaves again, {place}"
         return (f"; tied, not fused: the places look alike as wholes at {self.place_similarity(seg, node):.3f} < "
-                f"{self.conf.fuse_min_place_similarity:.3f}, a new place")
+                f"{self.conf.fuse_min_place_similarity:.3f}, {place}")
 
     def visit_of(self, node: int, frame: int) -> int:
         """The segment of ``node`` whose visit holds ``frame``, else (a view measured from a frame just

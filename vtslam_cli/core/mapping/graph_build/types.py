@@ -67,6 +67,7 @@ class GraphConfig:
     rival_distance_m: float = 2.0
     min_revisit_path_m: float = 3.0
     return_path_ratio: float | None = 3.0
+    same_place_m: float = 0.5
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
@@ -117,7 +118,7 @@ class GraphConfig:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"graph.{name} must be > 0, got {getattr(self, name)}")
         for name in ("rewire_distance_loop_m", "rewire_distance_m", "passing_close_m", "rival_distance_m",
-                     "min_revisit_path_m"):
+                     "min_revisit_path_m", "same_place_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
         if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
