@@ -319,11 +319,12 @@ class TestAdaptiveRule:
 
     @settings(max_examples=40, deadline=None)
     @given(codes=st.lists(st.integers(0, 1024), min_size=0, max_size=200), power=st.integers(-3, 3),
-           shift=st.integers(-1024, 1024), warm_up=st.integers(0, 12))
+           shift=st.integers(0, 1024), warm_up=st.integers(0, 12))
     def test_invariant_to_an_affine_change_of_scale(self, codes: list[int], power: int, shift: int,
                                                     warm_up: int) -> None:
         """With γ = 0 and no floor the adaptive rule sees the series only through its own scale: a · x + b
-        (a > 0) has the same valleys. Values on a binary grid keep every difference exact."""
+        (a > 0, b ≥ 0: the series stays at or above γ, which then passes every peak; a negative b could sink
+        a flat series below it) has the same valleys. Values on a binary grid keep every difference exact."""
         conf = sg.SegmentConfig(valley_rule=sg.ValleyRule.ADAPTIVE, window=10, gamma=0.0, min_prominence=0.0,
                                 scale_frames=40)
         x = np.array([np.nan] * warm_up + [c / 1024 for c in codes])
