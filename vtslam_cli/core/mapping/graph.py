@@ -54,7 +54,7 @@ class DecisionKind(str, enum.Enum):
     NEW = "new"  # a new place, linked to the previous one
     LOOP = "loop"  # fused into an existing place (loop closure)
     TIE = "tie"  # a new place, tied by a loop closure to an existing one it only meets (not fused)
-    STAY = "stay"  # a further visit of the place just left: the robot turned where it stood
+    STAY = "stay"  # a further visit of the place just left: the segment stands on the spot the last one stood
 
 
 def _as_tuple_of_int_tuples(values: object, name: str, n: int) -> tuple[tuple[int, ...], ...]:

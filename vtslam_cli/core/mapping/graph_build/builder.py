@@ -211,7 +211,8 @@ class _Builder(CandidateSearch):
 
     def close_loop(self, seg: int, node: int, var: int, frame_new: int, frame_old: int,
                    prev_node: int, fuse: bool = True) -> LoopResidual | None:
-        """Fuse segment ``seg`` into ``node`` (or, not ``fuse``, make it a new place tied to ``node``) and
+        """Fuse segment ``seg`` into ``node`` (or, not ``fuse``, make it a new place tied to ``node``, or a
+        further visit of the place just left where it stands on that place's spot, :meth:`same_spot`) and
         constrain it to the visit seen in ``frame_old``.
 
         The loop factor is added and the graph optimised first; if the optimised graph still
