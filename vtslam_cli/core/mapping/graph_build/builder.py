@@ -171,7 +171,7 @@ class _Builder(CandidateSearch):
         place just left where the segment stands on its spot (:meth:`same_spot`), else a new place."""
         if spot := self.same_spot(seg):
             self.add_visit(seg, prev_node)
-            return prev_node, DecisionKind.STAY, f"; {spot}: the place just left"
+            return prev_node, DecisionKind.STAY, f"; {spot}: a further visit of the place just left"
         return self.new_place(seg, prev_node), DecisionKind.NEW, "; new place"
 
     def same_spot(self, seg: int) -> str:
@@ -284,9 +284,11 @@ class _Builder(CandidateSearch):
         if fuse:
             return ""
         spot = self.same_spot(seg)
-        place = f"{spot}: the place just left" if spot else "a new place"
+        if just_left and spot:  # back round a loop onto the spot it left from
+            return f"; tied, not fused: {spot}, a further visit of the place just left"
         if just_left:  # the segment came back to it and, past the loop, leaves it again
-            return f"; tied, not fused: the place just left, which this segment leaves again, {place}"
+            return "; tied, not fused: the place just left, which this segment leaves again, a new place"
+        place = f"{spot}: a further visit of the place just left" if spot else "a new place"
         return (f"; tied, not fused: the places look alike as wholes at {self.place_similarity(seg, node):.3f} < "
                 f"{self.conf.fuse_min_place_similarity:.3f}, {place}")
 
