@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from tests.support.semantic_maps import make_world_graph, write_world
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind
 from vtslam_cli.core.mapping.segment import Segments
 from vtslam_cli.core.semantics.config import FrameSource, LabelConfig
 from vtslam_cli.errors import ArtefactError, ConfigError, InputError
@@ -114,6 +115,29 @@ def test_segment_frames_are_labelled_with_a_stride(tmp_path: Path) -> None:
     only_keyframes = label_stage.run(dataclasses.replace(conf, frames=FrameSource.KEYFRAMES), run)
     assert only_keyframes.frames == "keyframes"
     assert all(lab.objects.num_keyframes == 1 for lab in read_labels(run)[0])
+
+
+def test_a_stay_is_not_labelled_where_its_node_has_other_frames(tmp_path: Path) -> None:
+    """The way back out of a place faces its exit and sees the room beyond: a node that took in a stay
+    (``graph.same_place_m``) is labelled from its other segments' frames, the stay's keyframe left out;
+    the same segment fused by a loop closure is labelled with the rest."""
+    run, visible = _world_with_segments(tmp_path / "run")
+    graph, inputs = read_graph(run), read_graph_manifest(run).inputs
+    segments, keyframes = list(graph.segments), list(graph.keyframes)
+    segments[1], keyframes[1] = (1, 3), (4, 12)  # node 1 (a room) took in segment 3 (another room's frames)
+    images = tuple(tuple(f"t{f}.jpeg" for f in kf) for kf in keyframes)
+    graph = dataclasses.replace(graph, segments=tuple(segments), keyframes=tuple(keyframes), keyframe_images=images)
+    own, beyond = ({o for f in range(a, a + 4) for o in visible[f]} for a in (4, 12))
+    assert beyond - own
+    node = int(graph.node_id[1])
+    for kind, seen, frames in ((DecisionKind.STAY, own, 4), (DecisionKind.LOOP, own | beyond, 8)):
+        taken_in = Decision(3, node, (), -1, float("nan"), float("nan"), float("nan"), kind is DecisionKind.LOOP,
+                            kind, "taken in by node 1")
+        write_graph(run, graph, stage="build-graph", config={"seed": 0}, inputs=inputs, decisions=[taken_in])
+        label_stage.run(_conf(detector="groundtruth", frame_stride=1), run, overwrite=True)
+        label = read_labels(run)[0][1]
+        assert label.node == node and set(label.objects.objects) == seen, kind
+        assert label.objects.num_keyframes == frames, kind
 
 
 def test_graph_without_segments_is_labelled_from_keyframes(tmp_path: Path) -> None:

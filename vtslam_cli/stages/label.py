@@ -6,8 +6,11 @@ frame as recorded. With ``label.frames: segments`` it sees every ``frame_stride`
 node's segments besides the keyframes: the ``segments.parquet`` the graph was built from, or the one
 ``vtslam align`` wrote next to a fused graph (its recordings' segments, renumbered, made from that very
 graph), so a fused map is labelled from its recordings' frames. Without either the keyframes are used,
-and :attr:`LabelOutputs.fallback` says why. Image detections are judged over time
-(:func:`~vtslam_cli.core.semantics.temporal.vote_detections` over each node's frames in time order).
+and :attr:`LabelOutputs.fallback` says why. A segment the decision log calls a ``stay`` (the way back
+out past the spot the one before it stood on, ``graph.same_place_m``) faces the place's exit, and what it
+sees lies mostly beyond the place: its frames are not labelled, unless its node has no others. Image
+detections are judged over time (:func:`~vtslam_cli.core.semantics.temporal.vote_detections` over each
+node's frames in time order).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vtslam_cli.core.evaluation.semantic_eval import RoomTypeEvaluation, evaluate_room_types
-from vtslam_cli.core.mapping.graph import Graph
+from vtslam_cli.core.mapping.graph import DecisionKind, Graph
 from vtslam_cli.core.memory import label_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.result import Result, Section, stage_title
@@ -33,11 +36,11 @@ from vtslam_cli.core.semantics.temporal import vote_mask
 from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, file_sha256, is_fresh, locks_output, read_manifest
 from vtslam_cli.io.frames_table import read_frames
-from vtslam_cli.io.graph_store import read_graph, read_graph_manifest, read_trajectory
+from vtslam_cli.io.graph_store import read_decisions, read_graph, read_graph_manifest, read_trajectory
 from vtslam_cli.io.images import read_image_bgr
 from vtslam_cli.io.labels_store import LabelEmbeddings, NodeLabel, read_labels, sidecar_visible_objects, write_labels
 from vtslam_cli.io.resources import check_memory
-from vtslam_cli.io.schemas import FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
+from vtslam_cli.io.schemas import DECISIONS, FRAMES, LABEL_EMBEDDINGS, LABELS, NODES, SEGMENTS, TRAJECTORY
 from vtslam_cli.io.segments_table import read_segments
 from vtslam_cli.io.vocabulary_files import read_languages
 from vtslam_cli.models.detectors import DetectorKind, load_detector, parse_detector
@@ -150,7 +153,8 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
     """The frames the detector sees at each node, and the source they came from.
 
     ``segments`` needs the ``segments.parquet`` the graph was built from or made from it (see
-    :func:`_segments_fallback`); without it the keyframes are used.
+    :func:`_segments_fallback`); without it the keyframes are used. A node's ``stay`` segments (see the
+    module docstring) and their keyframes are left out where it has other segments.
     """
     keyframes = [tuple(int(f) for f in kf) for kf in graph.keyframes]
     if not _uses_segments(conf, graph_dir, nodes_manifest):
@@ -158,6 +162,7 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
     path = SEGMENTS.path(graph_dir)
     segments, manifest = read_segments(graph_dir)
     check_lineage({NODES.name: nodes_manifest, SEGMENTS.name: manifest})
+    stays = _stay_segments(graph_dir)
     out = []
     for node, (kf, segs) in enumerate(zip(keyframes, graph.segments, strict=True)):
         bad = [s for s in segs if not 0 <= s < len(segments)]
@@ -165,8 +170,19 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
             raise ArtefactError(f"{NODES.path(graph_dir)}: node row {node} lists segments {bad} that "
                                 f"{path} (with {len(segments)} segments) lacks")
         ranges = [(int(segments.start[s]), int(segments.end[s])) for s in segs]
+        inward = [r for s, r in zip(segs, ranges, strict=True) if s not in stays]
+        if inward and len(inward) < len(ranges):
+            ranges = inward
+            kf = tuple(f for f in kf if any(a <= f <= b for a, b in ranges))
         out.append(node_frames(kf, ranges, conf.frame_stride))
     return out, FrameSource.SEGMENTS
+
+
+def _stay_segments(graph_dir: Path) -> set[int]:
+    """The segments the graph's decision log calls stays (none without a log)."""
+    if not DECISIONS.path(graph_dir).exists():
+        return set()
+    return {d.segment for d in read_decisions(graph_dir) if d.kind is DecisionKind.STAY}
 
 
 def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]],
@@ -263,6 +279,9 @@ def _config_and_inputs(conf: LabelConfig, graph_dir: Path) -> tuple[dict[str, An
         manifests[FRAMES.name] = frames_manifest
     if _uses_segments(conf, graph_dir, nodes_manifest):
         manifests[SEGMENTS.name] = read_manifest(SEGMENTS.path(graph_dir), SEGMENTS.name, SEGMENTS.schema_version)
+        if DECISIONS.path(graph_dir).exists():  # its stays are not labelled (labelled_frames)
+            manifests[DECISIONS.name] = read_manifest(DECISIONS.path(graph_dir), DECISIONS.name,
+                                                      DECISIONS.schema_version)
     if conf.corridor_room and TRAJECTORY.path(graph_dir).exists():
         manifests[TRAJECTORY.name] = read_manifest(TRAJECTORY.path(graph_dir), TRAJECTORY.name,
                                                    TRAJECTORY.schema_version)
