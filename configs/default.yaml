@@ -126,16 +126,15 @@ graph:
   # distance. null: never a candidate. On the part-A renders the missed revisits of the place just left
   # had ratios 5-12 and went 2.5-4.3 m away; 36 forward realistic runs: closures 157/157 -> 161/161.
   return_path_ratio: 3.0
-  # > 0: a segment whose representative frame lies within this (m, raw odometry) of the previous segment's,
-  # with the odometry between them known to half of it (1 sigma), is a further visit of the place just left,
-  # not a new place: the robot went on into the place, turned and came back past that spot facing the other
-  # way. A forward camera cannot see that revisit; over those few metres the odometry can, where over a longer
-  # or noisier way the spot could be the neighbouring room's. 0: never. With 0.5 on the 36 forward realistic
-  # part-A runs, 37 segments become such visits, all in their own room (consecutive segments of two rooms lie
-  # >= 0.77 m apart), and nodes per room instance go 3.26 -> 3.11. It is opt-in because the way back out
-  # looks out of the place, and label's frame vote then mixes the place with the room beyond: query R@1 on
-  # those runs 0.90 -> 0.87, on the built-in office 0.66 -> 0.58 (its printer area loses to an office).
-  same_place_m: 0.0
+  # A segment whose representative frame lies within this (m, raw odometry) of the previous segment's, with
+  # the odometry between them known to half of it (1 sigma), is a further visit of the place just left (a
+  # "stay"), not a new place: the robot went on into the place, turned and came back past that spot facing
+  # the other way. A forward camera cannot see that revisit; over those few metres the odometry can, where
+  # over a longer or noisier way the spot could be the neighbouring room's. 0: never. On the 36 forward
+  # realistic part-A runs 37 segments become stays, all in their own room (consecutive segments of two rooms
+  # lie >= 0.77 m apart), and nodes per room instance go 3.26 -> 3.11; label leaves a stay's frames out (they
+  # look out of the place), and query R@1 goes 0.896 -> 0.904. 0.5 m: about the robot's size.
+  same_place_m: 0.5
   # Metres per unit of visual distance in the combined score (1.0 = the thesis's eq. 5).
   position_scale_m: 1.0
   # Loop-closure factor noise (1 sigma): the two best-matching keyframes are this close (m, rad).

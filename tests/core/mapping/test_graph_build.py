@@ -290,8 +290,9 @@ def corridor_walk(passes: list[int], seed: int = 0) -> GraphInputs:
 
 class TestFrameEvidence:
     def test_same_facing_revisit_closes_opposite_does_not(self) -> None:
-        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0)
-        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES))
+        # out, back (faces the other way: no closure), out again (same frames, same way: closes with pass 0); the
+        # passes' representatives all stand mid-corridor, which would make each a further visit of the last
+        result = build_graph(corridor_walk([1, -1, 1]), GraphConfig(evidence=Evidence.FRAMES, same_place_m=0.0))
         kinds = [d.kind for d in result.decisions]
         assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.LOOP], [d.reason for d in result.decisions]
         assert result.decisions[2].node == 0 and result.graph.num_nodes == 2
@@ -634,13 +635,13 @@ class TestViewLoops:
         to it and not fused (the segment would go on into whatever lies beyond)."""
         inputs = self.lap_and_again()
         views = dataclasses.replace(inputs, view_pose=self.exact_views(inputs))
-        result = build_graph(views, self.conf)
+        result = build_graph(views, dataclasses.replace(self.conf, same_place_m=0.0))
         assert result.loop_closures == 1
         last = result.decisions[1]
         assert last.kind is DecisionKind.TIE and "loop closed with node 0" in last.reason
         assert "tied, not fused: the place just left" in last.reason and len(result.graph.node_id) == 2
         # both representatives stand on one spot, and the lap's odometry knows them to be: one place, tied
-        on_spot = build_graph(views, dataclasses.replace(self.conf, same_place_m=0.5))
+        on_spot = build_graph(views, self.conf)
         last = on_spot.decisions[1]
         assert last.kind is DecisionKind.TIE and on_spot.loop_closures == 1 and len(on_spot.graph.node_id) == 1
         assert "on the spot the last segment stood" in last.reason and tuple(on_spot.segment_node) == (0, 0)
@@ -726,7 +727,7 @@ class TestSameSpot:
     """A segment whose representative stands where the previous one's did, as the odometry knows, is a further
     visit of that place: the way into a room and the way back out past the same spot are one place."""
 
-    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, calibrate_odometry=False, same_place_m=0.5)
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, calibrate_odometry=False)
 
     def test_the_way_back_out_is_the_place_of_the_way_in(self) -> None:
         inputs = into_a_room_and_out()
@@ -740,8 +741,8 @@ class TestSameSpot:
         ev = evaluate_map(result.graph, result.decisions, result.trajectory, inputs.seg_start, inputs.seg_end,
                           inputs.seg_representative, inputs.room)
         assert (ev.nodes, ev.loop_closures, ev.nodes_per_room_instance) == (1, 0, 1.0)
-        never = build_graph(inputs, GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, calibrate_odometry=False))
-        assert never.decisions[1].kind is DecisionKind.NEW and never.graph.num_nodes == 2  # the default: off
+        never = build_graph(inputs, dataclasses.replace(self.conf, same_place_m=0.0))
+        assert never.decisions[1].kind is DecisionKind.NEW and never.graph.num_nodes == 2
 
     def test_a_spot_farther_than_same_place_m_is_a_new_place(self) -> None:
         """0.8 m apart, as consecutive segments of two rooms meeting at a doorway lie at the least."""
@@ -788,8 +789,9 @@ def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
 class TestTies:
     """A closure fuses two places only where they look alike as wholes; where they only meet it ties them."""
 
+    # the second pass begins again where the first began, so that its representative stands on the first's spot
     conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False,
-                       fuse_min_place_similarity=None)
+                       fuse_min_place_similarity=None, same_place_m=0.0)
 
     def test_places_that_only_meet_are_tied_not_fused(self) -> None:
         inputs = meeting_walk()

@@ -9,7 +9,7 @@ accepted only with visual confirmation: the keyframes of both places must look a
 over every other candidate. An accepted closure fuses the places (both keyframe sets kept), adds a
 loop edge and a robust loop factor, and the GTSAM pose graph is re-optimised. Otherwise a new node
 is linked to the previous one, unless the segment's representative stands where the previous one's did
-(opt-in: within ``same_place_m`` in the raw odometry, which knows the way between them to half that): the robot
+(within ``same_place_m`` in the raw odometry, which knows the way between them to half that): the robot
 went on into a place, turned and came back past that spot facing the other way, and the segment is a
 further visit of the place just left (``DecisionKind.STAY``). The "passing close" rule links the current
 place to an existing one the trajectory passes within ``passing_close_m`` of; rewiring splits an edge that a

@@ -67,7 +67,7 @@ class GraphConfig:
     rival_distance_m: float = 2.0
     min_revisit_path_m: float = 3.0
     return_path_ratio: float | None = 3.0
-    same_place_m: float = 0.0
+    same_place_m: float = 0.5
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
