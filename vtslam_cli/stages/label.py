@@ -7,10 +7,10 @@ node's segments besides the keyframes: the ``segments.parquet`` the graph was bu
 ``vtslam align`` wrote next to a fused graph (its recordings' segments, renumbered, made from that very
 graph), so a fused map is labelled from its recordings' frames. Without either the keyframes are used,
 and :attr:`LabelOutputs.fallback` says why. A segment the decision log calls a ``stay`` (the way back
-out past the spot the one before it stood on, ``graph.same_place_m``) faces the place's exit, and what it
-sees lies mostly beyond the place: its frames are not labelled, unless its node has no others. Image
-detections are judged over time (:func:`~vtslam_cli.core.semantics.temporal.vote_detections` over each
-node's frames in time order).
+out past the spot the one before it stood on, ``graph.same_place_m``), or a ``tie`` that stayed so, faces the
+place's exit, and what it sees lies mostly beyond the place: its frames are not labelled, unless its node has
+no others. Image detections are judged over time
+(:func:`~vtslam_cli.core.semantics.temporal.vote_detections` over each node's frames in time order).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from vtslam_cli.core.evaluation.semantic_eval import RoomTypeEvaluation, evaluate_room_types
-from vtslam_cli.core.mapping.graph import DecisionKind, Graph
+from vtslam_cli.core.mapping.graph import Graph, further_visits
 from vtslam_cli.core.memory import label_peak_bytes
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.core.result import Result, Section, stage_title
@@ -179,10 +179,11 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
 
 
 def _stay_segments(graph_dir: Path) -> set[int]:
-    """The segments the graph's decision log calls stays (none without a log)."""
+    """The segments the graph's decision log shows joining the place just left without a fusion
+    (:func:`~vtslam_cli.core.mapping.graph.further_visits`; none without a log)."""
     if not DECISIONS.path(graph_dir).exists():
         return set()
-    return {d.segment for d in read_decisions(graph_dir) if d.kind is DecisionKind.STAY}
+    return further_visits(read_decisions(graph_dir))
 
 
 def _groundtruth_detections(graph: Graph, graph_dir: Path, frames_per_node: list[tuple[int, ...]],

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from vtslam_cli.core.mapping.graph import EdgeKind, Graph, PoseFrame
+from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, further_visits
 from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, traversal_paths
 from vtslam_cli.errors import ShapeError
 
@@ -115,3 +115,18 @@ def test_paths_move_with_their_nodes() -> None:
 def test_one_path_per_edge() -> None:
     with pytest.raises(ShapeError, match="one per edge"):
         dataclasses.replace(graph_with_paths(), edge_path=(np.zeros((2, 2)),))
+
+
+def _decision(segment: int, node: int, kind: DecisionKind) -> Decision:
+    nan = float("nan")
+    return Decision(segment, node, (), -1, nan, nan, nan, kind in (DecisionKind.LOOP, DecisionKind.TIE), kind, "")
+
+
+def test_further_visits_are_stays_and_ties_that_stayed() -> None:
+    """A stay, and a tie whose segment ended up in the node of the segment before it, joined the place just
+    left; a tie that became a new place, a fusion and a new place did not."""
+    kinds = [(0, DecisionKind.FIRST), (1, DecisionKind.NEW), (1, DecisionKind.STAY), (1, DecisionKind.TIE),
+             (2, DecisionKind.TIE), (0, DecisionKind.LOOP), (3, DecisionKind.NEW), (3, DecisionKind.LOOP)]
+    decisions = [_decision(seg, node, kind) for seg, (node, kind) in enumerate(kinds)]
+    assert further_visits(decisions) == {2, 3}
+    assert further_visits([]) == set()

@@ -26,6 +26,7 @@ __all__ = [
     "Graph",
     "PoseFrame",
     "Trajectory",
+    "further_visits",
     "path_lengths",
 ]
 
@@ -53,7 +54,8 @@ class DecisionKind(str, enum.Enum):
     FIRST = "first"  # the first place of the map
     NEW = "new"  # a new place, linked to the previous one
     LOOP = "loop"  # fused into an existing place (loop closure)
-    TIE = "tie"  # a new place, tied by a loop closure to an existing one it only meets (not fused)
+    TIE = "tie"  # tied by a loop closure to an existing place it only meets (not fused): a new place, or on
+    # the spot the last segment stood (see STAY) a further visit of the place just left
     STAY = "stay"  # a further visit of the place just left: the segment stands on the spot the last one stood
 
 
@@ -320,6 +322,15 @@ class Decision:
     #: an accepted loop's frame_new seen from frame_old (x forward, y left in m, heading in rad): (0, 0, turn)
     #: where the closure took the two from one spot, else where two perspective views placed them
     loop_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def further_visits(decisions: Sequence[Decision]) -> set[int]:
+    """The segments that became a further visit of the place just left without being fused into it: the
+    stays, and the ties whose segment stood on that spot too (it ended up in the node of the segment before
+    it). Such a segment is the way back out of the place, facing its exit: it sees mostly what lies beyond."""
+    node_of = {d.segment: d.node for d in decisions}
+    return {d.segment for d in decisions if d.kind is DecisionKind.STAY
+            or (d.kind is DecisionKind.TIE and d.segment > 0 and node_of.get(d.segment - 1) == d.node)}
 
 
 @dataclasses.dataclass(frozen=True)
