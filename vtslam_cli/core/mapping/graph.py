@@ -327,7 +327,9 @@ class Decision:
 def further_visits(decisions: Sequence[Decision]) -> set[int]:
     """The segments that became a further visit of the place just left without being fused into it: the
     stays, and the ties whose segment stood on that spot too (it ended up in the node of the segment before
-    it). Such a segment is the way back out of the place, facing its exit: it sees mostly what lies beyond."""
+    it). Such a segment is the way back out of the place, facing its exit: it sees mostly what lies beyond. In a
+    fused map, whose log gives every segment its fused node, a tie that alignment fused with the place before
+    it counts too."""
     node_of = {d.segment: d.node for d in decisions}
     return {d.segment for d in decisions if d.kind is DecisionKind.STAY
             or (d.kind is DecisionKind.TIE and d.segment > 0 and node_of.get(d.segment - 1) == d.node)}
