@@ -148,11 +148,12 @@ def save_map_figure(path: Path, graph: Graph, *, trajectory: Trajectory | None =
     fig, ax = plt.subplots(figsize=(9, 7), dpi=130)
     try:
         drawing = plot_map(ax, graph, trajectory=trajectory, floorplan=floorplan)
-        if labels is not None:
-            annotate_objects(ax, drawing.node_xy, labels)
         ax.set_title(title or f"{graph.sequence or 'map'}: {graph.num_nodes} nodes, {graph.num_edges} edges "
                      f"({drawing.frame} frame)", fontsize=9)
         fig.tight_layout()
+        if labels is not None:  # at the final layout, so that the labels are kept apart at the scale drawn
+            ax.apply_aspect()
+            annotate_objects(ax, drawing.node_xy, labels)
         with atomic_path(Path(path)) as tmp:
             fig.savefig(tmp, format="png")
     finally:
