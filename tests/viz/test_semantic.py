@@ -32,6 +32,6 @@ def test_no_two_labels_overlap(rows: list[tuple[float, float, float]]) -> None:
     anchor = np.array([(x, y) for x, y, _ in rows])
     width = np.array([w for _, _, w in rows])
     offsets = stacked_label_offsets(anchor, width, HEIGHT)
-    assert np.all(offsets >= LABEL_OFFSET_PT)
+    assert np.all(np.abs(offsets - LABEL_OFFSET_PT) <= len(rows) * HEIGHT)
     for (a0, a1, b0, b1), (c0, c1, d0, d1) in itertools.combinations(_boxes(anchor, width, offsets), 2):
         assert not (a0 < c1 and c0 < a1 and b0 < d1 and d0 < b1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -39,19 +40,22 @@ CHAR_WIDTH_EM, LINE_HEIGHT_EM = 0.6, 1.25
 def stacked_label_offsets(anchor_pt: np.ndarray, width_pt: np.ndarray, height_pt: float) -> np.ndarray:
     """Vertical offsets (K,) in points that keep labels from overlapping: label k is a box ``width_pt[k]`` ×
     ``height_pt`` whose lower left corner sits :data:`LABEL_OFFSET_PT` right of and above its node
-    (``anchor_pt`` (K, 2), display points), raised a line at a time, in order, until it clears every label placed
-    before it. Nodes a few centimetres apart (the visits of one place, a stay beside its place) otherwise
-    print their labels on top of each other."""
+    (``anchor_pt`` (K, 2), display points), moved a line up, a line down, two lines up … , in order, to the
+    nearest place that clears every label placed before it. Nodes a few centimetres apart (the visits of one
+    place, a stay beside its place) otherwise print their labels on top of each other."""
     anchor_pt = np.asarray(anchor_pt, dtype=np.float64).reshape(-1, 2)
     width_pt = np.asarray(width_pt, dtype=np.float64).reshape(-1)
     offsets = np.full(len(anchor_pt), LABEL_OFFSET_PT)
     placed: list[tuple[float, float, float, float]] = []  # x0, x1, y0, y1 of the labels placed so far
     for k, ((x, y), w) in enumerate(zip(anchor_pt, width_pt, strict=True)):
         x0, x1 = x + LABEL_OFFSET_PT, x + LABEL_OFFSET_PT + w
-        while any(x0 < b1 and b0 < x1 and y + offsets[k] < c1 and c0 < y + offsets[k] + height_pt
-                  for b0, b1, c0, c1 in placed):
-            offsets[k] += height_pt
-        placed.append((x0, x1, y + offsets[k], y + offsets[k] + height_pt))
+        for step in itertools.count():
+            lines = (step + 1) // 2 * (1 if step % 2 else -1)  # 0, +1, -1, +2, -2, …
+            y0 = y + LABEL_OFFSET_PT + lines * height_pt
+            if not any(x0 < b1 and b0 < x1 and y0 < c1 and c0 < y0 + height_pt for b0, b1, c0, c1 in placed):
+                break
+        offsets[k] = y0 - y
+        placed.append((x0, x1, y0, y0 + height_pt))
     return offsets
 
 
