@@ -1,3 +1,4 @@
+import warnings
 from pathlib import Path
 
 import cv2
@@ -66,6 +67,15 @@ class TestColdReader:
             (root / "std_cam" / f"bad{i}.jpeg").write_bytes(b"x")
         with pytest.raises(InputError, match=r"4 file name\(s\).*bad0.jpeg, bad1.jpeg, bad2.jpeg and 1 more"):
             read_dataset(root)
+
+    def test_heading_beyond_a_float_is_refused_quietly(self, tmp_path: Path) -> None:
+        """A heading of 1e400 reads as infinity: refused by name, without a numpy warning on the way."""
+        root = make_cold(tmp_path / "seq")
+        (root / "std_cam" / "t1.0_x0_y0_a1e400.jpeg").write_bytes(b"x")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            with pytest.raises(InputError, match="must be finite"):
+                read_dataset(root)
 
     def test_empty_image_folder(self, tmp_path: Path) -> None:
         (tmp_path / "seq" / "std_cam").mkdir(parents=True)

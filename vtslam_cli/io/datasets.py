@@ -51,7 +51,8 @@ def parse_cold_name(name: str) -> tuple[float, float, float, float]:
     match = COLD_NAME.match(name)
     if match is None:
         raise ValueError(name)
-    theta = float(wrap_angle(float(match["a"])))
+    heading = float(match["a"])  # beyond a float (1e400) it reads as infinity: kept so, and refused by the caller
+    theta = float(wrap_angle(heading)) if math.isfinite(heading) else heading
     return float(match["t"]), float(match["x"]), float(match["y"]), theta
 
 
