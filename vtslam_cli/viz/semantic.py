@@ -75,11 +75,11 @@ def annotate_objects(ax: Axes, node_xy: np.ndarray, labels: Sequence[NodeLabel],
         if objects:
             text = f"{text}: {objects}" if text else objects
         texts.append(text)
+    if len(texts) != len(node_xy):
+        raise ValueError(f"{len(texts)} labels for {len(node_xy)} nodes")
     shown = [k for k, text in enumerate(texts) if text]
     if not shown:
         return
-    if len(texts) != len(node_xy):
-        raise ValueError(f"{len(texts)} labels for {len(node_xy)} nodes")
     anchor_pt = ax.transData.transform(node_xy[shown]) * 72.0 / ax.figure.dpi
     widths = np.array([len(texts[k]) * CHAR_WIDTH_EM * fontsize for k in shown])
     offsets = stacked_label_offsets(anchor_pt, widths, LINE_HEIGHT_EM * fontsize)
