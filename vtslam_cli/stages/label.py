@@ -153,8 +153,9 @@ def labelled_frames(conf: LabelConfig, graph: Graph, graph_dir: Path, nodes_mani
     """The frames the detector sees at each node, and the source they came from.
 
     ``segments`` needs the ``segments.parquet`` the graph was built from or made from it (see
-    :func:`_segments_fallback`); without it the keyframes are used. A node's ``stay`` segments (see the
-    module docstring) and their keyframes are left out where it has other segments.
+    :func:`_segments_fallback`); without it the keyframes are used. A node's stays and ties that stayed
+    (:func:`_stay_segments`, see the module docstring) and their keyframes are left out where it has other
+    segments.
     """
     keyframes = [tuple(int(f) for f in kf) for kf in graph.keyframes]
     if not _uses_segments(conf, graph_dir, nodes_manifest):
