@@ -135,6 +135,18 @@ graph:
   # lie >= 0.77 m apart), and nodes per room instance go 3.26 -> 3.11; label leaves a stay's frames out (they
   # look out of the place), and query R@1 goes 0.896 -> 0.904. 0.5 m: about the robot's size.
   same_place_m: 0.5
+  # ... or where at least this share of the segment's frames lie within same_place_m of the previous
+  # segment's, each pair known to half of it by the raw odometry: it drove back over the ground it had just
+  # covered. On the 36 forward realistic part-A runs 34 more segments become stays so, each in the room of
+  # the segment before by majority; nodes per room instance 3.11 -> 2.94. 0: never (nor revisits, below).
+  same_path_share: 0.7
+  # A segment no loop closure took in, that drove again the ground of an OLDER place (same_path_share of its
+  # frames within same_place_m of that place's in the map), joins it where the map knows each such pair of
+  # frames relative to each other to this sigma (m, worst direction) through the odometry and the loops
+  # closed: a revisit the views cannot confirm (a forward camera facing the other way), taken where the
+  # pose uncertainty leaves no doubt. null: never. On the 36 forward realistic part-A runs 0.5 adds 36
+  # closures, all true (197/197), and nodes per room instance go 2.94 -> 2.78.
+  revisit_max_sigma_m: 0.5
   # Metres per unit of visual distance in the combined score (1.0 = the thesis's eq. 5).
   position_scale_m: 1.0
   # Loop-closure factor noise (1 sigma): the two best-matching keyframes are this close (m, rad).

@@ -84,12 +84,15 @@ class TestDecisionsAndEdges:
         assert [d.segment for d in result.decisions] == list(range(len(world.seg_start)))
         assert result.decisions[0].kind is DecisionKind.FIRST
         for d in result.decisions:
-            assert d.accepted == (d.kind is DecisionKind.LOOP)
+            assert d.accepted == (d.kind in (DecisionKind.LOOP, DecisionKind.REVISIT))
             assert len(d.candidate_similarity) == len(d.candidates) == len(d.candidate_score)
-            if d.accepted:
+            if d.kind is DecisionKind.LOOP:
                 assert d.visual_similarity >= GraphConfig().min_similarity and d.node == d.best_candidate
                 assert np.isnan(d.margin) or d.margin >= GraphConfig().min_margin
                 assert d.mahalanobis ** 2 <= GraphConfig().gate_chi2
+            if d.kind is DecisionKind.REVISIT:  # by geometry: the pair lies within same_place_m in the map
+                assert d.node == d.best_candidate and d.distance_m <= GraphConfig().same_place_m
+                assert "by geometry" in d.reason
             assert d.reason
         assert result.loop_closures == sum(d.accepted for d in result.decisions)
 
@@ -745,11 +748,41 @@ class TestSameSpot:
         assert never.decisions[1].kind is DecisionKind.NEW and never.graph.num_nodes == 2
 
     def test_a_spot_farther_than_same_place_m_is_a_new_place(self) -> None:
-        """0.8 m apart, as consecutive segments of two rooms meeting at a doorway lie at the least."""
-        result = build_graph(into_a_room_and_out(back_rep_x=0.7), self.conf)
+        """0.8 m apart, as consecutive segments of two rooms meeting at a doorway lie at the least (the path
+        rule, below, left out)."""
+        spot_only = dataclasses.replace(self.conf, same_path_share=0.0)
+        result = build_graph(into_a_room_and_out(back_rep_x=0.7), spot_only)
         assert result.decisions[1].kind is DecisionKind.NEW and result.graph.num_nodes == 2
-        assert build_graph(into_a_room_and_out(back_rep_x=0.7), dataclasses.replace(self.conf, same_place_m=1.0)
+        assert build_graph(into_a_room_and_out(back_rep_x=0.7), dataclasses.replace(spot_only, same_place_m=1.0)
                            ).decisions[1].kind is DecisionKind.STAY
+
+    def test_the_way_back_over_the_same_ground_is_the_place_of_the_way_in(self) -> None:
+        """The representatives 0.8 m apart, but the way back runs over the ground of the way in: a stay."""
+        inputs = into_a_room_and_out(back_rep_x=0.7)
+        result = build_graph(inputs, self.conf)
+        last = result.decisions[1]
+        assert last.kind is DecisionKind.STAY and last.node == 0 and result.graph.num_nodes == 1, last.reason
+        assert "on the last segment's path (90% of its frames within 0.50 m of it)" in last.reason
+        # 90 % of its frames: those of the turn, and the way back as far as the odometry knows the way (σ ≤ 0.25 m)
+        assert build_graph(inputs, dataclasses.replace(self.conf, same_path_share=0.95)
+                           ).decisions[1].kind is DecisionKind.NEW
+
+    def test_new_ground_beyond_a_doorway_is_a_new_place(self) -> None:
+        """3 m east, then through a doorway 3 m north: the second segment begins beside the first's end but
+        drives ground the first never covered, and its representative stands 2 m away."""
+        east = np.column_stack([np.linspace(0, 3, 31), np.zeros(31), np.zeros(31)])
+        north = np.column_stack([np.full(31, 3.0), np.linspace(0.1, 3.1, 31), np.full(31, np.pi / 2)])
+        poses = np.vstack([east, north])
+        desc = np.random.default_rng(5).normal(size=(62, 32))
+        desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+        inputs = GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc,
+                             seg_start=np.array([0, 31]), seg_end=np.array([30, 61]),
+                             seg_representative=np.array([15, 51]),
+                             seg_keyframes=(np.array([5, 15, 25]), np.array([41, 51, 56])), gt=poses)
+        result = build_graph(inputs, self.conf)
+        assert result.decisions[1].kind is DecisionKind.NEW and result.graph.num_nodes == 2, result.decisions[1].reason
+        assert build_graph(inputs, dataclasses.replace(self.conf, same_path_share=0.1)
+                           ).decisions[1].kind is DecisionKind.STAY  # its first frames do lie by the first's end
 
     def test_odometry_that_does_not_know_the_way_back_makes_a_new_place(self) -> None:
         """5 m into the room and back: a real robot's odometry knows the spot to 0.23 m (1 σ), the protocol's,
@@ -764,6 +797,70 @@ class TestSameSpot:
     def test_config_value(self) -> None:
         with pytest.raises(ConfigError, match="same_place_m"):
             GraphConfig(same_place_m=-0.5)
+        for share in (-0.1, 1.1):
+            with pytest.raises(ConfigError, match="same_path_share"):
+                GraphConfig(same_path_share=share)
+
+
+def down_and_back(length_m: float = 4.0, aside_m: float = 0.0, noise: OdometryNoise | None = None) -> GraphInputs:
+    """Exact odometry (a frame per 0.1 m) of a robot that drives ``length_m`` east along a corridor, 2.5 m
+    north into a room and back out, and west along the corridor again ``aside_m`` to the side: four segments
+    (east, north, south, west) whose views never look alike (a forward camera, the other way)."""
+    n = round(length_m * 10) + 1
+    x = np.linspace(0.0, length_m, n)
+    poses = np.vstack([np.column_stack([x, np.zeros(n), np.zeros(n)]),
+                       np.column_stack([np.full(26, length_m), np.linspace(0.1, 2.6, 26), np.full(26, np.pi / 2)]),
+                       np.column_stack([np.full(21, length_m + 0.05), np.linspace(2.5, 0.5, 21),
+                                        np.full(21, -np.pi / 2)]),
+                       np.column_stack([x[::-1], np.full(n, aside_m), np.full(n, np.pi)])])
+    start = np.cumsum([0, n, 26, 21])
+    end = np.append(start[1:], len(poses)) - 1
+    rep = (start + end) // 2
+    desc = np.random.default_rng(6).normal(size=(len(poses), 32))
+    desc = (desc / np.linalg.norm(desc, axis=1, keepdims=True)).astype(np.float32)
+    return GraphInputs(poses=poses, pose_frame=PoseFrame.ODOMETRY, descriptors=desc, seg_start=start, seg_end=end,
+                       seg_representative=rep, seg_keyframes=tuple(np.array([a, r, b]) for a, r, b in
+                                                                    zip(start, rep, end, strict=True)),
+                       gt=poses, room=["corridor"] * len(poses), odometry_noise=noise)
+
+
+class TestRevisitByGeometry:
+    """A segment that drives an older place's ground again joins it where the map knows the way between them
+    well enough; the views alone (a forward camera facing the other way) could not say so."""
+
+    conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, calibrate_odometry=False)
+
+    def test_the_way_back_along_the_corridor_joins_the_way_out(self) -> None:
+        inputs = down_and_back()
+        result = build_graph(inputs, self.conf)
+        kinds = [d.kind for d in result.decisions]
+        assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.STAY, DecisionKind.REVISIT]
+        last = result.decisions[3]
+        assert last.accepted and last.node == last.best_candidate == 0, last.reason
+        assert "fused with node 0 by geometry: 90% of its frames lie within 0.50 m" in last.reason
+        assert "known to σ ≤ 0.50 m" in last.reason
+        assert last.distance_m <= 0.5 and abs(last.loop_offset[2]) > 3.0  # one spot, facing the other way
+        assert result.graph.num_nodes == 2 and tuple(result.segment_node) == (0, 1, 1, 0)
+        assert result.loop_closures == 1 and len(result.loop_weights) == 0  # no factor: nothing was measured
+        assert {(int(u), int(v)) for u, v in zip(result.graph.edge_u, result.graph.edge_v, strict=True)} == {(0, 1)}
+        ev = evaluate_map(result.graph, result.decisions, result.trajectory, inputs.seg_start, inputs.seg_end,
+                          inputs.seg_representative, inputs.room)
+        assert (ev.loop_closures, ev.loop_revisits, ev.lc_true_positives) == (1, 1, 1)
+        never = build_graph(inputs, dataclasses.replace(self.conf, revisit_max_sigma_m=None))
+        assert never.decisions[3].kind is DecisionKind.NEW and never.graph.num_nodes == 3
+
+    def test_no_fusion_where_the_map_is_not_sure_or_the_ground_is_new(self) -> None:
+        """6 m down the corridor a real robot's odometry no longer knows the way back to 0.5 m, the protocol's
+        not even over 4 m; 0.8 m to the side is other ground."""
+        for inputs in (down_and_back(length_m=6.0), down_and_back(noise=OdometryNoise.PROTOCOL),
+                       down_and_back(aside_m=0.8)):
+            result = build_graph(inputs, self.conf)
+            assert result.decisions[3].kind is DecisionKind.NEW, result.decisions[3].reason
+            assert all(d.kind is not DecisionKind.REVISIT for d in result.decisions)
+
+    def test_config_value(self) -> None:
+        with pytest.raises(ConfigError, match="revisit_max_sigma_m"):
+            GraphConfig(revisit_max_sigma_m=0.0)
 
 
 def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:

@@ -105,6 +105,7 @@ class MapEvaluation:
     lc_recall_segments: float | None = None
     loop_closures_unpaired: int = 0  # accepted closures with no matched frame pair (judged at segment level)
     loop_ties: int = 0  # accepted closures that tied a new place to an old one without fusing them
+    loop_revisits: int = 0  # accepted closures by geometry alone (a revisit the views could not confirm)
     lc_pair_gt_distance_median_m: float | None = None  # ground-truth distance of the closures' matched frames
     lc_pair_gt_distance_max_m: float | None = None
     camera: str | None = None  # forward or panoramic (what recall is judged over)
@@ -488,6 +489,7 @@ def evaluate_map(
         lc_true_positives_segments=judged.true_positives_segments, lc_precision_segments=precision_seg,
         lc_recall_segments=recall_seg, loop_closures_unpaired=judged.unpaired,
         loop_ties=sum(1 for d in accepted if d.kind is DecisionKind.TIE),
+        loop_revisits=sum(1 for d in accepted if d.kind is DecisionKind.REVISIT),
         lc_pair_gt_distance_median_m=float(np.median(judged.pair_dist_m)) if judged.pair_dist_m else None,
         lc_pair_gt_distance_max_m=max(judged.pair_dist_m) if judged.pair_dist_m else None,
         camera=camera, lc_recall_same_facing=recall_facing, lc_recall_camera=recall_camera,

@@ -27,7 +27,8 @@ def map_result(scores: MapEvaluation, run: str) -> Result:
         ("doorway coverage (1 m)", f"{fmt(s.doorway_coverage)} of {s.doorways_traversed}"),
         ("loop closures (true)",
          f"{s.loop_closures} ({s.lc_true_positives}); {s.revisit_segments} revisiting segments"
-         + (f"; {s.loop_ties} tied without fusing" if s.loop_ties else "")),
+         + (f"; {s.loop_ties} tied without fusing" if s.loop_ties else "")
+         + (f"; {s.loop_revisits} by geometry alone" if s.loop_revisits else "")),
         ("loop-closure precision / recall / F1 (matched frames)",
          f"{fmt(s.lc_precision)} / {fmt(s.lc_recall)} / {fmt(s.lc_f1)}"),
         ("loop-closure precision / recall (segments)",

@@ -57,6 +57,8 @@ class DecisionKind(str, enum.Enum):
     TIE = "tie"  # tied by a loop closure to an existing place it only meets (not fused): a new place, or on
     # the spot the last segment stood (see STAY) a further visit of the place just left
     STAY = "stay"  # a further visit of the place just left: the segment stands on the spot the last one stood
+    REVISIT = "revisit"  # fused into an older place by geometry alone (accepted): it drove that place's ground
+    # again, as the map knows to revisit_max_sigma_m, where the views could not say so (facing the other way)
 
 
 def _as_tuple_of_int_tuples(values: object, name: str, n: int) -> tuple[tuple[int, ...], ...]:

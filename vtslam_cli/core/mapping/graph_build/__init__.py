@@ -9,9 +9,14 @@ accepted only with visual confirmation: the keyframes of both places must look a
 over every other candidate. An accepted closure fuses the places (both keyframe sets kept), adds a
 loop edge and a robust loop factor, and the GTSAM pose graph is re-optimised. Otherwise a new node
 is linked to the previous one, unless the segment's representative stands where the previous one's did
-(within ``same_place_m`` in the raw odometry, which knows the way between them to half that): the robot
-went on into a place, turned and came back past that spot facing the other way, and the segment is a
-further visit of the place just left (``DecisionKind.STAY``). The "passing close" rule links the current
+(within ``same_place_m`` in the raw odometry, which knows the way between them to half that), or
+``same_path_share`` of its frames lie so near the previous segment's: the robot went on into a place, turned
+and came back past that spot or over that ground facing the other way, and the segment is a further visit of
+the place just left (``DecisionKind.STAY``). A segment that drove an older place's ground again (the same share
+of its frames within ``same_place_m`` of that place's in the map, each pair known to ``revisit_max_sigma_m``
+through the odometry and the loops closed) joins that place by geometry alone (``DecisionKind.REVISIT``, an
+accepted closure without a factor): a revisit a forward camera facing the other way cannot confirm, taken only
+where the map leaves no doubt. The "passing close" rule links the current
 place to an existing one the trajectory passes within ``passing_close_m`` of; rewiring splits an edge that a
 new place lies close to. Every decision is logged with the numbers it was taken on.
 

@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
@@ -89,20 +90,20 @@ class _Builder(CandidateSearch):
                                            why, **numbers))
             self.passing_close(seg)
             return
-        node, kind, what = self.place_of(seg, prev_node)
-        self.decisions.append(Decision(seg, node, cand, best, maha, sim, margin, False, kind, reason + what,
-                                       **numbers))
+        node, kind, what, revisit = self.place_of(seg, prev_node)
+        self.decisions.append(_revisited(Decision(seg, node, cand, best, maha, sim, margin, False, kind, reason + what,
+                                                  **numbers), revisit))
         self.passing_close(seg)
 
     def no_candidate(self, seg: int, prev_node: int) -> None:
         """A new place: no older place lies within the gate."""
         conf = self.conf
-        node, kind, what = self.place_of(seg, prev_node)
+        node, kind, what, revisit = self.place_of(seg, prev_node)
         gate_m = conf.evidence_gate_m if self.frame_evidence else conf.fusion_distance_m
         gate = f"{gate_m:.2f} m" if self.gt_mode else f"χ² {conf.gate_chi2:.2f}"
         found = "no same-facing frame" if self.frame_evidence else "no place"
-        self.decisions.append(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
-                                       kind, f"{found} within the gate ({gate}){what}"))
+        self.decisions.append(_revisited(Decision(seg, node, (), -1, float("nan"), float("nan"), float("nan"), False,
+                                                  kind, f"{found} within the gate ({gate}){what}"), revisit))
         self.passing_close(seg)
 
     def close_by_views(self, seg: int, scored: list[Scored], passing: list[Scored], prev_node: int) -> None:
@@ -159,38 +160,120 @@ class _Builder(CandidateSearch):
             self.passing_close(seg)
             return
         _, best, _, maha, dist, sim, frame_new, frame_old = passing[0]
-        node, kind, what = self.place_of(seg, prev_node)
-        self.decisions.append(Decision(
+        node, kind, what, revisit = self.place_of(seg, prev_node)
+        self.decisions.append(_revisited(Decision(
             seg, node, cand, best, maha, sim, float("nan"), False, kind,
             "; ".join(refusals) + what, distance_m=dist, **_candidate_numbers(scored),
-            frame_new=int(frame_new), frame_old=int(frame_old)))
+            frame_new=int(frame_new), frame_old=int(frame_old)), revisit))
         self.passing_close(seg)
 
-    def place_of(self, seg: int, prev_node: int) -> tuple[int, DecisionKind, str]:
-        """The node of a segment no older place took in, its decision's kind and the end of its reason: the
-        place just left where the segment stands on its spot (:meth:`same_spot`), else a new place."""
+    def place_of(self, seg: int, prev_node: int) -> tuple[int, DecisionKind, str, _Revisit | None]:
+        """The node of a segment no loop closure took in, its decision's kind, the end of its reason and, for a
+        revisit by geometry, its numbers: the place just left where the segment stands on its spot
+        (:meth:`same_spot`), else an older place whose ground it drove again (:meth:`revisit`), else a new place."""
         if spot := self.same_spot(seg):
             self.add_visit(seg, prev_node)
-            return prev_node, DecisionKind.STAY, f"; {spot}: a further visit of the place just left"
-        return self.new_place(seg, prev_node), DecisionKind.NEW, "; new place"
+            return prev_node, DecisionKind.STAY, f"; {spot}: a further visit of the place just left", None
+        if (revisit := self.revisit(seg, prev_node)) is not None:
+            self.add_visit(seg, revisit.node)
+            self.add_edge(prev_node, revisit.node, EdgeKind.LOOP)
+            self.loop_count += 1
+            self.invalidate()
+            return revisit.node, DecisionKind.REVISIT, (
+                f"; fused with node {revisit.node} by geometry: {revisit.share:.0%} of its frames lie within "
+                f"{self.conf.same_place_m:.2f} m of the place's in the map, known to σ ≤ "
+                f"{self.conf.revisit_max_sigma_m:.2f} m through the odometry and the loops closed"), revisit
+        return self.new_place(seg, prev_node), DecisionKind.NEW, "; new place", None
+
+    def revisit(self, seg: int, prev_node: int) -> _Revisit | None:
+        """The older place (not the one just left) whose ground segment ``seg`` drove again, where the views
+        could not say so (a forward camera facing the other way): at least ``same_path_share`` of its frames lie
+        within ``same_place_m`` of that place's frames in the map, each pair known relative to each other to
+        ``revisit_max_sigma_m`` (1 σ, worst direction) through the odometry and the loops closed
+        (:class:`LinkCertainty`). Where the map cannot be that sure (the odometry drifted since, and no loop
+        closed near) the segment stays a new place: a wrong fusion is worse than a missed one. None where no
+        place qualifies; else the place with the most such frames."""
+        conf = self.conf
+        if conf.revisit_max_sigma_m is None or not conf.same_path_share > 0 or not conf.same_place_m > 0 or seg < 2:
+            return None
+        radius = conf.same_place_m
+        older = np.arange(seg)
+        older = older[(self.var_node[older] >= 0) & (self.var_node[older] != prev_node)]
+        reach = self.seg_extent_m[older] + self.seg_extent_m[seg] + radius
+        older = older[np.linalg.norm(self.var_pose[older, :2] - self.var_pose[seg, :2], axis=1) <= reach]
+        if not len(older):
+            return None
+        frames = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
+        old_frames = [np.arange(int(self.inp.seg_start[t]), int(self.inp.seg_end[t]) + 1) for t in older.tolist()]
+        old_xy = np.vstack([self.frame_in_map(int(t), f)[:, :2] for t, f in zip(older.tolist(), old_frames,
+                                                                                  strict=True)])
+        old_frame = np.concatenate(old_frames)
+        old_seg = np.repeat(older, [len(f) for f in old_frames])
+        old_node = self.var_node[old_seg]
+        dist, near = cKDTree(old_xy).query(self.frame_in_map(seg, frames)[:, :2], distance_upper_bound=radius)
+        on = np.flatnonzero(dist <= radius)
+        if len(on) < conf.same_path_share * len(frames):
+            return None
+        certainty = self.revisit_certainty()
+        known = on[certainty.within(old_frame[near[on]], frames[on], conf.revisit_max_sigma_m)]
+        if len(known) < conf.same_path_share * len(frames):
+            return None
+        nodes, counts = np.unique(old_node[near[known]], return_counts=True)
+        best = int(np.argmax(counts))
+        if counts[best] < conf.same_path_share * len(frames):
+            return None
+        node = int(nodes[best])
+        mine = known[old_node[near[known]] == node]
+        pick = int(mine[np.argmin(dist[mine])])  # the pair the map puts closest: the decision's frames
+        frame_new, frame_old = int(frames[pick]), int(old_frame[near[pick]])
+        offset = relative(self.frame_in_map(int(old_seg[near[pick]]), np.array([frame_old]))[0],
+                          self.frame_in_map(seg, np.array([frame_new]))[0])
+        similarity = float(self.desc[frame_new].astype(np.float64) @ self.desc[frame_old].astype(np.float64))
+        return _Revisit(node, float(counts[best]) / len(frames), float(dist[pick]), similarity, frame_new, frame_old,
+                        (float(offset[0]), float(offset[1]), float(offset[2])))
 
     def same_spot(self, seg: int) -> str:
-        """Why ``seg`` stands where the previous segment stood ("" where it does not): their representative
-        frames lie within ``same_place_m`` in the raw odometry, which knows the way between them to half that
-        (1 σ, worst direction). The robot went on into the place, turned and came back past that spot
-        facing the other way (or turned where it stood): a forward camera saw the place's other side, and
-        the odometry over those few metres says it is one place, where over a longer or noisier way the
-        spot could be the neighbouring room's."""
-        if seg == 0 or not self.conf.same_place_m > 0:
+        """Why ``seg`` stands where the previous segment stood ("" where it does not), in the raw odometry: their
+        representative frames lie within ``same_place_m``, the odometry between them known to half that (1 σ,
+        worst direction); or at least ``same_path_share`` of its frames lie so near frames of the previous
+        segment (:meth:`share_on_path`). The robot went on into the place, turned and came back past that spot
+        or over that ground facing the other way (or turned where it stood): a forward camera saw the place's
+        other side, and the odometry over those few metres says it is one place, where over a longer or noisier
+        way the spot could be the neighbouring room's."""
+        conf = self.conf
+        if seg == 0 or not conf.same_place_m > 0:
             return ""
         a, b = int(self.rep[seg - 1]), int(self.rep[seg])
         apart = float(np.linalg.norm(self.raw[b, :2] - self.raw[a, :2]))
-        if apart >= self.conf.same_place_m:
-            return ""
-        sigma = math.sqrt(float(np.linalg.eigvalsh(self.drift_cov(a, b)[:2, :2]).max()))
-        if sigma > self.conf.same_place_m / 2:
-            return ""
-        return f"on the spot the last segment stood ({apart:.2f} m from it, σ {sigma:.2f} m)"
+        sigma = math.sqrt(float(np.linalg.eigvalsh(self.drift_cov(min(a, b), max(a, b))[:2, :2]).max()))
+        if apart < conf.same_place_m and sigma <= conf.same_place_m / 2:
+            return f"on the spot the last segment stood ({apart:.2f} m from it, σ {sigma:.2f} m)"
+        if conf.same_path_share > 0 and (share := self.share_on_path(seg)) >= conf.same_path_share:
+            return f"on the last segment's path ({share:.0%} of its frames within {conf.same_place_m:.2f} m of it)"
+        return ""
+
+    def share_on_path(self, seg: int) -> float:
+        """The share of segment ``seg``'s frames that lie within ``same_place_m`` of a frame of the previous
+        segment in the raw odometry, the odometry between the two known to half that (1 σ, worst direction)."""
+        start, end, radius = self.inp.seg_start, self.inp.seg_end, self.conf.same_place_m
+        first = int(start[seg - 1])
+        frames = np.arange(int(start[seg]), int(end[seg]) + 1)
+        dist, near = cKDTree(self.raw[first:int(end[seg - 1]) + 1, :2]).query(self.raw[frames, :2],
+                                                                               distance_upper_bound=radius)
+        on = dist <= radius
+        if not on.any():
+            return 0.0
+        cov = self.drift_covs(first + near[on], frames[on])[:, :2, :2]
+        known = np.linalg.eigvalsh(cov)[:, -1] <= (radius / 2) ** 2
+        return float(np.count_nonzero(known)) / len(frames)
+
+    def revisit_certainty(self) -> LinkCertainty:
+        """How well two frames are known relative to each other through the odometry and the loops closed so far
+        (rebuilt when a loop closes)."""
+        if self._certainty is None or self._certainty[0] != len(self.closures):
+            loops = np.array([(new, old) for new, old, _ in self.closures], dtype=np.int64).reshape(-1, 2)
+            self._certainty = (len(self.closures), LinkCertainty(self.drift_covs, loops, self.conf.loop_sigma_m**2))
+        return self._certainty[1]
 
     def new_place(self, seg: int, prev_node: int) -> int:
         """A new node for ``seg``, linked to the place before it and rewired onto the edges it lies near."""
@@ -375,6 +458,29 @@ class _Builder(CandidateSearch):
         return BuildResult(graph, self.decisions, trajectory, self.var_node.copy(), raw_seg,
                            self.var_pose.copy(), weights, self.loop_count)
 
+
+
+@dataclasses.dataclass(frozen=True)
+class _Revisit:
+    """An older place a segment drove again, by geometry (:meth:`_Builder.revisit`)."""
+
+    node: int
+    share: float  # of the segment's frames on the place's, known so
+    distance_m: float  # between the pair below in the map
+    similarity: float  # the cosine of their descriptors (low: mostly the other way)
+    frame_new: int  # the pair the map puts closest: a frame of the segment ...
+    frame_old: int  # ... and one of the place's
+    offset: tuple[float, float, float]  # frame_new seen from frame_old in the map (x forward, y left, turn)
+
+
+def _revisited(decision: Decision, revisit: _Revisit | None) -> Decision:
+    """``decision`` as an accepted fusion by geometry where ``revisit`` says the segment drove an older place
+    again (its frame pair judged like any loop closure's), else unchanged."""
+    if revisit is None:
+        return decision
+    return dataclasses.replace(decision, accepted=True, best_candidate=revisit.node, distance_m=revisit.distance_m,
+                               visual_similarity=revisit.similarity, mahalanobis=float("nan"), margin=float("nan"),
+                               frame_new=revisit.frame_new, frame_old=revisit.frame_old, loop_offset=revisit.offset)
 
 
 def _candidate_numbers(scored: list[Scored]) -> dict[str, tuple[float, ...]]:

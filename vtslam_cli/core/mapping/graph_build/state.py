@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 from vtslam_cli.core.geometry import compose, pose_rotation, relative
 from vtslam_cli.core.mapping.dead_reckoning import DeadReckoning, MotionNoise
 from vtslam_cli.core.mapping.graph import Decision, EdgeKind, PoseFrame
+from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty
 from vtslam_cli.core.mapping.graph_build.types import Evidence, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.mapping.pose_graph import PoseGraph
@@ -77,6 +78,11 @@ class MapState:
         self.edge_arr = np.zeros((64, 2), dtype=np.int64)  # rows [0, n_edges) are the edges (u < v)
         self.edge_row: dict[tuple[int, int], int] = {}
         self.n_edges = 0
+        # (S,) how far (m, raw odometry) each segment's frames reach from its representative
+        self.seg_extent_m = np.array([float(np.linalg.norm(self.raw[int(a):int(b) + 1, :2] - self.raw[int(r), :2],
+                                                           axis=1).max())
+                                      for a, b, r in zip(inputs.seg_start, inputs.seg_end, self.rep, strict=True)])
+        self._certainty: tuple[int, LinkCertainty] | None = None  # (loops it knows, the certainty)
 
     def _evidence_frames(self, seg: int) -> np.ndarray:
         """Frames of ``seg`` compared at frame level: one per ``evidence_spacing_m`` of travel, and the keyframes."""

@@ -68,6 +68,8 @@ class GraphConfig:
     min_revisit_path_m: float = 3.0
     return_path_ratio: float | None = 3.0
     same_place_m: float = 0.5
+    same_path_share: float = 0.7
+    revisit_max_sigma_m: float | None = 0.5
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
@@ -121,6 +123,10 @@ class GraphConfig:
                      "min_revisit_path_m", "same_place_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.same_path_share <= 1.0:
+            raise ConfigError(f"graph.same_path_share must lie in [0, 1], got {self.same_path_share}")
+        if self.revisit_max_sigma_m is not None and not self.revisit_max_sigma_m > 0:
+            raise ConfigError(f"graph.revisit_max_sigma_m must be > 0 or null, got {self.revisit_max_sigma_m}")
         if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
             raise ConfigError(f"graph.evidence_gate_m and evidence_spacing_m must be > 0, evidence_max_dtheta_rad in "
                              f"(0, π], got {self.evidence_gate_m}, {self.evidence_spacing_m}, "
@@ -250,7 +256,7 @@ class BuildResult:
     segment_pose_raw: np.ndarray  # (S, 3) representative poses before optimisation
     segment_pose_opt: np.ndarray  # (S, 3) after optimisation
     loop_weights: np.ndarray  # (L,) robust weight of each loop factor at the solution
-    loop_closures: int
+    loop_closures: int  # accepted: by the views (a factor each, ``loop_weights``) and by geometry (none)
     #: systematic odometry error (wheel base, curvature rad/m) the map was rebuilt without; None: not rebuilt
     calibration: tuple[float, float] | None = None
     #: what became of the self-calibration and why: applied, not fitted, refused or dropped ("" where it is off
