@@ -188,17 +188,21 @@ class _Builder(CandidateSearch):
     def revisit(self, seg: int, prev_node: int) -> _Revisit | None:
         """The older place (not the one just left) whose ground segment ``seg`` drove again, where the views
         could not say so (a forward camera facing the other way): at least ``same_path_share`` of its frames lie
-        within ``same_place_m`` of that place's frames in the map, each pair known relative to each other to
-        ``revisit_max_sigma_m`` (1 σ, worst direction) through the odometry and the loops closed
-        (:class:`LinkCertainty`). Where the map cannot be that sure (the odometry drifted since, and no loop
-        closed near) the segment stays a new place: a wrong fusion is worse than a missed one. None where no
-        place qualifies; else the place with the most such frames."""
+        within ``same_place_m`` of that place's frames (those of its most recent visits) in the map, each pair
+        known relative to each other to ``revisit_max_sigma_m`` (1 σ, worst direction) through the odometry and
+        the loops closed (:class:`LinkCertainty`). Where the map cannot be that sure (the odometry drifted since,
+        and no loop closed near) the segment stays a new place: a wrong fusion is worse than a missed one. None
+        where no place qualifies; else the place with the most such frames."""
         conf = self.conf
         if conf.revisit_max_sigma_m is None or not conf.same_path_share > 0 or not conf.same_place_m > 0 or seg < 2:
             return None
         radius = conf.same_place_m
-        older = np.arange(seg)
-        older = older[(self.var_node[older] >= 0) & (self.var_node[older] != prev_node)]
+        tree, indexed = self.tree()  # each place's most recent visits: the cost stays flat over many laps
+        if not len(indexed):
+            return None
+        around = self.seg_extent_m[seg] + float(self.seg_extent_m[indexed].max()) + radius
+        older = indexed[np.asarray(tree.query_ball_point(self.var_pose[seg, :2], around), dtype=np.int64)]
+        older = older[self.var_node[older] != prev_node]
         reach = self.seg_extent_m[older] + self.seg_extent_m[seg] + radius
         older = older[np.linalg.norm(self.var_pose[older, :2] - self.var_pose[seg, :2], axis=1) <= reach]
         if not len(older):
