@@ -218,7 +218,7 @@ class _Builder(CandidateSearch):
         on = np.flatnonzero(dist <= radius)
         if len(on) < conf.same_path_share * len(frames):
             return None
-        certainty = self.revisit_certainty()
+        certainty = self.loop_certainty()
         known = on[certainty.within(old_frame[near[on]], frames[on], conf.revisit_max_sigma_m)]
         if len(known) < conf.same_path_share * len(frames):
             return None
@@ -249,8 +249,8 @@ class _Builder(CandidateSearch):
             return ""
         a, b = int(self.rep[seg - 1]), int(self.rep[seg])
         apart = float(np.linalg.norm(self.raw[b, :2] - self.raw[a, :2]))
-        sigma = math.sqrt(float(np.linalg.eigvalsh(self.drift_cov(min(a, b), max(a, b))[:2, :2]).max()))
-        if apart < conf.same_place_m and sigma <= conf.same_place_m / 2:
+        if apart < conf.same_place_m and (sigma := math.sqrt(float(np.linalg.eigvalsh(
+                self.drift_cov(min(a, b), max(a, b))[:2, :2]).max()))) <= conf.same_place_m / 2:
             return f"on the spot the last segment stood ({apart:.2f} m from it, σ {sigma:.2f} m)"
         if conf.same_path_share > 0 and (share := self.share_on_path(seg)) >= conf.same_path_share:
             return f"on the last segment's path ({share:.0%} of its frames within {conf.same_place_m:.2f} m of it)"
@@ -271,9 +271,9 @@ class _Builder(CandidateSearch):
         known = np.linalg.eigvalsh(cov)[:, -1] <= (radius / 2) ** 2
         return float(np.count_nonzero(known)) / len(frames)
 
-    def revisit_certainty(self) -> LinkCertainty:
+    def loop_certainty(self) -> LinkCertainty:
         """How well two frames are known relative to each other through the odometry and the loops closed so far
-        (rebuilt when a loop closes)."""
+        (rebuilt when a loop closes): what revisits by geometry and the edges of the finished map rest on."""
         if self._certainty is None or self._certainty[0] != len(self.closures):
             loops = np.array([(new, old) for new, old, _ in self.closures], dtype=np.int64).reshape(-1, 2)
             self._certainty = (len(self.closures), LinkCertainty(self.drift_covs, loops, self.conf.loop_sigma_m**2))
@@ -413,8 +413,7 @@ class _Builder(CandidateSearch):
         limit = self.conf.link_max_sigma_m
         if limit is None or self.gt_mode:
             return None, math.inf
-        loops = np.array([(new, old) for new, old, _ in self.closures], dtype=np.int64).reshape(-1, 2)
-        return LinkCertainty(self.drift_covs, loops, self.conf.loop_sigma_m**2), limit
+        return self.loop_certainty(), limit
 
     def finish(self) -> BuildResult:
         inp = self.inp
