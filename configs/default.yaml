@@ -141,12 +141,18 @@ graph:
   # the segment before by majority; nodes per room instance 3.11 -> 2.94. 0: never (nor revisits, below).
   same_path_share: 0.7
   # A segment no loop closure took in, that drove again the ground of an OLDER place (same_path_share of its
-  # frames within same_place_m of that place's in the map), joins it where the map knows each such pair of
+  # frames within revisit_radius_m of that place's in the map), joins it where the map knows each such pair of
   # frames relative to each other to this sigma (m, worst direction) through the odometry and the loops
   # closed: a revisit the views cannot confirm (a forward camera facing the other way), taken where the
   # pose uncertainty leaves no doubt. null: never. On the 36 forward realistic part-A runs 0.5 adds 36
   # closures, all true (197/197), and nodes per room instance go 2.94 -> 2.78.
   revisit_max_sigma_m: 0.5
+  # ... where its frames lie within this (m) of that place's in the map: wider than same_place_m, since the
+  # way back along a corridor keeps to one side and the way out to the other. 0: never. On the 36 forward
+  # realistic part-A runs 0.5 -> 1.0 adds 23 closures, all true (197/197 -> 220/220): nodes per room instance
+  # 2.78 -> 2.70, same-facing recall 0.845 -> 0.871 (worst 0.33 -> 0.50), doorway coverage 0.981 -> 0.972;
+  # 1.5 adds 5 more, and edge paths through walls 0.037 -> 0.041.
+  revisit_radius_m: 1.0
   # Metres per unit of visual distance in the combined score (1.0 = the thesis's eq. 5).
   position_scale_m: 1.0
   # Loop-closure factor noise (1 sigma): the two best-matching keyframes are this close (m, rad).

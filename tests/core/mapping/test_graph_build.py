@@ -90,8 +90,8 @@ class TestDecisionsAndEdges:
                 assert d.visual_similarity >= GraphConfig().min_similarity and d.node == d.best_candidate
                 assert np.isnan(d.margin) or d.margin >= GraphConfig().min_margin
                 assert d.mahalanobis ** 2 <= GraphConfig().gate_chi2
-            if d.kind is DecisionKind.REVISIT:  # by geometry: the pair lies within same_place_m in the map
-                assert d.node == d.best_candidate and d.distance_m <= GraphConfig().same_place_m
+            if d.kind is DecisionKind.REVISIT:  # by geometry: the pair lies within revisit_radius_m in the map
+                assert d.node == d.best_candidate and d.distance_m <= GraphConfig().revisit_radius_m
                 assert "by geometry" in d.reason
             assert d.reason
         assert result.loop_closures == sum(d.accepted for d in result.decisions)
@@ -204,7 +204,7 @@ class TestRules:
         assert kept.decisions[-1].accepted and kept.graph.num_nodes == 2
 
     def test_a_different_looking_place_in_the_gate_is_a_new_node(self) -> None:
-        result = build_graph(hand_made([(0.0, 0.0), (5.0, 0.0), (0.5, 0.0)]), GraphConfig())
+        result = build_graph(hand_made([(0.0, 0.0), (5.0, 0.0), (1.5, 0.0)]), GraphConfig())
         last = result.decisions[-1]
         assert last.candidates and not last.accepted and "looks alike" in last.reason
         assert result.graph.num_nodes == 3
@@ -837,7 +837,7 @@ class TestRevisitByGeometry:
         assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.STAY, DecisionKind.REVISIT]
         last = result.decisions[3]
         assert last.accepted and last.node == last.best_candidate == 0, last.reason
-        assert "fused with node 0 by geometry: 90% of its frames lie within 0.50 m" in last.reason
+        assert "fused with node 0 by geometry: 90% of its frames lie within 1.00 m" in last.reason
         assert "known to σ ≤ 0.50 m" in last.reason
         assert last.distance_m <= 0.5 and abs(last.loop_offset[2]) > 3.0  # one spot, facing the other way
         assert result.graph.num_nodes == 2 and tuple(result.segment_node) == (0, 1, 1, 0)
@@ -849,11 +849,19 @@ class TestRevisitByGeometry:
         never = build_graph(inputs, dataclasses.replace(self.conf, revisit_max_sigma_m=None))
         assert never.decisions[3].kind is DecisionKind.NEW and never.graph.num_nodes == 3
 
+    def test_the_way_back_may_keep_to_the_other_side_of_the_corridor(self) -> None:
+        """0.8 m to the side is beyond a stay's ``same_place_m`` but within ``revisit_radius_m``."""
+        result = build_graph(down_and_back(aside_m=0.8), self.conf)
+        assert result.decisions[3].kind is DecisionKind.REVISIT, result.decisions[3].reason
+        assert "lie within 1.00 m of the place's in the map" in result.decisions[3].reason
+        narrow = build_graph(down_and_back(aside_m=0.8), dataclasses.replace(self.conf, revisit_radius_m=0.5))
+        assert narrow.decisions[3].kind is DecisionKind.NEW
+
     def test_no_fusion_where_the_map_is_not_sure_or_the_ground_is_new(self) -> None:
         """6 m down the corridor a real robot's odometry no longer knows the way back to 0.5 m, the protocol's
-        not even over 4 m; 0.8 m to the side is other ground."""
+        not even over 4 m; 1.2 m to the side is other ground."""
         for inputs in (down_and_back(length_m=6.0), down_and_back(noise=OdometryNoise.PROTOCOL),
-                       down_and_back(aside_m=0.8)):
+                       down_and_back(aside_m=1.2)):
             result = build_graph(inputs, self.conf)
             assert result.decisions[3].kind is DecisionKind.NEW, result.decisions[3].reason
             assert all(d.kind is not DecisionKind.REVISIT for d in result.decisions)
@@ -861,6 +869,8 @@ class TestRevisitByGeometry:
     def test_config_value(self) -> None:
         with pytest.raises(ConfigError, match="revisit_max_sigma_m"):
             GraphConfig(revisit_max_sigma_m=0.0)
+        with pytest.raises(ConfigError, match="revisit_radius_m"):
+            GraphConfig(revisit_radius_m=-1.0)
 
 
 def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:

@@ -13,7 +13,7 @@ is linked to the previous one, unless the segment's representative stands where 
 ``same_path_share`` of its frames lie so near the previous segment's: the robot went on into a place, turned
 and came back past that spot or over that ground facing the other way, and the segment is a further visit of
 the place just left (``DecisionKind.STAY``). A segment that drove an older place's ground again (the same share
-of its frames within ``same_place_m`` of that place's in the map, each pair known to ``revisit_max_sigma_m``
+of its frames within ``revisit_radius_m`` of that place's in the map, each pair known to ``revisit_max_sigma_m``
 through the odometry and the loops closed) joins that place by geometry alone (``DecisionKind.REVISIT``, an
 accepted closure without a factor): a revisit a forward camera facing the other way cannot confirm, taken only
 where the map leaves no doubt. The "passing close" rule links the current

@@ -181,22 +181,24 @@ class _Builder(CandidateSearch):
             self.invalidate()
             return revisit.node, DecisionKind.REVISIT, (
                 f"; fused with node {revisit.node} by geometry: {revisit.share:.0%} of its frames lie within "
-                f"{self.conf.same_place_m:.2f} m of the place's in the map, known to σ ≤ "
+                f"{self.conf.revisit_radius_m:.2f} m of the place's in the map, known to σ ≤ "
                 f"{self.conf.revisit_max_sigma_m:.2f} m through the odometry and the loops closed"), revisit
         return self.new_place(seg, prev_node), DecisionKind.NEW, "; new place", None
 
     def revisit(self, seg: int, prev_node: int) -> _Revisit | None:
         """The older place (not the one just left) whose ground segment ``seg`` drove again, where the views
         could not say so (a forward camera facing the other way): at least ``same_path_share`` of its frames lie
-        within ``same_place_m`` of that place's frames (those of its most recent visits) in the map, each pair
+        within ``revisit_radius_m`` of that place's frames (those of its most recent visits) in the map, each pair
         known relative to each other to ``revisit_max_sigma_m`` (1 σ, worst direction) through the odometry and
-        the loops closed (:class:`LinkCertainty`). Where the map cannot be that sure (the odometry drifted since,
-        and no loop closed near) the segment stays a new place: a wrong fusion is worse than a missed one. None
-        where no place qualifies; else the place with the most such frames."""
+        the loops closed (:class:`LinkCertainty`). The radius is wider than a stay's ``same_place_m``: the way
+        back along a corridor keeps to one side of it, the way out to the other. Where the map cannot be that
+        sure (the odometry drifted since, and no loop closed near) the segment stays a new place: a wrong fusion
+        is worse than a missed one. None where no place qualifies; else the place with the most such frames."""
         conf = self.conf
-        if conf.revisit_max_sigma_m is None or not conf.same_path_share > 0 or not conf.same_place_m > 0 or seg < 2:
+        if (conf.revisit_max_sigma_m is None or not conf.same_path_share > 0 or not conf.revisit_radius_m > 0
+                or seg < 2):
             return None
-        radius = conf.same_place_m
+        radius = conf.revisit_radius_m
         tree, indexed = self.tree()  # each place's most recent visits: the cost stays flat over many laps
         if not len(indexed):
             return None

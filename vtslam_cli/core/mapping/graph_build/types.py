@@ -70,6 +70,7 @@ class GraphConfig:
     same_place_m: float = 0.5
     same_path_share: float = 0.7
     revisit_max_sigma_m: float | None = 0.5
+    revisit_radius_m: float = 1.0
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
@@ -120,7 +121,7 @@ class GraphConfig:
             if not getattr(self, name) > 0:
                 raise ConfigError(f"graph.{name} must be > 0, got {getattr(self, name)}")
         for name in ("rewire_distance_loop_m", "rewire_distance_m", "passing_close_m", "rival_distance_m",
-                     "min_revisit_path_m", "same_place_m"):
+                     "min_revisit_path_m", "same_place_m", "revisit_radius_m"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.same_path_share <= 1.0:
