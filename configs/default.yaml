@@ -147,12 +147,12 @@ graph:
   # pose uncertainty leaves no doubt. null: never. On the 36 forward realistic part-A runs 0.5 adds 36
   # closures, all true (197/197), and nodes per room instance go 2.94 -> 2.78.
   revisit_max_sigma_m: 0.5
-  # ... where its frames lie within this (m) of that place's in the map: wider than same_place_m, since the
-  # way back along a corridor keeps to one side and the way out to the other. 0: never. On the 36 forward
-  # realistic part-A runs 0.5 -> 1.0 adds 23 closures, all true (197/197 -> 220/220): nodes per room instance
-  # 2.78 -> 2.70, same-facing recall 0.845 -> 0.871 (worst 0.33 -> 0.50), doorway coverage 0.981 -> 0.972;
-  # 1.5 adds 5 more, and edge paths through walls 0.037 -> 0.041.
-  revisit_radius_m: 1.0
+  # ... where its frames lie within this (m) of that place's in the map. 0: never. The way back along a
+  # corridor keeps to one side and the way out to the other, but wider also reaches into small rooms: on the
+  # 36 forward realistic part-A runs (with the calibrated drift below) 0.5 -> 1.0 adds 18 closures, all
+  # judged true, nodes per room instance 2.52 -> 2.47, but in 3 runs a one-person office's visit joins the
+  # robotics lab's node next door, and edge paths through walls go 0.042 (worst 0.28) -> 0.046 (0.47).
+  revisit_radius_m: 0.5
   # Metres per unit of visual distance in the combined score (1.0 = the thesis's eq. 5).
   position_scale_m: 1.0
   # Loop-closure factor noise (1 sigma): the two best-matching keyframes are this close (m, rad).
@@ -297,7 +297,11 @@ graph:
   # loops it closes. With views, where the odometry's noise level is known (view_odometry_noise), each
   # closure's misfit is also weighed by the white noise of the odometry between its frames: forward, part A,
   # 3 draws, optimised/raw node ATE 0.40 (worst 0.90) -> 0.38 (0.89) at realistic, 1.15 (1.88) -> 0.96
-  # (1.17) at protocol, where 5 of 7 maps with only true closures had ended above raw.
+  # (1.17) at protocol, where 5 of 7 maps with only true closures had ended above raw. The rebuilt map's
+  # drift between two frames (the views' check, stays, revisits by geometry, the edges' passes) keeps of
+  # the two errors only what the closures left unknown: on the 36 forward realistic runs closures 197/197 ->
+  # 238/238 (74 revisits, 86 stays), nodes per room instance 2.78 -> 2.52, same-facing recall 0.845 -> 0.890,
+  # node ATE 0.208 (worst 0.607) -> 0.199 (0.411) m; doorway coverage 0.981 -> 0.951.
   calibrate_odometry: true
   # 2 closures taken at one spot (a panorama's, turned by the compass): the offset they leave unmeasured
   # (0.1-0.4 m) misfits a single loop's curvature (the rendered panoramic office's one closure at protocol

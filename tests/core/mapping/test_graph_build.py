@@ -837,7 +837,7 @@ class TestRevisitByGeometry:
         assert kinds == [DecisionKind.FIRST, DecisionKind.NEW, DecisionKind.STAY, DecisionKind.REVISIT]
         last = result.decisions[3]
         assert last.accepted and last.node == last.best_candidate == 0, last.reason
-        assert "fused with node 0 by geometry: 90% of its frames lie within 1.00 m" in last.reason
+        assert "fused with node 0 by geometry: 90% of its frames lie within 0.50 m" in last.reason
         assert "known to σ ≤ 0.50 m" in last.reason
         assert last.distance_m <= 0.5 and abs(last.loop_offset[2]) > 3.0  # one spot, facing the other way
         assert result.graph.num_nodes == 2 and tuple(result.segment_node) == (0, 1, 1, 0)
@@ -849,19 +849,18 @@ class TestRevisitByGeometry:
         never = build_graph(inputs, dataclasses.replace(self.conf, revisit_max_sigma_m=None))
         assert never.decisions[3].kind is DecisionKind.NEW and never.graph.num_nodes == 3
 
-    def test_the_way_back_may_keep_to_the_other_side_of_the_corridor(self) -> None:
-        """0.8 m to the side is beyond a stay's ``same_place_m`` but within ``revisit_radius_m``."""
-        result = build_graph(down_and_back(aside_m=0.8), self.conf)
-        assert result.decisions[3].kind is DecisionKind.REVISIT, result.decisions[3].reason
-        assert "lie within 1.00 m of the place's in the map" in result.decisions[3].reason
-        narrow = build_graph(down_and_back(aside_m=0.8), dataclasses.replace(self.conf, revisit_radius_m=0.5))
-        assert narrow.decisions[3].kind is DecisionKind.NEW
+    def test_a_wider_radius_takes_the_way_back_along_the_other_side_of_the_corridor(self) -> None:
+        """0.8 m to the side is other ground at ``revisit_radius_m`` 0.5, the same corridor at 1.0."""
+        assert build_graph(down_and_back(aside_m=0.8), self.conf).decisions[3].kind is DecisionKind.NEW
+        wide = build_graph(down_and_back(aside_m=0.8), dataclasses.replace(self.conf, revisit_radius_m=1.0))
+        assert wide.decisions[3].kind is DecisionKind.REVISIT, wide.decisions[3].reason
+        assert "lie within 1.00 m of the place's in the map" in wide.decisions[3].reason
 
     def test_no_fusion_where_the_map_is_not_sure_or_the_ground_is_new(self) -> None:
         """6 m down the corridor a real robot's odometry no longer knows the way back to 0.5 m, the protocol's
-        not even over 4 m; 1.2 m to the side is other ground."""
+        not even over 4 m; 0.8 m to the side is other ground."""
         for inputs in (down_and_back(length_m=6.0), down_and_back(noise=OdometryNoise.PROTOCOL),
-                       down_and_back(aside_m=1.2)):
+                       down_and_back(aside_m=0.8)):
             result = build_graph(inputs, self.conf)
             assert result.decisions[3].kind is DecisionKind.NEW, result.decisions[3].reason
             assert all(d.kind is not DecisionKind.REVISIT for d in result.decisions)

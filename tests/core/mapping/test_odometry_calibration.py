@@ -10,7 +10,12 @@ from vtslam_cli.core.evaluation.graph_eval import evaluate_map
 from vtslam_cli.core.geometry import relative
 from vtslam_cli.core.mapping.graph import PoseFrame
 from vtslam_cli.core.mapping.graph_build import BuildResult, GraphConfig, GraphInputs, build_graph, builder
-from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
+from vtslam_cli.core.mapping.graph_build.calibration import (
+    Calibration,
+    apply_calibration,
+    fit_calibration,
+    residual_covariance,
+)
 from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.progress import ProgressFn
 from vtslam_cli.core.simulation.odometry import WheelNoise
@@ -40,6 +45,45 @@ def test_fit_recovers_a_wheel_base_and_curvature_error_from_revisits() -> None:
     fixed = apply_calibration(biased, fit)
     err = np.hypot(*(fixed[:, :2] - gt[:, :2]).T).max()
     assert err < 0.1 * np.hypot(*(biased[:, :2] - gt[:, :2]).T).max()
+
+
+def test_the_closures_leave_the_corrected_odometry_known_better_than_before() -> None:
+    """What a fit leaves unknown shrinks with the closures behind it, and the error it left lies within it."""
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    biased = apply_calibration(gt, Calibration(0.03, 0.005))
+    half = len(gt) // 2
+    pairs = []
+    for a in np.random.default_rng(0).choice(half, 400, replace=False):
+        d = np.hypot(*(gt[half:, :2] - gt[a, :2]).T)
+        if d.min() < 0.05:
+            pairs.append((int(np.argmin(d)) + half, int(a)))
+    pairs_arr = np.array(pairs)
+    seen = relative(gt[pairs_arr[:, 1]], gt[pairs_arr[:, 0]])
+    prior = (0.027, 0.009)
+    few = fit_calibration(biased, pairs_arr[:1], seen[:1], (0.05, 0.02), 0.3, 0.15)
+    many = fit_calibration(biased, pairs_arr, seen, (0.05, 0.02), 0.3, 0.15)
+    sd_few, sd_many = (np.sqrt(np.diag(residual_covariance(f, prior))) for f in (few, many))
+    assert np.all(sd_many < sd_few) and np.all(sd_few <= np.array(prior))
+    exact = np.array([1.0 / 1.03 - 1.0, -0.005 / 1.03])  # turns (1.03 dθ + 0.005 d)(1 + base) + curvature d = dθ
+    assert np.all(np.abs(np.array(many.as_tuple()) - exact) <= 3 * sd_many)
+    with pytest.raises(ShapeError, match="not fitted"):
+        residual_covariance(Calibration(0.0, 0.0), prior)
+
+
+def test_the_rebuilt_map_drifts_by_what_the_calibration_left_unknown() -> None:
+    """The wheel scale keeps its spread (no closure tells it); base and curvature keep what the closures did
+    not fix; the protocol's motion model has no wheel model to narrow."""
+    w = make_world(seed=4, laps=2)
+    gt = w.frames.pose_gt
+    drift = WheelDrift(gt, WheelNoise())
+    fit = fit_calibration(gt, np.array([[len(gt) - 1, 0]]), np.zeros((1, 3)), (0.05, 0.02), 0.3, 0.15)
+    left = builder._left_after(fit, drift)
+    assert left[0, 0] == drift.systematic_cov[0, 0] and np.all(left[0, 1:] == 0.0)
+    assert np.all(np.diag(left)[1:] < np.diag(drift.systematic_cov)[1:])
+    assert np.trace(WheelDrift(gt, WheelNoise(), left).relative_covariance(0, len(gt) - 1)[:2, :2]) < np.trace(
+        drift.relative_covariance(0, len(gt) - 1)[:2, :2])
+    assert builder._left_after(fit, None) is None
 
 
 def test_fit_uses_the_offsets_that_views_measured_between_frames_apart() -> None:

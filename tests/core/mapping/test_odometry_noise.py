@@ -77,6 +77,17 @@ class TestWheelDrift:
             white_only.relative_covariance(0, 399)[:2, :2])
         np.testing.assert_allclose(full.relative_covariance(7, 7), np.zeros((3, 3)), atol=1e-12)
 
+    def test_systematic_errors_a_calibration_fixed_drift_no_more(self) -> None:
+        truth = _tour()
+        spreads = np.diag(np.square([REALISTIC.scale_sd, REALISTIC.base_sd, REALISTIC.curvature_sd_rad_m]))
+        np.testing.assert_allclose(WheelDrift(truth, REALISTIC, spreads).relative_covariance(0, 399),
+                                   WheelDrift(truth, REALISTIC).relative_covariance(0, 399))
+        white = WheelNoise(scale_sd=0.0, base_sd=0.0, curvature_sd_rad_m=0.0)
+        np.testing.assert_allclose(WheelDrift(truth, REALISTIC, np.zeros((3, 3))).relative_covariance(0, 399),
+                                   WheelDrift(truth, white).relative_covariance(0, 399))
+        with pytest.raises(ShapeError, match="systematic_cov"):
+            WheelDrift(truth, REALISTIC, np.eye(2))
+
     def test_many_pairs_at_once_are_the_pairs_one_by_one(self) -> None:
         drift = WheelDrift(_tour(), REALISTIC)
         start, stop = np.array([0, 20, 7, 150]), np.array([399, 380, 7, 151])

@@ -86,13 +86,21 @@ class WheelDrift:
     Args:
         poses: (N, 3) raw odometry poses (x_m, y_m, theta_rad).
         noise: the wheel model's spreads (``smooth_sigma_s`` unused).
+        systematic_cov: (3, 3) covariance of the scale, base and curvature errors left in ``poses``; None: the
+            spreads of ``noise``, uncorrelated. Odometry a calibration corrected keeps less (see
+            :func:`~vtslam_cli.core.mapping.graph_build.calibration.residual_covariance`).
     """
 
-    def __init__(self, poses: np.ndarray, noise: WheelNoise) -> None:
+    def __init__(self, poses: np.ndarray, noise: WheelNoise, systematic_cov: np.ndarray | None = None) -> None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.ndim != 2 or poses.shape[1] != 3 or not np.isfinite(poses).all():
             raise ShapeError(f"poses must be finite (N, 3), got {poses.shape}")
         self.poses, self.noise = poses, noise
+        if systematic_cov is None:
+            systematic_cov = np.diag(np.square([noise.scale_sd, noise.base_sd, noise.curvature_sd_rad_m]))
+        self.systematic_cov = np.asarray(systematic_cov, dtype=np.float64)
+        if self.systematic_cov.shape != (3, 3) or not np.isfinite(self.systematic_cov).all():
+            raise ShapeError(f"systematic_cov must be finite (3, 3), got {self.systematic_cov.shape}")
         inc = increments(poses) if len(poses) > 1 else np.zeros((0, 3))
         forward, turn = np.abs(inc[:, 0]), inc[:, 2]
         white = np.zeros((len(inc), 3, 3))
@@ -131,5 +139,4 @@ class WheelDrift:
         jac[:, :2, 0] = relative(self.poses[start], self.poses[stop])[:, :2]
         jac[:, :2, 1:] = np.einsum("qij,qkj->qik", to_start, perpendicular)
         jac[:, 2, 1:] = weight
-        spread = np.array([self.noise.scale_sd, self.noise.base_sd, self.noise.curvature_sd_rad_m])
-        return cov + np.einsum("qij,j,qkj->qik", jac, spread**2, jac)
+        return cov + np.einsum("qij,jk,qlk->qil", jac, self.systematic_cov, jac)

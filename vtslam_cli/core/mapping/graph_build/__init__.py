@@ -67,7 +67,9 @@ With odometry poses, a map whose pass found at least ``calibration_min_loops`` c
 views measured: ``calibration_min_view_loops``, their offsets being known) is built a second time
 from odometry corrected by the wheel-base and curvature errors those closures reveal
 (:mod:`vtslam_cli.core.mapping.graph_build.calibration`): white odometry noise in the pose graph
-cannot undo a systematic drift outside the loops it closes.
+cannot undo a systematic drift outside the loops it closes. The second pass also knows its odometry better:
+its drift between two frames keeps of the two errors only what the closures left unknown
+(:func:`~vtslam_cli.core.mapping.graph_build.calibration.residual_covariance`).
 """
 
 from vtslam_cli.core.mapping.graph_build.builder import build_graph

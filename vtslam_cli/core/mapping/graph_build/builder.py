@@ -15,10 +15,16 @@ from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import pose_rotation, relative, wrap_angle
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
-from vtslam_cli.core.mapping.graph_build.calibration import Calibration, apply_calibration, fit_calibration
+from vtslam_cli.core.mapping.graph_build.calibration import (
+    Calibration,
+    apply_calibration,
+    fit_calibration,
+    residual_covariance,
+)
 from vtslam_cli.core.mapping.graph_build.candidates import CandidateSearch, Scored
 from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, traversal_paths
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
+from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ShapeError
@@ -190,10 +196,9 @@ class _Builder(CandidateSearch):
         could not say so (a forward camera facing the other way): at least ``same_path_share`` of its frames lie
         within ``revisit_radius_m`` of that place's frames (those of its most recent visits) in the map, each pair
         known relative to each other to ``revisit_max_sigma_m`` (1 σ, worst direction) through the odometry and
-        the loops closed (:class:`LinkCertainty`). The radius is wider than a stay's ``same_place_m``: the way
-        back along a corridor keeps to one side of it, the way out to the other. Where the map cannot be that
-        sure (the odometry drifted since, and no loop closed near) the segment stays a new place: a wrong fusion
-        is worse than a missed one. None where no place qualifies; else the place with the most such frames."""
+        the loops closed (:class:`LinkCertainty`). Where the map cannot be that sure (the odometry drifted since,
+        and no loop closed near) the segment stays a new place: a wrong fusion is worse than a missed one. None
+        where no place qualifies; else the place with the most such frames."""
         conf = self.conf
         if (conf.revisit_max_sigma_m is None or not conf.same_path_share > 0 or not conf.revisit_radius_m > 0
                 or seg < 2):
@@ -565,7 +570,8 @@ def build_graph(inputs: GraphInputs, config: GraphConfig, progress: ProgressFn |
     calibration, note = _calibration(inputs, config, builder)
     if calibration is None:
         return dataclasses.replace(first, calibration_note=note)
-    fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration))
+    fixed = dataclasses.replace(inputs, poses=apply_calibration(inputs.poses, calibration),
+                                odometry_systematic_cov=_left_after(calibration, builder.wheel_drift))
     second, _ = _build_once(fixed, config, report, " (odometry calibrated)")
     needed = _calibration_support(inputs, config)
     if second.loop_closures < needed:  # the closures it came from are gone
@@ -589,6 +595,17 @@ def _build_once(inputs: GraphInputs, config: GraphConfig, report: ProgressFn, no
         if (seg + 1) % every == 0 or seg + 1 == total:
             report(seg + 1, total, f"{len(builder.node_members)} places, {builder.loop_count} loops{note}")
     return builder.finish(), builder
+
+
+def _left_after(calibration: Calibration, drift: WheelDrift | None) -> np.ndarray | None:
+    """(3, 3) the systematic errors the corrected odometry keeps: the wheel scale's as before (no closure
+    tells it), the base and curvature as far as the closures did not fix them; None without a wheel model."""
+    if drift is None:
+        return None
+    left = drift.systematic_cov.copy()
+    left[1:, 1:] = residual_covariance(calibration, (drift.noise.base_sd, drift.noise.curvature_sd_rad_m))
+    left[0, 1:] = left[1:, 0] = 0.0
+    return left
 
 
 def _calibration_support(inputs: GraphInputs, config: GraphConfig) -> int:

@@ -26,15 +26,20 @@ from vtslam_cli.core.geometry import relative, wrap_angle
 from vtslam_cli.core.mapping.dead_reckoning import integrate
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["Calibration", "apply_calibration", "fit_calibration"]
+__all__ = ["Calibration", "apply_calibration", "fit_calibration", "residual_covariance"]
 
 
 @dataclasses.dataclass(frozen=True)
 class Calibration:
-    """Systematic odometry errors: relative turn error (wheel base), heading drift per metre (wheel mismatch)."""
+    """Systematic odometry errors: relative turn error (wheel base), heading drift per metre (wheel mismatch).
+
+    ``information`` (2, 2), where a fit made it: what the closures alone say about the two (the inverse of
+    their covariance, the prior left out), so that how well the corrected odometry is known can be worked out
+    under any prior (:func:`residual_covariance`)."""
 
     base: float
     curvature_rad_m: float
+    information: np.ndarray | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def as_tuple(self) -> tuple[float, float]:
         return (self.base, self.curvature_rad_m)
@@ -96,4 +101,14 @@ def fit_calibration(poses: np.ndarray, pairs: np.ndarray, seen: np.ndarray,
         return np.concatenate([np.einsum("lij,lj->li", whiten, misfit).ravel(), p / prior_sd])
 
     fit = least_squares(residuals, np.zeros(2))
-    return Calibration(*(float(v) for v in fit.x))
+    closures = fit.jac[:-2]  # the misfits' rows, whitened: the last two are the prior's
+    return Calibration(*(float(v) for v in fit.x), information=closures.T @ closures)
+
+
+def residual_covariance(calibration: Calibration, prior_sd: tuple[float, float]) -> np.ndarray:
+    """(2, 2) covariance of the base and curvature errors left in odometry ``calibration`` corrected, where
+    before it they spread by ``prior_sd``: the closures' information added to the prior's."""
+    if calibration.information is None:
+        raise ShapeError("the calibration carries no information: it was not fitted")
+    prior = np.diag(1.0 / np.square(np.asarray(prior_sd, dtype=np.float64)))
+    return np.linalg.inv(calibration.information + prior)

@@ -147,11 +147,12 @@ class MapState:
 
     @functools.cached_property
     def wheel_drift(self) -> WheelDrift | None:
-        """The wheel model of the odometry's noise level; None where the motion model's α is that model."""
+        """The wheel model of the odometry's noise level, with what a calibration left of its systematic errors;
+        None where the motion model's α is that model."""
         level = self.odometry_noise
         if self.dr is None or level is OdometryNoise.PROTOCOL:
             return None
-        return WheelDrift(self.raw, wheel_noise(level))
+        return WheelDrift(self.raw, wheel_noise(level), self.inp.odometry_systematic_cov)
 
     def frame_in_map(self, seg: int, frames: np.ndarray) -> np.ndarray:
         """Poses (F, 3) of ``frames`` of segment ``seg`` in the map, hung off its variable's estimate."""

@@ -70,7 +70,7 @@ class GraphConfig:
     same_place_m: float = 0.5
     same_path_share: float = 0.7
     revisit_max_sigma_m: float | None = 0.5
-    revisit_radius_m: float = 1.0
+    revisit_radius_m: float = 0.5
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
@@ -205,6 +205,9 @@ class GraphInputs:
     #: the odometry's noise level where it is known (the simulator's): how far apart two of its frames may
     #: really be; None: a real robot's (``realistic``)
     odometry_noise: OdometryNoise | None = None
+    #: (3, 3) covariance of the wheel scale, base and curvature errors left in ``poses`` where a calibration
+    #: corrected them (the second pass of :func:`build_graph`); None: the noise level's own spreads
+    odometry_systematic_cov: np.ndarray | None = None
     #: compass(a, b) of frames a, b: (heading of a's view minus b's in rad, agreement in [−1, 1] of the two
     #: images at that turn), measured from the images; None: the frames a loop factor ties faced the
     #: same way. Asked once per loop-closure attempt.
@@ -242,6 +245,8 @@ class GraphInputs:
                 raise ShapeError(f"{name} has {len(getattr(self, name))} entries, expected 0 or {n}")
         if self.gt is not None and np.shape(self.gt) != (n, 3):
             raise ShapeError(f"gt must be ({n}, 3), got {np.shape(self.gt)}")
+        if self.odometry_systematic_cov is not None and np.shape(self.odometry_systematic_cov) != (3, 3):
+            raise ShapeError(f"odometry_systematic_cov must be (3, 3), got {np.shape(self.odometry_systematic_cov)}")
         if self.compass is not None and self.view_pose is not None:
             raise ShapeError("a build measures its loops with the panoramas' compass or with views, not both")
 
