@@ -52,13 +52,7 @@ def test_the_closures_leave_the_corrected_odometry_known_better_than_before() ->
     w = make_world(seed=4, laps=2)
     gt = w.frames.pose_gt
     biased = apply_calibration(gt, Calibration(0.03, 0.005))
-    half = len(gt) // 2
-    pairs = []
-    for a in np.random.default_rng(0).choice(half, 400, replace=False):
-        d = np.hypot(*(gt[half:, :2] - gt[a, :2]).T)
-        if d.min() < 0.05:
-            pairs.append((int(np.argmin(d)) + half, int(a)))
-    pairs_arr = np.array(pairs)
+    pairs_arr = _revisits(gt, 400, seed=0)
     seen = relative(gt[pairs_arr[:, 1]], gt[pairs_arr[:, 0]])
     prior = (0.027, 0.009)
     few = fit_calibration(biased, pairs_arr[:1], seen[:1], (0.05, 0.02), 0.3, 0.15)
