@@ -22,7 +22,7 @@ from vtslam_cli.core.mapping.graph_build.calibration import (
     residual_covariance,
 )
 from vtslam_cli.core.mapping.graph_build.candidates import CandidateSearch, Scored
-from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, traversal_paths
+from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, largest_position_variance, traversal_paths
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.odometry_noise import WheelDrift
 from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
@@ -274,8 +274,7 @@ class _Builder(CandidateSearch):
         on = dist <= radius
         if not on.any():
             return 0.0
-        cov = self.drift_covs(first + near[on], frames[on])[:, :2, :2]
-        known = np.linalg.eigvalsh(cov)[:, -1] <= (radius / 2) ** 2
+        known = largest_position_variance(self.drift_covs(first + near[on], frames[on])) <= (radius / 2) ** 2
         return float(np.count_nonzero(known)) / len(frames)
 
     def loop_certainty(self) -> LinkCertainty:

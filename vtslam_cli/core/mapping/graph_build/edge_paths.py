@@ -26,7 +26,7 @@ _CHAIN_LOOPS = 64
 DriftCovariances = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _largest_variance(cov: np.ndarray) -> np.ndarray:
+def largest_position_variance(cov: np.ndarray) -> np.ndarray:
     """The larger eigenvalue (Q,) of each position block of ``cov`` (Q, 3, 3): the variance along the worst
     direction."""
     a, b, c = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
@@ -77,7 +77,7 @@ class LinkCertainty:
     def _variance(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if not len(a):
             return np.zeros(0)
-        return _largest_variance(self.drift_covs(np.minimum(a, b), np.maximum(a, b)))
+        return largest_position_variance(self.drift_covs(np.minimum(a, b), np.maximum(a, b)))
 
     def sigma_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """σ (m) of the position of each frame ``b`` (Q,) relative to frame ``a`` (Q,), along its worst direction."""
