@@ -265,7 +265,12 @@ graph:
   view_pair_max_sigma_m: 2.0
   # Views only: a closure fuses the new place into the old one only where the earlier visit passed within
   # this (m) of where the newer frame was taken; farther off it sees the place (from a doorway, say)
-  # without revisiting it.
+  # without revisiting it, unless the newer segment's track passes this near within pair_search_m of
+  # travel and the views of that pair (facing most alike) agree: the closure then ties that pair. 12
+  # part-A recordings x 3 realistic draws, forward: closures 238 -> 243 (all true), same-facing recall
+  # 0.890 (worst 0.333) -> 0.906 (0.500), paths through walls 0.042 -> 0.034, but optimised/raw node ATE
+  # 0.317 (worst 0.65, 5 maps above 0.5) -> 0.325 (0.84, 6); 2x: 73/74 -> 76/77, optimised/raw 0.38 (worst
+  # 1.14, 3 above 0.5) -> 0.30 (0.55, 2).
   view_revisit_m: 1.5
   # Views only: when the best-scored candidate's best-looking pair does not match, that place's frames around
   # the older one (within pair_search_m of travel) are tried, one per this much travel (m), nearest first,

@@ -596,6 +596,58 @@ class TestViewLoops:
         with pytest.raises(ConfigError, match="min_view_inliers_drifted"):
             GraphConfig(min_view_inliers_drifted=20)
 
+    @staticmethod
+    def drive_in(off_m: float, converge_m: float | None) -> GraphInputs:
+        """:func:`forward_revisit` with its third pass starting ``off_m`` beside the first corridor and, with
+        ``converge_m``, driving onto it by x = ``converge_m`` (else parallel to it); the frames off the track
+        look the most like the first pass, as a forward camera sees a place before it is in it."""
+        inputs = forward_revisit()
+        x = np.linspace(0.0, 6.0, 61)
+        if converge_m is None:
+            y, heading = np.full(61, 0.5 + off_m), np.zeros(61)
+        else:
+            y = 0.5 + off_m * np.clip(1.0 - x / converge_m, 0.0, None)
+            heading = np.where(x < converge_m, np.arctan2(-off_m, converge_m), 0.0)
+        poses = inputs.poses.copy()
+        poses[122:] = np.column_stack([x, y, heading])
+        desc = inputs.descriptors.astype(np.float64).copy()
+        rng = np.random.default_rng(3)
+        on_track = np.flatnonzero(x >= 1.0) + 122
+        desc[on_track] += rng.normal(scale=0.15, size=(len(on_track), desc.shape[1]))
+        desc /= np.linalg.norm(desc, axis=1, keepdims=True)
+        return dataclasses.replace(inputs, poses=poses, descriptors=desc.astype(np.float32))
+
+    def test_the_pair_where_the_newer_track_passed_near_is_tied(self) -> None:
+        """The best-looking frame stands 2 m off the first corridor, too far for a revisit; further on, its
+        segment drives along the corridor, and the closure ties a pair there, measured from its own views."""
+        def build(inputs: GraphInputs, view_pose=None):
+            return build_graph(dataclasses.replace(inputs, view_pose=view_pose or self.exact_views(inputs)),
+                               self.conf).decisions[2]
+
+        converging = self.drive_in(2.0, converge_m=3.0)
+        asked: list[tuple[int, int]] = []
+        last = build(converging, self.exact_views(converging, asked=asked))
+        assert last.accepted, last.reason
+        first_new = asked[0][0]
+        assert converging.poses[first_new, 1] - 0.5 > 1.5  # the pair first measured lies off the track
+        new, old = last.frame_new, last.frame_old
+        assert np.hypot(*(converging.poses[new, :2] - converging.poses[old, :2])) <= 1.5
+        assert (new, old) in asked  # measured from its own views
+        np.testing.assert_allclose(last.loop_offset, relative(converging.poses[old], converging.poses[new]),
+                                   atol=1e-9)
+
+        parallel = self.drive_in(2.0, converge_m=None)
+        refused = build(parallel)
+        assert not refused.accepted and "off the earlier visit's path (> 1.50 m)" in refused.reason
+
+        exact = self.exact_views(converging)
+
+        def first_only(a: int, b: int) -> ViewPose | None:  # only the pair first asked sees one scene
+            return exact(a, b) if a == first_new else None
+
+        unseen = build(converging, first_only)
+        assert not unseen.accepted and "where its track passed within 1.50 m, see one scene" in unseen.reason
+
     def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
         inputs = forward_revisit()
         with pytest.raises(ShapeError, match="not both"):

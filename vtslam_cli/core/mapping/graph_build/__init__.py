@@ -49,7 +49,9 @@ that look alike are checked in turn (``view_candidates``), each on up to ``view_
 best-looking first, then the most alike and the nearest in the map by turns, where the odometry drifts
 less than ``view_pair_max_sigma_m`` between them); a pair whose views agree on fewer than
 ``min_view_inliers`` matches does not see one scene and is refused, one the earlier visit passed no
-nearer than ``view_revisit_m`` to is a view of the place and not a revisit, one the views place
+nearer than ``view_revisit_m`` to is a view of the place and not a revisit (unless the newer segment's
+track passed that near further on and the views of that pair agree: the closure then ties that pair), one
+the views place
 farther from where the raw odometry has it than the odometry's own drift between the two frames allows
 (``view_odometry_chi2``; :class:`~vtslam_cli.core.mapping.odometry_noise.WheelDrift`) is a look-alike spot,
 and the factor then ties the measured offset, re-measured from the frame of the earlier visit the robot

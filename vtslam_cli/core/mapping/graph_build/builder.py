@@ -76,7 +76,8 @@ class _Builder(CandidateSearch):
                       f"(< margin {conf.min_margin:.3f})")
         elif refusal := self.image_check(best, frame_new, frame_old, sim):
             reason = refusal
-        elif (rejected := self.close_loop(seg, best, var, frame_new, self.loop_frame_old, prev_node, fuse)) is not None:
+        elif (rejected := self.close_loop(seg, best, var, self.loop_frame_new, self.loop_frame_old, prev_node, fuse)
+              ) is not None:
             reason = (f"loop with node {best} (similarity {sim:.3f}) rejected by the pose graph: its factor keeps "
                       f"robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
                       f"{rejected.residual:.1f} σ){self.heading_note()}")
@@ -88,8 +89,8 @@ class _Builder(CandidateSearch):
             if not self.gt_mode:
                 why += f", Mahalanobis {maha:.2f}"
             why += self.heading_note() + self.tie_note(seg, best, fuse)
-            self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
-            numbers["frame_old"] = self.loop_frame_old
+            self.closures.append((self.loop_frame_new, self.loop_frame_old, self.loop_seen()))
+            numbers["frame_new"], numbers["frame_old"] = self.loop_frame_new, self.loop_frame_old
             numbers["loop_offset"] = tuple(float(v) for v in self.closures[-1][2])
             kind = DecisionKind.LOOP if fuse else DecisionKind.TIE
             self.decisions.append(Decision(seg, int(self.var_node[seg]), cand, best, maha, sim, margin, True, kind,
@@ -148,20 +149,20 @@ class _Builder(CandidateSearch):
             else:
                 continue
             fuse = node != prev_node and self.fuses(seg, node)
-            if (rejected := self.close_loop(seg, node, var, frame_new, self.loop_frame_old, prev_node, fuse)
-                    ) is not None:
+            if (rejected := self.close_loop(seg, node, var, self.loop_frame_new, self.loop_frame_old, prev_node,
+                                            fuse)) is not None:
                 refusals.append(f"loop with node {node} (similarity {sim:.3f}) rejected by the pose graph: its factor "
                                 f"keeps robust weight {rejected.weight:.2f} < {conf.min_loop_weight:.2f} (residual "
                                 f"{rejected.residual:.1f} σ){self.heading_note()}")
                 continue
-            self.closures.append((int(frame_new), self.loop_frame_old, self.loop_seen()))
+            self.closures.append((self.loop_frame_new, self.loop_frame_old, self.loop_seen()))
             why = (f"loop closed with node {node}: similarity {sim:.3f}, distance {dist:.2f} m"
                    + ("" if self.gt_mode else f", Mahalanobis {maha:.2f}") + self.heading_note()
                    + self.tie_note(seg, node, fuse, just_left=node == prev_node))
             self.decisions.append(Decision(
                 seg, int(self.var_node[seg]), cand, node, maha, sim, float("nan"), True,
                 DecisionKind.LOOP if fuse else DecisionKind.TIE, why, distance_m=dist,
-                **_candidate_numbers(scored), frame_new=int(frame_new), frame_old=self.loop_frame_old,
+                **_candidate_numbers(scored), frame_new=self.loop_frame_new, frame_old=self.loop_frame_old,
                 loop_offset=tuple(float(v) for v in self.closures[-1][2])))
             self.passing_close(seg)
             return

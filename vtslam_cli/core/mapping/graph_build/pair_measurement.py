@@ -83,10 +83,12 @@ class PairMeasurement(MapState):
         the spot (from a doorway the robot sees a corridor it does not enter), when fewer matches agree than
         the odometry's drift between the two asks for (:meth:`inliers_needed`), and when the views put the
         newer frame where the odometry's drift cannot (:meth:`odometry_disagreement` above
-        ``view_odometry_chi2``). The frame the closure ties is left in ``loop_frame_old``.
+        ``view_odometry_chi2``). The frames the closure ties are left in ``loop_frame_new`` and
+        ``loop_frame_old``: where the earlier visit passed no nearer than that, the pair where the newer
+        segment's track passed nearer further on (:meth:`revisit_check`).
         """
         conf = self.conf
-        self.loop_frame_old, self.loop_view = int(frame_old), None
+        self.loop_frame_old, self.loop_frame_new, self.loop_view = int(frame_old), int(frame_new), None
         if (agreement := self.compass_check(frame_new, frame_old)) < conf.min_compass_agreement:
             return (f"frames {frame_new} and {frame_old} (similarity {sim:.3f} to node {node}) were not taken at "
                     f"one spot: their panoramas line up at no turn (compass agreement {agreement:.2f} < "
@@ -106,12 +108,10 @@ class PairMeasurement(MapState):
             again = self.inp.view_pose(int(frame_new), nearer)
             if again is not None and again.inliers >= conf.min_view_inliers:
                 view, self.loop_frame_old = again, nearer
-        _, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
-        passed_m = float(np.hypot(offset[:, 0], offset[:, 1]).min(initial=np.hypot(*view.pose[:2])))
-        if passed_m > conf.view_revisit_m:
-            return (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from "
-                    f"{passed_m:.2f} m off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, "
-                    f"not a revisit")
+        refusal, view = self.revisit_check(node, frame_new, sim, view)
+        if refusal:
+            return refusal
+        frame_new = self.loop_frame_new
         if view.inliers < (need := self.inliers_needed(frame_new, self.loop_frame_old)):
             return (f"frames {frame_new} and {self.loop_frame_old} (similarity {sim:.3f} to node {node}): only "
                     f"{view.inliers} matches agree with their two-view geometry, and the odometry drifts "
@@ -125,6 +125,59 @@ class PairMeasurement(MapState):
                     f"allows (chi-square {d2:.1f} > {conf.view_odometry_chi2:.1f}; a look-alike spot)")
         self.loop_view = view
         return ""
+
+    def revisit_check(self, node: int, frame_new: int, sim: float, view: ViewPose) -> tuple[str, ViewPose]:
+        """Whether the earlier visit passed within ``view_revisit_m`` of where ``frame_new`` was taken (``view``
+        seen from ``loop_frame_old``), or the newer segment's track did around it (:meth:`nearest_pass`)
+        and the views of that pair see one scene: the reason to refuse, or "" and the view of the pair the
+        closure ties (then in ``loop_frame_new``, ``loop_frame_old``).
+
+        A forward camera sees the place it drives into from a metre or two before it: the frame that looks
+        most alike may stand farther off the earlier track than ``view_revisit_m`` while the frames after it
+        drive along that track. That pair is measured from its own views: carried over from the first
+        pair's, the offset would take its heading error times the metres between them.
+        """
+        conf = self.conf
+        _, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
+        passed_m = float(np.hypot(offset[:, 0], offset[:, 1]).min(initial=np.hypot(*view.pose[:2])))
+        if passed_m <= conf.view_revisit_m:
+            return "", view
+        refusal = (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from {passed_m:.2f} m "
+                   f"off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, not a revisit")
+        if (pair := self.nearest_pass(frame_new, self.loop_frame_old, view.pose)) is None:
+            return refusal, view
+        again = self.inp.view_pose(*pair) if self.inp.view_pose is not None else None
+        if again is None or again.inliers < conf.min_view_inliers:
+            return (refusal + f"; nor do frames {pair[0]} and {pair[1]}, where its track passed within "
+                    f"{conf.view_revisit_m:.2f} m, see one scene"), view
+        self.loop_frame_new, self.loop_frame_old = pair
+        return "", again
+
+    def nearest_pass(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[int, int] | None:
+        """The frame pair (newer, older) where the newer segment's track passed within ``view_revisit_m`` of
+        the earlier visit's, facing most alike (then nearest), or None: both tracks placed by ``seen``
+        (``frame_new`` seen from ``frame_old``) and the raw odometry within ``pair_search_m`` of travel of each
+        frame (a few metres of it drift little); pairs facing within ``evidence_max_dtheta_rad`` of each other
+        and ``min_revisit_path_m`` of travel apart."""
+        conf = self.conf
+        seg = int(np.searchsorted(self.inp.seg_start, frame_new, side="right")) - 1
+        ours = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
+        ours = ours[np.abs(self.path_m[ours] - self.path_m[frame_new]) <= conf.pair_search_m]
+        olds = self.frames_around(frame_new, frame_old)
+        if not len(olds):
+            return None
+        spot = compose(self.raw[frame_old], seen)
+        placed = compose(np.broadcast_to(spot, (len(ours), 3)), relative(self.raw[frame_new], self.raw[ours]))
+        gap = placed[:, None, :] - self.raw[olds][None, :, :]  # (K_new, K_old, 3)
+        dist = np.hypot(gap[..., 0], gap[..., 1])
+        turn = np.abs(wrap_angle(gap[..., 2]))
+        ok = ((dist <= conf.view_revisit_m) & (turn <= conf.evidence_max_dtheta_rad)
+              & (self.path_m[ours][:, None] - self.path_m[olds][None, :] >= conf.min_revisit_path_m))
+        if not ok.any():
+            return None
+        rows, cols = np.nonzero(ok)
+        best = np.lexsort((dist[rows, cols], turn[rows, cols]))[0]
+        return int(ours[rows[best]]), int(olds[cols[best]])
 
     def inliers_needed(self, frame_new: int, frame_old: int) -> int:
         """The agreeing matches a views pair needs: ``min_view_inliers``, and ``min_view_inliers_drifted`` where

@@ -70,6 +70,7 @@ class MapState:
         self.loop_agreement = float("nan")  # and how well its two images lined up at that turn
         self.loop_view: ViewPose | None = None  # the latest loop attempt's pose measured from two views
         self.loop_frame_old = -1  # the older frame that attempt ties (the view check may pick a nearer one)
+        self.loop_frame_new = -1  # and the newer (the view check may pick one that passed nearer)
         # frame evidence with views: per candidate node of the latest attempt, the frame pairs (new, old,
         # sequence similarity) whose views may be checked, the best-looking first
         self.pair_options: dict[int, list[tuple[int, int, float]]] = {}
