@@ -619,10 +619,13 @@ class TestViewLoops:
 
     def test_the_pair_where_the_newer_track_passed_near_is_tied(self) -> None:
         """The best-looking frame stands 2 m off the first corridor, too far for a revisit; further on, its
-        segment drives along the corridor, and the closure ties a pair there, measured from its own views."""
+        segment drives along the corridor, and the closure ties a pair there, measured from its own views.
+        Only the best-looking pair is checked (no retries around it, no other pairs): it alone decides."""
+        one = dataclasses.replace(self.conf, view_pairs=1, view_retry_spacing_m=0.0)
+
         def build(inputs: GraphInputs, view_pose=None):
             return build_graph(dataclasses.replace(inputs, view_pose=view_pose or self.exact_views(inputs)),
-                               self.conf).decisions[2]
+                               one).decisions[2]
 
         converging = self.drive_in(2.0, converge_m=3.0)
         asked: list[tuple[int, int]] = []
