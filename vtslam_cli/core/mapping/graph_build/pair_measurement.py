@@ -138,13 +138,13 @@ class PairMeasurement(MapState):
         pair's, the offset would take its heading error times the metres between them.
         """
         conf = self.conf
-        _, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
+        around, offset = self.spot_offsets(frame_new, self.loop_frame_old, view.pose)
         passed_m = float(np.hypot(offset[:, 0], offset[:, 1]).min(initial=np.hypot(*view.pose[:2])))
         if passed_m <= conf.view_revisit_m:
             return "", view
         refusal = (f"frame {frame_new} (similarity {sim:.3f} to node {node}) sees that place from {passed_m:.2f} m "
                    f"off the earlier visit's path (> {conf.view_revisit_m:.2f} m): a view of it, not a revisit")
-        if (pair := self.nearest_pass(frame_new, self.loop_frame_old, view.pose)) is None:
+        if (pair := self.nearest_pass(frame_new, self.loop_frame_old, view.pose, around)) is None:
             return refusal, view
         again = self.inp.view_pose(*pair) if self.inp.view_pose is not None else None
         if again is None or again.inliers < conf.min_view_inliers:
@@ -153,17 +153,18 @@ class PairMeasurement(MapState):
         self.loop_frame_new, self.loop_frame_old = pair
         return "", again
 
-    def nearest_pass(self, frame_new: int, frame_old: int, seen: np.ndarray) -> tuple[int, int] | None:
+    def nearest_pass(self, frame_new: int, frame_old: int, seen: np.ndarray, olds: np.ndarray
+                     ) -> tuple[int, int] | None:
         """The frame pair (newer, older) where the newer segment's track passed within ``view_revisit_m`` of
-        the earlier visit's, facing most alike (then nearest), or None: both tracks placed by ``seen``
-        (``frame_new`` seen from ``frame_old``) and the raw odometry within ``pair_search_m`` of travel of each
-        frame (a few metres of it drift little); pairs facing within ``evidence_max_dtheta_rad`` of each other
-        and ``min_revisit_path_m`` of travel apart."""
+        the earlier visit's frames ``olds`` (those around ``frame_old``, :meth:`spot_offsets`), facing most
+        alike (then nearest), or None: both tracks placed by ``seen`` (``frame_new`` seen from ``frame_old``)
+        and the raw odometry, the newer within ``pair_search_m`` of travel of ``frame_new`` (a few metres of it
+        drift little); pairs facing within ``evidence_max_dtheta_rad`` of each other and
+        ``min_revisit_path_m`` of travel apart."""
         conf = self.conf
         seg = int(np.searchsorted(self.inp.seg_start, frame_new, side="right")) - 1
         ours = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
         ours = ours[np.abs(self.path_m[ours] - self.path_m[frame_new]) <= conf.pair_search_m]
-        olds = self.frames_around(frame_new, frame_old)
         if not len(olds):
             return None
         spot = compose(self.raw[frame_old], seen)
