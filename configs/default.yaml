@@ -158,6 +158,17 @@ graph:
   # Loop-closure factor noise (1 sigma): the two best-matching keyframes are this close (m, rad).
   loop_sigma_m: 0.7
   loop_sigma_rad: 0.35
+  # The final solve ties each closure between its own two matched frames, at this noise (1 sigma, m and rad),
+  # with variables at those frames and the representatives in time order, joined by the odometry at the
+  # recording's noise level; online, a loop factor between two representatives also carries the odometry
+  # from each to its matched frame (error median 0.16 m against the views' 0.09 m, p90 0.27 m / 0.024 rad).
+  # Where that solve takes a loop's robust weight below min_loop_weight (the odometry disagrees with a closure
+  # the online graph kept), the map keeps the online graph; null: always. 36 forward realistic part-A runs
+  # (25 take the final solve): opt/raw node ATE 0.325 (worst 0.838, 6 runs above 0.5) -> 0.288 (0.838, 1),
+  # node ATE 0.207 -> 0.192 m, edge paths through walls 0.034 -> 0.037; at 2x 0.298 (0.548, 2) -> 0.270
+  # (0.443, 0). At 0.7 m / 0.35 rad (without the fallback) 0.309 (0.505, 2) but walls 0.067.
+  pair_loop_sigma_m: 0.2
+  pair_loop_sigma_rad: 0.08
   # Robust kernel of loop-closure factors (huber or cauchy) and its threshold (whitened units).
   robust_kernel: cauchy
   robust_k: 1.0

@@ -6,7 +6,7 @@ import pytest
 
 from tests.support.graph_world import World, make_world
 from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
-from vtslam_cli.core.geometry import relative
+from vtslam_cli.core.geometry import compose, relative
 from vtslam_cli.core.mapping.graph import DecisionKind, EdgeKind, PoseFrame
 from vtslam_cli.core.mapping.graph_build import (
     BuildResult,
@@ -651,6 +651,49 @@ class TestViewLoops:
         unseen = build(converging, first_only)
         assert not unseen.accepted and "where its track passed within 1.50 m, see one scene" in unseen.reason
 
+    @staticmethod
+    def bent_corridors(turn_rad_m: float) -> tuple[GraphInputs, np.ndarray]:
+        """:func:`forward_revisit` with its third pass in two segments, each closing a loop with the first
+        corridor, and odometry that turns ``turn_rad_m`` per metre too far left (a wheel-base error), the views
+        exact; and the true poses."""
+        truth = forward_revisit()
+        steps = np.array([relative(truth.poses[i], truth.poses[i + 1]) for i in range(len(truth.poses) - 1)])
+        steps[:, 2] += turn_rad_m * np.hypot(steps[:, 0], steps[:, 1])
+        raw = [truth.poses[0]]
+        for step in steps:
+            raw.append(compose(raw[-1], step))
+        inputs = dataclasses.replace(
+            truth, poses=np.array(raw), view_pose=TestViewLoops.exact_views(truth),
+            seg_start=np.array([0, 61, 122, 152]), seg_end=np.array([60, 121, 151, 182]),
+            seg_representative=np.array([30, 91, 137, 167]),
+            seg_keyframes=(np.array([20, 30, 40]), np.array([81, 91, 101]), np.array([127, 137, 147]),
+                           np.array([157, 167, 177])))
+        return inputs, truth.poses
+
+    def test_the_final_solve_ties_each_loop_between_its_own_frames(self) -> None:
+        """With the wheel error calibrated away, the final solve (variables at the matched frames) keeps each
+        pair where its views put it; where no calibration removed that error, the odometry at its own noise
+        level disagrees with the tight loops, the solve would undo a closure the online graph kept, and the map
+        keeps the online graph."""
+        inputs, truth = self.bent_corridors(0.02)
+        timed = build_graph(inputs, self.conf)
+        online = build_graph(inputs, dataclasses.replace(self.conf, pair_loop_sigma_m=None))
+        assert timed.loop_closures == 2 and timed.calibration is not None
+        opt = timed.trajectory.opt
+        for d in (d for d in timed.decisions if d.kind in (DecisionKind.LOOP, DecisionKind.TIE)):
+            assert np.linalg.norm(relative(opt[d.frame_old], opt[d.frame_new])[:2] - d.loop_offset[:2]) < 0.05
+        assert np.abs(timed.graph.pose[:, :2] - online.graph.pose[:, :2]).max() > 1e-4  # a solve of its own
+        assert np.linalg.norm(opt[:, :2] - truth[:, :2], axis=1).max() < 0.5 * np.linalg.norm(
+            inputs.poses[:, :2] - truth[:, :2], axis=1).max()
+        uncalibrated = dataclasses.replace(self.conf, calibrate_odometry=False)
+        kept = build_graph(inputs, uncalibrated)
+        assert kept.loop_closures == 2 and kept.calibration is None
+        np.testing.assert_array_equal(
+            kept.segment_pose_opt, build_graph(inputs, dataclasses.replace(uncalibrated, pair_loop_sigma_m=None)
+                                               ).segment_pose_opt)
+        with pytest.raises(ConfigError, match="pair_loop_sigma"):
+            GraphConfig(pair_loop_sigma_rad=0.0)
+
     def test_a_build_takes_a_compass_or_views_not_both(self) -> None:
         inputs = forward_revisit()
         with pytest.raises(ShapeError, match="not both"):
@@ -950,9 +993,10 @@ def meeting_walk(shift_y: float = 0.0, seed: int = 0) -> GraphInputs:
 class TestTies:
     """A closure fuses two places only where they look alike as wholes; where they only meet it ties them."""
 
-    # the second pass begins again where the first began, so that its representative stands on the first's spot
+    # the second pass begins again where the first began, so that its representative stands on the first's spot;
+    # its odometry jumps sideways there, as no wheel odometry does, so the online graph alone says what a tie does
     conf = GraphConfig(evidence=Evidence.FRAMES, sequence_frames=1, min_loop_weight=0.0, calibrate_odometry=False,
-                       fuse_min_place_similarity=None, same_place_m=0.0)
+                       fuse_min_place_similarity=None, same_place_m=0.0, pair_loop_sigma_m=None)
 
     def test_places_that_only_meet_are_tied_not_fused(self) -> None:
         inputs = meeting_walk()

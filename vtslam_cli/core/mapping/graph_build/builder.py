@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vtslam_cli.core.geometry import pose_rotation, relative, wrap_angle
+from vtslam_cli.core.mapping.dead_reckoning import MotionNoise
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, EdgeKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.core.mapping.graph_build.calibration import (
     Calibration,
@@ -25,7 +26,7 @@ from vtslam_cli.core.mapping.graph_build.candidates import CandidateSearch, Scor
 from vtslam_cli.core.mapping.graph_build.edge_paths import LinkCertainty, largest_position_variance, traversal_paths
 from vtslam_cli.core.mapping.graph_build.types import BuildResult, GraphConfig, GraphInputs
 from vtslam_cli.core.mapping.odometry_noise import WheelDrift
-from vtslam_cli.core.mapping.pose_graph import LoopResidual, Solver
+from vtslam_cli.core.mapping.pose_graph import LoopResidual, PoseGraph, Solver
 from vtslam_cli.core.progress import ProgressFn, no_progress
 from vtslam_cli.errors import ShapeError
 
@@ -426,8 +427,8 @@ class _Builder(CandidateSearch):
         inp = self.inp
         raw_seg = self.raw[self.rep].copy()
         self.pg.optimise()
-        keys = list(range(self.n_vars))
-        self.var_pose[: self.n_vars] = self.pg.poses(keys)
+        solved, hang_frames, hang_poses = self.final_solve()
+        self.var_pose[: self.n_vars] = hang_poses[np.searchsorted(hang_frames, self.rep[: self.n_vars])]
         self.refresh_all_nodes()
         k = len(self.node_members)
         pose = self.node_poses[:k].copy()
@@ -446,7 +447,7 @@ class _Builder(CandidateSearch):
             images = tuple(("",) * len(kf) for kf in keyframes)
         desc_frame = np.concatenate(self.node_desc_frame) if k else np.zeros(0, np.int64)
         desc_node = np.concatenate([np.full(len(f), n) for n, f in enumerate(self.node_desc_frame)])
-        opt = _hang_frames(self.raw, self.rep, self.var_pose[: self.n_vars])
+        opt = _hang_frames(self.raw, hang_frames, hang_poses)
         frame_rep = np.where(frame_seg >= 0, self.rep[np.maximum(frame_seg, 0)], -1)
         edges, paths = traversal_paths(self.edges, self.var_node[: self.n_vars], self.rep[: self.n_vars],
                                        frame_node, frame_rep, opt, pose, self.conf.passing_close_m,
@@ -464,10 +465,44 @@ class _Builder(CandidateSearch):
             pose_frame=inp.pose_frame, sequence=inp.sequence, edge_path=edge_path,
         )
         trajectory = Trajectory(np.arange(n_frames), self.raw.copy(), opt, gt, frame_node)
-        weights = np.array([r.weight for r in self.pg.loop_residuals()])
+        weights = np.array([r.weight for r in solved.loop_residuals()])
         return BuildResult(graph, self.decisions, trajectory, self.var_node.copy(), raw_seg,
                            self.var_pose.copy(), weights, self.loop_count)
 
+    def final_solve(self) -> tuple[PoseGraph, np.ndarray, np.ndarray]:
+        """The whole map's final pose graph, solved, and the frames (sorted) whose solved poses it holds: the
+        representatives, and with ``pair_loop_sigma_m`` the frames the closures matched.
+
+        Online, a segment's variable stands at its representative, and a loop factor carries the raw odometry
+        within both segments from each representative to the frame its pair matched: metres of it, turns
+        included, that the odometry factor between the representatives carries too, so the factor is only as
+        good as that chain (its error is median 0.16 m against the views' 0.09 m on the part-A renders). The
+        final solve instead puts variables at the representatives and at every matched frame, in time order,
+        joined by the odometry at the recording's own noise level, and ties each loop between its own two
+        frames at ``pair_loop_sigma_m`` / ``pair_loop_sigma_rad``: the views' own error. Where that solve gives
+        a loop less robust weight than ``min_loop_weight`` (the odometry, at its own noise level, disagrees with
+        a closure the online graph kept: a systematic error no calibration removed), and with ground-truth
+        poses or ``null``, the map keeps the online graph, batch-solved."""
+        n, conf = self.n_vars, self.conf
+        if conf.pair_loop_sigma_m is None or self.gt_mode or self.dr is None or not self.closures:
+            return self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
+        matched = np.array([frame for closure in self.closures for frame in closure[:2]], dtype=np.int64)
+        frames = np.unique(np.concatenate([self.rep[:n], matched]))
+        seg_of = np.clip(np.searchsorted(np.asarray(self.inp.seg_start[:n]), frames, side="right") - 1, 0, n - 1)
+        solved = PoseGraph(kernel=conf.robust_kernel, kernel_k=conf.robust_k, solver=Solver.LM)
+        for frame, seg in zip(frames.tolist(), seg_of.tolist(), strict=True):  # from the online solution
+            solved.add_pose(frame, self.frame_in_map(seg, np.array([frame]))[0])
+        # the dead reckoning's variance floor: the wheel model gives a short straight step no sideways variance
+        covs = self.drift_covs(frames[:-1], frames[1:]) + np.diag(MotionNoise().floor)
+        for a, b, cov in zip(frames[:-1].tolist(), frames[1:].tolist(), covs, strict=True):
+            solved.add_odometry(a, b, relative(self.raw[a], self.raw[b]), cov)
+        loop_cov = np.diag([conf.pair_loop_sigma_m**2, conf.pair_loop_sigma_m**2, conf.pair_loop_sigma_rad**2])
+        for frame_new, frame_old, seen in self.closures:
+            solved.add_loop(frame_old, frame_new, np.asarray(seen, dtype=np.float64), loop_cov)
+        solved.optimise()
+        if any(r.weight < conf.min_loop_weight for r in solved.loop_residuals()):  # it undoes a closure kept online
+            return self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
+        return solved, frames, solved.poses(frames)
 
 
 @dataclasses.dataclass(frozen=True)

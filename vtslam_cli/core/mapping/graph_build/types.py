@@ -74,6 +74,8 @@ class GraphConfig:
     position_scale_m: float = 1.0
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
+    pair_loop_sigma_m: float | None = 0.2
+    pair_loop_sigma_rad: float = 0.08
     robust_kernel: RobustKernel = RobustKernel.CAUCHY
     robust_k: float = 1.0
     min_loop_weight: float = 0.3
@@ -126,6 +128,9 @@ class GraphConfig:
                 raise ConfigError(f"graph.{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.same_path_share <= 1.0:
             raise ConfigError(f"graph.same_path_share must lie in [0, 1], got {self.same_path_share}")
+        if self.pair_loop_sigma_m is not None and not (self.pair_loop_sigma_m > 0 and self.pair_loop_sigma_rad > 0):
+            raise ConfigError(f"graph.pair_loop_sigma_m and pair_loop_sigma_rad must be > 0 (or the first null), got "
+                              f"{self.pair_loop_sigma_m} and {self.pair_loop_sigma_rad}")
         if self.revisit_max_sigma_m is not None and not self.revisit_max_sigma_m > 0:
             raise ConfigError(f"graph.revisit_max_sigma_m must be > 0 or null, got {self.revisit_max_sigma_m}")
         if self.evidence_gate_m <= 0 or self.evidence_spacing_m <= 0 or not 0 < self.evidence_max_dtheta_rad <= math.pi:
