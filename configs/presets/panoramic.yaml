@@ -74,3 +74,9 @@ graph:
   # Keep every closure that passed appearance and the compass: the pose-graph check (robust weight at
   # least 0.3 under the Cauchy kernel) refused true panoramic closures 0.1 m apart at 3.4 sigma.
   min_loop_weight: 0.0
+  # No final solve between the matched frames (graph.pair_loop_sigma_m): a panoramic loop ties two frames
+  # as taken at one spot, which they are only to 0.04-0.45 m, and the compass gives no distance. On the 12
+  # part-A recordings x 3 realistic draws it made the maps worse: optimised/raw node ATE 0.351 (worst 0.989,
+  # 6 draws above 0.5) -> 0.365 (0.905, 7) at 0.2 m / 0.08 rad, 0.388 (0.979, 7) at 0.5 m / 0.12 rad; edge
+  # paths through walls 0.065 -> 0.080 / 0.091.
+  pair_loop_sigma_m: null
