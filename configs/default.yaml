@@ -166,7 +166,9 @@ graph:
   # the online graph kept), the map keeps the online graph; null: always. 36 forward realistic part-A runs
   # (25 take the final solve): opt/raw node ATE 0.325 (worst 0.838, 6 runs above 0.5) -> 0.288 (0.838, 1),
   # node ATE 0.207 -> 0.192 m, edge paths through walls 0.034 -> 0.037; at 2x 0.298 (0.548, 2) -> 0.270
-  # (0.443, 0). At 0.7 m / 0.35 rad (without the fallback) 0.309 (0.505, 2) but walls 0.067.
+  # (0.443, 0). At 0.7 m / 0.35 rad (without the fallback) 0.309 (0.505, 2) but walls 0.067; 0.15 / 0.05
+  # 0.301 (0.838, 2); 0.25 / 0.10 0.286 (0.838, 1); 0.3 / 0.12 0.277 (0.534, 1), node ATE 0.185 (0.394), walls
+  # 0.039, but on #23's 18 forward fusions of those maps fusion precision 0.957 -> 0.940 (0.25 m: 0.951).
   pair_loop_sigma_m: 0.2
   pair_loop_sigma_rad: 0.08
   # Robust kernel of loop-closure factors (huber or cauchy) and its threshold (whitened units).
