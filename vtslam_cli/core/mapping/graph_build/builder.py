@@ -480,9 +480,9 @@ class _Builder(CandidateSearch):
         final solve instead puts variables at the representatives and at every matched frame, in time order,
         joined by the odometry at the recording's own noise level, and ties each loop between its own two
         frames at ``pair_loop_sigma_m`` / ``pair_loop_sigma_rad``: the views' own error. Where that solve gives
-        a loop less robust weight than ``min_loop_weight`` (the odometry, at its own noise level, disagrees with
-        a closure the online graph kept: a systematic error no calibration removed), and with ground-truth
-        poses or ``null``, the map keeps the online graph, batch-solved."""
+        a loop less robust weight than ``min_loop_weight`` (the odometry drifted more than its noise model allows:
+        in the loop-rich Saarbrücken seq2 renders, closures each right to 0.17 m sit 2 σ off), and with
+        ground-truth poses or ``null``, the map keeps the online graph, batch-solved."""
         n, conf = self.n_vars, self.conf
         if conf.pair_loop_sigma_m is None or self.gt_mode or self.dr is None or not self.closures:
             return self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
