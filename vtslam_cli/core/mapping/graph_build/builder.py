@@ -484,13 +484,13 @@ class _Builder(CandidateSearch):
         in the loop-rich Saarbrücken seq2 renders, closures each right to 0.17 m sit 2 σ off), and with
         ground-truth poses or ``null``, the map keeps the online graph, batch-solved."""
         n, conf = self.n_vars, self.conf
+        online = self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
         if conf.pair_loop_sigma_m is None or self.gt_mode or self.dr is None or not self.closures:
-            return self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
+            return online
         matched = np.array([frame for closure in self.closures for frame in closure[:2]], dtype=np.int64)
         frames = np.unique(np.concatenate([self.rep[:n], matched]))
-        seg_of = np.clip(np.searchsorted(np.asarray(self.inp.seg_start[:n]), frames, side="right") - 1, 0, n - 1)
         solved = PoseGraph(kernel=conf.robust_kernel, kernel_k=conf.robust_k, solver=Solver.LM)
-        for frame, seg in zip(frames.tolist(), seg_of.tolist(), strict=True):  # from the online solution
+        for frame, seg in zip(frames.tolist(), self.segment_of(frames).tolist(), strict=True):  # from online
             solved.add_pose(frame, self.frame_in_map(seg, np.array([frame]))[0])
         # the dead reckoning's variance floor: the wheel model gives a short straight step no sideways variance
         covs = self.drift_covs(frames[:-1], frames[1:]) + np.diag(MotionNoise().floor)
@@ -501,7 +501,7 @@ class _Builder(CandidateSearch):
             solved.add_loop(frame_old, frame_new, np.asarray(seen, dtype=np.float64), loop_cov)
         solved.optimise()
         if any(r.weight < conf.min_loop_weight for r in solved.loop_residuals()):  # it undoes a closure kept online
-            return self.pg, self.rep[:n].copy(), self.pg.poses(list(range(n)))
+            return online
         return solved, frames, solved.poses(frames)
 
 

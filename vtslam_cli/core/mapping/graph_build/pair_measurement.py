@@ -162,7 +162,7 @@ class PairMeasurement(MapState):
         drift little); pairs facing within ``evidence_max_dtheta_rad`` of each other and
         ``min_revisit_path_m`` of travel apart."""
         conf = self.conf
-        seg = int(np.searchsorted(self.inp.seg_start, frame_new, side="right")) - 1
+        seg = int(self.segment_of(np.array([frame_new]))[0])
         ours = np.arange(int(self.inp.seg_start[seg]), int(self.inp.seg_end[seg]) + 1)
         ours = ours[np.abs(self.path_m[ours] - self.path_m[frame_new]) <= conf.pair_search_m]
         if not len(olds):

@@ -155,6 +155,11 @@ class MapState:
             return None
         return WheelDrift(self.raw, wheel_noise(level), self.inp.odometry_systematic_cov)
 
+    def segment_of(self, frames: np.ndarray) -> np.ndarray:
+        """The segment of each of ``frames``: the last one to start at or before it."""
+        starts = np.asarray(self.inp.seg_start)
+        return np.clip(np.searchsorted(starts, frames, side="right") - 1, 0, len(starts) - 1)
+
     def frame_in_map(self, seg: int, frames: np.ndarray) -> np.ndarray:
         """Poses (F, 3) of ``frames`` of segment ``seg`` in the map, hung off its variable's estimate."""
         local = relative(self.raw[self.rep[seg]], self.raw[frames])
