@@ -559,23 +559,23 @@ def _majority_labels(frame_node: np.ndarray, k: int, room: Sequence[str | None],
     return rooms, tuple(cat_of.get(r) if r is not None else None for r in rooms)
 
 
-def _hang_frames(raw: np.ndarray, rep: np.ndarray, var_pose: np.ndarray) -> np.ndarray:
-    """Per-frame optimised poses (N, 3): raw poses moved by a correction interpolated between representatives.
+def _hang_frames(raw: np.ndarray, keys: np.ndarray, key_pose: np.ndarray) -> np.ndarray:
+    """Per-frame optimised poses (N, 3): raw poses moved by a correction interpolated between the solved frames.
 
-    Each segment variable defines the rigid correction C_s = opt_s ∘ raw_s⁻¹ (rotation dθ, translation t)
-    that moves its representative from the raw to the optimised pose; frames between two
-    representatives take the linear blend of the two corrections, frames outside take the nearest.
+    Each solved frame ``keys`` (the representatives, and in a final solve the frames the loops matched) defines
+    the rigid correction C = opt ∘ raw⁻¹ (rotation dθ, translation t) that moves it from the raw to the optimised
+    pose ``key_pose``; frames between two take the linear blend of their corrections, frames outside the nearest.
     """
-    dtheta = np.unwrap(wrap_angle(var_pose[:, 2] - raw[rep, 2]))  # (S,)
+    dtheta = np.unwrap(wrap_angle(key_pose[:, 2] - raw[keys, 2]))  # (K,)
     c, s = np.cos(dtheta), np.sin(dtheta)
-    rx, ry = raw[rep, 0], raw[rep, 1]
-    tx = var_pose[:, 0] - (c * rx - s * ry)
-    ty = var_pose[:, 1] - (s * rx + c * ry)
+    rx, ry = raw[keys, 0], raw[keys, 1]
+    tx = key_pose[:, 0] - (c * rx - s * ry)
+    ty = key_pose[:, 1] - (s * rx + c * ry)
     frames = np.arange(len(raw))
-    order = np.argsort(rep, kind="stable")
-    rep_sorted = rep[order].astype(float)
-    th = np.interp(frames, rep_sorted, dtheta[order])
-    tx_f, ty_f = np.interp(frames, rep_sorted, tx[order]), np.interp(frames, rep_sorted, ty[order])
+    order = np.argsort(keys, kind="stable")
+    keys_sorted = keys[order].astype(float)
+    th = np.interp(frames, keys_sorted, dtheta[order])
+    tx_f, ty_f = np.interp(frames, keys_sorted, tx[order]), np.interp(frames, keys_sorted, ty[order])
     cf, sf = np.cos(th), np.sin(th)
     x = cf * raw[:, 0] - sf * raw[:, 1] + tx_f
     y = sf * raw[:, 0] + cf * raw[:, 1] + ty_f
