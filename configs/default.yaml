@@ -162,15 +162,21 @@ graph:
   # with variables at those frames and the representatives in time order, joined by the odometry at the
   # recording's noise level; online, a loop factor between two representatives also carries the odometry
   # from each to its matched frame (error median 0.16 m against the views' 0.09 m, p90 0.27 m / 0.024 rad).
-  # Where that solve takes a loop's robust weight below min_loop_weight (the odometry disagrees with a closure
-  # the online graph kept), the map keeps the online graph; null: always. 36 forward realistic part-A runs
-  # (25 take the final solve): opt/raw node ATE 0.325 (worst 0.838, 6 runs above 0.5) -> 0.288 (0.838, 1),
-  # node ATE 0.207 -> 0.192 m, edge paths through walls 0.034 -> 0.037; at 2x 0.298 (0.548, 2) -> 0.270
-  # (0.443, 0). At 0.7 m / 0.35 rad (without the fallback) 0.309 (0.505, 2) but walls 0.067; 0.15 / 0.05
-  # 0.301 (0.838, 2); 0.25 / 0.10 0.286 (0.838, 1); 0.3 / 0.12 0.277 (0.534, 1), node ATE 0.185 (0.394), walls
-  # 0.039, but on #23's 18 forward fusions of those maps fusion precision 0.957 -> 0.940 (0.25 m: 0.951).
+  # The heading is looser than the views' error: the views measure the cameras' headings, the odometry the
+  # base's, and between the two lies whatever the camera's pose does beside the base's motion (on the renders
+  # the COLD ground truth's jitter, which the images follow and the odometry, simulated from the smoothed
+  # path, does not: 2.5 deg sd per frame in Freiburg, 1.7 in Saarbruecken, p99 9.7 / 6.2; a real camera's
+  # time offset while the robot turns). A loop's heading is the difference of two such frames: sd 2.4-3.5 deg,
+  # with tails past 10 deg. Where that solve takes a loop's robust weight below min_loop_weight (the odometry
+  # disagrees with a closure the online graph kept), the map keeps the online graph; null: always. 36
+  # forward realistic part-A runs: online only -> 0.2 m / 0.08 rad -> 0.2 m / 0.15 rad: opt/raw node ATE
+  # 0.325 (worst 0.838, 6 runs above 0.5) -> 0.288 (0.838, 1) -> 0.279 (0.494, 0), node ATE 0.207 -> 0.192
+  # -> 0.189 m, edge paths through walls 0.034 -> 0.037 (0.278) -> 0.036 (0.250). Also measured: 0.2 / 0.12
+  # as 0.08; 0.2 / 0.2 0.282 (0.494); 0.25 / 0.15 0.280 (0.507); 0.7 / 0.35 (without the fallback) 0.309
+  # (0.505) but walls 0.067; 0.15 / 0.05 0.301 (0.838); 0.25 / 0.10 0.286 (0.838); 0.3 / 0.12 0.277
+  # (0.534), walls 0.039.
   pair_loop_sigma_m: 0.2
-  pair_loop_sigma_rad: 0.08
+  pair_loop_sigma_rad: 0.15
   # Robust kernel of loop-closure factors (huber or cauchy) and its threshold (whitened units).
   robust_kernel: cauchy
   robust_k: 1.0

@@ -66,9 +66,9 @@ The pose graph has one variable per segment (the pose at its representative fram
 fused several segments owns several variables, tied by loop factors, and its pose is their mean. Such a loop factor
 carries the raw odometry within both segments, from each representative to the frame its pair matched; so the
 final solve (``pair_loop_sigma_m``) also puts variables at the matched frames, in time order, joined by the
-odometry at the recording's own noise level, and ties each loop between its own two frames at the views' error,
-unless that solve would undo a closure the online graph kept (the odometry drifted more than its noise model
-allows).
+odometry at the recording's own noise level, and ties each loop between its own two frames at the views' error
+(looser in heading: a camera's heading jitters about the base's motion, which the odometry measures), unless
+that solve would undo a closure the online graph kept (the odometry drifted more than its noise model allows).
 
 With odometry poses, a map whose pass found at least ``calibration_min_loops`` closures (those the
 views measured: ``calibration_min_view_loops``, their offsets being known) is built a second time

@@ -479,7 +479,8 @@ class _Builder(CandidateSearch):
         good as that chain (its error is median 0.16 m against the views' 0.09 m on the part-A renders). The
         final solve instead puts variables at the representatives and at every matched frame, in time order,
         joined by the odometry at the recording's own noise level, and ties each loop between its own two
-        frames at ``pair_loop_sigma_m`` / ``pair_loop_sigma_rad``: the views' own error. Where that solve gives
+        frames at ``pair_loop_sigma_m`` / ``pair_loop_sigma_rad``: the views' own error, and in heading the
+        camera's jitter about the base's motion, which the odometry measures. Where that solve gives
         a loop less robust weight than ``min_loop_weight`` (the odometry drifted more than its noise model allows:
         in the loop-rich Saarbrücken seq2 renders, closures each right to 0.17 m sit 2 σ off), and with
         ground-truth poses or ``null``, the map keeps the online graph, batch-solved."""

@@ -75,7 +75,7 @@ class GraphConfig:
     loop_sigma_m: float = 0.7
     loop_sigma_rad: float = 0.35
     pair_loop_sigma_m: float | None = 0.2
-    pair_loop_sigma_rad: float = 0.08
+    pair_loop_sigma_rad: float = 0.15
     robust_kernel: RobustKernel = RobustKernel.CAUCHY
     robust_k: float = 1.0
     min_loop_weight: float = 0.3
