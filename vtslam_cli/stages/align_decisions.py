@@ -43,7 +43,7 @@ def fusion_decisions(inputs: Sequence[FusionInput], result: AlignResult, fused_o
     """Every input's decisions on the fused nodes, then one accepted closure per node alignment fused.
 
     Every member of a fused place beyond its first (of another input, or another node of the same input) was
-    fused into it, tied to an earlier member (``AlignResult.evidence``). Its decision records the frame pair
+    fused into it, tied to another member (``AlignResult.evidence``). Its decision records the frame pair
     that "same place" factor says were taken at one spot — the two members' most alike shared views, or the
     representatives of their first visits where they share none — so that ``vtslam evaluate map`` judges it
     like any loop closure.

@@ -420,9 +420,9 @@ def test_fusion_can_require_shared_views(three):
 
 
 def test_a_fusion_ties_its_members_most_alike_shared_views(three):
-    """Each member beyond a place's first is tied to an earlier member of another recording through their most
-    alike shared views (one of each node's keyframes), not through the nodes' own poses, and the result says
-    which frames those are."""
+    """Each member beyond a place's first is tied to a member of another recording through their most alike
+    shared views (one of each node's keyframes), not through the nodes' own poses, and the result says which
+    frames those are; the ties of a place form a tree rooted at its first member."""
     graphs = _graphs(three)
     result = align_graphs(graphs, AlignConfig())
     assert len(result.evidence) == result.merged_input_nodes
@@ -434,10 +434,30 @@ def test_a_fusion_ties_its_members_most_alike_shared_views(three):
     for e in viewed:
         member, partner = graphs[e.member[0]], graphs[e.partner[0]]
         assert e.member[0] != e.partner[0] and place_of[e.member] == place_of[e.partner]
-        group = result.members[place_of[e.member]]
-        assert group.index(e.partner) < group.index(e.member)
         assert e.member_frame in member.descriptor_frame[member.descriptor_node == e.member[1]]
         assert e.partner_frame in partner.descriptor_frame[partner.descriptor_node == e.partner[1]]
+    partner_of = {e.member: e.partner for e in result.evidence}
+    for group in result.members:
+        for member in group[1:]:
+            seen = {member}
+            while member != group[0]:
+                member = partner_of[member]
+                assert member not in seen and member in group
+                seen.add(member)
+
+
+def test_two_nodes_of_one_recording_are_tied_through_the_node_whose_views_they_share(three):
+    """Where one recording's node shares views with two of another's (a segment that spans two places), both
+    join it where their views put them: neither is tied to the other at zero translation (their own map put them
+    apart; a zero tie between them drew them onto one spot, and the fusion's frames 1-2 m apart)."""
+    result = align_graphs(_graphs(three), AlignConfig())
+    evidence = {e.member: e for e in result.evidence}
+    doubled = [group for group in result.members if len({k for k, _ in group}) < len(group)]
+    assert doubled
+    for group in doubled:
+        for member in group[1:]:
+            tie = evidence[member]
+            assert tie.partner[0] != member[0] and tie.member_frame >= 0 and tie.partner_frame >= 0
 
 
 def test_views_agree_only_where_the_cameras_stood_close_and_faced_one_way():

@@ -229,6 +229,56 @@ def _pair_similarity(matches: dict[tuple[int, int], _PairMatch], shared: _Shared
             for key, m in matches.items()}
 
 
+def _view_tree(group: Sequence[tuple[int, int]], consistent: _Shared
+               ) -> list[tuple[int, int | None, tuple[int, int, float] | None]]:
+    """How a fused place's members (input, row) hang together: (member, the member it hangs from, the two's most
+    alike shared view pair (parent's view, member's view, cosine)) for every member but the first, in member
+    order. The pairs that share a view form a maximum spanning tree by cosine, walked from the first member; a
+    part that shares no view with it starts from its own first member, which hangs from nothing (None)."""
+    linked = _spanning_links(group, consistent)
+    out: list[tuple[int, int | None, tuple[int, int, float] | None]] = []
+    reached = [False] * len(group)
+    for start in range(len(group)):
+        if reached[start]:
+            continue
+        reached[start] = True
+        if start:
+            out.append((start, None, None))
+        stack = [start]
+        while stack:
+            i = stack.pop()
+            for j, views in linked[i]:
+                if not reached[j]:
+                    reached[j] = True
+                    out.append((j, i, views))
+                    stack.append(j)
+    return sorted(out, key=lambda row: row[0])
+
+
+def _spanning_links(group: Sequence[tuple[int, int]], consistent: _Shared
+                    ) -> list[list[tuple[int, tuple[int, int, float]]]]:
+    """Per member, its neighbours in the maximum spanning forest (Kruskal, by cosine) of the member pairs that
+    share a view, each with the pair's most alike views (the member's view, the neighbour's, cosine)."""
+    shared = sorted(((views[2], i, j, views) for i in range(len(group)) for j in range(i + 1, len(group))
+                     if (views := consistent.best(group[i], group[j])) is not None),
+                    key=lambda row: (-row[0], row[1], row[2]))
+    component = list(range(len(group)))
+
+    def find(i: int) -> int:
+        while component[i] != i:
+            i = component[i]
+        return i
+
+    linked: list[list[tuple[int, tuple[int, int, float]]]] = [[] for _ in group]
+    for _, i, j, (view_i, view_j, cosine) in shared:
+        ri, rj = find(i), find(j)
+        if ri != rj:
+            component[max(ri, rj)] = min(ri, rj)
+            linked[i].append((j, (view_i, view_j, cosine)))
+            linked[j].append((i, (view_j, view_i, cosine)))
+    return linked
+
+
 def _node_tie(head: int, other: int, init: np.ndarray, config: AlignConfig) -> _Between:
     """A robust "same place" factor between two nodes' own variables: zero translation, the heading difference of
     the initial poses (for members that share no view)."""
@@ -318,20 +368,22 @@ class _Joint:
         return PlaceTie(factor, place, member, partner, (int(self.match_frame[h][hv]), int(self.match_frame[k][mv])))
 
     def ties(self, members: Sequence[Sequence[tuple[int, int]]]) -> list[PlaceTie]:
-        """One robust "same place" factor per member beyond the first of each fused node, tying it to the earlier
-        member it shares the most alike view with (:meth:`_view_tie`; two nodes of one input share none); a
-        member that shares no view with any is tied to the first member's node at zero translation."""
+        """One robust "same place" factor per member beyond the first of each fused node: to the member it hangs
+        from in the tree of the place's most alike shared views (:func:`_view_tree`, :meth:`_view_tie`), or, for
+        a part of the place that shares no view with the rest, to the first member's node at zero translation.
+
+        Two nodes of one input share no view, but a node of another can share views with both (a segment of one
+        recording that spans two places of the other): each is then tied to it where the views put it. Tied to
+        each other at zero translation, they were drawn onto one spot that their own map put 1-2 m apart.
+        """
         consistent = self.tie_shared if self.tie_shared is not None else self.shared(self.init)
         out = []
         for c, group in enumerate(members):
-            for p, member in enumerate(group[1:], start=1):
-                shared = [(views, partner) for partner in group[:p]
-                          if (views := consistent.best(partner, member)) is not None]
-                if shared:
-                    views, partner = max(shared, key=lambda vp: vp[0][2])
-                    out.append(self._view_tie(partner, member, views, c))
+            for child, parent, views in _view_tree(group, consistent):
+                if parent is not None and views is not None:
+                    out.append(self._view_tie(group[parent], group[child], views, c))
                     continue
-                head = group[0]
+                head, member = group[0], group[child]
                 factor = _node_tie(int(self.head_of[head[0]][head[1]]), int(self.head_of[member[0]][member[1]]),
                                    self.init, self.config)
                 out.append(PlaceTie(factor, c, member, head))

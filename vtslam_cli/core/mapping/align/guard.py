@@ -30,8 +30,8 @@ __all__ = ["GuardStep", "PlaceTie", "guard_fusions", "translation_residuals", "w
 
 @dataclasses.dataclass(frozen=True)
 class PlaceTie:
-    """A "same place" factor and what it ties: member ``member`` (input, row) to ``head``, the earlier member of its
-    place it shares the most alike view with (else the place's first member)."""
+    """A "same place" factor and what it ties: member ``member`` (input, row) to ``head``, the member it hangs from
+    in its place's tree of shared views (else the place's first member)."""
 
     factor: _Between
     place: int  # index into the members list

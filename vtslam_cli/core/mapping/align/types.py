@@ -210,10 +210,10 @@ class UndoneFusion:
 
 @dataclasses.dataclass(frozen=True)
 class FusionEvidence:
-    """What ties a fused node's member to its place: the earlier member it shares the most alike view with
-    (``partner``) and the two views (frames, as the graphs number them) the "same place" factor says were taken
-    at one spot; (−1, −1) where it shares no view with any (two nodes of one input) and the factor ties its node
-    to the place's first member's node."""
+    """What ties a fused node's member to its place: the member it hangs from in the place's tree of most alike
+    shared views (``partner``) and the two views (frames, as the graphs number them) the "same place" factor says
+    were taken at one spot; (−1, −1) where its part of the place shares no view with the rest and the factor ties
+    its node to the place's first member's node."""
 
     member: tuple[int, int]  # (input, node id), given order
     partner: tuple[int, int]  # (input, node id) of the member it is tied to
