@@ -172,7 +172,7 @@ graph:
   # forward realistic part-A runs: online only -> 0.2 m / 0.08 rad -> 0.2 m / 0.15 rad: opt/raw node ATE
   # 0.325 (worst 0.838, 6 runs above 0.5) -> 0.288 (0.838, 1) -> 0.279 (0.494, 0), node ATE 0.207 -> 0.192
   # -> 0.189 m, edge paths through walls 0.034 -> 0.037 (0.278) -> 0.036 (0.250). Also measured: 0.2 / 0.12
-  # as 0.08; 0.2 / 0.2 0.282 (0.494); 0.25 / 0.15 0.280 (0.507); 0.7 / 0.35 (without the fallback) 0.309
+  # the same as 0.08; 0.2 / 0.2 0.282 (0.494); 0.25 / 0.15 0.280 (0.507); 0.7 / 0.35 (without the fallback) 0.309
   # (0.505) but walls 0.067; 0.15 / 0.05 0.301 (0.838); 0.25 / 0.10 0.286 (0.838); 0.3 / 0.12 0.277
   # (0.534), walls 0.039.
   pair_loop_sigma_m: 0.2

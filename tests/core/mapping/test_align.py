@@ -448,8 +448,8 @@ def test_a_fusion_ties_its_members_most_alike_shared_views(three):
 
 def test_two_nodes_of_one_recording_are_tied_through_the_node_whose_views_they_share(three):
     """Where one recording's node shares views with two of another's (a segment that spans two places), both
-    join it where their views put them: neither is tied to the other at zero translation (their own map put them
-    apart; a zero tie between them drew them onto one spot, and the fusion's frames 1-2 m apart)."""
+    join it where their views put them: neither is tied to the other at zero translation, which would draw onto one
+    spot two nodes their own map puts apart."""
     result = align_graphs(_graphs(three), AlignConfig())
     evidence = {e.member: e for e in result.evidence}
     doubled = [group for group in result.members if len({k for k, _ in group}) < len(group)]

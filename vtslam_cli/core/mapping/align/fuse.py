@@ -373,8 +373,8 @@ class _Joint:
         a part of the place that shares no view with the rest, to the first member's node at zero translation.
 
         Two nodes of one input share no view, but a node of another can share views with both (a segment of one
-        recording that spans two places of the other): each is then tied to it where the views put it. Tied to
-        each other at zero translation, they were drawn onto one spot that their own map put 1-2 m apart.
+        recording that spans two places of the other): each is then tied to it where the views put it, as tied
+        to each other at zero translation they would be drawn onto one spot that their own map puts 1-2 m apart.
         """
         consistent = self.tie_shared if self.tie_shared is not None else self.shared(self.init)
         out = []
