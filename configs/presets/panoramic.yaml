@@ -78,5 +78,8 @@ graph:
   # as taken at one spot, which they are only to 0.04-0.45 m, and the compass gives no distance. On the 12
   # part-A recordings x 3 realistic draws it made the maps worse: optimised/raw node ATE 0.351 (worst 0.989,
   # 6 draws above 0.5) -> 0.365 (0.905, 7) at 0.2 m / 0.08 rad, 0.388 (0.979, 7) at 0.5 m / 0.12 rad; edge
-  # paths through walls 0.065 -> 0.080 / 0.091.
+  # paths through walls 0.065 -> 0.080 / 0.091. At 0.2 m / 0.15 rad 0.388 (1.003, 7), walls 0.080; at 0.1 m /
+  # 0.04 rad 0.337 (0.797, 5), walls 0.070. Probes at 0.1 / 0.04: every loop at its true offset 0.338 (0.778,
+  # 7), walls 0.053; at the offset two-view geometry on the cylinder measures (0.02 m median error against
+  # 0.12 m for "one spot") 0.340 (0.808, 8), walls 0.059: the loops' offsets are not what holds these maps back.
   pair_loop_sigma_m: null
