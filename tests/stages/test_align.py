@@ -263,6 +263,11 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     assert scored.fusion["fusion_precision"] >= 0.9 and scored.fusion["cross_revisits"] > 0
     single = evaluate_map.evaluate(runs[0])
     assert single.fusion is None and single.edges_without_traversal == 0
+    # the fused map's node ATE against the maps it fused, each scored on its own
+    own = [evaluate_map.evaluate(run).ate_opt_m for run in runs]
+    assert scored.fusion["input_node_ate_m"] == pytest.approx(own)
+    assert list(scored.fusion["input_nodes"]) == [read_graph(run).num_nodes for run in runs]
+    assert scored.fusion["ate_over_inputs_mean"] == pytest.approx(scored.ate_opt_m / np.mean(own))
     # evaluate query counts every room category a recording visited (a lost room is a miss)
     assert set(visited_categories(tmp_path / "ab")) == {c for c in frames.category if c} and frames.category[0]
     assert visited_categories(runs[0]) == ()
@@ -280,6 +285,24 @@ def test_per_frame_artefacts_are_combined(tmp_path):
     assert align_stage.run(AlignConfig(), runs, tmp_path / "ab").skipped
     (tmp_path / "ab" / "segments.parquet").unlink()
     assert not align_stage.run(AlignConfig(), runs, tmp_path / "ab").skipped
+
+
+def test_an_input_rebuilt_since_alignment_has_no_reference_ate(tmp_path):
+    """The fused map is judged against the maps it fused: once an input's nodes change, its ATE is another
+    map's, and the ratios are unknown rather than wrong."""
+    world = make_world()
+    runs = [write_recording(tmp_path / name, make_recording(world, snake_route(world, way), seed=seed,
+                                                            sequence=name).graph, per_frame=True)
+            for seed, (name, way) in enumerate((("a", "rows"), ("b", "cols")))]
+    align_stage.run(AlignConfig(), runs, tmp_path / "ab")
+    assert evaluate_map.evaluate(tmp_path / "ab").fusion["ate_over_inputs_mean"] is not None
+    moved = make_recording(world, snake_route(world, "cols"), seed=7, sequence="b").graph
+    write_recording(tmp_path / "b", moved, per_frame=True)
+    fusion = evaluate_map.evaluate(tmp_path / "ab").fusion
+    assert fusion["input_node_ate_m"][0] is not None and fusion["input_node_ate_m"][1] is None
+    assert fusion["ate_over_inputs_mean"] is None and fusion["ate_over_inputs_weighted"] is None
+    shutil.rmtree(tmp_path / "a")
+    assert list(evaluate_map.evaluate(tmp_path / "ab").fusion["input_node_ate_m"]) == [None, None]
 
 
 def test_an_input_whose_segments_were_recomputed_is_refused(runs_per_frame, tmp_path):

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vtslam_cli.core.evaluation.fusion_eval import fused_map_evaluation
-from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map
+from vtslam_cli.core.evaluation.fusion_eval import against_inputs, fused_map_evaluation
+from vtslam_cli.core.evaluation.graph_eval import MapEvaluation, evaluate_map, map_node_ate_m
 from vtslam_cli.core.evaluation.traversal_eval import frame_recordings
 from vtslam_cli.core.frames import Frames
-from vtslam_cli.errors import ArtefactError
+from vtslam_cli.errors import ArtefactError, InputError
 from vtslam_cli.io.artefacts import Manifest, check_lineage, read_manifest
 from vtslam_cli.io.floorplan import recorded_floorplan
 from vtslam_cli.io.frames_table import read_frames
@@ -37,15 +37,15 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
     frames, frames_manifest = read_frames(run_dir)
     segments, segments_manifest = read_segments(run_dir)
     # a map built from segments or frames that have since been recomputed would be scored against the wrong ones
-    check_lineage({NODES.name: read_graph_manifest(run_dir), SEGMENTS.name: segments_manifest,
-                   FRAMES.name: frames_manifest})
+    graph_manifest = read_graph_manifest(run_dir)
+    check_lineage({NODES.name: graph_manifest, SEGMENTS.name: segments_manifest, FRAMES.name: frames_manifest})
     if len(frames) != len(trajectory.frame):
         raise ArtefactError(f"{run_dir}: trajectory has {len(trajectory.frame)} frames, frames table {len(frames)}")
     floorplan = recorded_floorplan(run_dir, floorplan_dir)
     map_bytes = sum(p.stat().st_size for p in (NODES.path(run_dir), EDGES.path(run_dir),
                                                 NODE_DESCRIPTORS.path(run_dir)))
     camera = _camera(run_dir, frames_manifest)
-    offsets = read_graph_manifest(run_dir).extra.get("frame_offsets")
+    offsets = graph_manifest.extra.get("frame_offsets")
     result = evaluate_map(graph, decisions, trajectory, segments.start, segments.end, segments.representative,
                           frames.room, in_doorway=frames.in_doorway, floorplan=floorplan, map_bytes=map_bytes,
                           frame_revisits=_simulated_revisits(frames_manifest, frames),
@@ -53,7 +53,30 @@ def evaluate(run_dir: Path, floorplan_dir: Path | None = None) -> MapEvaluation:
                           recording=frame_recordings(offsets, trajectory.frame))
     fusion = fused_map_evaluation(offsets, graph, decisions, trajectory, segments.start, segments.end, frames.room,
                                   camera)
-    return dataclasses.replace(result, fusion=fusion.as_dict()) if fusion is not None else result
+    if fusion is None:
+        return result
+    fusion = against_inputs(fusion, result.ate_opt_m, *_inputs_node_ate(graph_manifest))
+    return dataclasses.replace(result, fusion=fusion.as_dict())
+
+
+def _inputs_node_ate(manifest: Manifest) -> tuple[list[int], list[float | None]]:
+    """Node count and own node ATE of each map a fused folder was aligned from (its manifest's inputs). An
+    input whose folder is gone or whose nodes changed since alignment (checksum) has no ATE: another map than
+    the one fused."""
+    nodes: list[int] = []
+    ate: list[float | None] = []
+    for k, summary in enumerate(manifest.extra.get("inputs", [])):
+        nodes.append(int(summary.get("nodes", 0)))
+        if not summary.get("run_dir"):
+            ate.append(None)
+            continue
+        source = Path(str(summary["run_dir"]))
+        try:
+            same = read_graph_manifest(source).sha256 == manifest.inputs.get(f"{NODES.name}[{k}]")
+            ate.append(map_node_ate_m(read_graph(source)) if same else None)
+        except (InputError, OSError):
+            ate.append(None)
+    return nodes, ate
 
 
 def _camera(run_dir: Path, frames_manifest: Manifest) -> str:

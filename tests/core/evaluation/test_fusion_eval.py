@@ -1,10 +1,12 @@
 """Fused-map figures: fusion precision and recall."""
 
 import numpy as np
+import pytest
 
 from tests.support.graphs import graph_at
-from vtslam_cli.core.evaluation.fusion_eval import FUSION_REASON, evaluate_fusion
+from vtslam_cli.core.evaluation.fusion_eval import FUSION_REASON, FusionEvaluation, against_inputs, evaluate_fusion
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Trajectory
+from vtslam_cli.errors import ShapeError
 
 
 def test_fusion_precision_and_recall():
@@ -52,3 +54,19 @@ def test_a_room_a_fused_map_lost_is_a_miss_not_absent():
                              visited_categories=("CR", "KT", "PA"))
     assert by_nodes["all"].positives == 1 and by_nodes["all"].recall_at_1 == 1.0
     assert fused["all"].positives == 2 and fused["all"].recall_at_1 == 0.5
+
+
+def test_node_ate_against_the_inputs_plain_and_node_weighted():
+    """A 5-node map at 0.1 m fused with a 20-node map at 0.3 m into a map at 0.25 m: above the plain mean
+    (0.2 m) by 1.25, below the node-weighted RMS √((5·0.01 + 20·0.09)/25) = 0.272 m."""
+    fusion = FusionEvaluation(2, 0, 0, None, 0, 0, None, 0, 0, None, 0)
+    ev = against_inputs(fusion, 0.25, [5, 20], [0.1, 0.3])
+    assert ev.ate_over_inputs_mean == pytest.approx(1.25)
+    assert ev.ate_over_inputs_weighted == pytest.approx(0.25 / np.sqrt((5 * 0.01 + 20 * 0.09) / 25))
+    assert (ev.input_nodes, ev.input_node_ate_m) == ((5, 20), (0.1, 0.3))
+    unknown = against_inputs(fusion, 0.25, [5, 20], [0.1, None])
+    assert unknown.ate_over_inputs_mean is None and unknown.ate_over_inputs_weighted is None
+    assert unknown.input_node_ate_m == (0.1, None)
+    assert against_inputs(fusion, None, [5, 20], [0.1, 0.3]).ate_over_inputs_mean is None
+    with pytest.raises(ShapeError):
+        against_inputs(fusion, 0.25, [5], [0.1, 0.3])

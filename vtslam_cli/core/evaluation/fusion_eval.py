@@ -18,6 +18,12 @@ adds what only a fusion has:
   shares a spot with 2-4 of the other recording's (3.2 on rendered COLD part A): a fusion of places one to
   one leaves most of those pairs apart, and the pair figure counts each.
 
+- **Node ATE against the inputs'** (:func:`against_inputs`): the fused map's node ATE over the plain mean of
+  its inputs' own node ATE (the align issue's reference), and over their node-weighted RMS
+  √(Σ nᵢ·ATEᵢ² / Σ nᵢ). A small accurate recording fused with a large one leaves most fused nodes the large
+  one's alone, so the plain mean asks the fusion to make places only the large one visited more accurate;
+  the weighted one is what the inputs' own maps give those nodes.
+
 Edges with no traversal behind them are a figure of every map (:func:`.graph_eval.undriven_edges`).
 """
 
@@ -34,7 +40,8 @@ from vtslam_cli.core.evaluation.traversal_eval import frame_recordings
 from vtslam_cli.core.mapping.graph import Decision, DecisionKind, Graph, PoseFrame, Trajectory
 from vtslam_cli.errors import ShapeError
 
-__all__ = ["FUSION_REASON", "GUARD_REASON", "FusionEvaluation", "evaluate_fusion", "fused_map_evaluation"]
+__all__ = ["FUSION_REASON", "GUARD_REASON", "FusionEvaluation", "against_inputs", "evaluate_fusion",
+           "fused_map_evaluation"]
 
 #: Reason prefixes of the decisions alignment writes for its fusions and for those its guard undid.
 FUSION_REASON = "align: "
@@ -56,9 +63,34 @@ class FusionEvaluation:
     revisiting_segments_fused: int  # of them, fused with at least one segment they revisit
     fusion_recall_revisits: float | None
     undone_fusions: int  # decisions of the guard (rejected)
+    input_nodes: tuple[int, ...] = ()  # each input map's node count, in the order aligned
+    input_node_ate_m: tuple[float | None, ...] = ()  # each input map's own node ATE (None: unknown)
+    ate_over_inputs_mean: float | None = None  # fused node ATE / the inputs' mean node ATE
+    ate_over_inputs_weighted: float | None = None  # fused node ATE / the inputs' node-weighted RMS node ATE
 
     def as_dict(self) -> dict[str, object]:
         return dataclasses.asdict(self)
+
+
+def against_inputs(fusion: FusionEvaluation, fused_ate_m: float | None, input_nodes: Sequence[int],
+                   input_ate_m: Sequence[float | None]) -> FusionEvaluation:
+    """``fusion`` with the fused map's node ATE ``fused_ate_m`` set against its inputs' own (``input_nodes``,
+    ``input_ate_m`` per input); the ratios are None where the fused ATE or any input's is unknown or the
+    inputs' reference is zero."""
+    if len(input_nodes) != len(input_ate_m):
+        raise ShapeError(f"{len(input_nodes)} input node counts for {len(input_ate_m)} input ATE figures")
+    over_mean = over_weighted = None
+    if (fused_ate_m is not None and len(input_ate_m)
+            and all(a is not None and math.isfinite(a) for a in input_ate_m)):
+        ate = np.asarray(input_ate_m, dtype=float)
+        nodes = np.asarray(input_nodes, dtype=float)
+        mean = float(ate.mean())
+        weighted = float(np.sqrt(np.sum(nodes * ate**2) / nodes.sum())) if nodes.sum() > 0 else 0.0
+        over_mean = fused_ate_m / mean if mean > 0 else None
+        over_weighted = fused_ate_m / weighted if weighted > 0 else None
+    return dataclasses.replace(fusion, input_nodes=tuple(int(n) for n in input_nodes),
+                               input_node_ate_m=tuple(None if a is None else float(a) for a in input_ate_m),
+                               ate_over_inputs_mean=over_mean, ate_over_inputs_weighted=over_weighted)
 
 
 def _fusion_truth(decisions: Sequence[Decision], gt_xy: np.ndarray, room: Sequence[str | None],

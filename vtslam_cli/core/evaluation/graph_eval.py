@@ -64,6 +64,7 @@ __all__ = [
     "MapEvaluation",
     "ate_m",
     "evaluate_map",
+    "map_node_ate_m",
     "point_polygon_distance",
     "polyline_hits_wall",
     "revisits_of_segments",
@@ -371,13 +372,20 @@ def _judge_closures(accepted: Sequence[Decision], graph: Graph, truth: _RevisitT
     return _JudgedClosures(tp, tp_seg, unpaired, false_merges, recalled, recalled_seg, pair_dist)
 
 
+def map_node_ate_m(graph: Graph) -> float | None:
+    """Node ATE (m) of the map's poses against their ground truth after an SE(2) fit; None with fewer than two
+    nodes of known position."""
+    finite = np.isfinite(graph.gt_xy).all(axis=1)
+    return ate_m(graph.pose[finite, :2], graph.gt_xy[finite]) if finite.sum() >= 2 else None
+
+
 def _node_ate(graph: Graph, trajectory: Trajectory, seg_rep: np.ndarray, finite: np.ndarray
               ) -> tuple[float | None, float | None]:
     """Node ATE (m) of the raw odometry (mean over a node's segment representatives) and of the map's poses."""
     if finite.sum() < 2:
         return None, None
     raw_nodes = np.array([trajectory.odom[seg_rep[list(segs)], :2].mean(axis=0) for segs in graph.segments])
-    return ate_m(raw_nodes[finite], graph.gt_xy[finite]), ate_m(graph.pose[finite, :2], graph.gt_xy[finite])
+    return ate_m(raw_nodes[finite], graph.gt_xy[finite]), map_node_ate_m(graph)
 
 
 def evaluate_map(

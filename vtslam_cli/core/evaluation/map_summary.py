@@ -58,6 +58,10 @@ def map_result(scores: MapEvaluation, run: str) -> Result:
                   f"/ {fmt(f['fusion_recall'])} ({f['cross_revisits_fused']} of {f['cross_revisits']})"),
                  ("fusion recall (revisiting segments)",
                   f"{fmt(f['fusion_recall_revisits'])} ({f['revisiting_segments_fused']} of "
-                  f"{f['revisiting_segments']})"),)
+                  f"{f['revisiting_segments']})"),
+                 ("node ATE over the inputs' (mean / node-weighted)",
+                  f"{fmt(f.get('ate_over_inputs_mean'), 2)} / {fmt(f.get('ate_over_inputs_weighted'), 2)} (inputs: "
+                  + ", ".join(f"{fmt(a, 2, ' m')} over {n} nodes" for a, n in zip(
+                      f.get('input_node_ate_m', ()), f.get('input_nodes', ()), strict=True)) + ")"),)
     title = f"evaluate map {run} ({s.pose_frame} poses)"
     return Result(s.as_dict(), (Section(title, ("measure", "value"), rows, right=("value",)),))
