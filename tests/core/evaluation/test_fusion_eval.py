@@ -1,4 +1,4 @@
-"""Fused-map figures: fusion precision and recall."""
+"""Fused-map figures: fusion precision and recall, and the node ATE against the maps fused."""
 
 import numpy as np
 import pytest
