@@ -437,8 +437,10 @@ class _Builder(CandidateSearch):
         gt = np.full((n_frames, 3), np.nan) if inp.gt is None else np.asarray(inp.gt, dtype=np.float64)
         gt_xy = np.array([np.nanmean(gt[self.rep[m], :2], axis=0) if np.isfinite(gt[self.rep[m], :2]).any()
                           else np.full(2, np.nan) for m in self.node_members]).reshape(k, 2)
-        frame_seg = _frame_segments(np.asarray(inp.seg_start), np.asarray(inp.seg_end), n_frames)
-        frame_node = np.where(frame_seg >= 0, self.var_node[np.maximum(frame_seg, 0)], -1)
+        frames = np.arange(n_frames)
+        frame_seg = self.segment_of(frames)
+        inside = (frames >= np.asarray(inp.seg_start)[frame_seg]) & (frames <= np.asarray(inp.seg_end)[frame_seg])
+        frame_node = np.where(inside, self.var_node[frame_seg], -1)  # -1: a frame no segment covers
         room, category = _majority_labels(frame_node, k, inp.room, inp.category)
         keyframes = tuple(tuple(int(f) for f in np.sort(self.node_desc_frame[n])) for n in range(k))
         names = list(inp.image_name)
@@ -533,14 +535,6 @@ def _candidate_numbers(scored: list[Scored]) -> dict[str, tuple[float, ...]]:
     """The per-candidate numbers a decision records: Mahalanobis distance, similarity, combined score."""
     return dict(candidate_mahalanobis=tuple(row[3] for row in scored),
                 candidate_similarity=tuple(row[5] for row in scored), candidate_score=tuple(row[0] for row in scored))
-
-
-def _frame_segments(start: np.ndarray, end: np.ndarray, n: int) -> np.ndarray:
-    """Segment of each frame (N,), -1 for frames no segment covers."""
-    frames = np.arange(n)
-    idx = np.searchsorted(start, frames, side="right") - 1
-    inside = (idx >= 0) & (frames <= end[np.maximum(idx, 0)])
-    return np.where(inside, idx, -1)
 
 
 def _majority_labels(frame_node: np.ndarray, k: int, room: Sequence[str | None],
